@@ -1,0 +1,623 @@
+//! The TOML world format: parsing, and errors that name file, line and field.
+//!
+//! ```toml
+//! name = "corridor"
+//! description = "A straight corridor"
+//!
+//! [materials.painted_steel]             # add a material or override a built-in one
+//! lidar = { reflectivity = 0.6 }
+//!
+//! [[walls]]                             # a polyline (centre line) with a thickness
+//! points = [[0, 0], [10, 0]]
+//! material = "drywall"
+//! thickness_m = 0.1                     # optional (default 0.1)
+//!
+//! [[boxes]]
+//! center = [3, 0.5]
+//! size_m = [1.2, 0.6]
+//! angle_deg = 0                         # optional
+//! material = "wood"
+//!
+//! [[circles]]
+//! center = [5, 1.5]
+//! radius_m = 0.15
+//! material = "metal"
+//!
+//! [[polygons]]
+//! points = [[7, 0.2], [8, 0.2], [7.5, 0.8]]
+//! material = "plastic"
+//!
+//! [[actors]]                            # a person walking a path
+//! path = [[1, 1.5], [8, 1.5]]
+//! speed_mps = 1.0
+//! motion = "ping-pong"                  # or "loop"; optional
+//!
+//! [robot]
+//! start = [1, 1]
+//! heading_deg = 0
+//!
+//! [robot.trajectory]
+//! kind = "waypoints"                    # or "explore" with duration_s
+//! waypoints = [[9, 1]]
+//! speed_mps = 0.5
+//! laps = 1                              # optional
+//! ```
+
+use crate::material::{LidarProperties, Material, MaterialTable, RadarProperties, SonarProperties};
+use crate::pose::Pose2;
+use crate::world::{Actor, ActorMotion, Obstacle, RobotTask, Shape, Trajectory, World};
+use glam::DVec2;
+use serde::Deserialize;
+use serde_spanned::Spanned;
+use std::collections::BTreeMap;
+use std::ops::Range;
+use std::path::Path;
+
+/// Default wall thickness, metres.
+pub const DEFAULT_WALL_THICKNESS_M: f64 = 0.1;
+/// Default actor radius, metres (a pair of legs at LiDAR height).
+pub const DEFAULT_ACTOR_RADIUS_M: f64 = 0.2;
+
+/// A world file that cannot be used, with where and why.
+#[derive(Debug, Clone, PartialEq, Eq, thiserror::Error)]
+#[error("{}", self.one_line())]
+pub struct WorldFileError {
+    /// The file as the user named it.
+    pub file: String,
+    /// 1-based line of the offending field.
+    pub line: usize,
+    /// The field path (`polygons[0].points`), or the key found on that line.
+    pub field: String,
+    /// What is wrong.
+    pub message: String,
+}
+
+impl WorldFileError {
+    fn one_line(&self) -> String {
+        if self.line == 0 {
+            format!("{}: {}: {}", self.file, self.field, self.message)
+        } else {
+            format!("{}:{}: {}: {}", self.file, self.line, self.field, self.message)
+        }
+    }
+}
+
+/// Resolves a world named on a command line: a shipped name (`hallway`), a procedural name
+/// (`procedural:office:7`), or the path of a world file.
+pub fn load_world(spec: &str) -> Result<World, WorldFileError> {
+    let fail = |field: &str, message: String| WorldFileError {
+        file: spec.to_string(),
+        line: 0,
+        field: field.to_string(),
+        message,
+    };
+    if let Some(result) = crate::shipped::load(spec) {
+        return result;
+    }
+    if let Some(parsed) = crate::procedural::parse_name(spec) {
+        let (kind, seed) = parsed.map_err(|m| fail("(name)", m))?;
+        return crate::procedural::generate(kind, seed).map_err(|m| fail("(name)", m));
+    }
+    let path = Path::new(spec);
+    if !path.exists() {
+        return Err(fail(
+            "(file)",
+            format!(
+                "no such file, and not a shipped world ({}) or procedural:KIND:SEED",
+                crate::shipped::names().join(", ")
+            ),
+        ));
+    }
+    read_world_file(path)
+}
+
+/// Reads and validates a world file.
+pub fn read_world_file(path: &Path) -> Result<World, WorldFileError> {
+    let file = path.display().to_string();
+    let text = std::fs::read_to_string(path).map_err(|e| WorldFileError {
+        file: file.clone(),
+        line: 0,
+        field: "(file)".into(),
+        message: format!("cannot read: {e}"),
+    })?;
+    parse_world(&text, &file)
+}
+
+/// Parses and validates world TOML; `file` names the source in errors.
+pub fn parse_world(text: &str, file: &str) -> Result<World, WorldFileError> {
+    let spec: WorldSpec = toml::from_str(text).map_err(|e| {
+        let start = e.span().map(|s| s.start).unwrap_or(0);
+        let message = e.message().trim().replace('\n', " ");
+        WorldFileError {
+            file: file.to_string(),
+            line: line_of(text, start),
+            field: field_from_toml_error(text, start, &message),
+            message,
+        }
+    })?;
+    let mut spans = Spans::default();
+    let world = spec.into_world(&mut spans).map_err(|(field, message)| {
+        let span = spans.find(&field);
+        WorldFileError {
+            file: file.to_string(),
+            line: line_of(text, span.start),
+            field,
+            message,
+        }
+    })?;
+    if let Some(issue) = world.validate().into_iter().next() {
+        let span = spans.find(&issue.field);
+        return Err(WorldFileError {
+            file: file.to_string(),
+            line: line_of(text, span.start),
+            field: issue.field,
+            message: issue.message,
+        });
+    }
+    Ok(world)
+}
+
+fn line_of(text: &str, byte: usize) -> usize {
+    let byte = byte.min(text.len());
+    text.as_bytes()[..byte].iter().filter(|&&b| b == b'\n').count() + 1
+}
+
+/// The best field name for a TOML/serde error: a backticked name in the message, else the key
+/// that starts the offending line, else the enclosing table header.
+fn field_from_toml_error(text: &str, byte: usize, message: &str) -> String {
+    if let Some(rest) = message.split_once("field `").map(|(_, r)| r)
+        && let Some((name, _)) = rest.split_once('`')
+    {
+        return name.to_string();
+    }
+    let byte = byte.min(text.len());
+    let line_start = text[..byte].rfind('\n').map(|i| i + 1).unwrap_or(0);
+    let line = text[line_start..].lines().next().unwrap_or("").trim();
+    if let Some((key, _)) = line.split_once('=') {
+        return key.trim().to_string();
+    }
+    if line.starts_with('[') {
+        return line.trim_matches(|c| c == '[' || c == ']').trim().to_string();
+    }
+    "(document)".into()
+}
+
+#[derive(Default)]
+struct Spans(BTreeMap<String, Range<usize>>);
+
+impl Spans {
+    fn put<T>(&mut self, field: &str, spanned: &Spanned<T>) {
+        self.0.insert(field.to_string(), spanned.span());
+    }
+
+    /// The span of `field`, or of the nearest enclosing field that has one.
+    fn find(&self, field: &str) -> Range<usize> {
+        let mut f = field;
+        loop {
+            if let Some(s) = self.0.get(f) {
+                return s.clone();
+            }
+            match f.rfind(['.', '[']) {
+                Some(i) => f = &f[..i],
+                None => return 0..0,
+            }
+        }
+    }
+}
+
+type Point = [f64; 2];
+
+#[derive(Deserialize)]
+#[serde(deny_unknown_fields)]
+struct WorldSpec {
+    name: Spanned<String>,
+    #[serde(default)]
+    description: String,
+    #[serde(default)]
+    materials: BTreeMap<String, Spanned<MaterialSpec>>,
+    #[serde(default)]
+    walls: Vec<Spanned<WallSpec>>,
+    #[serde(default)]
+    boxes: Vec<Spanned<BoxSpec>>,
+    #[serde(default)]
+    circles: Vec<Spanned<CircleSpec>>,
+    #[serde(default)]
+    polygons: Vec<Spanned<PolygonSpec>>,
+    #[serde(default)]
+    actors: Vec<Spanned<ActorSpec>>,
+    robot: Spanned<RobotSpec>,
+}
+
+#[derive(Deserialize)]
+#[serde(deny_unknown_fields)]
+struct MaterialSpec {
+    lidar: Option<LidarProperties>,
+    radar: Option<RadarProperties>,
+    sonar: Option<SonarProperties>,
+}
+
+#[derive(Deserialize)]
+#[serde(deny_unknown_fields)]
+struct WallSpec {
+    points: Spanned<Vec<Point>>,
+    material: Spanned<String>,
+    thickness_m: Option<Spanned<f64>>,
+}
+
+#[derive(Deserialize)]
+#[serde(deny_unknown_fields)]
+struct BoxSpec {
+    center: Spanned<Point>,
+    size_m: Spanned<Point>,
+    angle_deg: Option<Spanned<f64>>,
+    material: Spanned<String>,
+}
+
+#[derive(Deserialize)]
+#[serde(deny_unknown_fields)]
+struct CircleSpec {
+    center: Spanned<Point>,
+    radius_m: Spanned<f64>,
+    material: Spanned<String>,
+}
+
+#[derive(Deserialize)]
+#[serde(deny_unknown_fields)]
+struct PolygonSpec {
+    points: Spanned<Vec<Point>>,
+    material: Spanned<String>,
+}
+
+#[derive(Deserialize)]
+#[serde(deny_unknown_fields)]
+struct ActorSpec {
+    path: Spanned<Vec<Point>>,
+    speed_mps: Spanned<f64>,
+    radius_m: Option<Spanned<f64>>,
+    material: Option<Spanned<String>>,
+    motion: Option<Spanned<String>>,
+    start_offset_m: Option<Spanned<f64>>,
+}
+
+#[derive(Deserialize)]
+#[serde(deny_unknown_fields)]
+struct RobotSpec {
+    start: Spanned<Point>,
+    #[serde(default)]
+    heading_deg: Option<Spanned<f64>>,
+    trajectory: Spanned<TrajectorySpec>,
+}
+
+#[derive(Deserialize)]
+#[serde(deny_unknown_fields)]
+struct TrajectorySpec {
+    kind: Spanned<String>,
+    waypoints: Option<Spanned<Vec<Point>>>,
+    speed_mps: Spanned<f64>,
+    laps: Option<Spanned<u32>>,
+    duration_s: Option<Spanned<f64>>,
+}
+
+type FieldError = (String, String);
+
+fn finite_f(spans: &mut Spans, field: &str, v: &Spanned<f64>) -> Result<f64, FieldError> {
+    spans.put(field, v);
+    let x = *v.get_ref();
+    if x.is_finite() {
+        Ok(x)
+    } else {
+        Err((field.to_string(), format!("must be a finite number, got {x}")))
+    }
+}
+
+fn finite_point(spans: &mut Spans, field: &str, v: &Spanned<Point>) -> Result<DVec2, FieldError> {
+    spans.put(field, v);
+    let [x, y] = *v.get_ref();
+    if x.is_finite() && y.is_finite() {
+        Ok(DVec2::new(x, y))
+    } else {
+        Err((field.to_string(), format!("must be finite, got [{x}, {y}]")))
+    }
+}
+
+fn finite_points(
+    spans: &mut Spans,
+    field: &str,
+    v: &Spanned<Vec<Point>>,
+) -> Result<Vec<DVec2>, FieldError> {
+    spans.put(field, v);
+    v.get_ref()
+        .iter()
+        .enumerate()
+        .map(|(i, &[x, y])| {
+            if x.is_finite() && y.is_finite() {
+                Ok(DVec2::new(x, y))
+            } else {
+                Err((
+                    field.to_string(),
+                    format!("point {i} must be finite, got [{x}, {y}]"),
+                ))
+            }
+        })
+        .collect()
+}
+
+fn material_id(
+    spans: &mut Spans,
+    table: &MaterialTable,
+    field: &str,
+    name: &Spanned<String>,
+) -> Result<crate::material::MaterialId, FieldError> {
+    spans.put(field, name);
+    table.id(name.get_ref()).ok_or_else(|| {
+        (
+            field.to_string(),
+            format!(
+                "unknown material \"{}\" (known: {}; add it under [materials.{}])",
+                name.get_ref(),
+                table.names().join(", "),
+                name.get_ref()
+            ),
+        )
+    })
+}
+
+impl WorldSpec {
+    fn into_world(self, spans: &mut Spans) -> Result<World, FieldError> {
+        spans.put("name", &self.name);
+        let mut materials = MaterialTable::builtin();
+        for (name, spec) in &self.materials {
+            let field = format!("materials.{name}");
+            spans.put(&field, spec);
+            let base = materials
+                .id(name)
+                .map(|id| materials.get(id).clone())
+                .unwrap_or(Material {
+                    name: name.clone(),
+                    lidar: LidarProperties::default(),
+                    radar: RadarProperties::default(),
+                    sonar: SonarProperties::default(),
+                });
+            let spec = spec.get_ref();
+            materials.insert(Material {
+                name: name.clone(),
+                lidar: spec.lidar.unwrap_or(base.lidar),
+                radar: spec.radar.unwrap_or(base.radar),
+                sonar: spec.sonar.unwrap_or(base.sonar),
+            });
+        }
+
+        let mut obstacles = Vec::new();
+        for (i, w) in self.walls.iter().enumerate() {
+            let label = format!("walls[{i}]");
+            spans.put(&label, w);
+            let w = w.get_ref();
+            let thickness_m = match &w.thickness_m {
+                Some(t) => finite_f(spans, &format!("{label}.thickness_m"), t)?,
+                None => DEFAULT_WALL_THICKNESS_M,
+            };
+            obstacles.push(Obstacle {
+                shape: Shape::Wall {
+                    points: finite_points(spans, &format!("{label}.points"), &w.points)?,
+                    thickness_m,
+                },
+                material: material_id(spans, &materials, &format!("{label}.material"), &w.material)?,
+                label,
+            });
+        }
+        for (i, b) in self.boxes.iter().enumerate() {
+            let label = format!("boxes[{i}]");
+            spans.put(&label, b);
+            let b = b.get_ref();
+            let angle_deg = match &b.angle_deg {
+                Some(a) => finite_f(spans, &format!("{label}.angle_deg"), a)?,
+                None => 0.0,
+            };
+            obstacles.push(Obstacle {
+                shape: Shape::Box {
+                    center: finite_point(spans, &format!("{label}.center"), &b.center)?,
+                    size_m: finite_point(spans, &format!("{label}.size_m"), &b.size_m)?,
+                    angle_rad: angle_deg.to_radians(),
+                },
+                material: material_id(spans, &materials, &format!("{label}.material"), &b.material)?,
+                label,
+            });
+        }
+        for (i, c) in self.circles.iter().enumerate() {
+            let label = format!("circles[{i}]");
+            spans.put(&label, c);
+            let c = c.get_ref();
+            obstacles.push(Obstacle {
+                shape: Shape::Circle {
+                    center: finite_point(spans, &format!("{label}.center"), &c.center)?,
+                    radius_m: finite_f(spans, &format!("{label}.radius_m"), &c.radius_m)?,
+                },
+                material: material_id(spans, &materials, &format!("{label}.material"), &c.material)?,
+                label,
+            });
+        }
+        for (i, p) in self.polygons.iter().enumerate() {
+            let label = format!("polygons[{i}]");
+            spans.put(&label, p);
+            let p = p.get_ref();
+            obstacles.push(Obstacle {
+                shape: Shape::Polygon {
+                    points: finite_points(spans, &format!("{label}.points"), &p.points)?,
+                },
+                material: material_id(spans, &materials, &format!("{label}.material"), &p.material)?,
+                label,
+            });
+        }
+
+        let person = materials
+            .id("person")
+            .ok_or_else(|| ("materials".to_string(), "built-in \"person\" missing".to_string()))?;
+        let mut actors = Vec::new();
+        for (i, a) in self.actors.iter().enumerate() {
+            let label = format!("actors[{i}]");
+            spans.put(&label, a);
+            let a = a.get_ref();
+            let motion = match &a.motion {
+                None => ActorMotion::PingPong,
+                Some(m) => {
+                    spans.put(&format!("{label}.motion"), m);
+                    match m.get_ref().as_str() {
+                        "ping-pong" => ActorMotion::PingPong,
+                        "loop" => ActorMotion::Loop,
+                        other => {
+                            return Err((
+                                format!("{label}.motion"),
+                                format!("must be \"ping-pong\" or \"loop\", got \"{other}\""),
+                            ));
+                        }
+                    }
+                }
+            };
+            actors.push(Actor {
+                path: finite_points(spans, &format!("{label}.path"), &a.path)?,
+                speed_mps: finite_f(spans, &format!("{label}.speed_mps"), &a.speed_mps)?,
+                radius_m: match &a.radius_m {
+                    Some(r) => finite_f(spans, &format!("{label}.radius_m"), r)?,
+                    None => DEFAULT_ACTOR_RADIUS_M,
+                },
+                material: match &a.material {
+                    Some(m) => material_id(spans, &materials, &format!("{label}.material"), m)?,
+                    None => person,
+                },
+                motion,
+                start_offset_m: match &a.start_offset_m {
+                    Some(s) => finite_f(spans, &format!("{label}.start_offset_m"), s)?,
+                    None => 0.0,
+                },
+                label,
+            });
+        }
+
+        spans.put("robot", &self.robot);
+        let robot = self.robot.get_ref();
+        let start = finite_point(spans, "robot.start", &robot.start)?;
+        let heading_deg = match &robot.heading_deg {
+            Some(h) => finite_f(spans, "robot.heading_deg", h)?,
+            None => 0.0,
+        };
+        spans.put("robot.trajectory", &robot.trajectory);
+        let t = robot.trajectory.get_ref();
+        spans.put("robot.trajectory.kind", &t.kind);
+        let speed_mps = finite_f(spans, "robot.trajectory.speed_mps", &t.speed_mps)?;
+        let trajectory = match t.kind.get_ref().as_str() {
+            "waypoints" => {
+                let points = t.waypoints.as_ref().ok_or_else(|| {
+                    (
+                        "robot.trajectory.waypoints".to_string(),
+                        "kind = \"waypoints\" needs a waypoints list".to_string(),
+                    )
+                })?;
+                if let Some(d) = &t.duration_s {
+                    spans.put("robot.trajectory.duration_s", d);
+                    return Err((
+                        "robot.trajectory.duration_s".into(),
+                        "only kind = \"explore\" takes a duration".into(),
+                    ));
+                }
+                Trajectory::Waypoints {
+                    points: finite_points(spans, "robot.trajectory.waypoints", points)?,
+                    speed_mps,
+                    laps: match &t.laps {
+                        Some(l) => {
+                            spans.put("robot.trajectory.laps", l);
+                            *l.get_ref()
+                        }
+                        None => 1,
+                    },
+                }
+            }
+            "explore" => {
+                let d = t.duration_s.as_ref().ok_or_else(|| {
+                    (
+                        "robot.trajectory.duration_s".to_string(),
+                        "kind = \"explore\" needs duration_s".to_string(),
+                    )
+                })?;
+                if let Some(w) = &t.waypoints {
+                    spans.put("robot.trajectory.waypoints", w);
+                    return Err((
+                        "robot.trajectory.waypoints".into(),
+                        "kind = \"explore\" takes no waypoints".into(),
+                    ));
+                }
+                Trajectory::Explore {
+                    duration_s: finite_f(spans, "robot.trajectory.duration_s", d)?,
+                    speed_mps,
+                }
+            }
+            other => {
+                return Err((
+                    "robot.trajectory.kind".into(),
+                    format!("must be \"waypoints\" or \"explore\", got \"{other}\""),
+                ));
+            }
+        };
+
+        Ok(World {
+            name: self.name.into_inner(),
+            description: self.description,
+            materials,
+            obstacles,
+            actors,
+            robot: RobotTask {
+                start: Pose2::new(start.x, start.y, heading_deg.to_radians()),
+                trajectory,
+            },
+        })
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    const GOOD: &str = r#"
+name = "t"
+
+[[walls]]
+points = [[0, 0], [6, 0]]
+material = "drywall"
+
+[[circles]]
+center = [3, 2]
+radius_m = 0.2
+material = "metal"
+
+[robot]
+start = [1, 1]
+
+[robot.trajectory]
+kind = "waypoints"
+waypoints = [[5, 1]]
+speed_mps = 0.5
+"#;
+
+    #[test]
+    fn good_world_parses() {
+        let w = parse_world(GOOD, "good.toml").expect("valid");
+        assert_eq!(w.obstacles.len(), 2);
+        assert_eq!(w.robot.start.x_m, 1.0);
+    }
+
+    #[test]
+    fn negative_radius_names_line_and_field() {
+        let bad = GOOD.replace("radius_m = 0.2", "radius_m = -0.2");
+        let e = parse_world(&bad, "bad.toml").expect_err("negative radius");
+        assert_eq!(e.line, 10);
+        assert_eq!(e.field, "circles[0].radius_m");
+        assert_eq!(e.to_string().lines().count(), 1);
+    }
+
+    #[test]
+    fn unknown_field_is_named() {
+        let bad = GOOD.replace("radius_m = 0.2", "radius_m = 0.2\ncolour = \"red\"");
+        let e = parse_world(&bad, "bad.toml").expect_err("unknown field");
+        assert_eq!(e.field, "colour");
+        assert_eq!(e.line, 11);
+    }
+}
