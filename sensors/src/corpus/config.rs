@@ -1,0 +1,286 @@
+//! What a corpus is made of: presets, the effective configuration, and the plan of
+//! sequences and shards derived from it.
+//!
+//! The plan is a pure function of the configuration: sequence `i` always gets the same world,
+//! seeds and split, and shard `s` always holds sequences `s·k .. (s+1)·k`, whatever the
+//! thread count or the `--shard K --of N` split of the work.
+
+use crate::grid::Grid;
+use crate::lidar::LidarConfig;
+use serde::{Deserialize, Serialize};
+use sim::SimConfig;
+use sim::procedural::Kind;
+
+/// Where the sequences' worlds come from.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(tag = "kind", rename_all = "snake_case", deny_unknown_fields)]
+pub enum WorldSource {
+    /// A fresh procedural world per sequence (hallway, office or residential, by seed), the
+    /// robot starting at a random point along its route.
+    Procedural,
+    /// One named world: shipped name, `procedural:KIND:SEED`, or a file path.
+    Named {
+        /// The world.
+        world: String,
+    },
+}
+
+/// The effective configuration of a corpus, written into its manifest.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct CorpusConfig {
+    /// Preset name.
+    pub preset: String,
+    /// Root seed of everything random.
+    pub seed: u64,
+    /// Where worlds come from.
+    pub worlds: WorldSource,
+    /// Number of sequences.
+    pub sequences: u64,
+    /// Samples per sequence; `None` runs each sequence until the robot's task ends.
+    pub samples_per_sequence: Option<u64>,
+    /// Cap on the corpus's total samples (`--samples`); the last sequence is cut short.
+    pub max_samples: Option<u64>,
+    /// Sequences per shard.
+    pub sequences_per_shard: u64,
+    /// One sequence in this many goes to the validation split (by world). (default: 10)
+    pub val_every: u64,
+    /// The shared heatmap grid.
+    pub grid: Grid,
+    /// The LiDAR.
+    pub lidar: LidarConfig,
+    /// The simulator.
+    pub sim: SimConfig,
+}
+
+/// Longest a sequence may run when it runs to the end of its task, nanoseconds (30 min).
+pub const MAX_SEQUENCE_NS: i64 = 30 * 60 * 1_000_000_000;
+
+/// The presets `bindsim generate --preset` knows.
+pub const PRESETS: &[(&str, &str)] = &[
+    (
+        "pretrain",
+        "200,000 LiDAR samples: 1,000 sequences of 200 scans (5 s at 40 Hz), each in its own procedural world; 128x128 grid",
+    ),
+    (
+        "quick",
+        "3,200 LiDAR samples: 16 sequences of 200 scans in procedural worlds; 64x64 grid (tests and demos)",
+    ),
+];
+
+impl CorpusConfig {
+    /// The named preset with root `seed`.
+    pub fn preset(name: &str, seed: u64) -> Result<Self, String> {
+        let base = CorpusConfig {
+            preset: name.to_string(),
+            seed,
+            worlds: WorldSource::Procedural,
+            sequences: 0,
+            samples_per_sequence: Some(200),
+            max_samples: None,
+            sequences_per_shard: 10,
+            val_every: 10,
+            grid: Grid::default(),
+            lidar: LidarConfig::default(),
+            sim: SimConfig::default(),
+        };
+        match name {
+            "pretrain" => Ok(CorpusConfig {
+                sequences: 1000,
+                ..base
+            }),
+            "quick" => Ok(CorpusConfig {
+                sequences: 16,
+                sequences_per_shard: 4,
+                grid: Grid::quick(),
+                ..base
+            }),
+            other => Err(format!(
+                "unknown preset \"{other}\" (known: {})",
+                PRESETS.iter().map(|(n, _)| *n).collect::<Vec<_>>().join(", ")
+            )),
+        }
+    }
+
+    /// One sequence through one world, until the robot's task ends.
+    pub fn world(world: &str, seed: u64) -> Self {
+        CorpusConfig {
+            preset: "world".to_string(),
+            seed,
+            worlds: WorldSource::Named {
+                world: world.to_string(),
+            },
+            sequences: 1,
+            samples_per_sequence: None,
+            max_samples: None,
+            sequences_per_shard: 1,
+            val_every: 10,
+            grid: Grid::default(),
+            lidar: LidarConfig::default(),
+            sim: SimConfig::default(),
+        }
+    }
+
+    /// Caps the total sample count (`--samples N`), dropping sequences no longer needed.
+    pub fn with_max_samples(mut self, n: u64) -> Self {
+        self.max_samples = Some(n);
+        if let Some(per) = self.samples_per_sequence {
+            self.sequences = self.sequences.min(n.div_ceil(per.max(1)));
+        }
+        self
+    }
+
+    /// Checks the configuration; the error names the bad field.
+    pub fn validate(&self) -> Result<(), String> {
+        self.grid.validate()?;
+        self.lidar.validate()?;
+        if self.sequences == 0 {
+            return Err("the corpus has no sequences".into());
+        }
+        if self.sequences_per_shard == 0 {
+            return Err("sequences_per_shard must be at least 1".into());
+        }
+        if self.samples_per_sequence == Some(0) || self.max_samples == Some(0) {
+            return Err("--samples must be at least 1".into());
+        }
+        if self.val_every == 0 {
+            return Err("val_every must be at least 1".into());
+        }
+        if self.sim.step_ns <= 0 || self.lidar_period_ns() % self.sim.step_ns != 0 {
+            return Err(format!(
+                "the LiDAR period ({} ns) must be a whole number of simulator steps ({} ns)",
+                self.lidar_period_ns(),
+                self.sim.step_ns
+            ));
+        }
+        Ok(())
+    }
+
+    /// The LiDAR scan period, nanoseconds.
+    pub fn lidar_period_ns(&self) -> i64 {
+        (1e9 / self.lidar.rate_hz).round() as i64
+    }
+
+    /// Canonical JSON of the configuration.
+    pub fn to_json(&self) -> serde_json::Value {
+        serde_json::to_value(self).unwrap_or(serde_json::Value::Null)
+    }
+
+    /// Number of shards.
+    pub fn shard_count(&self) -> u64 {
+        self.sequences.div_ceil(self.sequences_per_shard)
+    }
+
+    /// The plan of sequence `index`.
+    pub fn sequence(&self, index: u64) -> SequencePlan {
+        let seed = self.seed;
+        let samples = match (self.samples_per_sequence, self.max_samples) {
+            (Some(per), Some(max)) => Some(per.min(max.saturating_sub(index * per))),
+            (Some(per), None) => Some(per),
+            (None, max) => max,
+        };
+        let (world, start_fraction) = match &self.worlds {
+            WorldSource::Procedural => {
+                let kind = Kind::ALL[(mix(seed, index, b"kind") % Kind::ALL.len() as u64) as usize];
+                let world_seed = mix(seed, index, b"world") % 1_000_000_000;
+                let fraction = (mix(seed, index, b"start") >> 11) as f64 / (1u64 << 53) as f64;
+                (format!("procedural:{kind}:{world_seed}"), 0.6 * fraction)
+            }
+            WorldSource::Named { world } => (world.clone(), 0.0),
+        };
+        let split = if mix(seed, index, b"split") % self.val_every == 0 && self.sequences > 1 {
+            "val"
+        } else {
+            "train"
+        };
+        SequencePlan {
+            index,
+            world,
+            start_fraction,
+            samples,
+            split: split.to_string(),
+            sim_seed: mix(seed, index, b"sim"),
+            sensor_seed: mix(seed, index, b"lidar"),
+        }
+    }
+
+    /// The sequences of shard `shard`.
+    pub fn shard_sequences(&self, shard: u64) -> std::ops::Range<u64> {
+        let lo = shard * self.sequences_per_shard;
+        lo..(lo + self.sequences_per_shard).min(self.sequences)
+    }
+}
+
+/// Everything needed to make one sequence.
+#[derive(Debug, Clone, PartialEq)]
+pub struct SequencePlan {
+    /// Index within the corpus.
+    pub index: u64,
+    /// World name.
+    pub world: String,
+    /// Fraction of the route to skip before starting (procedural worlds).
+    pub start_fraction: f64,
+    /// Samples to record; `None` until the task ends.
+    pub samples: Option<u64>,
+    /// `train` or `val`.
+    pub split: String,
+    /// Seed of the simulator (slip, odometry, exploration).
+    pub sim_seed: u64,
+    /// Seed of the sensor noise.
+    pub sensor_seed: u64,
+}
+
+/// A 64-bit hash of (seed, index, tag): SplitMix64's finaliser (Steele, Lea & Flood,
+/// "Fast splittable pseudorandom number generators", OOPSLA 2014) over the three.
+pub fn mix(seed: u64, index: u64, tag: &[u8]) -> u64 {
+    let mut h = seed ^ 0x6A09_E667_F3BC_C908;
+    for &b in tag {
+        h = splitmix(h ^ b as u64);
+    }
+    splitmix(splitmix(h) ^ index)
+}
+
+fn splitmix(mut z: u64) -> u64 {
+    z = z.wrapping_add(0x9E37_79B9_7F4A_7C15);
+    z = (z ^ (z >> 30)).wrapping_mul(0xBF58_476D_1CE4_E5B9);
+    z = (z ^ (z >> 27)).wrapping_mul(0x94D0_49BB_1331_11EB);
+    z ^ (z >> 31)
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn pretrain_has_200k_samples_in_1000_worlds() {
+        let c = CorpusConfig::preset("pretrain", 0).expect("known");
+        assert_eq!(c.sequences * c.samples_per_sequence.expect("fixed"), 200_000);
+        let worlds: std::collections::BTreeSet<String> =
+            (0..c.sequences).map(|i| c.sequence(i).world).collect();
+        assert_eq!(worlds.len(), 1000);
+        assert!(c.validate().is_ok());
+    }
+
+    #[test]
+    fn max_samples_cuts_the_last_sequence() {
+        let c = CorpusConfig::preset("quick", 3).expect("known").with_max_samples(450);
+        assert_eq!(c.sequences, 3);
+        let total: u64 = (0..c.sequences).map(|i| c.sequence(i).samples.expect("fixed")).sum();
+        assert_eq!(total, 450);
+    }
+
+    #[test]
+    fn splits_are_roughly_one_in_ten_and_stable() {
+        let c = CorpusConfig::preset("pretrain", 0).expect("known");
+        let val = (0..c.sequences).filter(|&i| c.sequence(i).split == "val").count();
+        assert!((60..=140).contains(&val), "{val}");
+        assert_eq!(c.sequence(17), c.sequence(17));
+    }
+
+    #[test]
+    fn shards_partition_the_sequences() {
+        let c = CorpusConfig::preset("quick", 0).expect("known").with_max_samples(1000);
+        let covered: Vec<u64> = (0..c.shard_count()).flat_map(|s| c.shard_sequences(s)).collect();
+        assert_eq!(covered, (0..c.sequences).collect::<Vec<_>>());
+    }
+}

@@ -1,0 +1,171 @@
+//! What a corpus holds, and whether every shard verifies against the manifest.
+
+use super::CorpusError;
+use crate::record::RecordError;
+use crate::record::TOPIC_LIDAR_SCAN;
+use crate::record::manifest::{Manifest, read_json};
+use crate::record::reader::ShardReader;
+use crate::record::writer::sha256_file;
+use rayon::prelude::*;
+use std::collections::BTreeMap;
+use std::path::Path;
+
+/// The verdict on one shard.
+#[derive(Debug, Clone, PartialEq)]
+pub struct ShardCheck {
+    /// Shard index.
+    pub index: u64,
+    /// File name.
+    pub file: String,
+    /// Samples the manifest records.
+    pub samples: u64,
+    /// Size on disk, bytes.
+    pub bytes: u64,
+    /// What is wrong, if anything.
+    pub problem: Option<String>,
+}
+
+/// What `bindsim inspect` reports.
+#[derive(Debug, Clone, PartialEq)]
+pub struct InspectReport {
+    /// The manifest.
+    pub manifest: Manifest,
+    /// Every recorded shard's verdict.
+    pub shards: Vec<ShardCheck>,
+    /// Shard indices the manifest does not record (an unfinished corpus).
+    pub missing: Vec<u64>,
+    /// Per topic: (schema, messages), summed over verified shards.
+    pub topics: BTreeMap<String, (String, u64)>,
+    /// Sequences per world kind (`procedural:office` or the world name).
+    pub world_kinds: BTreeMap<String, u64>,
+    /// Samples per split.
+    pub splits: BTreeMap<String, u64>,
+    /// Bytes on disk over all shards.
+    pub bytes: u64,
+}
+
+impl InspectReport {
+    /// Whether the corpus is complete and every shard verifies.
+    pub fn ok(&self) -> bool {
+        self.missing.is_empty() && self.shards.iter().all(|s| s.problem.is_none())
+    }
+}
+
+/// Reads the manifest of `dir` and verifies every shard (size, SHA-256, per-topic counts).
+pub fn inspect(dir: &Path, threads: usize) -> Result<InspectReport, CorpusError> {
+    let manifest_path = dir.join("manifest.json");
+    if !manifest_path.exists() {
+        return Err(CorpusError::Config(format!(
+            "{}: no manifest.json (not a bindsim corpus, or generation never finished a shard)",
+            dir.display()
+        )));
+    }
+    let manifest: Manifest = read_json(&manifest_path)?;
+    let pool = rayon::ThreadPoolBuilder::new()
+        .num_threads(threads.max(1))
+        .build()
+        .map_err(|e| CorpusError::Config(format!("cannot start threads: {e}")))?;
+    let checked: Vec<(ShardCheck, BTreeMap<String, (String, u64)>)> = pool.install(|| {
+        manifest
+            .shards
+            .par_iter()
+            .map(|record| {
+                let path = dir.join(&record.file);
+                let mut check = ShardCheck {
+                    index: record.index,
+                    file: record.file.clone(),
+                    samples: record.samples,
+                    bytes: 0,
+                    problem: None,
+                };
+                match verify_shard(&path, record, &manifest) {
+                    Ok((bytes, topics)) => {
+                        check.bytes = bytes;
+                        (check, topics)
+                    }
+                    Err(problem) => {
+                        check.problem = Some(problem);
+                        (check, BTreeMap::new())
+                    }
+                }
+            })
+            .collect()
+    });
+    let recorded: std::collections::BTreeSet<u64> = manifest.shards.iter().map(|s| s.index).collect();
+    let missing = (0..manifest.shard_count).filter(|s| !recorded.contains(s)).collect();
+    let mut topics: BTreeMap<String, (String, u64)> = BTreeMap::new();
+    let mut shards = Vec::new();
+    for (check, t) in checked {
+        for (topic, (schema, n)) in t {
+            let e = topics.entry(topic).or_insert((schema, 0));
+            e.1 += n;
+        }
+        shards.push(check);
+    }
+    let mut world_kinds = BTreeMap::new();
+    let mut splits = BTreeMap::new();
+    for q in manifest.shards.iter().flat_map(|s| &s.sequences) {
+        let kind = match q.world.rsplit_once(':') {
+            Some((prefix, _)) if q.world.starts_with("procedural:") => prefix.to_string(),
+            _ => q.world.clone(),
+        };
+        *world_kinds.entry(kind).or_insert(0) += 1;
+        *splits.entry(q.split.clone()).or_insert(0) += q.samples;
+    }
+    let bytes = shards.iter().map(|s| s.bytes).sum();
+    Ok(InspectReport {
+        manifest,
+        shards,
+        missing,
+        topics,
+        world_kinds,
+        splits,
+        bytes,
+    })
+}
+
+type TopicCounts = BTreeMap<String, (String, u64)>;
+
+fn verify_shard(
+    path: &Path,
+    record: &crate::record::manifest::ShardRecord,
+    manifest: &Manifest,
+) -> Result<(u64, TopicCounts), String> {
+    if !path.exists() {
+        return Err("missing".into());
+    }
+    let (sha, bytes) = sha256_file(path).map_err(|e| e.to_string())?;
+    if bytes != record.bytes {
+        return Err(format!("size {bytes} bytes, manifest says {}", record.bytes));
+    }
+    if sha != record.sha256 {
+        return Err(format!(
+            "sha256 {}… does not match the manifest's {}…",
+            &sha[..12],
+            &record.sha256[..12.min(record.sha256.len())]
+        ));
+    }
+    let reader = ShardReader::open(path).map_err(|e: RecordError| e.to_string())?;
+    let counts = reader.topic_counts().map_err(|e| e.to_string())?;
+    let schemas = reader.topic_schemas().map_err(|e| e.to_string())?;
+    let scans = counts.get(TOPIC_LIDAR_SCAN).copied().unwrap_or(0);
+    if scans != record.samples {
+        return Err(format!("{scans} scans, manifest says {} samples", record.samples));
+    }
+    for t in &manifest.topics {
+        match schemas.get(&t.topic) {
+            Some(s) if *s == t.schema => {}
+            Some(s) => return Err(format!("{} has schema {s}, manifest says {}", t.topic, t.schema)),
+            None if record.samples == 0 => {}
+            None => return Err(format!("no {} channel", t.topic)),
+        }
+    }
+    let topics = counts
+        .into_iter()
+        .map(|(t, n)| {
+            let schema = schemas.get(&t).cloned().unwrap_or_default();
+            (t, (schema, n))
+        })
+        .collect();
+    Ok((bytes, topics))
+}

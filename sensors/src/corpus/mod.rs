@@ -1,0 +1,34 @@
+//! Corpora: presets, deterministic sharded generation, and inspection.
+
+pub mod config;
+pub mod generate;
+pub mod inspect;
+
+pub use config::{CorpusConfig, WorldSource};
+pub use generate::{GenerateOptions, GenerateReport, generate};
+pub use inspect::{InspectReport, inspect};
+
+use crate::record::RecordError;
+
+/// Why a corpus could not be generated or read; one line naming what and where.
+#[derive(Debug, thiserror::Error)]
+pub enum CorpusError {
+    /// The configuration or the command line is invalid.
+    #[error("{0}")]
+    Config(String),
+    /// A world could not be loaded.
+    #[error("{0}")]
+    World(sim::WorldFileError),
+    /// A corpus file could not be read or written.
+    #[error("{0}")]
+    Record(#[from] RecordError),
+    /// The output folder holds something this run must not overwrite.
+    #[error("{0}")]
+    Mismatch(String),
+}
+
+impl CorpusError {
+    pub(crate) fn io(path: &std::path::Path, e: std::io::Error) -> Self {
+        CorpusError::Record(RecordError::io(path, e))
+    }
+}

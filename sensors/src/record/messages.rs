@@ -1,0 +1,155 @@
+//! Conversions between bindsim's types and the Foxglove protobuf messages.
+
+use crate::grid::{Grid, Heatmap};
+use crate::lidar::LaserScan;
+use foxglove::bytes::Bytes;
+use foxglove::messages::{
+    FrameTransform, LaserScan as FgLaserScan, Pose, PoseInFrame, Quaternion, RawImage, Timestamp,
+    Vector3,
+};
+use sim::Pose2;
+
+/// A Foxglove timestamp from nanoseconds since the Unix epoch.
+pub fn timestamp(log_time_ns: u64) -> Timestamp {
+    Timestamp::new(
+        (log_time_ns / 1_000_000_000) as u32,
+        (log_time_ns % 1_000_000_000) as u32,
+    )
+}
+
+/// A planar pose as a Foxglove pose (z = 0, rotation about z).
+pub fn pose(p: Pose2) -> Pose {
+    let half = 0.5 * p.theta_rad;
+    Pose {
+        position: Some(Vector3 {
+            x: p.x_m,
+            y: p.y_m,
+            z: 0.0,
+        }),
+        orientation: Some(Quaternion {
+            x: 0.0,
+            y: 0.0,
+            z: half.sin(),
+            w: half.cos(),
+        }),
+    }
+}
+
+/// The planar part of a Foxglove pose (yaw of its rotation).
+pub fn pose2(p: &Pose) -> Pose2 {
+    let t = p.position.clone().unwrap_or_default();
+    let q = p.orientation.clone().unwrap_or(Quaternion {
+        x: 0.0,
+        y: 0.0,
+        z: 0.0,
+        w: 1.0,
+    });
+    let yaw = (2.0 * (q.w * q.z + q.x * q.y)).atan2(1.0 - 2.0 * (q.y * q.y + q.z * q.z));
+    Pose2::new(t.x, t.y, yaw)
+}
+
+/// A `foxglove.PoseInFrame`.
+pub fn pose_in_frame(frame_id: &str, p: Pose2, log_time_ns: u64) -> PoseInFrame {
+    PoseInFrame {
+        timestamp: Some(timestamp(log_time_ns)),
+        frame_id: frame_id.to_string(),
+        pose: Some(pose(p)),
+    }
+}
+
+/// A `foxglove.FrameTransform` placing `child` in `parent` by `parent_from_child`.
+pub fn frame_transform(parent: &str, child: &str, parent_from_child: Pose2, log_time_ns: u64) -> FrameTransform {
+    let p = pose(parent_from_child);
+    FrameTransform {
+        timestamp: Some(timestamp(log_time_ns)),
+        parent_frame_id: parent.to_string(),
+        child_frame_id: child.to_string(),
+        translation: p.position,
+        rotation: p.orientation,
+    }
+}
+
+/// A `foxglove.LaserScan` in `frame_id`, origin at the frame's origin.
+pub fn laser_scan(frame_id: &str, scan: &LaserScan, log_time_ns: u64) -> FgLaserScan {
+    let n = scan.ranges_m.len().max(1) - 1;
+    FgLaserScan {
+        timestamp: Some(timestamp(log_time_ns)),
+        frame_id: frame_id.to_string(),
+        pose: Some(pose(Pose2::IDENTITY)),
+        start_angle: scan.angle_min_rad,
+        end_angle: scan.angle_min_rad + n as f64 * scan.angle_step_rad,
+        ranges: scan.ranges_m.clone(),
+        intensities: scan.intensities.clone(),
+    }
+}
+
+/// The scan carried by a `foxglove.LaserScan`.
+pub fn scan_from(msg: &FgLaserScan) -> LaserScan {
+    let n = msg.ranges.len();
+    let step = if n > 1 {
+        (msg.end_angle - msg.start_angle) / (n - 1) as f64
+    } else {
+        0.0
+    };
+    LaserScan {
+        angle_min_rad: msg.start_angle,
+        angle_step_rad: step,
+        ranges_m: msg.ranges.clone(),
+        intensities: msg.intensities.clone(),
+        rays_cast: 0,
+    }
+}
+
+/// A heatmap as a mono8 `foxglove.RawImage`: width = azimuth bins, height = range bins.
+pub fn heatmap_image(frame_id: &str, heatmap: &Heatmap, log_time_ns: u64) -> RawImage {
+    RawImage {
+        timestamp: Some(timestamp(log_time_ns)),
+        frame_id: frame_id.to_string(),
+        width: heatmap.grid.azimuth_bins,
+        height: heatmap.grid.range_bins,
+        encoding: "mono8".to_string(),
+        step: heatmap.grid.azimuth_bins,
+        data: Bytes::from(heatmap.to_u8()),
+    }
+}
+
+/// The heatmap in a mono8 image, checked against `grid`.
+pub fn heatmap_from(image: &RawImage, grid: &Grid) -> Result<Heatmap, String> {
+    if image.encoding != "mono8" {
+        return Err(format!("heatmap encoding is \"{}\", expected mono8", image.encoding));
+    }
+    if image.width != grid.azimuth_bins || image.height != grid.range_bins || image.step != image.width {
+        return Err(format!(
+            "heatmap is {}x{} (step {}), the grid is {}x{}",
+            image.width, image.height, image.step, grid.azimuth_bins, grid.range_bins
+        ));
+    }
+    Heatmap::from_u8(*grid, &image.data).ok_or_else(|| {
+        format!("heatmap holds {} bytes, the grid has {} cells", image.data.len(), grid.len())
+    })
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn poses_round_trip_through_quaternions() {
+        for theta in [-3.0, -1.0, 0.0, 0.5, 3.1] {
+            let p = Pose2::new(1.5, -2.0, theta);
+            let back = pose2(&pose(p));
+            assert!((back.theta_rad - p.theta_rad).abs() < 1e-12);
+            assert_eq!((back.x_m, back.y_m), (p.x_m, p.y_m));
+        }
+    }
+
+    #[test]
+    fn heatmap_image_round_trips_and_rejects_other_grids() {
+        let grid = Grid::quick();
+        let mut h = Heatmap::zeros(grid);
+        h.values[5] = 1.0;
+        let img = heatmap_image("lidar", &h, 7);
+        assert_eq!(heatmap_from(&img, &grid).expect("same grid"), h);
+        assert!(heatmap_from(&img, &Grid::default()).is_err());
+    }
+}

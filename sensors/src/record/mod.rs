@@ -1,0 +1,105 @@
+//! The corpus format: MCAP shards of Foxglove well-known schemas, and the manifest.
+//!
+//! A corpus is a folder:
+//!
+//! ```text
+//! manifest.json          effective config, grid, seed, tool version, every shard's record
+//! shard-00000.mcap       MCAP, zstd chunks, protobuf messages (topics below)
+//! shard-00000.json       the shard's record (samples, bytes, sha256, sequences): written
+//!                        only after the shard is complete, so its presence marks completion
+//! ```
+//!
+//! Topics (all messages of one sample share its log time):
+//!
+//! | topic | schema | frame |
+//! |---|---|---|
+//! | `/lidar/scan` | `foxglove.LaserScan` | `lidar` |
+//! | `/lidar/heatmap` | `foxglove.RawImage` (mono8) | `lidar` |
+//! | `/ground_truth/pose` | `foxglove.PoseInFrame` (base_link in world) | `world` |
+//! | `/odometry/pose` | `foxglove.PoseInFrame` (base_link in odom) | `odom` |
+//! | `/tf` | `foxglove.FrameTransform` (world→base_link each sample; base_link→lidar once per sequence) | — |
+//!
+//! Time: sequence `s` of a corpus starts at [`SEQUENCE_EPOCH_S`] + `s` × [`SEQUENCE_STRIDE_S`]
+//! seconds (Unix time), so sequences never overlap in time and a reader ordering by log time
+//! sees them one after another.
+
+pub mod manifest;
+pub mod messages;
+pub mod reader;
+pub mod writer;
+
+/// Unix time of sequence 0's start: 2025-01-01T00:00:00Z.
+pub const SEQUENCE_EPOCH_S: u64 = 1_735_689_600;
+/// Time between sequence starts, seconds (one hour; sequences are capped far below it).
+pub const SEQUENCE_STRIDE_S: u64 = 3_600;
+
+/// Topic of raw LiDAR scans.
+pub const TOPIC_LIDAR_SCAN: &str = "/lidar/scan";
+/// Topic of LiDAR heatmaps on the shared grid.
+pub const TOPIC_LIDAR_HEATMAP: &str = "/lidar/heatmap";
+/// Topic of ground-truth base poses.
+pub const TOPIC_GROUND_TRUTH: &str = "/ground_truth/pose";
+/// Topic of wheel-odometry base poses.
+pub const TOPIC_ODOMETRY: &str = "/odometry/pose";
+/// Topic of frame transforms.
+pub const TOPIC_TF: &str = "/tf";
+
+/// Log time of `t_ns` into sequence `sequence`, nanoseconds since the Unix epoch.
+pub fn log_time_ns(sequence: u64, t_ns: i64) -> u64 {
+    (SEQUENCE_EPOCH_S + sequence * SEQUENCE_STRIDE_S) * 1_000_000_000 + t_ns.max(0) as u64
+}
+
+/// The sequence a log time belongs to, and the time into it.
+pub fn split_log_time(log_time_ns: u64) -> (u64, i64) {
+    let since = log_time_ns.saturating_sub(SEQUENCE_EPOCH_S * 1_000_000_000);
+    let stride = SEQUENCE_STRIDE_S * 1_000_000_000;
+    (since / stride, (since % stride) as i64)
+}
+
+/// Errors reading or writing corpus files; each names the file.
+#[derive(Debug, thiserror::Error)]
+pub enum RecordError {
+    /// A file could not be read or written.
+    #[error("{path}: {source}")]
+    Io {
+        /// The file.
+        path: String,
+        /// What the OS said.
+        source: std::io::Error,
+    },
+    /// A file is not valid MCAP, or a message does not decode.
+    #[error("{path}: {message}")]
+    Corrupt {
+        /// The file.
+        path: String,
+        /// What is wrong.
+        message: String,
+    },
+}
+
+impl RecordError {
+    pub(crate) fn io(path: &std::path::Path, source: std::io::Error) -> Self {
+        RecordError::Io {
+            path: path.display().to_string(),
+            source,
+        }
+    }
+
+    pub(crate) fn corrupt(path: &std::path::Path, message: impl std::fmt::Display) -> Self {
+        RecordError::Corrupt {
+            path: path.display().to_string(),
+            message: message.to_string(),
+        }
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn log_times_split_back_into_sequence_and_offset() {
+        let t = log_time_ns(17, 1_234_567_890);
+        assert_eq!(split_log_time(t), (17, 1_234_567_890));
+    }
+}
