@@ -92,6 +92,7 @@ impl Canvas {
         if let Some(path) = pb.finish() {
             let stroke = Stroke {
                 width: (width_m * self.px_per_m).max(1.0) as f32,
+                line_cap: tiny_skia::LineCap::Square,
                 ..Stroke::default()
             };
             self.pixmap

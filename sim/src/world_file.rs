@@ -126,12 +126,12 @@ pub fn read_world_file(path: &Path) -> Result<World, WorldFileError> {
 /// Parses and validates world TOML; `file` names the source in errors.
 pub fn parse_world(text: &str, file: &str) -> Result<World, WorldFileError> {
     let spec: WorldSpec = toml::from_str(text).map_err(|e| {
-        let start = e.span().map(|s| s.start).unwrap_or(0);
         let message = e.message().trim().replace('\n', " ");
+        let (line, field) = locate_toml_error(text, e.span().map(|s| s.start).unwrap_or(0), &message);
         WorldFileError {
             file: file.to_string(),
-            line: line_of(text, start),
-            field: field_from_toml_error(text, start, &message),
+            line,
+            field,
             message,
         }
     })?;
@@ -162,24 +162,40 @@ fn line_of(text: &str, byte: usize) -> usize {
     text.as_bytes()[..byte].iter().filter(|&&b| b == b'\n').count() + 1
 }
 
-/// The best field name for a TOML/serde error: a backticked name in the message, else the key
-/// that starts the offending line, else the enclosing table header.
-fn field_from_toml_error(text: &str, byte: usize, message: &str) -> String {
-    if let Some(rest) = message.split_once("field `").map(|(_, r)| r)
+/// The line and field of a TOML/serde error at byte `at`.
+///
+/// The field is a backticked name in the message (unknown or missing fields, qualified by the
+/// enclosing table for a missing one), else the key of the statement being parsed. A syntax
+/// error noticed at the start of a line (an unclosed array) belongs to the statement before.
+fn locate_toml_error(text: &str, at: usize, message: &str) -> (usize, String) {
+    let mut at = at.min(text.len());
+    let line_start = |b: usize| text[..b].rfind('\n').map(|i| i + 1).unwrap_or(0);
+    let about_a_field = message.contains("field `") || message.contains("key");
+    if !about_a_field && text[line_start(at)..at].trim().is_empty() {
+        // Step back over blank lines to the end of the previous statement.
+        let before = text[..line_start(at)].trim_end();
+        if !before.is_empty() {
+            at = before.len();
+        }
+    }
+    let start = line_start(at);
+    let line_text = text[start..].lines().next().unwrap_or("").trim();
+    let table = line_text
+        .strip_prefix('[')
+        .map(|l| l.trim_matches(|c| c == '[' || c == ']').trim().to_string());
+    let field = if let Some(rest) = message.split_once("field `").map(|(_, r)| r)
         && let Some((name, _)) = rest.split_once('`')
     {
-        return name.to_string();
-    }
-    let byte = byte.min(text.len());
-    let line_start = text[..byte].rfind('\n').map(|i| i + 1).unwrap_or(0);
-    let line = text[line_start..].lines().next().unwrap_or("").trim();
-    if let Some((key, _)) = line.split_once('=') {
-        return key.trim().to_string();
-    }
-    if line.starts_with('[') {
-        return line.trim_matches(|c| c == '[' || c == ']').trim().to_string();
-    }
-    "(document)".into()
+        match (&table, message.starts_with("missing field")) {
+            (Some(t), true) => format!("{t}.{name}"),
+            _ => name.to_string(),
+        }
+    } else if let Some((key, _)) = line_text.split_once('=') {
+        key.trim().to_string()
+    } else {
+        table.unwrap_or_else(|| "(document)".into())
+    };
+    (line_of(text, at), field)
 }
 
 #[derive(Default)]

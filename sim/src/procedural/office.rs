@@ -62,9 +62,9 @@ pub(super) fn generate(rng: &mut ChaCha8Rng) -> Option<World> {
     let inner_lo = DVec2::splat(aisle + 0.5);
     let inner_hi = DVec2::new(w - aisle - 0.5, h - aisle - 0.5);
     let desk = DVec2::new(rng.random_range(1.2..2.0), rng.random_range(0.7..0.9));
-    let pitch = DVec2::new(desk.x + rng.random_range(0.8..1.6), desk.y + rng.random_range(1.5..2.4));
-    let mut y = inner_lo.y + desk.y * 0.5 + 0.6;
-    while y + desk.y * 0.5 + 0.6 < inner_hi.y {
+    let pitch = DVec2::new(desk.x + rng.random_range(0.7..1.4), desk.y + rng.random_range(1.2..2.0));
+    let mut y = inner_lo.y + desk.y * 0.5 + 0.4;
+    while y + desk.y * 0.5 < inner_hi.y + 0.3 {
         let mut x = inner_lo.x + desk.x * 0.5;
         while x + desk.x * 0.5 < inner_hi.x {
             if rng.random_bool(0.85) {

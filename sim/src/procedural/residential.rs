@@ -73,7 +73,7 @@ pub(super) fn generate(rng: &mut ChaCha8Rng) -> Option<World> {
                 2 => (DVec2::new(rng.random_range(0.9..1.6), rng.random_range(0.5..0.6)), "wood"), // wardrobe
                 3 => (DVec2::new(rng.random_range(0.8..1.4), rng.random_range(0.6..0.9)), "wood"), // table
                 4 => (DVec2::new(rng.random_range(0.9..1.6), rng.random_range(0.35..0.45)), "wood"), // TV stand / shelf
-                _ => (DVec2::splat(rng.random_range(0.15..0.3)), "plastic"), // plant (circle)
+                _ => (DVec2::splat(rng.random_range(0.3..0.6)), "plastic"), // plant (circle, diameter)
             };
             // Against the south or north wall, or free-standing.
             let placement = rng.random_range(0..3);
@@ -85,15 +85,17 @@ pub(super) fn generate(rng: &mut ChaCha8Rng) -> Option<World> {
             };
             let c = DVec2::new(cx, cy);
             let shape = if kind == 5 {
-                Shape::Circle { center: c, radius_m: size.x }
+                Shape::Circle { center: c, radius_m: size.x * 0.5 }
             } else {
                 Shape::Box { center: c, size_m: size, angle_rad: 0.0 }
             };
             if b.add_if_clear(shape, mat) && kind == 3 {
                 // Chairs around a table.
                 for off in [DVec2::new(0.0, size.y * 0.5 + 0.3), DVec2::new(0.0, -size.y * 0.5 - 0.3)] {
-                    if rng.random_bool(0.6) {
-                        b.add_if_clear(Shape::Circle { center: c + off, radius_m: 0.22 }, "wood");
+                    let chair = c + off;
+                    let inside = chair.x > x0 + 0.25 && chair.x < x1 - 0.25 && chair.y > 0.35 && chair.y < depth - 0.35;
+                    if inside && rng.random_bool(0.6) {
+                        b.add_if_clear(Shape::Circle { center: chair, radius_m: 0.22 }, "wood");
                     }
                 }
             }

@@ -1,0 +1,126 @@
+//! Command-line flags. Parsed into raw values here; each command validates them and builds
+//! the typed configuration of the crate it calls.
+
+use clap::{Args, Parser, Subcommand};
+use std::path::PathBuf;
+
+/// bindsim: simulation-backed dataset generator and closed-loop SLAM testbed for cross-modal
+/// sensor translation (LiDAR-BIND-T).
+#[derive(Debug, Parser)]
+#[command(name = "bindsim", version, about, long_about = None, propagate_version = true)]
+pub struct Cli {
+    #[command(subcommand)]
+    pub command: Command,
+}
+
+#[derive(Debug, Subcommand)]
+pub enum Command {
+    /// Generate a corpus: MCAP shards + manifest (deterministic, resumable, shardable).
+    Generate(GenerateArgs),
+    /// Show what a corpus holds and verify every shard against its manifest.
+    Inspect(InspectArgs),
+    /// List, describe and draw worlds.
+    Worlds {
+        #[command(subcommand)]
+        command: WorldsCommand,
+    },
+    /// Benchmarks that report throughput and memory.
+    Bench {
+        #[command(subcommand)]
+        command: BenchCommand,
+    },
+}
+
+#[derive(Debug, Args)]
+#[command(group(clap::ArgGroup::new("source").required(true).args(["preset", "world"])))]
+pub struct GenerateArgs {
+    /// Corpus preset: pretrain (200,000 samples), quick (3,200 samples).
+    #[arg(long, value_name = "NAME")]
+    pub preset: Option<String>,
+    /// One world instead of a preset: a shipped name, procedural:KIND:SEED, or a TOML file.
+    #[arg(long, value_name = "FILE_OR_NAME")]
+    pub world: Option<String>,
+    /// Output folder (created if missing; a rerun resumes it).
+    #[arg(long, value_name = "DIR")]
+    pub out: PathBuf,
+    /// Root seed of everything random.
+    #[arg(long, default_value_t = 0)]
+    pub seed: u64,
+    /// Worker threads (default: all cores).
+    #[arg(long, value_name = "N")]
+    pub threads: Option<usize>,
+    /// Make only shards with index ≡ K (mod N): this job's index (with --of).
+    #[arg(long, value_name = "K", requires = "of")]
+    pub shard: Option<u64>,
+    /// Number of jobs the corpus is split across (with --shard).
+    #[arg(long, value_name = "N", requires = "shard")]
+    pub of: Option<u64>,
+    /// Cap the corpus at N samples (the last sequence is cut short).
+    #[arg(long, value_name = "N")]
+    pub samples: Option<u64>,
+    /// No progress bar.
+    #[arg(long)]
+    pub quiet: bool,
+}
+
+#[derive(Debug, Args)]
+pub struct InspectArgs {
+    /// The corpus folder.
+    pub dir: PathBuf,
+    /// Worker threads for verification (default: all cores).
+    #[arg(long, value_name = "N")]
+    pub threads: Option<usize>,
+    /// Print the report as JSON instead of a table.
+    #[arg(long)]
+    pub json: bool,
+}
+
+#[derive(Debug, Subcommand)]
+pub enum WorldsCommand {
+    /// List the shipped worlds and the procedural generators.
+    List,
+    /// Describe a world: geometry, materials, actors, the robot's task.
+    Show {
+        /// Shipped name, procedural:KIND:SEED, or a TOML file.
+        name: String,
+        /// Print the world's TOML source instead (shipped worlds and files).
+        #[arg(long)]
+        toml: bool,
+    },
+    /// Draw a world and the path the robot drives through it.
+    Render {
+        /// Shipped name, procedural:KIND:SEED, or a TOML file.
+        name: String,
+        /// Output PNG.
+        #[arg(long, value_name = "FILE.png")]
+        out: PathBuf,
+        /// Resolution, pixels per metre.
+        #[arg(long, default_value_t = 60.0)]
+        px_per_m: f64,
+        /// Seed of the drive (slip, exploration).
+        #[arg(long, default_value_t = 0)]
+        seed: u64,
+    },
+}
+
+#[derive(Debug, Subcommand)]
+pub enum BenchCommand {
+    /// Time corpus generation: samples/s, rays/s, MB/s, peak RSS.
+    Generate {
+        /// Preset to generate.
+        #[arg(long, default_value = "pretrain")]
+        preset: String,
+        /// Worker threads (default: all cores).
+        #[arg(long, value_name = "N")]
+        threads: Option<usize>,
+        /// Cap the corpus at N samples.
+        #[arg(long, value_name = "N")]
+        samples: Option<u64>,
+        /// Where to write (default: a temporary folder, deleted afterwards).
+        #[arg(long, value_name = "DIR")]
+        out: Option<PathBuf>,
+        /// Root seed.
+        #[arg(long, default_value_t = 0)]
+        seed: u64,
+    },
+}

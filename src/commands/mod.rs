@@ -1,0 +1,36 @@
+//! One `run` per subcommand.
+
+mod bench;
+mod generate;
+mod inspect;
+mod worlds;
+
+use crate::cli::{BenchCommand, Cli, Command};
+use std::process::ExitCode;
+
+/// Runs the parsed command line.
+pub fn run(cli: Cli) -> anyhow::Result<ExitCode> {
+    match cli.command {
+        Command::Generate(args) => generate::run(&args),
+        Command::Inspect(args) => inspect::run(&args),
+        Command::Worlds { command } => worlds::run(&command),
+        Command::Bench { command } => match command {
+            BenchCommand::Generate {
+                preset,
+                threads,
+                samples,
+                out,
+                seed,
+            } => bench::generate(&preset, threads, samples, out.as_deref(), seed),
+        },
+    }
+}
+
+/// The thread count to use: the flag, or every core.
+pub fn threads(flag: Option<usize>) -> anyhow::Result<usize> {
+    match flag {
+        Some(0) => anyhow::bail!("--threads must be at least 1"),
+        Some(n) => Ok(n),
+        None => Ok(std::thread::available_parallelism().map(|n| n.get()).unwrap_or(1)),
+    }
+}
