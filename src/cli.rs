@@ -95,7 +95,7 @@ pub enum WorldsCommand {
         #[arg(long, value_name = "FILE.png")]
         out: PathBuf,
         /// Resolution, pixels per metre.
-        #[arg(long, default_value_t = 60.0)]
+        #[arg(long, default_value_t = 60.0, allow_negative_numbers = true)]
         px_per_m: f64,
         /// Seed of the drive (slip, exploration).
         #[arg(long, default_value_t = 0)]

@@ -52,16 +52,28 @@ impl Grid {
     /// Checks the grid is usable; the error names the bad field.
     pub fn validate(&self) -> Result<(), String> {
         if !(8..=1024).contains(&self.azimuth_bins) {
-            return Err(format!("grid.azimuth_bins must be in 8..=1024, got {}", self.azimuth_bins));
+            return Err(format!(
+                "grid.azimuth_bins must be in 8..=1024, got {}",
+                self.azimuth_bins
+            ));
         }
         if !(8..=1024).contains(&self.range_bins) {
-            return Err(format!("grid.range_bins must be in 8..=1024, got {}", self.range_bins));
+            return Err(format!(
+                "grid.range_bins must be in 8..=1024, got {}",
+                self.range_bins
+            ));
         }
         if !(self.fov_deg > 0.0 && self.fov_deg <= 360.0) {
-            return Err(format!("grid.fov_deg must be in (0, 360], got {}", self.fov_deg));
+            return Err(format!(
+                "grid.fov_deg must be in (0, 360], got {}",
+                self.fov_deg
+            ));
         }
         if !(self.range_max_m > 0.0 && self.range_max_m <= 100.0) {
-            return Err(format!("grid.range_max_m must be in (0, 100], got {}", self.range_max_m));
+            return Err(format!(
+                "grid.range_max_m must be in (0, 100], got {}",
+                self.range_max_m
+            ));
         }
         Ok(())
     }
@@ -159,7 +171,10 @@ impl Heatmap {
             .values
             .iter()
             .enumerate()
-            .fold((0, f32::NEG_INFINITY), |a, (k, &v)| if v > a.1 { (k, v) } else { a });
+            .fold(
+                (0, f32::NEG_INFINITY),
+                |a, (k, &v)| if v > a.1 { (k, v) } else { a },
+            );
         let w = self.grid.azimuth_bins as usize;
         (k / w, k % w)
     }

@@ -204,7 +204,15 @@ impl Lidar {
         let dir_of = |a: f64| DVec2::from_angle(world_from_sensor.theta_rad + a);
 
         let echoes: Vec<Option<Echo>> = (0..self.beams)
-            .map(|k| self.trace(scene, origin, dir_of(angle_min + k as f64 * step), rng, &mut rays))
+            .map(|k| {
+                self.trace(
+                    scene,
+                    origin,
+                    dir_of(angle_min + k as f64 * step),
+                    rng,
+                    &mut rays,
+                )
+            })
             .collect();
 
         let mut ranges_m = Vec::with_capacity(self.beams);
@@ -223,7 +231,15 @@ impl Lidar {
                 })
             });
             if edge {
-                echo = self.mixed_pixel(scene, origin, angle_min + k as f64 * step, &dir_of, echo, rng, &mut rays);
+                echo = self.mixed_pixel(
+                    scene,
+                    origin,
+                    angle_min + k as f64 * step,
+                    &dir_of,
+                    echo,
+                    rng,
+                    &mut rays,
+                );
             }
             match self.detect(&echo, rng) {
                 Some(snr) => {
@@ -271,10 +287,21 @@ impl Lidar {
     ) -> Echo {
         let subs: Vec<Echo> = [-0.375, -0.125, 0.125, 0.375]
             .iter()
-            .filter_map(|f| self.trace(scene, origin, dir_of(bearing + f * DIVERGENCE_RAD), rng, rays))
+            .filter_map(|f| {
+                self.trace(
+                    scene,
+                    origin,
+                    dir_of(bearing + f * DIVERGENCE_RAD),
+                    rng,
+                    rays,
+                )
+            })
             .collect();
         let near = subs.iter().map(|e| e.range_m).fold(f64::INFINITY, f64::min);
-        let far = subs.iter().map(|e| e.range_m).fold(f64::NEG_INFINITY, f64::max);
+        let far = subs
+            .iter()
+            .map(|e| e.range_m)
+            .fold(f64::NEG_INFINITY, f64::max);
         if subs.len() < 2 || far - near <= EDGE_STEP_M {
             return centre;
         }
@@ -310,12 +337,30 @@ impl LidarConfig {
     /// Checks the configuration; the error names the bad field.
     pub fn validate(&self) -> Result<(), String> {
         let checks = [
-            (self.fov_deg > 0.0 && self.fov_deg <= 360.0, "lidar.fov_deg must be in (0, 360]"),
-            (self.step_deg >= 0.01 && self.step_deg <= 10.0, "lidar.step_deg must be in [0.01, 10]"),
-            (self.rate_hz > 0.0 && self.rate_hz <= 1000.0, "lidar.rate_hz must be in (0, 1000]"),
-            (self.range_min_m >= 0.0 && self.range_min_m < self.range_max_m, "lidar.range_min_m must be in [0, range_max_m)"),
-            (self.range_max_m > 0.0 && self.range_max_m <= 200.0, "lidar.range_max_m must be in (0, 200]"),
-            (self.range_sigma_m >= 0.0 && self.range_sigma_m < 1.0, "lidar.range_sigma_m must be in [0, 1)"),
+            (
+                self.fov_deg > 0.0 && self.fov_deg <= 360.0,
+                "lidar.fov_deg must be in (0, 360]",
+            ),
+            (
+                self.step_deg >= 0.01 && self.step_deg <= 10.0,
+                "lidar.step_deg must be in [0.01, 10]",
+            ),
+            (
+                self.rate_hz > 0.0 && self.rate_hz <= 1000.0,
+                "lidar.rate_hz must be in (0, 1000]",
+            ),
+            (
+                self.range_min_m >= 0.0 && self.range_min_m < self.range_max_m,
+                "lidar.range_min_m must be in [0, range_max_m)",
+            ),
+            (
+                self.range_max_m > 0.0 && self.range_max_m <= 200.0,
+                "lidar.range_max_m must be in (0, 200]",
+            ),
+            (
+                self.range_sigma_m >= 0.0 && self.range_sigma_m < 1.0,
+                "lidar.range_sigma_m must be in [0, 1)",
+            ),
         ];
         match checks.iter().find(|(ok, _)| !ok) {
             Some((_, msg)) => Err((*msg).to_string()),
@@ -361,7 +406,10 @@ mod tests {
         assert_eq!(scan.ranges_m[beam_at(&lidar, 0.0)], 3.000);
         // 10° off boresight the same wall is 3 / cos 10° away.
         let r10 = scan.ranges_m[beam_at(&lidar, 10.0)];
-        assert!((r10 - 3.0 / 10f64.to_radians().cos()).abs() <= 0.0005, "{r10}");
+        assert!(
+            (r10 - 3.0 / 10f64.to_radians().cos()).abs() <= 0.0005,
+            "{r10}"
+        );
         // Behind the sensor there is nothing.
         assert!(scan.ranges_m[0].is_infinite());
     }
@@ -395,7 +443,11 @@ mod tests {
     #[test]
     fn grazing_incidence_drops_out() {
         // A wall along the x axis, 0.2 m to the side: beams near 0° meet it at > 88°.
-        let scene = SegmentScene::new().with_segment(DVec2::new(0.5, 0.2), DVec2::new(19.0, 0.2), "drywall");
+        let scene = SegmentScene::new().with_segment(
+            DVec2::new(0.5, 0.2),
+            DVec2::new(19.0, 0.2),
+            "drywall",
+        );
         let lidar = ideal();
         let mut rng = ChaCha8Rng::seed_from_u64(0);
         let scan = lidar.measure(&scene, Pose2::IDENTITY, &mut rng);
@@ -406,7 +458,11 @@ mod tests {
 
     #[test]
     fn noise_has_the_datasheet_sigma() {
-        let scene = SegmentScene::new().with_segment(DVec2::new(3.0, -1.0), DVec2::new(3.0, 1.0), "drywall");
+        let scene = SegmentScene::new().with_segment(
+            DVec2::new(3.0, -1.0),
+            DVec2::new(3.0, 1.0),
+            "drywall",
+        );
         let lidar = Lidar::new(LidarConfig::default());
         let mut rng = ChaCha8Rng::seed_from_u64(9);
         let k = beam_at(&lidar, 0.0);
@@ -414,7 +470,9 @@ mod tests {
             .map(|_| lidar.measure(&scene, Pose2::IDENTITY, &mut rng).ranges_m[k])
             .collect();
         let mean = samples.iter().sum::<f64>() / samples.len() as f64;
-        let sd = (samples.iter().map(|r| (r - mean).powi(2)).sum::<f64>() / (samples.len() - 1) as f64).sqrt();
+        let sd = (samples.iter().map(|r| (r - mean).powi(2)).sum::<f64>()
+            / (samples.len() - 1) as f64)
+            .sqrt();
         assert!((mean - 3.0).abs() < 0.003, "{mean}");
         assert!((sd - 0.013).abs() < 0.002, "{sd}");
     }

@@ -97,8 +97,7 @@ impl PurePursuit {
             let next_wp = self.path[self.segment + 1];
             let on_next = seg_dist(p, self.path[self.segment + 1], self.path[self.segment + 2]);
             let on_this = seg_dist(p, self.path[self.segment], next_wp);
-            if p.distance(next_wp) < WAYPOINT_TOLERANCE_M * 0.6 || on_next + 1e-9 < on_this * 0.5
-            {
+            if p.distance(next_wp) < WAYPOINT_TOLERANCE_M * 0.6 || on_next + 1e-9 < on_this * 0.5 {
                 self.segment += 1;
             } else {
                 break;
@@ -297,11 +296,10 @@ impl Explorer {
             }
             if best.0 == f64::NEG_INFINITY {
                 // Boxed in: face the clearest single reading.
-                let (i, _) = self
-                    .clearance_m
-                    .iter()
-                    .enumerate()
-                    .fold((0, f64::NEG_INFINITY), |a, (i, &c)| if c > a.1 { (i, c) } else { a });
+                let (i, _) = self.clearance_m.iter().enumerate().fold(
+                    (0, f64::NEG_INFINITY),
+                    |a, (i, &c)| if c > a.1 { (i, c) } else { a },
+                );
                 best.1 = Self::direction(i);
             }
             self.target_heading_rad = best.1;
@@ -317,7 +315,10 @@ impl Explorer {
             self.cruise_mps * room * err.cos().max(0.0)
         };
         if actor_ahead(input, robot) {
-            return Command { v_mps: 0.0, w_rps: w };
+            return Command {
+                v_mps: 0.0,
+                w_rps: w,
+            };
         }
         Command { v_mps: v, w_rps: w }
     }
@@ -329,7 +330,7 @@ pub enum Controller {
     /// Follow waypoints.
     Pursuit(PurePursuit),
     /// Wander.
-    Explore(Explorer),
+    Explore(Box<Explorer>),
 }
 
 impl Controller {

@@ -147,10 +147,30 @@ mod tests {
 
     #[test]
     fn crossing_and_touching_segments_intersect() {
-        assert!(segments_intersect(v(0., 0.), v(2., 2.), v(0., 2.), v(2., 0.)));
-        assert!(segments_intersect(v(0., 0.), v(1., 0.), v(1., 0.), v(1., 1.)));
-        assert!(!segments_intersect(v(0., 0.), v(1., 0.), v(0., 1.), v(1., 1.)));
-        assert!(!segments_intersect(v(0., 0.), v(1., 0.), v(2., 0.), v(3., 0.)));
+        assert!(segments_intersect(
+            v(0., 0.),
+            v(2., 2.),
+            v(0., 2.),
+            v(2., 0.)
+        ));
+        assert!(segments_intersect(
+            v(0., 0.),
+            v(1., 0.),
+            v(1., 0.),
+            v(1., 1.)
+        ));
+        assert!(!segments_intersect(
+            v(0., 0.),
+            v(1., 0.),
+            v(0., 1.),
+            v(1., 1.)
+        ));
+        assert!(!segments_intersect(
+            v(0., 0.),
+            v(1., 0.),
+            v(2., 0.),
+            v(3., 0.)
+        ));
     }
 
     #[test]

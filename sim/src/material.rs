@@ -128,21 +128,23 @@ impl MaterialTable {
     pub fn builtin() -> Self {
         let materials = BUILTIN
             .iter()
-            .map(|&(name, refl, transp, gamma, rlobe, srefl, slobe)| Material {
-                name: name.to_string(),
-                lidar: LidarProperties {
-                    reflectivity: refl,
-                    transparency: transp,
+            .map(
+                |&(name, refl, transp, gamma, rlobe, srefl, slobe)| Material {
+                    name: name.to_string(),
+                    lidar: LidarProperties {
+                        reflectivity: refl,
+                        transparency: transp,
+                    },
+                    radar: RadarProperties {
+                        reflectance: gamma,
+                        lobe_width_deg: rlobe,
+                    },
+                    sonar: SonarProperties {
+                        reflectance: srefl,
+                        lobe_width_deg: slobe,
+                    },
                 },
-                radar: RadarProperties {
-                    reflectance: gamma,
-                    lobe_width_deg: rlobe,
-                },
-                sonar: SonarProperties {
-                    reflectance: srefl,
-                    lobe_width_deg: slobe,
-                },
-            })
+            )
             .collect();
         MaterialTable { materials }
     }

@@ -74,7 +74,10 @@ impl WheelOdometry {
     pub fn new(config: OdometryConfig, wheel_base_m: f64, rng: &mut ChaCha8Rng) -> Self {
         let unit = Normal::new(0.0, 1.0).expect("unit normal");
         let mut draw = |sigma: f64| 1.0 + sigma * unit.sample(rng);
-        let scale = [draw(config.wheel_radius_sigma), draw(config.wheel_radius_sigma)];
+        let scale = [
+            draw(config.wheel_radius_sigma),
+            draw(config.wheel_radius_sigma),
+        ];
         let base_scale = draw(config.wheel_base_sigma);
         WheelOdometry {
             config,

@@ -77,6 +77,8 @@ impl Pose2 {
 impl Mul for Pose2 {
     type Output = Pose2;
 
+    /// Composition: rotations add (the lint flags `+` inside `Mul`).
+    #[allow(clippy::suspicious_arithmetic_impl)]
     fn mul(self, rhs: Pose2) -> Pose2 {
         let t = self.transform_point(rhs.translation());
         Pose2::new(t.x, t.y, self.theta_rad + rhs.theta_rad)

@@ -68,9 +68,9 @@ impl RayCaster for RapierScene<'_> {
             Vector::new(origin.x as f32, origin.y as f32),
             Vector::new(dir.x as f32, dir.y as f32),
         );
-        let (handle, hit) = self
-            .pipeline
-            .cast_ray_and_get_normal(&ray, max_range_m as f32, false)?;
+        let (handle, hit) =
+            self.pipeline
+                .cast_ray_and_get_normal(&ray, max_range_m as f32, false)?;
         let material = MaterialId(self.colliders.get(handle)?.user_data as u16);
         let mut normal = DVec2::new(hit.normal.x as f64, hit.normal.y as f64);
         if normal.dot(dir) > 0.0 {
@@ -131,7 +131,10 @@ impl RayCaster for SegmentScene {
             let w = a - origin;
             let t = w.perp_dot(e) / denom;
             let s = w.perp_dot(dir) / denom;
-            if t >= 0.0 && t <= max_range_m && (0.0..=1.0).contains(&s) && best.is_none_or(|b| t < b.0)
+            if t >= 0.0
+                && t <= max_range_m
+                && (0.0..=1.0).contains(&s)
+                && best.is_none_or(|b| t < b.0)
             {
                 let mut n = e.perp().normalize();
                 if n.dot(dir) > 0.0 {

@@ -60,12 +60,21 @@ impl Canvas {
         let mut pb = PathBuilder::new();
         for (i, &p) in points.iter().enumerate() {
             let (x, y) = self.px(p);
-            if i == 0 { pb.move_to(x, y) } else { pb.line_to(x, y) }
+            if i == 0 {
+                pb.move_to(x, y)
+            } else {
+                pb.line_to(x, y)
+            }
         }
         pb.close();
         if let Some(path) = pb.finish() {
-            self.pixmap
-                .fill_path(&path, &Self::paint(color), FillRule::EvenOdd, Transform::identity(), None);
+            self.pixmap.fill_path(
+                &path,
+                &Self::paint(color),
+                FillRule::EvenOdd,
+                Transform::identity(),
+                None,
+            );
         }
     }
 
@@ -74,8 +83,13 @@ impl Canvas {
         let (x, y) = self.px(center);
         let r = (radius_m * self.px_per_m).max(0.75) as f32;
         if let Some(path) = PathBuilder::from_circle(x, y, r) {
-            self.pixmap
-                .fill_path(&path, &Self::paint(color), FillRule::Winding, Transform::identity(), None);
+            self.pixmap.fill_path(
+                &path,
+                &Self::paint(color),
+                FillRule::Winding,
+                Transform::identity(),
+                None,
+            );
         }
     }
 
@@ -87,7 +101,11 @@ impl Canvas {
         let mut pb = PathBuilder::new();
         for (i, &p) in points.iter().enumerate() {
             let (x, y) = self.px(p);
-            if i == 0 { pb.move_to(x, y) } else { pb.line_to(x, y) }
+            if i == 0 {
+                pb.move_to(x, y)
+            } else {
+                pb.line_to(x, y)
+            }
         }
         if let Some(path) = pb.finish() {
             let stroke = Stroke {
@@ -95,8 +113,13 @@ impl Canvas {
                 line_cap: tiny_skia::LineCap::Square,
                 ..Stroke::default()
             };
-            self.pixmap
-                .stroke_path(&path, &Self::paint(color), &stroke, Transform::identity(), None);
+            self.pixmap.stroke_path(
+                &path,
+                &Self::paint(color),
+                &stroke,
+                Transform::identity(),
+                None,
+            );
         }
     }
 
@@ -164,7 +187,10 @@ pub fn render_world(world: &World, driven: &[DVec2], px_per_m: f64) -> Canvas {
     canvas.polyline(driven, 0.04, [230, 120, 0, 255]);
     canvas.fill_circle(start.translation(), 0.18, [0, 160, 80, 220]);
     canvas.polyline(
-        &[start.translation(), start.translation() + start.heading() * 0.4],
+        &[
+            start.translation(),
+            start.translation() + start.heading() * 0.4,
+        ],
         0.05,
         [0, 100, 50, 255],
     );

@@ -52,12 +52,19 @@ mod tests {
             while !sim.is_done() && sim.t_ns() < 600_000_000_000 {
                 sim.step();
             }
-            assert!(sim.is_done(), "{name}: unfinished after 600 s at {:?}", sim.world_from_robot());
+            assert!(
+                sim.is_done(),
+                "{name}: unfinished after 600 s at {:?}",
+                sim.world_from_robot()
+            );
             let Controller::Pursuit(p) = sim.controller() else {
                 panic!("{name}: shipped worlds follow waypoints");
             };
             for (i, d) in p.closest_approach_m().iter().enumerate() {
-                assert!(*d <= WAYPOINT_TOLERANCE_M, "{name}: waypoint {i} missed by {d:.3} m");
+                assert!(
+                    *d <= WAYPOINT_TOLERANCE_M,
+                    "{name}: waypoint {i} missed by {d:.3} m"
+                );
             }
         }
     }

@@ -126,7 +126,8 @@ impl Simulator {
             .iter()
             .map(|a| {
                 let body = physics.insert_body(
-                    RigidBodyBuilder::kinematic_position_based().translation(v32(a.position_at(0.0))),
+                    RigidBodyBuilder::kinematic_position_based()
+                        .translation(v32(a.position_at(0.0))),
                 );
                 physics.insert_collider(
                     ColliderBuilder::ball(a.radius_m as f32).user_data(user_data_of(a.material)),
@@ -164,7 +165,7 @@ impl Simulator {
             Trajectory::Explore {
                 duration_s,
                 speed_mps,
-            } => Controller::Explore(Explorer::new(start, *duration_s, *speed_mps)),
+            } => Controller::Explore(Box::new(Explorer::new(start, *duration_s, *speed_mps))),
         };
         // Build the broad phase now so ray casts work before the first step.
         physics.detect_collisions(&(), &());
@@ -273,7 +274,8 @@ impl Simulator {
         };
         // Acceleration limits.
         let r = &self.config.robot;
-        let dv = (wanted.v_mps - self.command.v_mps).clamp(-r.max_accel_mps2 * dt_s, r.max_accel_mps2 * dt_s);
+        let dv = (wanted.v_mps - self.command.v_mps)
+            .clamp(-r.max_accel_mps2 * dt_s, r.max_accel_mps2 * dt_s);
         let dw = (wanted.w_rps - self.command.w_rps)
             .clamp(-r.max_turn_accel_rps2 * dt_s, r.max_turn_accel_rps2 * dt_s);
         self.command = Command {
@@ -329,9 +331,10 @@ mod tests {
             name: "corridor".into(),
             description: String::new(),
             materials,
-            obstacles: vec![
-                w("walls[0]", &[(0.0, 0.0), (8.0, 0.0), (8.0, 2.0), (0.0, 2.0), (0.0, 0.0)]),
-            ],
+            obstacles: vec![w(
+                "walls[0]",
+                &[(0.0, 0.0), (8.0, 0.0), (8.0, 2.0), (0.0, 2.0), (0.0, 0.0)],
+            )],
             actors: vec![],
             robot: RobotTask {
                 start: Pose2::new(1.0, 1.0, 0.0),
@@ -353,7 +356,10 @@ mod tests {
         }
         assert!(sim.is_done(), "not done after 30 s: {sim:?}");
         let p = sim.world_from_robot();
-        assert!((p.x_m - 7.0).abs() < 0.1 && (p.y_m - 1.0).abs() < 0.1, "{p:?}");
+        assert!(
+            (p.x_m - 7.0).abs() < 0.1 && (p.y_m - 1.0).abs() < 0.1,
+            "{p:?}"
+        );
         // Odometry is relative to the start and drifts, but only by a few percent here.
         let odo = sim.odom_from_robot();
         assert!((odo.x_m - 6.0).abs() < 0.3, "{odo:?}");
@@ -389,7 +395,10 @@ mod tests {
             let p = sim.world_from_robot().translation();
             path_m += p.distance(last);
             last = p;
-            assert!(p.x > 0.2 && p.x < 7.8 && p.y > 0.2 && p.y < 1.8, "left the room: {p}");
+            assert!(
+                p.x > 0.2 && p.x < 7.8 && p.y > 0.2 && p.y < 1.8,
+                "left the room: {p}"
+            );
         }
         assert!(path_m > 10.0, "explored only {path_m} m in 60 s");
     }

@@ -174,7 +174,9 @@ impl Shape {
     /// Axis-aligned bounds (min, max), metres.
     pub fn bounds(&self) -> (DVec2, DVec2) {
         let of = |pts: &[DVec2], pad: f64| {
-            let lo = pts.iter().fold(DVec2::splat(f64::INFINITY), |a, &p| a.min(p));
+            let lo = pts
+                .iter()
+                .fold(DVec2::splat(f64::INFINITY), |a, &p| a.min(p));
             let hi = pts
                 .iter()
                 .fold(DVec2::splat(f64::NEG_INFINITY), |a, &p| a.max(p));
@@ -190,9 +192,7 @@ impl Shape {
                 size_m,
                 angle_rad,
             } => of(&rectangle_corners(*center, *size_m, *angle_rad), 0.0),
-            Shape::Circle { center, radius_m } => {
-                (*center - *radius_m, *center + *radius_m)
-            }
+            Shape::Circle { center, radius_m } => (*center - *radius_m, *center + *radius_m),
             Shape::Polygon { points } => of(points, 0.0),
         }
     }
@@ -305,7 +305,7 @@ impl World {
             ] {
                 if !(0.0..=1.0).contains(&v) {
                     push(
-&mut issues,
+                        &mut issues,
                         format!("{field}.{name}"),
                         format!("must be in [0, 1], got {v}"),
                     );
@@ -317,7 +317,7 @@ impl World {
             ] {
                 if !(v > 0.0 && v <= 90.0) {
                     push(
-&mut issues,
+                        &mut issues,
                         format!("{field}.{name}"),
                         format!("must be in (0, 90] degrees, got {v}"),
                     );
@@ -328,7 +328,7 @@ impl World {
         for o in &self.obstacles {
             if let Some(bad) = o.shape.numbers().into_iter().find(|v| !v.is_finite()) {
                 push(
-&mut issues,
+                    &mut issues,
                     o.label.clone(),
                     format!("every number must be finite, got {bad}"),
                 );
@@ -341,26 +341,26 @@ impl World {
                 } => {
                     if points.len() < 2 {
                         push(
-&mut issues,
+                            &mut issues,
                             format!("{}.points", o.label),
                             "a wall needs at least 2 points".into(),
                         );
                     } else if let Some(i) = points.windows(2).position(|w| w[0] == w[1]) {
                         push(
-&mut issues,
+                            &mut issues,
                             format!("{}.points", o.label),
                             format!("points {i} and {} coincide", i + 1),
                         );
                     } else if let Some((i, j)) = polyline_self_intersection(points) {
                         push(
-&mut issues,
+                            &mut issues,
                             format!("{}.points", o.label),
                             format!("the wall crosses itself (segments {i} and {j})"),
                         );
                     }
                     if *thickness_m <= 0.0 {
                         push(
-&mut issues,
+                            &mut issues,
                             format!("{}.thickness_m", o.label),
                             format!("must be positive, got {thickness_m}"),
                         );
@@ -369,16 +369,19 @@ impl World {
                 Shape::Box { size_m, .. } => {
                     if size_m.x <= 0.0 || size_m.y <= 0.0 {
                         push(
-&mut issues,
+                            &mut issues,
                             format!("{}.size_m", o.label),
-                            format!("both sides must be positive, got [{}, {}]", size_m.x, size_m.y),
+                            format!(
+                                "both sides must be positive, got [{}, {}]",
+                                size_m.x, size_m.y
+                            ),
                         );
                     }
                 }
                 Shape::Circle { radius_m, .. } => {
                     if *radius_m <= 0.0 {
                         push(
-&mut issues,
+                            &mut issues,
                             format!("{}.radius_m", o.label),
                             format!("must be positive, got {radius_m}"),
                         );
@@ -387,19 +390,19 @@ impl World {
                 Shape::Polygon { points } => {
                     if points.len() < 3 {
                         push(
-&mut issues,
+                            &mut issues,
                             format!("{}.points", o.label),
                             "a polygon needs at least 3 points".into(),
                         );
                     } else if let Some((i, j)) = polygon_self_intersection(points) {
                         push(
-&mut issues,
+                            &mut issues,
                             format!("{}.points", o.label),
                             format!("the polygon is self-intersecting (edges {i} and {j} cross)"),
                         );
                     } else if polygon_area(points).abs() < 1e-9 {
                         push(
-&mut issues,
+                            &mut issues,
                             format!("{}.points", o.label),
                             "the polygon has zero area".into(),
                         );
@@ -409,14 +412,14 @@ impl World {
         }
 
         for a in &self.actors {
-            let numbers = a
-                .path
-                .iter()
-                .flat_map(|p| [p.x, p.y])
-                .chain([a.speed_mps, a.radius_m, a.start_offset_m]);
+            let numbers = a.path.iter().flat_map(|p| [p.x, p.y]).chain([
+                a.speed_mps,
+                a.radius_m,
+                a.start_offset_m,
+            ]);
             if let Some(bad) = numbers.into_iter().find(|v| !v.is_finite()) {
                 push(
-&mut issues,
+                    &mut issues,
                     a.label.clone(),
                     format!("every number must be finite, got {bad}"),
                 );
@@ -424,21 +427,21 @@ impl World {
             }
             if a.path.is_empty() {
                 push(
-&mut issues,
+                    &mut issues,
                     format!("{}.path", a.label),
                     "needs at least one point".into(),
                 );
             }
             if a.radius_m <= 0.0 {
                 push(
-&mut issues,
+                    &mut issues,
                     format!("{}.radius_m", a.label),
                     format!("must be positive, got {}", a.radius_m),
                 );
             }
             if !(0.0..=3.0).contains(&a.speed_mps) {
                 push(
-&mut issues,
+                    &mut issues,
                     format!("{}.speed_mps", a.label),
                     format!("must be in [0, 3] m/s, got {}", a.speed_mps),
                 );
@@ -452,7 +455,7 @@ impl World {
             .all(|v| v.is_finite())
         {
             push(
-&mut issues,
+                &mut issues,
                 "robot.start".into(),
                 "every number must be finite".into(),
             );
@@ -461,7 +464,7 @@ impl World {
             if d < robot_radius_m {
                 let what = idx.map(|i| self.obstacles[i].label.as_str()).unwrap_or("?");
                 push(
-&mut issues,
+                    &mut issues,
                     "robot.start".into(),
                     format!(
                         "the robot (radius {robot_radius_m} m) spawns inside or touching {what} \
@@ -480,35 +483,42 @@ impl World {
                 let field = "robot.trajectory";
                 if points.is_empty() {
                     push(
-&mut issues,
+                        &mut issues,
                         format!("{field}.waypoints"),
                         "needs at least one waypoint".into(),
                     );
                 }
                 if !(speed_mps.is_finite() && *speed_mps > 0.0 && *speed_mps <= MAX_SPEED_MPS) {
                     push(
-&mut issues,
+                        &mut issues,
                         format!("{field}.speed_mps"),
                         format!("must be in (0, {MAX_SPEED_MPS}] m/s, got {speed_mps}"),
                     );
                 }
                 if *laps == 0 {
-                    push(&mut issues, format!("{field}.laps"), "must be at least 1".into());
+                    push(
+                        &mut issues,
+                        format!("{field}.laps"),
+                        "must be at least 1".into(),
+                    );
                 }
                 for (i, p) in points.iter().enumerate() {
                     if !(p.x.is_finite() && p.y.is_finite()) {
                         push(
-&mut issues,
+                            &mut issues,
                             format!("{field}.waypoints"),
                             format!("waypoint {i} is not finite"),
                         );
-                    } else if self.obstacles.iter().all(|o| o.shape.numbers().iter().all(|v| v.is_finite())) {
+                    } else if self
+                        .obstacles
+                        .iter()
+                        .all(|o| o.shape.numbers().iter().all(|v| v.is_finite()))
+                    {
                         let (d, idx) = self.clearance(*p);
                         if d < robot_radius_m {
-                            let what =
-                                idx.map(|i| self.obstacles[i].label.as_str()).unwrap_or("?");
+                            let what = idx.map(|i| self.obstacles[i].label.as_str()).unwrap_or("?");
                             push(
-&mut issues,
+                                &mut issues,
                                 format!("{field}.waypoints"),
                                 format!(
                                     "waypoint {i} ({}, {}) is {d:.3} m from {what}, closer than \
@@ -527,14 +537,14 @@ impl World {
                 let field = "robot.trajectory";
                 if !(duration_s.is_finite() && *duration_s > 0.0) {
                     push(
-&mut issues,
+                        &mut issues,
                         format!("{field}.duration_s"),
                         format!("must be positive, got {duration_s}"),
                     );
                 }
                 if !(speed_mps.is_finite() && *speed_mps > 0.0 && *speed_mps <= MAX_SPEED_MPS) {
                     push(
-&mut issues,
+                        &mut issues,
                         format!("{field}.speed_mps"),
                         format!("must be in (0, {MAX_SPEED_MPS}] m/s, got {speed_mps}"),
                     );

@@ -77,7 +77,10 @@ impl WorldFileError {
         if self.line == 0 {
             format!("{}: {}: {}", self.file, self.field, self.message)
         } else {
-            format!("{}:{}: {}: {}", self.file, self.line, self.field, self.message)
+            format!(
+                "{}:{}: {}: {}",
+                self.file, self.line, self.field, self.message
+            )
         }
     }
 }
@@ -127,7 +130,8 @@ pub fn read_world_file(path: &Path) -> Result<World, WorldFileError> {
 pub fn parse_world(text: &str, file: &str) -> Result<World, WorldFileError> {
     let spec: WorldSpec = toml::from_str(text).map_err(|e| {
         let message = e.message().trim().replace('\n', " ");
-        let (line, field) = locate_toml_error(text, e.span().map(|s| s.start).unwrap_or(0), &message);
+        let (line, field) =
+            locate_toml_error(text, e.span().map(|s| s.start).unwrap_or(0), &message);
         WorldFileError {
             file: file.to_string(),
             line,
@@ -159,7 +163,11 @@ pub fn parse_world(text: &str, file: &str) -> Result<World, WorldFileError> {
 
 fn line_of(text: &str, byte: usize) -> usize {
     let byte = byte.min(text.len());
-    text.as_bytes()[..byte].iter().filter(|&&b| b == b'\n').count() + 1
+    text.as_bytes()[..byte]
+        .iter()
+        .filter(|&&b| b == b'\n')
+        .count()
+        + 1
 }
 
 /// The line and field of a TOML/serde error at byte `at`.
@@ -322,7 +330,10 @@ fn finite_f(spans: &mut Spans, field: &str, v: &Spanned<f64>) -> Result<f64, Fie
     if x.is_finite() {
         Ok(x)
     } else {
-        Err((field.to_string(), format!("must be a finite number, got {x}")))
+        Err((
+            field.to_string(),
+            format!("must be a finite number, got {x}"),
+        ))
     }
 }
 
@@ -417,7 +428,12 @@ impl WorldSpec {
                     points: finite_points(spans, &format!("{label}.points"), &w.points)?,
                     thickness_m,
                 },
-                material: material_id(spans, &materials, &format!("{label}.material"), &w.material)?,
+                material: material_id(
+                    spans,
+                    &materials,
+                    &format!("{label}.material"),
+                    &w.material,
+                )?,
                 label,
             });
         }
@@ -435,7 +451,12 @@ impl WorldSpec {
                     size_m: finite_point(spans, &format!("{label}.size_m"), &b.size_m)?,
                     angle_rad: angle_deg.to_radians(),
                 },
-                material: material_id(spans, &materials, &format!("{label}.material"), &b.material)?,
+                material: material_id(
+                    spans,
+                    &materials,
+                    &format!("{label}.material"),
+                    &b.material,
+                )?,
                 label,
             });
         }
@@ -448,7 +469,12 @@ impl WorldSpec {
                     center: finite_point(spans, &format!("{label}.center"), &c.center)?,
                     radius_m: finite_f(spans, &format!("{label}.radius_m"), &c.radius_m)?,
                 },
-                material: material_id(spans, &materials, &format!("{label}.material"), &c.material)?,
+                material: material_id(
+                    spans,
+                    &materials,
+                    &format!("{label}.material"),
+                    &c.material,
+                )?,
                 label,
             });
         }
@@ -460,14 +486,22 @@ impl WorldSpec {
                 shape: Shape::Polygon {
                     points: finite_points(spans, &format!("{label}.points"), &p.points)?,
                 },
-                material: material_id(spans, &materials, &format!("{label}.material"), &p.material)?,
+                material: material_id(
+                    spans,
+                    &materials,
+                    &format!("{label}.material"),
+                    &p.material,
+                )?,
                 label,
             });
         }
 
-        let person = materials
-            .id("person")
-            .ok_or_else(|| ("materials".to_string(), "built-in \"person\" missing".to_string()))?;
+        let person = materials.id("person").ok_or_else(|| {
+            (
+                "materials".to_string(),
+                "built-in \"person\" missing".to_string(),
+            )
+        })?;
         let mut actors = Vec::new();
         for (i, a) in self.actors.iter().enumerate() {
             let label = format!("actors[{i}]");

@@ -33,11 +33,22 @@ pub fn generate(
         }
     };
     if dir.join("manifest.json").exists() {
-        anyhow::bail!("{}: already holds a corpus; a benchmark needs an empty folder", dir.display());
+        anyhow::bail!(
+            "{}: already holds a corpus; a benchmark needs an empty folder",
+            dir.display()
+        );
     }
     let bar = progress_bar(planned_samples(&config, None), false);
     let start = Instant::now();
-    let result = corpus::generate(&config, &dir, &GenerateOptions { threads, shard: None }, &|n| bar.inc(n));
+    let result = corpus::generate(
+        &config,
+        &dir,
+        &GenerateOptions {
+            threads,
+            shard: None,
+        },
+        &|n| bar.inc(n),
+    );
     let wall_s = start.elapsed().as_secs_f64();
     bar.finish_and_clear();
     if out.is_none() {

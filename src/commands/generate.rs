@@ -7,7 +7,12 @@ use std::process::ExitCode;
 use std::time::Instant;
 
 /// The corpus configuration the flags ask for.
-pub fn config_from(preset: Option<&str>, world: Option<&str>, seed: u64, samples: Option<u64>) -> anyhow::Result<CorpusConfig> {
+pub fn config_from(
+    preset: Option<&str>,
+    world: Option<&str>,
+    seed: u64,
+    samples: Option<u64>,
+) -> anyhow::Result<CorpusConfig> {
     let config = match (preset, world) {
         (Some(p), None) => CorpusConfig::preset(p, seed).map_err(anyhow::Error::msg)?,
         (None, Some(w)) => CorpusConfig::world(w, seed),
@@ -55,7 +60,12 @@ pub fn progress_bar(total: Option<u64>, quiet: bool) -> ProgressBar {
 }
 
 pub fn run(args: &GenerateArgs) -> anyhow::Result<ExitCode> {
-    let config = config_from(args.preset.as_deref(), args.world.as_deref(), args.seed, args.samples)?;
+    let config = config_from(
+        args.preset.as_deref(),
+        args.world.as_deref(),
+        args.seed,
+        args.samples,
+    )?;
     let shard = args.shard.zip(args.of);
     let options = GenerateOptions {
         threads: super::threads(args.threads)?,
@@ -65,7 +75,10 @@ pub fn run(args: &GenerateArgs) -> anyhow::Result<ExitCode> {
     let start = Instant::now();
     let report = corpus::generate(&config, &args.out, &options, &|n| bar.inc(n))?;
     bar.finish_and_clear();
-    eprintln!("{}", summary(&report, start.elapsed().as_secs_f64(), &args.out));
+    eprintln!(
+        "{}",
+        summary(&report, start.elapsed().as_secs_f64(), &args.out)
+    );
     if !report.complete {
         eprintln!(
             "note: this job's shards are done; the corpus is complete once every job has run \

@@ -18,7 +18,12 @@ pub fn run(args: &InspectArgs) -> anyhow::Result<ExitCode> {
         let topics: serde_json::Map<String, serde_json::Value> = report
             .topics
             .iter()
-            .map(|(t, (schema, n))| (t.clone(), serde_json::json!({"schema": schema, "messages": n})))
+            .map(|(t, (schema, n))| {
+                (
+                    t.clone(),
+                    serde_json::json!({"schema": schema, "messages": n}),
+                )
+            })
             .collect();
         let out = serde_json::json!({
             "dir": args.dir.display().to_string(), "preset": m.preset, "seed": m.seed,
@@ -48,7 +53,11 @@ pub fn run(args: &InspectArgs) -> anyhow::Result<ExitCode> {
             m.shard_count,
             report.bytes as f64 / 1e6
         );
-        let splits: Vec<String> = report.splits.iter().map(|(s, n)| format!("{s} {n}")).collect();
+        let splits: Vec<String> = report
+            .splits
+            .iter()
+            .map(|(s, n)| format!("{s} {n}"))
+            .collect();
         println!("splits   {}", splits.join(", "));
         let worlds: Vec<String> = report
             .world_kinds
@@ -84,5 +93,9 @@ pub fn run(args: &InspectArgs) -> anyhow::Result<ExitCode> {
         );
         failed = true;
     }
-    Ok(if failed { ExitCode::from(2) } else { ExitCode::SUCCESS })
+    Ok(if failed {
+        ExitCode::from(2)
+    } else {
+        ExitCode::SUCCESS
+    })
 }

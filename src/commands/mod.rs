@@ -31,6 +31,8 @@ pub fn threads(flag: Option<usize>) -> anyhow::Result<usize> {
     match flag {
         Some(0) => anyhow::bail!("--threads must be at least 1"),
         Some(n) => Ok(n),
-        None => Ok(std::thread::available_parallelism().map(|n| n.get()).unwrap_or(1)),
+        None => Ok(std::thread::available_parallelism()
+            .map(|n| n.get())
+            .unwrap_or(1)),
     }
 }

@@ -26,8 +26,9 @@ pub fn run(command: &WorldsCommand) -> anyhow::Result<ExitCode> {
             if *toml {
                 let text = match sim::shipped::source(name) {
                     Some(t) => t.to_string(),
-                    None => std::fs::read_to_string(name)
-                        .with_context(|| format!("{name}: not a shipped world or a readable file"))?,
+                    None => std::fs::read_to_string(name).with_context(|| {
+                        format!("{name}: not a shipped world or a readable file")
+                    })?,
                 };
                 load_world(name)?;
                 print!("{text}");
@@ -94,11 +95,19 @@ fn show(w: &sim::World) {
             Shape::Polygon { .. } => "polygons",
         };
         *kinds.entry(k).or_default() += 1;
-        *materials.entry(w.materials.get(o.material).name.clone()).or_default() += 1;
+        *materials
+            .entry(w.materials.get(o.material).name.clone())
+            .or_default() += 1;
     }
     let join = |m: Vec<String>| m.join(", ");
-    println!("obstacles    {}", join(kinds.iter().map(|(k, n)| format!("{n} {k}")).collect()));
-    println!("materials    {}", join(materials.iter().map(|(k, n)| format!("{k} ×{n}")).collect()));
+    println!(
+        "obstacles    {}",
+        join(kinds.iter().map(|(k, n)| format!("{n} {k}")).collect())
+    );
+    println!(
+        "materials    {}",
+        join(materials.iter().map(|(k, n)| format!("{k} ×{n}")).collect())
+    );
     println!("actors       {}", w.actors.len());
     let s = w.robot.start;
     println!(

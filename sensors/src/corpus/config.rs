@@ -97,7 +97,11 @@ impl CorpusConfig {
             }),
             other => Err(format!(
                 "unknown preset \"{other}\" (known: {})",
-                PRESETS.iter().map(|(n, _)| *n).collect::<Vec<_>>().join(", ")
+                PRESETS
+                    .iter()
+                    .map(|(n, _)| *n)
+                    .collect::<Vec<_>>()
+                    .join(", ")
             )),
         }
     }
@@ -188,11 +192,12 @@ impl CorpusConfig {
             }
             WorldSource::Named { world } => (world.clone(), 0.0),
         };
-        let split = if mix(seed, index, b"split") % self.val_every == 0 && self.sequences > 1 {
-            "val"
-        } else {
-            "train"
-        };
+        let split =
+            if mix(seed, index, b"split").is_multiple_of(self.val_every) && self.sequences > 1 {
+                "val"
+            } else {
+                "train"
+            };
         SequencePlan {
             index,
             world,
@@ -254,7 +259,10 @@ mod tests {
     #[test]
     fn pretrain_has_200k_samples_in_1000_worlds() {
         let c = CorpusConfig::preset("pretrain", 0).expect("known");
-        assert_eq!(c.sequences * c.samples_per_sequence.expect("fixed"), 200_000);
+        assert_eq!(
+            c.sequences * c.samples_per_sequence.expect("fixed"),
+            200_000
+        );
         let worlds: std::collections::BTreeSet<String> =
             (0..c.sequences).map(|i| c.sequence(i).world).collect();
         assert_eq!(worlds.len(), 1000);
@@ -263,24 +271,34 @@ mod tests {
 
     #[test]
     fn max_samples_cuts_the_last_sequence() {
-        let c = CorpusConfig::preset("quick", 3).expect("known").with_max_samples(450);
+        let c = CorpusConfig::preset("quick", 3)
+            .expect("known")
+            .with_max_samples(450);
         assert_eq!(c.sequences, 3);
-        let total: u64 = (0..c.sequences).map(|i| c.sequence(i).samples.expect("fixed")).sum();
+        let total: u64 = (0..c.sequences)
+            .map(|i| c.sequence(i).samples.expect("fixed"))
+            .sum();
         assert_eq!(total, 450);
     }
 
     #[test]
     fn splits_are_roughly_one_in_ten_and_stable() {
         let c = CorpusConfig::preset("pretrain", 0).expect("known");
-        let val = (0..c.sequences).filter(|&i| c.sequence(i).split == "val").count();
+        let val = (0..c.sequences)
+            .filter(|&i| c.sequence(i).split == "val")
+            .count();
         assert!((60..=140).contains(&val), "{val}");
         assert_eq!(c.sequence(17), c.sequence(17));
     }
 
     #[test]
     fn shards_partition_the_sequences() {
-        let c = CorpusConfig::preset("quick", 0).expect("known").with_max_samples(1000);
-        let covered: Vec<u64> = (0..c.shard_count()).flat_map(|s| c.shard_sequences(s)).collect();
+        let c = CorpusConfig::preset("quick", 0)
+            .expect("known")
+            .with_max_samples(1000);
+        let covered: Vec<u64> = (0..c.shard_count())
+            .flat_map(|s| c.shard_sequences(s))
+            .collect();
         assert_eq!(covered, (0..c.sequences).collect::<Vec<_>>());
     }
 }

@@ -10,8 +10,8 @@
 //! - Sharded: job K of N makes the shards whose index ≡ K (mod N); the manifest lists what is
 //!   present and says whether the corpus is complete.
 
-use super::config::{CorpusConfig, MAX_SEQUENCE_NS, SequencePlan, WorldSource};
 use super::CorpusError;
+use super::config::{CorpusConfig, MAX_SEQUENCE_NS, SequencePlan, WorldSource};
 use crate::lidar::Lidar;
 use crate::record::manifest::{
     MANIFEST_FORMAT, Manifest, SequenceRecord, ShardRecord, ToolRecord, TopicRecord, read_json,
@@ -20,7 +20,8 @@ use crate::record::manifest::{
 use crate::record::messages;
 use crate::record::writer::{ShardWriter, hex, partial_path, sha256_file};
 use crate::record::{
-    TOPIC_GROUND_TRUTH, TOPIC_LIDAR_HEATMAP, TOPIC_LIDAR_SCAN, TOPIC_ODOMETRY, TOPIC_TF, log_time_ns,
+    TOPIC_GROUND_TRUTH, TOPIC_LIDAR_HEATMAP, TOPIC_LIDAR_SCAN, TOPIC_ODOMETRY, TOPIC_TF,
+    log_time_ns,
 };
 use rand::SeedableRng;
 use rand_chacha::ChaCha8Rng;
@@ -89,11 +90,31 @@ pub fn lidar_topics() -> Vec<TopicRecord> {
         description: description.into(),
     };
     vec![
-        t(TOPIC_LIDAR_SCAN, "foxglove.LaserScan", "raw UST-20LX scans (1081 beams, ranges in m, inf = no return)"),
-        t(TOPIC_LIDAR_HEATMAP, "foxglove.RawImage", "LiDAR range-azimuth heatmap on the shared grid (mono8)"),
-        t(TOPIC_GROUND_TRUTH, "foxglove.PoseInFrame", "ground-truth pose of base_link in world"),
-        t(TOPIC_ODOMETRY, "foxglove.PoseInFrame", "wheel-odometry pose of base_link in odom"),
-        t(TOPIC_TF, "foxglove.FrameTransform", "world->base_link per sample, base_link->lidar per sequence"),
+        t(
+            TOPIC_LIDAR_SCAN,
+            "foxglove.LaserScan",
+            "raw UST-20LX scans (1081 beams, ranges in m, inf = no return)",
+        ),
+        t(
+            TOPIC_LIDAR_HEATMAP,
+            "foxglove.RawImage",
+            "LiDAR range-azimuth heatmap on the shared grid (mono8)",
+        ),
+        t(
+            TOPIC_GROUND_TRUTH,
+            "foxglove.PoseInFrame",
+            "ground-truth pose of base_link in world",
+        ),
+        t(
+            TOPIC_ODOMETRY,
+            "foxglove.PoseInFrame",
+            "wheel-odometry pose of base_link in odom",
+        ),
+        t(
+            TOPIC_TF,
+            "foxglove.FrameTransform",
+            "world->base_link per sample, base_link->lidar per sequence",
+        ),
     ]
 }
 
@@ -108,7 +129,9 @@ pub fn generate(
     if let Some((k, n)) = options.shard
         && (n == 0 || k >= n)
     {
-        return Err(CorpusError::Config(format!("--shard {k} --of {n}: need 0 <= K < N")));
+        return Err(CorpusError::Config(format!(
+            "--shard {k} --of {n}: need 0 <= K < N"
+        )));
     }
     if let WorldSource::Named { world } = &config.worlds {
         sim::world_file::load_world(world).map_err(CorpusError::World)?;
@@ -123,7 +146,9 @@ pub fn generate(
     let pool = rayon::ThreadPoolBuilder::new()
         .num_threads(options.threads.max(1))
         .build()
-        .map_err(|e| CorpusError::Config(format!("cannot start {} threads: {e}", options.threads)))?;
+        .map_err(|e| {
+            CorpusError::Config(format!("cannot start {} threads: {e}", options.threads))
+        })?;
 
     let rays = AtomicU64::new(0);
     let results: Vec<Result<(ShardRecord, bool), CorpusError>> = pool.install(|| {
@@ -178,7 +203,11 @@ fn check_existing(out: &Path, fingerprint: &str) -> Result<(), CorpusError> {
 }
 
 /// The record of shard `s` if the shard is finished, of this configuration, and intact.
-fn verified_record(out: &Path, s: u64, fingerprint: &str) -> Result<Option<ShardRecord>, CorpusError> {
+fn verified_record(
+    out: &Path,
+    s: u64,
+    fingerprint: &str,
+) -> Result<Option<ShardRecord>, CorpusError> {
     let record_path = out.join(shard_record_file(s));
     let shard_path = out.join(shard_file(s));
     if !record_path.exists() || !shard_path.exists() {
@@ -279,10 +308,26 @@ fn write_sequence(
         rays.fetch_add(scan.rays_cast, Ordering::Relaxed);
         let heatmap = Lidar::heatmap(&scan, &config.grid);
         let t = log_time_ns(plan.index, t_ns);
-        writer.write(TOPIC_LIDAR_SCAN, t, &messages::laser_scan("lidar", &scan, t))?;
-        writer.write(TOPIC_LIDAR_HEATMAP, t, &messages::heatmap_image("lidar", &heatmap, t))?;
-        writer.write(TOPIC_GROUND_TRUTH, t, &messages::pose_in_frame("world", world_from_robot, t))?;
-        writer.write(TOPIC_ODOMETRY, t, &messages::pose_in_frame("odom", odom_from_robot, t))?;
+        writer.write(
+            TOPIC_LIDAR_SCAN,
+            t,
+            &messages::laser_scan("lidar", &scan, t),
+        )?;
+        writer.write(
+            TOPIC_LIDAR_HEATMAP,
+            t,
+            &messages::heatmap_image("lidar", &heatmap, t),
+        )?;
+        writer.write(
+            TOPIC_GROUND_TRUTH,
+            t,
+            &messages::pose_in_frame("world", world_from_robot, t),
+        )?;
+        writer.write(
+            TOPIC_ODOMETRY,
+            t,
+            &messages::pose_in_frame("odom", odom_from_robot, t),
+        )?;
         writer.write(
             TOPIC_TF,
             t,
@@ -316,7 +361,11 @@ fn write_sequence(
 }
 
 /// Writes `manifest.json` from the shard records present; returns it.
-pub fn write_manifest(config: &CorpusConfig, fingerprint: &str, out: &Path) -> Result<Manifest, CorpusError> {
+pub fn write_manifest(
+    config: &CorpusConfig,
+    fingerprint: &str,
+    out: &Path,
+) -> Result<Manifest, CorpusError> {
     let mut shards = Vec::new();
     for s in 0..config.shard_count() {
         let path: PathBuf = out.join(shard_record_file(s));

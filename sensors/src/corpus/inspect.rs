@@ -65,7 +65,7 @@ pub fn inspect(dir: &Path, threads: usize) -> Result<InspectReport, CorpusError>
         .num_threads(threads.max(1))
         .build()
         .map_err(|e| CorpusError::Config(format!("cannot start threads: {e}")))?;
-    let checked: Vec<(ShardCheck, BTreeMap<String, (String, u64)>)> = pool.install(|| {
+    let checked: Vec<(ShardCheck, TopicCounts)> = pool.install(|| {
         manifest
             .shards
             .par_iter()
@@ -91,8 +91,11 @@ pub fn inspect(dir: &Path, threads: usize) -> Result<InspectReport, CorpusError>
             })
             .collect()
     });
-    let recorded: std::collections::BTreeSet<u64> = manifest.shards.iter().map(|s| s.index).collect();
-    let missing = (0..manifest.shard_count).filter(|s| !recorded.contains(s)).collect();
+    let recorded: std::collections::BTreeSet<u64> =
+        manifest.shards.iter().map(|s| s.index).collect();
+    let missing = (0..manifest.shard_count)
+        .filter(|s| !recorded.contains(s))
+        .collect();
     let mut topics: BTreeMap<String, (String, u64)> = BTreeMap::new();
     let mut shards = Vec::new();
     for (check, t) in checked {
@@ -136,7 +139,10 @@ fn verify_shard(
     }
     let (sha, bytes) = sha256_file(path).map_err(|e| e.to_string())?;
     if bytes != record.bytes {
-        return Err(format!("size {bytes} bytes, manifest says {}", record.bytes));
+        return Err(format!(
+            "size {bytes} bytes, manifest says {}",
+            record.bytes
+        ));
     }
     if sha != record.sha256 {
         return Err(format!(
@@ -150,12 +156,20 @@ fn verify_shard(
     let schemas = reader.topic_schemas().map_err(|e| e.to_string())?;
     let scans = counts.get(TOPIC_LIDAR_SCAN).copied().unwrap_or(0);
     if scans != record.samples {
-        return Err(format!("{scans} scans, manifest says {} samples", record.samples));
+        return Err(format!(
+            "{scans} scans, manifest says {} samples",
+            record.samples
+        ));
     }
     for t in &manifest.topics {
         match schemas.get(&t.topic) {
             Some(s) if *s == t.schema => {}
-            Some(s) => return Err(format!("{} has schema {s}, manifest says {}", t.topic, t.schema)),
+            Some(s) => {
+                return Err(format!(
+                    "{} has schema {s}, manifest says {}",
+                    t.topic, t.schema
+                ));
+            }
             None if record.samples == 0 => {}
             None => return Err(format!("no {} channel", t.topic)),
         }

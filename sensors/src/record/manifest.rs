@@ -107,13 +107,17 @@ pub struct Manifest {
 pub fn read_json<T: for<'de> Deserialize<'de>>(path: &Path) -> Result<T, RecordError> {
     let text = std::fs::read_to_string(path).map_err(|e| RecordError::io(path, e))?;
     serde_json::from_str(&text).map_err(|e| {
-        RecordError::corrupt(path, format!("line {} column {}: {e}", e.line(), e.column()))
+        RecordError::corrupt(
+            path,
+            format!("line {} column {}: {e}", e.line(), e.column()),
+        )
     })
 }
 
 /// Writes `value` as pretty JSON, atomically.
 pub fn write_json<T: Serialize>(path: &Path, value: &T) -> Result<(), RecordError> {
-    let mut text = serde_json::to_string_pretty(value).map_err(|e| RecordError::corrupt(path, e))?;
+    let mut text =
+        serde_json::to_string_pretty(value).map_err(|e| RecordError::corrupt(path, e))?;
     text.push('\n');
     write_atomically(path, text.as_bytes())
 }

@@ -37,8 +37,8 @@ pub fn pose(p: Pose2) -> Pose {
 
 /// The planar part of a Foxglove pose (yaw of its rotation).
 pub fn pose2(p: &Pose) -> Pose2 {
-    let t = p.position.clone().unwrap_or_default();
-    let q = p.orientation.clone().unwrap_or(Quaternion {
+    let t = p.position.unwrap_or_default();
+    let q = p.orientation.unwrap_or(Quaternion {
         x: 0.0,
         y: 0.0,
         z: 0.0,
@@ -58,7 +58,12 @@ pub fn pose_in_frame(frame_id: &str, p: Pose2, log_time_ns: u64) -> PoseInFrame 
 }
 
 /// A `foxglove.FrameTransform` placing `child` in `parent` by `parent_from_child`.
-pub fn frame_transform(parent: &str, child: &str, parent_from_child: Pose2, log_time_ns: u64) -> FrameTransform {
+pub fn frame_transform(
+    parent: &str,
+    child: &str,
+    parent_from_child: Pose2,
+    log_time_ns: u64,
+) -> FrameTransform {
     let p = pose(parent_from_child);
     FrameTransform {
         timestamp: Some(timestamp(log_time_ns)),
@@ -116,16 +121,26 @@ pub fn heatmap_image(frame_id: &str, heatmap: &Heatmap, log_time_ns: u64) -> Raw
 /// The heatmap in a mono8 image, checked against `grid`.
 pub fn heatmap_from(image: &RawImage, grid: &Grid) -> Result<Heatmap, String> {
     if image.encoding != "mono8" {
-        return Err(format!("heatmap encoding is \"{}\", expected mono8", image.encoding));
+        return Err(format!(
+            "heatmap encoding is \"{}\", expected mono8",
+            image.encoding
+        ));
     }
-    if image.width != grid.azimuth_bins || image.height != grid.range_bins || image.step != image.width {
+    if image.width != grid.azimuth_bins
+        || image.height != grid.range_bins
+        || image.step != image.width
+    {
         return Err(format!(
             "heatmap is {}x{} (step {}), the grid is {}x{}",
             image.width, image.height, image.step, grid.azimuth_bins, grid.range_bins
         ));
     }
     Heatmap::from_u8(*grid, &image.data).ok_or_else(|| {
-        format!("heatmap holds {} bytes, the grid has {} cells", image.data.len(), grid.len())
+        format!(
+            "heatmap holds {} bytes, the grid has {} cells",
+            image.data.len(),
+            grid.len()
+        )
     })
 }
 

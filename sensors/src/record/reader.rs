@@ -44,16 +44,17 @@ impl ShardReader {
     pub fn topic_counts(&self) -> Result<BTreeMap<String, u64>, RecordError> {
         let summary = mcap::Summary::read(&self.buf)
             .map_err(|e| RecordError::corrupt(&self.path, e))?
-            .ok_or_else(|| RecordError::corrupt(&self.path, "no MCAP summary section (truncated?)"))?;
+            .ok_or_else(|| {
+                RecordError::corrupt(&self.path, "no MCAP summary section (truncated?)")
+            })?;
         let stats = summary
             .stats
             .ok_or_else(|| RecordError::corrupt(&self.path, "no MCAP statistics record"))?;
         let mut counts = BTreeMap::new();
         for (id, n) in stats.channel_message_counts {
-            let channel = summary
-                .channels
-                .get(&id)
-                .ok_or_else(|| RecordError::corrupt(&self.path, format!("statistics name unknown channel {id}")))?;
+            let channel = summary.channels.get(&id).ok_or_else(|| {
+                RecordError::corrupt(&self.path, format!("statistics name unknown channel {id}"))
+            })?;
             *counts.entry(channel.topic.clone()).or_insert(0) += n;
         }
         Ok(counts)
@@ -63,14 +64,19 @@ impl ShardReader {
     pub fn topic_schemas(&self) -> Result<BTreeMap<String, String>, RecordError> {
         let summary = mcap::Summary::read(&self.buf)
             .map_err(|e| RecordError::corrupt(&self.path, e))?
-            .ok_or_else(|| RecordError::corrupt(&self.path, "no MCAP summary section (truncated?)"))?;
+            .ok_or_else(|| {
+                RecordError::corrupt(&self.path, "no MCAP summary section (truncated?)")
+            })?;
         Ok(summary
             .channels
             .values()
             .map(|c| {
                 (
                     c.topic.clone(),
-                    c.schema.as_ref().map(|s| s.name.clone()).unwrap_or_default(),
+                    c.schema
+                        .as_ref()
+                        .map(|s| s.name.clone())
+                        .unwrap_or_default(),
                 )
             })
             .collect())
@@ -80,21 +86,34 @@ impl ShardReader {
     pub fn messages(
         &self,
     ) -> Result<impl Iterator<Item = Result<RawMessage<'_>, RecordError>> + '_, RecordError> {
-        let stream = mcap::MessageStream::new(&self.buf).map_err(|e| RecordError::corrupt(&self.path, e))?;
+        let stream =
+            mcap::MessageStream::new(&self.buf).map_err(|e| RecordError::corrupt(&self.path, e))?;
         Ok(stream.map(|m| {
-                let m = m.map_err(|e| RecordError::corrupt(&self.path, e))?;
-                Ok(RawMessage {
-                    topic: m.channel.topic.clone(),
-                    schema: m.channel.schema.as_ref().map(|s| s.name.clone()).unwrap_or_default(),
-                    log_time_ns: m.log_time,
-                    data: m.data,
-                })
-            }))
+            let m = m.map_err(|e| RecordError::corrupt(&self.path, e))?;
+            Ok(RawMessage {
+                topic: m.channel.topic.clone(),
+                schema: m
+                    .channel
+                    .schema
+                    .as_ref()
+                    .map(|s| s.name.clone())
+                    .unwrap_or_default(),
+                log_time_ns: m.log_time,
+                data: m.data,
+            })
+        }))
     }
 }
 
 /// Decodes a protobuf message, naming the shard and topic on failure.
-pub fn decode<M: prost::Message + Default>(path: &Path, msg: &RawMessage<'_>) -> Result<M, RecordError> {
-    M::decode(msg.data.as_ref())
-        .map_err(|e| RecordError::corrupt(path, format!("{} at {} ns: {e}", msg.topic, msg.log_time_ns)))
+pub fn decode<M: prost::Message + Default>(
+    path: &Path,
+    msg: &RawMessage<'_>,
+) -> Result<M, RecordError> {
+    M::decode(msg.data.as_ref()).map_err(|e| {
+        RecordError::corrupt(
+            path,
+            format!("{} at {} ns: {e}", msg.topic, msg.log_time_ns),
+        )
+    })
 }

@@ -103,12 +103,18 @@ impl ShardWriter {
     }
 
     /// Writes `msg` on `topic` at `log_time_ns`; the channel and schema are added on first use.
-    pub fn write<M: Encode>(&mut self, topic: &str, log_time_ns: u64, msg: &M) -> Result<(), RecordError> {
+    pub fn write<M: Encode>(
+        &mut self,
+        topic: &str,
+        log_time_ns: u64,
+        msg: &M,
+    ) -> Result<(), RecordError> {
         let channel = match self.channels.get_mut(topic) {
             Some(c) => c,
             None => {
-                let schema = M::get_schema()
-                    .ok_or_else(|| RecordError::corrupt(&self.partial, format!("{topic}: message has no schema")))?;
+                let schema = M::get_schema().ok_or_else(|| {
+                    RecordError::corrupt(&self.partial, format!("{topic}: message has no schema"))
+                })?;
                 let schema_id = match self.schemas.get(&schema.name) {
                     Some(id) => *id,
                     None => {
@@ -122,7 +128,12 @@ impl ShardWriter {
                 };
                 let id = self
                     .mcap
-                    .add_channel(schema_id, topic, &M::get_message_encoding(), &BTreeMap::new())
+                    .add_channel(
+                        schema_id,
+                        topic,
+                        &M::get_message_encoding(),
+                        &BTreeMap::new(),
+                    )
                     .map_err(|e| RecordError::corrupt(&self.partial, e))?;
                 self.channels.entry(topic.to_string()).or_insert((id, 0))
             }
@@ -145,7 +156,11 @@ impl ShardWriter {
     }
 
     /// Writes an MCAP metadata record.
-    pub fn metadata(&mut self, name: &str, entries: BTreeMap<String, String>) -> Result<(), RecordError> {
+    pub fn metadata(
+        &mut self,
+        name: &str,
+        entries: BTreeMap<String, String>,
+    ) -> Result<(), RecordError> {
         self.mcap
             .write_metadata(&mcap::records::Metadata {
                 name: name.to_string(),
@@ -160,11 +175,16 @@ impl ShardWriter {
             .finish()
             .map_err(|e| RecordError::corrupt(&self.partial, e))?;
         let hashing = self.mcap.into_inner().into_inner();
-        let Hashing { inner, hasher, bytes } = hashing;
+        let Hashing {
+            inner,
+            hasher,
+            bytes,
+        } = hashing;
         let file = inner
             .into_inner()
             .map_err(|e| RecordError::io(&self.partial, e.into_error()))?;
-        file.sync_all().map_err(|e| RecordError::io(&self.partial, e))?;
+        file.sync_all()
+            .map_err(|e| RecordError::io(&self.partial, e))?;
         drop(file);
         std::fs::rename(&self.partial, &self.path).map_err(|e| RecordError::io(&self.path, e))?;
         sync_dir(&self.path);
@@ -185,7 +205,11 @@ pub fn hex(bytes: &[u8]) -> String {
 /// filesystem allows opening a folder).
 pub fn sync_dir(path: &Path) {
     if let Some(dir) = path.parent()
-        && let Ok(d) = File::open(if dir.as_os_str().is_empty() { Path::new(".") } else { dir })
+        && let Ok(d) = File::open(if dir.as_os_str().is_empty() {
+            Path::new(".")
+        } else {
+            dir
+        })
     {
         let _ = d.sync_all();
     }
@@ -198,7 +222,8 @@ pub fn write_atomically(path: &Path, bytes: &[u8]) -> Result<(), RecordError> {
     name.push(format!(".{}.partial", std::process::id()));
     let partial = path.with_file_name(name);
     let mut f = File::create(&partial).map_err(|e| RecordError::io(&partial, e))?;
-    f.write_all(bytes).map_err(|e| RecordError::io(&partial, e))?;
+    f.write_all(bytes)
+        .map_err(|e| RecordError::io(&partial, e))?;
     f.sync_all().map_err(|e| RecordError::io(&partial, e))?;
     drop(f);
     std::fs::rename(&partial, path).map_err(|e| RecordError::io(path, e))?;

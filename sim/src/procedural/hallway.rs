@@ -33,7 +33,11 @@ pub(super) fn generate(rng: &mut ChaCha8Rng) -> Option<World> {
         };
         let last = *centre.last()?;
         centre.push(last + dir * len);
-        dir = if rng.random_bool(0.5) { dir.perp() } else { -dir.perp() };
+        dir = if rng.random_bool(0.5) {
+            dir.perp()
+        } else {
+            -dir.perp()
+        };
     }
     // Non-adjacent legs must be far enough apart for both corridors and their walls.
     for i in 0..centre.len() - 1 {
@@ -66,8 +70,7 @@ pub(super) fn generate(rng: &mut ChaCha8Rng) -> Option<World> {
     };
     let left = offset(1.0);
     let right = offset(-1.0);
-    if polyline_self_intersection(&left).is_some() || polyline_self_intersection(&right).is_some()
-    {
+    if polyline_self_intersection(&left).is_some() || polyline_self_intersection(&right).is_some() {
         return None;
     }
 
@@ -80,13 +83,13 @@ pub(super) fn generate(rng: &mut ChaCha8Rng) -> Option<World> {
     b.route[n - 1] -= last_dir * 0.8;
 
     let material = wall_material(rng);
-    let end_material = if rng.random_bool(0.5) { "concrete" } else { material };
+    let end_material = if rng.random_bool(0.5) {
+        "concrete"
+    } else {
+        material
+    };
     b.wall(vec![left[0], right[0]], WALL_T, end_material);
-    b.wall(
-        vec![*left.last()?, *right.last()?],
-        WALL_T,
-        end_material,
-    );
+    b.wall(vec![*left.last()?, *right.last()?], WALL_T, end_material);
 
     let mut sides = Vec::new();
     for (line, sign) in [(&left, 1.0), (&right, -1.0)] {
@@ -136,23 +139,38 @@ pub(super) fn generate(rng: &mut ChaCha8Rng) -> Option<World> {
                 .iter()
                 .chain(&[(corners[0] + corners[2]) * 0.5])
                 .all(|&c| far_from_polyline(c, &centre, half + 0.1))
-                && [(corners[0], corners[1]), (corners[1], corners[2]), (corners[2], corners[3]), (corners[3], corners[0])]
-                    .iter()
-                    .all(|&(u, v)| {
-                        centre.windows(2).all(|w| segment_segment_distance(u, v, w[0], w[1]) > half + 0.1)
-                    });
-            let clear_of_rooms = rooms
+                && [
+                    (corners[0], corners[1]),
+                    (corners[1], corners[2]),
+                    (corners[2], corners[3]),
+                    (corners[3], corners[0]),
+                ]
                 .iter()
-                .all(|(a, bb)| lo_b.x > bb.x + 0.2 || hi_b.x < a.x - 0.2 || lo_b.y > bb.y + 0.2 || hi_b.y < a.y - 0.2);
+                .all(|&(u, v)| {
+                    centre
+                        .windows(2)
+                        .all(|w| segment_segment_distance(u, v, w[0], w[1]) > half + 0.1)
+                });
+            let clear_of_rooms = rooms.iter().all(|(a, bb)| {
+                lo_b.x > bb.x + 0.2
+                    || hi_b.x < a.x - 0.2
+                    || lo_b.y > bb.y + 0.2
+                    || hi_b.y < a.y - 0.2
+            });
             if clear_of_corridor && clear_of_rooms {
                 rooms.push((lo_b, hi_b));
                 b.wall(
-                    vec![p(lo), p(lo) + side.out * depth, p(hi) + side.out * depth, p(hi)],
+                    vec![
+                        p(lo),
+                        p(lo) + side.out * depth,
+                        p(hi) + side.out * depth,
+                        p(hi),
+                    ],
                     WALL_T,
                     material,
                 );
                 // A piece of furniture against the room's far wall.
-                let fw = rng.random_range(0.6..(hi - lo).min(2.0).max(0.61));
+                let fw = rng.random_range(0.6..(hi - lo).clamp(0.61, 2.0));
                 let fd = rng.random_range(0.4..0.8);
                 let mid = (lo + hi) * 0.5;
                 let centre_f = p(mid) + side.out * (depth - 0.05 - fd * 0.5);
@@ -171,7 +189,12 @@ pub(super) fn generate(rng: &mut ChaCha8Rng) -> Option<World> {
                 // A closed door in a shallow niche.
                 let depth = 0.25;
                 b.wall(
-                    vec![p(s0), p(s0) + side.out * depth, p(s1) + side.out * depth, p(s1)],
+                    vec![
+                        p(s0),
+                        p(s0) + side.out * depth,
+                        p(s1) + side.out * depth,
+                        p(s1),
+                    ],
                     0.06,
                     "wood",
                 );
@@ -198,24 +221,48 @@ pub(super) fn generate(rng: &mut ChaCha8Rng) -> Option<World> {
             let shape = match rng.random_range(0..4) {
                 0 => {
                     let r = rng.random_range(0.1..0.2);
-                    (Shape::Circle { center: base + inward * (WALL_T * 0.5 + r + 0.02), radius_m: r }, "metal")
+                    (
+                        Shape::Circle {
+                            center: base + inward * (WALL_T * 0.5 + r + 0.02),
+                            radius_m: r,
+                        },
+                        "metal",
+                    )
                 }
                 1 => {
                     let d = rng.random_range(0.25..0.5);
                     let w = rng.random_range(0.5..1.2);
                     (
-                        Shape::Box { center: base + inward * (WALL_T * 0.5 + d * 0.5 + 0.01), size_m: DVec2::new(w, d), angle_rad: angle },
-                        if rng.random_bool(0.5) { "metal" } else { "wood" },
+                        Shape::Box {
+                            center: base + inward * (WALL_T * 0.5 + d * 0.5 + 0.01),
+                            size_m: DVec2::new(w, d),
+                            angle_rad: angle,
+                        },
+                        if rng.random_bool(0.5) {
+                            "metal"
+                        } else {
+                            "wood"
+                        },
                     )
                 }
                 2 => {
                     let r = rng.random_range(0.1..0.18);
-                    (Shape::Circle { center: base + inward * (WALL_T * 0.5 + r * 0.5), radius_m: r }, "concrete")
+                    (
+                        Shape::Circle {
+                            center: base + inward * (WALL_T * 0.5 + r * 0.5),
+                            radius_m: r,
+                        },
+                        "concrete",
+                    )
                 }
                 _ => {
                     let w = rng.random_range(0.6..1.2);
                     (
-                        Shape::Box { center: base + inward * (WALL_T * 0.5 + 0.08), size_m: DVec2::new(w, 0.12), angle_rad: angle },
+                        Shape::Box {
+                            center: base + inward * (WALL_T * 0.5 + 0.08),
+                            size_m: DVec2::new(w, 0.12),
+                            angle_rad: angle,
+                        },
                         "metal",
                     )
                 }
@@ -231,7 +278,8 @@ pub(super) fn generate(rng: &mut ChaCha8Rng) -> Option<World> {
             if rng.random_bool(0.5) {
                 let (a, c) = (centre[k], centre[k + 1]);
                 let along = (c - a).normalize();
-                let side = normals[k] * (half - 0.35) * if rng.random_bool(0.5) { 1.0 } else { -1.0 };
+                let side =
+                    normals[k] * (half - 0.35) * if rng.random_bool(0.5) { 1.0 } else { -1.0 };
                 let speed = rng.random_range(0.6..1.3);
                 b.add_pacer(a + along * 1.0 + side, c - along * 1.0 + side, speed, rng);
             }
@@ -243,7 +291,14 @@ pub(super) fn generate(rng: &mut ChaCha8Rng) -> Option<World> {
 }
 
 /// A straight wall piece of the side from `s0` to `s1`, sometimes glass.
-fn push_wall_piece(b: &mut Builder, side: &Side, s0: f64, s1: f64, material: &str, rng: &mut ChaCha8Rng) {
+fn push_wall_piece(
+    b: &mut Builder,
+    side: &Side,
+    s0: f64,
+    s1: f64,
+    material: &str,
+    rng: &mut ChaCha8Rng,
+) {
     if s1 - s0 < 0.05 {
         return;
     }

@@ -64,7 +64,9 @@ impl FromStr for Kind {
         Kind::ALL
             .into_iter()
             .find(|k| k.name() == s)
-            .ok_or_else(|| format!("unknown procedural kind \"{s}\" (hallway, office, residential)"))
+            .ok_or_else(|| {
+                format!("unknown procedural kind \"{s}\" (hallway, office, residential)")
+            })
     }
 }
 
@@ -103,7 +105,9 @@ pub fn generate(kind: Kind, seed: u64) -> Result<World, String> {
             return Ok(world);
         }
     }
-    Err(format!("procedural:{kind}:{seed}: no valid layout in 64 attempts"))
+    Err(format!(
+        "procedural:{kind}:{seed}: no valid layout in 64 attempts"
+    ))
 }
 
 /// Moves the robot's start `fraction` (0–1) of the way along its waypoint route, heading
@@ -249,7 +253,11 @@ impl Builder {
 
     fn finish(self, kind: Kind, speed_mps: f64) -> Option<World> {
         let start_dir = self.route.get(1)? - self.route[0];
-        let start = Pose2::new(self.route[0].x, self.route[0].y, start_dir.y.atan2(start_dir.x));
+        let start = Pose2::new(
+            self.route[0].x,
+            self.route[0].y,
+            start_dir.y.atan2(start_dir.x),
+        );
         Some(World {
             name: format!("procedural:{kind}"),
             description: format!("procedurally generated {kind}"),
@@ -298,8 +306,14 @@ mod tests {
     #[test]
     fn generation_is_a_pure_function_of_kind_and_seed() {
         for kind in Kind::ALL {
-            assert_eq!(generate(kind, 5).expect("valid"), generate(kind, 5).expect("valid"));
-            assert_ne!(generate(kind, 5).expect("valid"), generate(kind, 6).expect("valid"));
+            assert_eq!(
+                generate(kind, 5).expect("valid"),
+                generate(kind, 5).expect("valid")
+            );
+            assert_ne!(
+                generate(kind, 5).expect("valid"),
+                generate(kind, 6).expect("valid")
+            );
         }
     }
 
@@ -324,7 +338,11 @@ mod tests {
                 while !sim.is_done() && sim.t_ns() < 240_000_000_000 {
                     sim.step();
                 }
-                assert!(sim.is_done(), "{name}: not done in 240 s, at {:?}", sim.world_from_robot());
+                assert!(
+                    sim.is_done(),
+                    "{name}: not done in 240 s, at {:?}",
+                    sim.world_from_robot()
+                );
             }
         }
     }

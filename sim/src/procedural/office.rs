@@ -15,7 +15,12 @@ pub(super) fn generate(rng: &mut ChaCha8Rng) -> Option<World> {
 
     // Perimeter, with a run of windows along one wall.
     let material = wall_material(rng);
-    let corners = [DVec2::new(0.0, 0.0), DVec2::new(w, 0.0), DVec2::new(w, h), DVec2::new(0.0, h)];
+    let corners = [
+        DVec2::new(0.0, 0.0),
+        DVec2::new(w, 0.0),
+        DVec2::new(w, h),
+        DVec2::new(0.0, h),
+    ];
     let window_wall = rng.random_range(0..4);
     for k in 0..4 {
         let (a, c) = (corners[k], corners[(k + 1) % 4]);
@@ -62,25 +67,52 @@ pub(super) fn generate(rng: &mut ChaCha8Rng) -> Option<World> {
     let inner_lo = DVec2::splat(aisle + 0.5);
     let inner_hi = DVec2::new(w - aisle - 0.5, h - aisle - 0.5);
     let desk = DVec2::new(rng.random_range(1.2..2.0), rng.random_range(0.7..0.9));
-    let pitch = DVec2::new(desk.x + rng.random_range(0.7..1.4), desk.y + rng.random_range(1.2..2.0));
+    let pitch = DVec2::new(
+        desk.x + rng.random_range(0.7..1.4),
+        desk.y + rng.random_range(1.2..2.0),
+    );
     let mut y = inner_lo.y + desk.y * 0.5 + 0.4;
     while y + desk.y * 0.5 < inner_hi.y + 0.3 {
         let mut x = inner_lo.x + desk.x * 0.5;
         while x + desk.x * 0.5 < inner_hi.x {
             if rng.random_bool(0.85) {
                 let c = DVec2::new(x, y);
-                let desk_mat = if rng.random_bool(0.8) { "wood" } else { "metal" };
-                if b.add_if_clear(Shape::Box { center: c, size_m: desk, angle_rad: 0.0 }, desk_mat) {
+                let desk_mat = if rng.random_bool(0.8) {
+                    "wood"
+                } else {
+                    "metal"
+                };
+                if b.add_if_clear(
+                    Shape::Box {
+                        center: c,
+                        size_m: desk,
+                        angle_rad: 0.0,
+                    },
+                    desk_mat,
+                ) {
                     for side in [-1.0, 1.0] {
                         if rng.random_bool(0.7) {
-                            let off = DVec2::new(rng.random_range(-0.4..0.4) * desk.x, side * (desk.y * 0.5 + 0.35));
-                            b.add_if_clear(Shape::Circle { center: c + off, radius_m: 0.25 }, "fabric");
+                            let off = DVec2::new(
+                                rng.random_range(-0.4..0.4) * desk.x,
+                                side * (desk.y * 0.5 + 0.35),
+                            );
+                            b.add_if_clear(
+                                Shape::Circle {
+                                    center: c + off,
+                                    radius_m: 0.25,
+                                },
+                                "fabric",
+                            );
                         }
                     }
                 }
             } else if rng.random_bool(0.5) {
                 b.add_if_clear(
-                    Shape::Box { center: DVec2::new(x, y), size_m: DVec2::splat(0.4), angle_rad: 0.0 },
+                    Shape::Box {
+                        center: DVec2::new(x, y),
+                        size_m: DVec2::splat(0.4),
+                        angle_rad: 0.0,
+                    },
                     "concrete",
                 );
             }
@@ -106,14 +138,24 @@ pub(super) fn generate(rng: &mut ChaCha8Rng) -> Option<World> {
                     let wdt = rng.random_range(0.6..1.8);
                     let mat = ["wood", "metal", "plastic"][rng.random_range(0..3)];
                     b.add_if_clear(
-                        Shape::Box { center: base + inward * (0.08 + d * 0.5 + 0.01), size_m: DVec2::new(wdt, d), angle_rad: angle },
+                        Shape::Box {
+                            center: base + inward * (0.08 + d * 0.5 + 0.01),
+                            size_m: DVec2::new(wdt, d),
+                            angle_rad: angle,
+                        },
                         mat,
                     );
                 }
                 1 => {
                     let r: f64 = rng.random_range(0.12..0.25);
                     let r = r.min(band * 0.5).max(0.08);
-                    b.add_if_clear(Shape::Circle { center: base + inward * (0.08 + r + 0.02), radius_m: r }, "plastic");
+                    b.add_if_clear(
+                        Shape::Circle {
+                            center: base + inward * (0.08 + r + 0.02),
+                            radius_m: r,
+                        },
+                        "plastic",
+                    );
                 }
                 _ => {}
             }
@@ -123,8 +165,12 @@ pub(super) fn generate(rng: &mut ChaCha8Rng) -> Option<World> {
 
     // People at their desks or walking across the room.
     for _ in 0..rng.random_range(0..3) {
-        let a = DVec2::new(rng.random_range(inner_lo.x..inner_hi.x), rng.random_range(inner_lo.y..inner_hi.y));
-        let c = a + DVec2::from_angle(rng.random_range(0.0..std::f64::consts::TAU)) * rng.random_range(0.5..2.5);
+        let a = DVec2::new(
+            rng.random_range(inner_lo.x..inner_hi.x),
+            rng.random_range(inner_lo.y..inner_hi.y),
+        );
+        let c = a + DVec2::from_angle(rng.random_range(0.0..std::f64::consts::TAU))
+            * rng.random_range(0.5..2.5);
         b.add_pacer(a, c, rng.random_range(0.4..1.2), rng);
     }
 

@@ -18,11 +18,23 @@ pub(super) fn generate(rng: &mut ChaCha8Rng) -> Option<World> {
     }
     let total = *xs.last()?;
     let mut b = Builder::new();
-    let outer = if rng.random_bool(0.6) { "brick" } else { "concrete" };
+    let outer = if rng.random_bool(0.6) {
+        "brick"
+    } else {
+        "concrete"
+    };
 
     // Outer walls; each room's south and north walls may hold a window.
-    b.wall(vec![DVec2::new(0.0, 0.0), DVec2::new(0.0, depth)], 0.2, outer);
-    b.wall(vec![DVec2::new(total, 0.0), DVec2::new(total, depth)], 0.2, outer);
+    b.wall(
+        vec![DVec2::new(0.0, 0.0), DVec2::new(0.0, depth)],
+        0.2,
+        outer,
+    );
+    b.wall(
+        vec![DVec2::new(total, 0.0), DVec2::new(total, depth)],
+        0.2,
+        outer,
+    );
     for i in 0..rooms {
         for y in [0.0, depth] {
             let (a, c) = (DVec2::new(xs[i], y), DVec2::new(xs[i + 1], y));
@@ -44,8 +56,16 @@ pub(super) fn generate(rng: &mut ChaCha8Rng) -> Option<World> {
         let x = xs[i];
         let door = rng.random_range(0.85..1.0);
         let yc = rng.random_range(0.5 + door * 0.5..depth - 0.5 - door * 0.5);
-        b.wall(vec![DVec2::new(x, 0.0), DVec2::new(x, yc - door * 0.5)], 0.1, "drywall");
-        b.wall(vec![DVec2::new(x, yc + door * 0.5), DVec2::new(x, depth)], 0.1, "drywall");
+        b.wall(
+            vec![DVec2::new(x, 0.0), DVec2::new(x, yc - door * 0.5)],
+            0.1,
+            "drywall",
+        );
+        b.wall(
+            vec![DVec2::new(x, yc + door * 0.5), DVec2::new(x, depth)],
+            0.1,
+            "drywall",
+        );
         // A detour inside the room before heading for the door.
         if rng.random_bool(0.6) && xs[i] - xs[i - 1] > 3.5 {
             route.push(DVec2::new(
@@ -68,34 +88,71 @@ pub(super) fn generate(rng: &mut ChaCha8Rng) -> Option<World> {
         for _ in 0..14 {
             let kind = rng.random_range(0..6);
             let (size, mat) = match kind {
-                0 => (DVec2::new(rng.random_range(1.6..2.2), rng.random_range(0.8..0.95)), "fabric"), // sofa
-                1 => (DVec2::new(rng.random_range(1.4..1.8), rng.random_range(1.9..2.1)), "fabric"), // bed
-                2 => (DVec2::new(rng.random_range(0.9..1.6), rng.random_range(0.5..0.6)), "wood"), // wardrobe
-                3 => (DVec2::new(rng.random_range(0.8..1.4), rng.random_range(0.6..0.9)), "wood"), // table
-                4 => (DVec2::new(rng.random_range(0.9..1.6), rng.random_range(0.35..0.45)), "wood"), // TV stand / shelf
+                0 => (
+                    DVec2::new(rng.random_range(1.6..2.2), rng.random_range(0.8..0.95)),
+                    "fabric",
+                ), // sofa
+                1 => (
+                    DVec2::new(rng.random_range(1.4..1.8), rng.random_range(1.9..2.1)),
+                    "fabric",
+                ), // bed
+                2 => (
+                    DVec2::new(rng.random_range(0.9..1.6), rng.random_range(0.5..0.6)),
+                    "wood",
+                ), // wardrobe
+                3 => (
+                    DVec2::new(rng.random_range(0.8..1.4), rng.random_range(0.6..0.9)),
+                    "wood",
+                ), // table
+                4 => (
+                    DVec2::new(rng.random_range(0.9..1.6), rng.random_range(0.35..0.45)),
+                    "wood",
+                ), // TV stand / shelf
                 _ => (DVec2::splat(rng.random_range(0.3..0.6)), "plastic"), // plant (circle, diameter)
             };
             // Against the south or north wall, or free-standing.
             let placement = rng.random_range(0..3);
-            let cx = rng.random_range(x0 + size.x * 0.5..(x1 - size.x * 0.5).max(x0 + size.x * 0.5 + 0.01));
+            let cx = rng
+                .random_range(x0 + size.x * 0.5..(x1 - size.x * 0.5).max(x0 + size.x * 0.5 + 0.01));
             let cy = match placement {
                 0 => 0.1 + size.y * 0.5 + 0.02,
                 1 => depth - 0.1 - size.y * 0.5 - 0.02,
-                _ => rng.random_range(0.3 + size.y * 0.5..(depth - 0.3 - size.y * 0.5).max(0.31 + size.y * 0.5)),
+                _ => rng.random_range(
+                    0.3 + size.y * 0.5..(depth - 0.3 - size.y * 0.5).max(0.31 + size.y * 0.5),
+                ),
             };
             let c = DVec2::new(cx, cy);
             let shape = if kind == 5 {
-                Shape::Circle { center: c, radius_m: size.x * 0.5 }
+                Shape::Circle {
+                    center: c,
+                    radius_m: size.x * 0.5,
+                }
             } else {
-                Shape::Box { center: c, size_m: size, angle_rad: 0.0 }
+                Shape::Box {
+                    center: c,
+                    size_m: size,
+                    angle_rad: 0.0,
+                }
             };
             if b.add_if_clear(shape, mat) && kind == 3 {
                 // Chairs around a table.
-                for off in [DVec2::new(0.0, size.y * 0.5 + 0.3), DVec2::new(0.0, -size.y * 0.5 - 0.3)] {
+                for off in [
+                    DVec2::new(0.0, size.y * 0.5 + 0.3),
+                    DVec2::new(0.0, -size.y * 0.5 - 0.3),
+                ] {
                     let chair = c + off;
-                    let inside = chair.x > x0 + 0.25 && chair.x < x1 - 0.25 && chair.y > 0.35 && chair.y < depth - 0.35;
+                    let inside = chair.x > x0 + 0.25
+                        && chair.x < x1 - 0.25
+                        && chair.y > 0.35
+                        && chair.y < depth - 0.35;
                     if inside && rng.random_bool(0.6) {
-                        b.add_if_clear(Shape::Circle { center: chair, radius_m: 0.22 }, "wood");
+                        b.add_if_clear(
+                            Shape::Circle {
+                                center: chair,
+                                radius_m: 0.22,
+                            },
+                            "wood",
+                        );
                     }
                 }
             }
@@ -106,7 +163,12 @@ pub(super) fn generate(rng: &mut ChaCha8Rng) -> Option<World> {
     if rng.random_bool(0.3) {
         let i = rng.random_range(0..rooms);
         let a = DVec2::new(rng.random_range(xs[i] + 0.5..xs[i + 1] - 0.5), 0.6);
-        b.add_pacer(a, a + DVec2::new(0.0, depth - 1.2), rng.random_range(0.5..1.0), rng);
+        b.add_pacer(
+            a,
+            a + DVec2::new(0.0, depth - 1.2),
+            rng.random_range(0.5..1.0),
+            rng,
+        );
     }
 
     let speed = rng.random_range(0.3..0.6);

@@ -1,0 +1,403 @@
+//! End-to-end tests: the `bindsim` binary driven as a user drives it, in temporary folders.
+
+use sha2::{Digest, Sha256};
+use std::collections::BTreeMap;
+use std::path::{Path, PathBuf};
+use std::process::{Command, Output, Stdio};
+use std::time::{Duration, Instant};
+
+fn bindsim() -> Command {
+    Command::new(env!("CARGO_BIN_EXE_bindsim"))
+}
+
+fn run(args: &[&str]) -> Output {
+    bindsim().args(args).output().expect("bindsim runs")
+}
+
+fn ok(args: &[&str]) -> Output {
+    let out = run(args);
+    assert!(
+        out.status.success(),
+        "bindsim {args:?} failed: {}",
+        String::from_utf8_lossy(&out.stderr)
+    );
+    out
+}
+
+fn stderr(out: &Output) -> String {
+    String::from_utf8_lossy(&out.stderr).into_owned()
+}
+
+/// SHA-256 of every shard and record file, by name.
+fn shard_hashes(dir: &Path) -> BTreeMap<String, String> {
+    let mut map = BTreeMap::new();
+    for entry in std::fs::read_dir(dir).expect("corpus folder") {
+        let path = entry.expect("entry").path();
+        let name = path
+            .file_name()
+            .expect("name")
+            .to_string_lossy()
+            .into_owned();
+        if name.starts_with("shard-") {
+            let bytes = std::fs::read(&path).expect("readable");
+            let digest = Sha256::digest(&bytes);
+            map.insert(name, digest.iter().map(|b| format!("{b:02x}")).collect());
+        }
+    }
+    map
+}
+
+fn tmp() -> tempfile::TempDir {
+    tempfile::tempdir().expect("temp dir")
+}
+
+fn path_str(p: &Path) -> &str {
+    p.to_str().expect("utf-8 temp path")
+}
+
+fn generate(dir: &Path, extra: &[&str]) -> Output {
+    let mut args = vec![
+        "generate",
+        "--preset",
+        "quick",
+        "--out",
+        path_str(dir),
+        "--quiet",
+    ];
+    args.extend_from_slice(extra);
+    ok(&args)
+}
+
+#[test]
+fn same_seed_gives_identical_shards_whatever_the_thread_count() {
+    let (a, b) = (tmp(), tmp());
+    generate(a.path(), &["--samples", "1000", "--threads", "1"]);
+    generate(b.path(), &["--samples", "1000", "--threads", "2"]);
+    let (ha, hb) = (shard_hashes(a.path()), shard_hashes(b.path()));
+    assert_eq!(ha.len(), 4, "two shards and their records: {ha:?}");
+    assert_eq!(ha, hb);
+    let manifest = |d: &Path| std::fs::read(d.join("manifest.json")).expect("manifest");
+    assert_eq!(manifest(a.path()), manifest(b.path()));
+    // A different seed is a different corpus.
+    let c = tmp();
+    generate(c.path(), &["--samples", "1000", "--seed", "1"]);
+    assert_ne!(shard_hashes(c.path()), ha);
+}
+
+#[test]
+fn shards_of_a_split_run_are_the_shards_of_the_unsharded_run() {
+    let (whole, split) = (tmp(), tmp());
+    generate(whole.path(), &["--samples", "1200"]);
+    let first = generate(
+        split.path(),
+        &["--samples", "1200", "--shard", "0", "--of", "2"],
+    );
+    assert!(stderr(&first).contains("incomplete"), "{}", stderr(&first));
+    // Job 0 made only even shards.
+    assert!(split.path().join("shard-00000.mcap").exists());
+    assert!(!split.path().join("shard-00001.mcap").exists());
+    let second = generate(
+        split.path(),
+        &["--samples", "1200", "--shard", "1", "--of", "2"],
+    );
+    assert!(
+        stderr(&second).contains("corpus complete"),
+        "{}",
+        stderr(&second)
+    );
+    assert_eq!(shard_hashes(whole.path()), shard_hashes(split.path()));
+    let manifest = |d: &Path| std::fs::read(d.join("manifest.json")).expect("manifest");
+    assert_eq!(manifest(whole.path()), manifest(split.path()));
+}
+
+#[test]
+fn a_run_killed_mid_way_and_rerun_finishes_with_identical_shards() {
+    let (reference, killed) = (tmp(), tmp());
+    let args = ["--samples", "3200", "--threads", "1"];
+    generate(reference.path(), &args);
+
+    let mut child = bindsim()
+        .args([
+            "generate",
+            "--preset",
+            "quick",
+            "--out",
+            path_str(killed.path()),
+            "--quiet",
+        ])
+        .args(args)
+        .stdout(Stdio::null())
+        .stderr(Stdio::null())
+        .spawn()
+        .expect("spawn");
+    let deadline = Instant::now() + Duration::from_secs(120);
+    // Wait for the first shard to be finished, then SIGKILL (Child::kill sends SIGKILL).
+    while !killed.path().join("shard-00000.json").exists() {
+        assert!(Instant::now() < deadline, "no shard finished in 120 s");
+        assert!(
+            child.try_wait().expect("poll").is_none(),
+            "finished before it could be killed"
+        );
+        std::thread::sleep(Duration::from_millis(2));
+    }
+    child.kill().expect("SIGKILL");
+    child.wait().expect("reaped");
+    let records = (0..4)
+        .filter(|s| killed.path().join(format!("shard-{s:05}.json")).exists())
+        .count();
+    assert!(records < 4, "the run was not killed mid-way");
+    // Nothing unfinished may look finished: every shard file present has its record...
+    for s in 0..4 {
+        let shard = killed.path().join(format!("shard-{s:05}.mcap"));
+        let record = killed.path().join(format!("shard-{s:05}.json"));
+        assert!(
+            !shard.exists() || record.exists(),
+            "{} without a record",
+            shard.display()
+        );
+    }
+
+    let rerun = generate(killed.path(), &args);
+    assert!(
+        stderr(&rerun).contains("verified and kept"),
+        "{}",
+        stderr(&rerun)
+    );
+    let mut expected = shard_hashes(reference.path());
+    let mut got = shard_hashes(killed.path());
+    // ...and no temporary file survives the rerun.
+    got.retain(|name, _| !name.ends_with(".partial"));
+    expected.retain(|name, _| !name.ends_with(".partial"));
+    assert_eq!(got, expected);
+    assert_eq!(
+        shard_hashes(killed.path()).len(),
+        expected.len(),
+        "stray files left"
+    );
+}
+
+#[test]
+fn inspect_verifies_a_good_corpus_and_names_a_corrupt_shard() {
+    let dir = tmp();
+    generate(dir.path(), &["--samples", "900"]);
+    let good = ok(&["inspect", path_str(dir.path())]);
+    let text = String::from_utf8_lossy(&good.stdout);
+    assert!(text.contains("900 samples"), "{text}");
+    assert!(text.contains("foxglove.LaserScan"), "{text}");
+    assert!(text.contains("2 of 2 shards verify"), "{text}");
+
+    // Flip one byte in the middle of shard 1.
+    let shard = dir.path().join("shard-00001.mcap");
+    let mut bytes = std::fs::read(&shard).expect("shard");
+    let mid = bytes.len() / 2;
+    bytes[mid] ^= 0x55;
+    std::fs::write(&shard, &bytes).expect("write");
+    let bad = run(&["inspect", path_str(dir.path())]);
+    assert_eq!(bad.status.code(), Some(2));
+    let err = stderr(&bad);
+    assert_eq!(err.lines().count(), 1, "{err}");
+    assert!(
+        err.contains("shard-00001.mcap") && err.contains("sha256"),
+        "{err}"
+    );
+
+    // A rerun regenerates the corrupt shard rather than trusting it.
+    generate(dir.path(), &["--samples", "900"]);
+    ok(&["inspect", path_str(dir.path())]);
+}
+
+#[test]
+fn a_folder_holding_another_corpus_is_refused_and_left_alone() {
+    let dir = tmp();
+    generate(dir.path(), &["--samples", "300"]);
+    let before = shard_hashes(dir.path());
+    let out = run(&[
+        "generate",
+        "--preset",
+        "quick",
+        "--out",
+        path_str(dir.path()),
+        "--samples",
+        "300",
+        "--seed",
+        "9",
+    ]);
+    assert_eq!(out.status.code(), Some(2));
+    assert!(stderr(&out).contains("other arguments"), "{}", stderr(&out));
+    assert_eq!(shard_hashes(dir.path()), before);
+}
+
+#[test]
+fn the_official_python_reader_reads_every_message() {
+    let python = Command::new("python3")
+        .args(["-c", "import mcap, mcap_protobuf"])
+        .output();
+    let available = python.map(|o| o.status.success()).unwrap_or(false);
+    if !available {
+        assert!(
+            std::env::var_os("BINDSIM_REQUIRE_PYTHON").is_none(),
+            "BINDSIM_REQUIRE_PYTHON is set but python3 cannot import mcap and mcap_protobuf"
+        );
+        eprintln!("skipped: python3 with mcap and mcap-protobuf-support is not installed");
+        return;
+    }
+    let dir = tmp();
+    generate(dir.path(), &["--samples", "1000"]);
+    let script = PathBuf::from(env!("CARGO_MANIFEST_DIR")).join("tests/python/read_corpus.py");
+    let out = Command::new("python3")
+        .arg(script)
+        .arg(dir.path())
+        .output()
+        .expect("python3 runs");
+    assert!(out.status.success(), "{}", stderr(&out));
+    let report: serde_json::Value = serde_json::from_slice(&out.stdout).expect("json");
+    assert_eq!(report["samples"], 1000);
+    assert_eq!(report["messages"]["/lidar/scan"], 1000);
+    assert_eq!(report["messages"]["/lidar/heatmap"], 1000);
+}
+
+#[test]
+fn malformed_worlds_give_one_line_naming_file_line_and_field() {
+    let fixtures = PathBuf::from(env!("CARGO_MANIFEST_DIR")).join("tests/fixtures/worlds");
+    let cases = [
+        ("bad_toml.toml", 4, "points"),
+        ("unknown_material.toml", 10, "boxes[0].material"),
+        ("self_intersecting_polygon.toml", 8, "polygons[0].points"),
+        ("robot_in_wall.toml", 8, "robot.start"),
+        ("negative_radius.toml", 9, "circles[0].radius_m"),
+        ("nan.toml", 8, "boxes[0].center"),
+        ("unknown_field.toml", 11, "colour"),
+        ("missing_trajectory.toml", 7, "robot.trajectory"),
+    ];
+    for (file, line, field) in cases {
+        let path = fixtures.join(file);
+        let out_dir = tmp();
+        for args in [
+            vec!["worlds", "show", path_str(&path)],
+            vec![
+                "generate",
+                "--world",
+                path_str(&path),
+                "--out",
+                path_str(out_dir.path()),
+            ],
+        ] {
+            let out = run(&args);
+            let err = stderr(&out);
+            assert_eq!(out.status.code(), Some(2), "{file}: {err}");
+            assert_eq!(err.lines().count(), 1, "{file}: {err}");
+            let want = format!("{file}:{line}: {field}: ");
+            assert!(err.contains(&want), "{file}: expected `{want}` in `{err}`");
+            assert!(!err.contains("panicked"), "{err}");
+        }
+        assert!(
+            std::fs::read_dir(out_dir.path())
+                .expect("dir")
+                .next()
+                .is_none(),
+            "{file}: wrote data"
+        );
+    }
+}
+
+#[test]
+fn bad_flags_are_one_line_errors_with_exit_code_2() {
+    let dir = tmp();
+    let d = path_str(dir.path());
+    for args in [
+        vec!["generate", "--preset", "nope", "--out", d],
+        vec![
+            "generate", "--preset", "quick", "--out", d, "--shard", "2", "--of", "2",
+        ],
+        vec![
+            "generate",
+            "--preset",
+            "quick",
+            "--out",
+            d,
+            "--threads",
+            "0",
+        ],
+        vec![
+            "generate",
+            "--preset",
+            "quick",
+            "--out",
+            d,
+            "--samples",
+            "0",
+        ],
+        vec!["generate", "--world", "no-such-world", "--out", d],
+        vec!["generate", "--world", "procedural:castle:1", "--out", d],
+        vec!["inspect", d],
+        vec![
+            "worlds",
+            "render",
+            "hallway",
+            "--out",
+            d,
+            "--px-per-m",
+            "-1",
+        ],
+    ] {
+        let out = run(&args);
+        let err = stderr(&out);
+        assert_eq!(out.status.code(), Some(2), "{args:?}: {err}");
+        assert_eq!(err.lines().count(), 1, "{args:?}: {err}");
+        assert!(err.starts_with("error: "), "{args:?}: {err}");
+    }
+    // clap's own usage errors also exit with 2.
+    assert_eq!(run(&["generate", "--out", d]).status.code(), Some(2));
+}
+
+#[test]
+fn worlds_are_listed_shown_and_rendered() {
+    let list = String::from_utf8_lossy(&ok(&["worlds", "list"]).stdout).into_owned();
+    for name in [
+        "hallway",
+        "office",
+        "flat",
+        "loop",
+        "lab",
+        "procedural:office:SEED",
+    ] {
+        assert!(list.contains(name), "{name} missing from {list}");
+    }
+    let show = String::from_utf8_lossy(&ok(&["worlds", "show", "lab"]).stdout).into_owned();
+    assert!(show.contains("actors       3"), "{show}");
+    let toml =
+        String::from_utf8_lossy(&ok(&["worlds", "show", "loop", "--toml"]).stdout).into_owned();
+    assert!(toml.contains("laps = 2"));
+    let dir = tmp();
+    let png = dir.path().join("office.png");
+    ok(&[
+        "worlds",
+        "render",
+        "procedural:office:3",
+        "--out",
+        path_str(&png),
+    ]);
+    let bytes = std::fs::read(&png).expect("png written");
+    assert_eq!(&bytes[..8], b"\x89PNG\r\n\x1a\n");
+}
+
+#[test]
+fn a_single_world_runs_to_the_end_of_its_route() {
+    let dir = tmp();
+    let out = ok(&[
+        "generate",
+        "--world",
+        "flat",
+        "--out",
+        path_str(dir.path()),
+        "--quiet",
+    ]);
+    assert!(stderr(&out).contains("corpus complete"), "{}", stderr(&out));
+    let manifest: serde_json::Value =
+        serde_json::from_slice(&std::fs::read(dir.path().join("manifest.json")).expect("manifest"))
+            .expect("json");
+    let samples = manifest["samples"].as_u64().expect("count");
+    // The flat's route is ~12.6 m at 0.4 m/s with turns: 30–80 s of 40 Hz scans.
+    assert!((1200..3200).contains(&samples), "{samples}");
+    assert_eq!(manifest["shards"][0]["sequences"][0]["world"], "flat");
+}
