@@ -58,6 +58,9 @@ pub struct GenerateArgs {
     /// Cap the corpus at N samples (the last sequence is cut short).
     #[arg(long, value_name = "N")]
     pub samples: Option<u64>,
+    /// TOML overrides of the grid, LiDAR and simulator settings ([grid], [lidar], [sim]).
+    #[arg(long, value_name = "FILE.toml")]
+    pub config: Option<PathBuf>,
     /// No progress bar.
     #[arg(long)]
     pub quiet: bool,

@@ -346,6 +346,21 @@ fn bad_flags_are_one_line_errors_with_exit_code_2() {
         assert_eq!(err.lines().count(), 1, "{args:?}: {err}");
         assert!(err.starts_with("error: "), "{args:?}: {err}");
     }
+    // A config file with a typo names the file and line.
+    let bad_config = dir.path().join("bad.toml");
+    std::fs::write(&bad_config, "[grid]\nazimuth_binz = 96\n").expect("write");
+    let out = run(&[
+        "generate",
+        "--preset",
+        "quick",
+        "--out",
+        d,
+        "--config",
+        path_str(&bad_config),
+    ]);
+    assert_eq!(out.status.code(), Some(2));
+    assert!(stderr(&out).contains("azimuth_binz"), "{}", stderr(&out));
+    assert_eq!(stderr(&out).lines().count(), 1);
     // clap's own usage errors also exit with 2.
     assert_eq!(run(&["generate", "--out", d]).status.code(), Some(2));
 }
@@ -379,6 +394,26 @@ fn worlds_are_listed_shown_and_rendered() {
     ]);
     let bytes = std::fs::read(&png).expect("png written");
     assert_eq!(&bytes[..8], b"\x89PNG\r\n\x1a\n");
+}
+
+#[test]
+fn a_config_file_overrides_the_grid() {
+    let dir = tmp();
+    let config = dir.path().join("grid.toml");
+    std::fs::write(
+        &config,
+        "[grid]\nazimuth_bins = 96\nrange_bins = 80\nrange_max_m = 4.0\n",
+    )
+    .expect("write");
+    let corpus = dir.path().join("corpus");
+    generate(&corpus, &["--samples", "40", "--config", path_str(&config)]);
+    let manifest: serde_json::Value =
+        serde_json::from_slice(&std::fs::read(corpus.join("manifest.json")).expect("manifest"))
+            .expect("json");
+    assert_eq!(manifest["grid"]["azimuth_bins"], 96);
+    assert_eq!(manifest["grid"]["range_bins"], 80);
+    assert_eq!(manifest["grid"]["range_max_m"], 4.0);
+    ok(&["inspect", path_str(&corpus)]);
 }
 
 #[test]

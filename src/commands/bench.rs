@@ -22,7 +22,7 @@ pub fn generate(
     out: Option<&Path>,
     seed: u64,
 ) -> anyhow::Result<ExitCode> {
-    let config = config_from(Some(preset), None, seed, samples)?;
+    let config = config_from(Some(preset), None, seed, samples, None)?;
     let threads = super::threads(threads)?;
     let temp;
     let dir = match out {

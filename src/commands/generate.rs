@@ -12,12 +12,17 @@ pub fn config_from(
     world: Option<&str>,
     seed: u64,
     samples: Option<u64>,
+    config_file: Option<&std::path::Path>,
 ) -> anyhow::Result<CorpusConfig> {
-    let config = match (preset, world) {
+    let mut config = match (preset, world) {
         (Some(p), None) => CorpusConfig::preset(p, seed).map_err(anyhow::Error::msg)?,
         (None, Some(w)) => CorpusConfig::world(w, seed),
         _ => anyhow::bail!("give exactly one of --preset and --world"),
     };
+    if let Some(path) = config_file {
+        config =
+            corpus::config_file::apply_config_file(config, path).map_err(anyhow::Error::msg)?;
+    }
     Ok(match samples {
         Some(0) => anyhow::bail!("--samples must be at least 1"),
         Some(n) => config.with_max_samples(n),
@@ -65,6 +70,7 @@ pub fn run(args: &GenerateArgs) -> anyhow::Result<ExitCode> {
         args.world.as_deref(),
         args.seed,
         args.samples,
+        args.config.as_deref(),
     )?;
     let shard = args.shard.zip(args.of);
     let options = GenerateOptions {

@@ -1,6 +1,7 @@
 //! Corpora: presets, deterministic sharded generation, and inspection.
 
 pub mod config;
+pub mod config_file;
 pub mod generate;
 pub mod inspect;
 
