@@ -19,4 +19,5 @@
 pub mod corpus;
 pub mod grid;
 pub mod lidar;
+pub mod radar;
 pub mod record;

@@ -28,6 +28,7 @@ pub mod render;
 pub mod robot;
 pub mod shipped;
 pub mod simulator;
+pub mod surfaces;
 pub mod world;
 pub mod world_file;
 

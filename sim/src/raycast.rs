@@ -113,6 +113,32 @@ impl SegmentScene {
     }
 }
 
+impl SegmentScene {
+    /// Faces (both sides of every segment) and edges (every end) for the radar and sonar
+    /// image methods.
+    pub fn surfaces(&self) -> crate::surfaces::Surfaces {
+        let mut s = crate::surfaces::Surfaces {
+            materials: self.materials.clone(),
+            ..Default::default()
+        };
+        for &(a, b, material) in &self.segments {
+            let n = (b - a).normalize().perp();
+            for side in [1.0, -1.0] {
+                s.faces.push(crate::surfaces::Face {
+                    a,
+                    b,
+                    normal: n * side,
+                    material,
+                });
+            }
+            for point in [a, b] {
+                s.edges.push(crate::surfaces::Edge { point, material });
+            }
+        }
+        s
+    }
+}
+
 impl Default for SegmentScene {
     fn default() -> Self {
         Self::new()
