@@ -21,3 +21,4 @@ pub mod grid;
 pub mod lidar;
 pub mod radar;
 pub mod record;
+pub mod sonar;

@@ -3,7 +3,8 @@
 //! Radar multipath and sonar echoes need more than first hits: the image method mirrors
 //! scatterers and the sensor across planar reflectors, and sonar diffracts off convex edges.
 //! [`Surfaces`] lists them once per world: every face of every wall (both sides, offset by
-//! half the thickness), box and polygon, and the convex corners where an edge can diffract.
+//! half the thickness), box and polygon, the convex corners where an edge can diffract, and
+//! the circular posts.
 
 use crate::geometry::{polygon_area, rectangle_corners};
 use crate::material::{MaterialId, MaterialTable};
@@ -32,13 +33,26 @@ pub struct Edge {
     pub material: MaterialId,
 }
 
-/// The faces and edges of a world's static geometry.
+/// A circular post.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct Post {
+    /// Centre, metres.
+    pub center: DVec2,
+    /// Radius, metres.
+    pub radius_m: f64,
+    /// Its material.
+    pub material: MaterialId,
+}
+
+/// The faces, edges and posts of a world's static geometry.
 #[derive(Debug, Clone, Default, PartialEq)]
 pub struct Surfaces {
     /// Planar faces.
     pub faces: Vec<Face>,
     /// Convex edges.
     pub edges: Vec<Edge>,
+    /// Circular posts.
+    pub posts: Vec<Post>,
     /// The materials the ids refer to.
     pub materials: MaterialTable,
 }
@@ -104,8 +118,7 @@ fn convex_corners(points: &[DVec2], material: MaterialId, out: &mut Vec<Edge>) {
 }
 
 impl Surfaces {
-    /// The faces and edges of `world`'s static obstacles (circles have neither: their echo
-    /// comes from their normal-incidence point, which ray casts find).
+    /// The faces, edges and posts of `world`'s static obstacles.
     pub fn of(world: &World) -> Self {
         let mut s = Surfaces {
             materials: world.materials.clone(),
@@ -159,7 +172,11 @@ impl Surfaces {
                     faces_of_ring(points, o.material, &mut s.faces);
                     convex_corners(points, o.material, &mut s.edges);
                 }
-                Shape::Circle { .. } => {}
+                Shape::Circle { center, radius_m } => s.posts.push(Post {
+                    center: *center,
+                    radius_m: *radius_m,
+                    material: o.material,
+                }),
             }
         }
         s

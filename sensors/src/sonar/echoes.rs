@@ -1,0 +1,270 @@
+//! Specular acoustics: which echoes an in-air sonar receives, from where, how strong.
+//!
+//! At 20–80 kHz (λ = 4–17 mm) walls, glass and furniture are acoustic mirrors
+//! (`sensor-reference.md` §5.2), so echoes come from few points, found by geometry rather than
+//! by dense ray casts (Kuc & Siegel, "Physically based simulation model for acoustic sensor
+//! robot navigation", IEEE T-PAMI 9(6), 1987):
+//!
+//! - **Faces** (image source): a plane echoes from the foot of the perpendicular from the
+//!   sensor, amplitude R / 2d (spherical spreading to the image 2d away). Where that foot lies
+//!   off the face, the face's point nearest to it echoes, weighted by the material's specular
+//!   lobe g(2i) = exp(−(2i)² / 2w²) at that point's incidence i — so a wall turned away by more
+//!   than a lobe width goes silent.
+//! - **Posts**: a cylinder echoes from its normal-incidence point; its curvature spreads the
+//!   reflected wave in the horizontal plane (convex mirror, focal length a/2), amplitude
+//!   R/ρ · √(1/2) · √(q/(q+ρ)) with q = aρ/(a+2ρ), ρ the range to the surface — the ray-tube
+//!   form of geometrical acoustics, reducing to R/2ρ for a plane.
+//! - **Two bounces** (second-order images of the sensor over every ordered pair of faces): a
+//!   90° corner retro-reflects from its corner point for any view inside it; other pairs give
+//!   multi-bounce phantoms, e.g. across a corridor.
+//! - **Edges** diffract weakly: a convex corner echoes omnidirectionally at a fixed
+//!   [`EDGE_DIFFRACTION_DB`] below a plane at the same range.
+//!
+//! Every leg is checked for occlusion with a ray cast. The emitter and microphones are taken
+//! as omnidirectional in azimuth apart from a cos θ factor each way (their patterns are not
+//! in the reference sheet).
+
+use glam::DVec2;
+use sim::surfaces::Surfaces;
+use sim::{Pose2, RayCaster};
+
+/// Edge diffraction below a plane at the same range, dB: SonoTraceUE's default diffraction
+/// strength (0.025–0.05) against its specular strength (8–10), `sensor-reference.md` §5.2.
+pub const EDGE_DIFFRACTION_DB: f64 = -45.0;
+
+/// One echo, in the sensor frame.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct Echo {
+    /// Path from the emitter to the last reflection point, metres.
+    pub outbound_m: f64,
+    /// The last reflection point (sensor frame, in the array's plane), metres.
+    pub point: DVec2,
+    /// Pressure amplitude at the array (re 1 m from the emitter), before air absorption.
+    pub amplitude: f64,
+}
+
+impl Echo {
+    /// Total path emitter → … → array centre, metres.
+    pub fn path_m(&self) -> f64 {
+        self.outbound_m + self.point.length()
+    }
+
+    /// Arrival azimuth, radians.
+    pub fn azimuth_rad(&self) -> f64 {
+        self.point.y.atan2(self.point.x)
+    }
+}
+
+/// A moving disc (a person) at its position now.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct Disc {
+    /// Centre, world frame, metres.
+    pub center: DVec2,
+    /// Radius, metres.
+    pub radius_m: f64,
+    /// Pressure reflection coefficient.
+    pub reflectance: f64,
+}
+
+fn lobe(two_i_rad: f64, width_deg: f64) -> f64 {
+    let w = width_deg.to_radians().max(1e-3);
+    (-(two_i_rad * two_i_rad) / (2.0 * w * w)).exp()
+}
+
+/// One-way directivity over the sensor-frame bearing.
+fn directivity(bearing: f64) -> f64 {
+    bearing.cos().max(0.0)
+}
+
+fn visible(scene: &dyn RayCaster, from: DVec2, to: DVec2, slack_m: f64, rays: &mut u64) -> bool {
+    let d = to - from;
+    let len = d.length();
+    if len < 1e-6 {
+        return true;
+    }
+    *rays += 1;
+    scene
+        .cast_ray(from, d / len, len)
+        .is_none_or(|hit| hit.range_m >= len - slack_m)
+}
+
+/// Every echo of the scene from the sensor pose, within `max_range_m` (half the path).
+pub fn echoes(
+    scene: &dyn RayCaster,
+    surfaces: &Surfaces,
+    discs: &[Disc],
+    world_from_sensor: Pose2,
+    max_range_m: f64,
+    rays: &mut u64,
+) -> Vec<Echo> {
+    let s = world_from_sensor.translation();
+    let sensor_from_world = world_from_sensor.inverse();
+    let local = |p: DVec2| sensor_from_world.transform_point(p);
+    let bearing = |p: DVec2| {
+        let q = local(p);
+        q.y.atan2(q.x)
+    };
+    let mut out = Vec::new();
+
+    // Faces: the image source, or the nearest point weighted by the lobe.
+    for f in &surfaces.faces {
+        let d = f.side(s);
+        if d <= 0.0 {
+            continue;
+        }
+        let foot = s - f.normal * d;
+        let ab = f.b - f.a;
+        let t = ((foot - f.a).dot(ab) / ab.length_squared()).clamp(0.0, 1.0);
+        let p = f.a + ab * t;
+        let range = s.distance(p);
+        if range > max_range_m || range < 1e-3 {
+            continue;
+        }
+        let m = surfaces.materials.get(f.material).sonar;
+        let cos_i = ((s - p).dot(f.normal) / range).clamp(-1.0, 1.0);
+        let g = lobe(2.0 * cos_i.acos(), m.lobe_width_deg);
+        if g < 1e-6 || !visible(scene, s, p + f.normal * 1e-3, 0.01, rays) {
+            continue;
+        }
+        let b = bearing(p);
+        out.push(Echo {
+            outbound_m: range,
+            point: local(p),
+            amplitude: m.reflectance * g / (2.0 * range) * directivity(b).powi(2),
+        });
+    }
+
+    // Posts and people: the normal-incidence point of a convex cylinder.
+    let posts = surfaces.posts.iter().map(|p| {
+        (
+            p.center,
+            p.radius_m,
+            surfaces.materials.get(p.material).sonar.reflectance,
+        )
+    });
+    for (c, a, refl) in posts.chain(discs.iter().map(|d| (d.center, d.radius_m, d.reflectance))) {
+        let dist = s.distance(c);
+        if dist <= a + 1e-3 {
+            continue;
+        }
+        let rho = dist - a;
+        if rho > max_range_m {
+            continue;
+        }
+        let p = c + (s - c) / dist * a;
+        if !visible(scene, s, p, 0.01, rays) {
+            continue;
+        }
+        let q = a * rho / (a + 2.0 * rho);
+        let amp = refl / rho * std::f64::consts::FRAC_1_SQRT_2 * (q / (q + rho)).sqrt();
+        let b = bearing(p);
+        out.push(Echo {
+            outbound_m: rho,
+            point: local(p),
+            amplitude: amp * directivity(b).powi(2),
+        });
+    }
+
+    // Two bounces: image of the sensor across face 1, then face 2.
+    for (i, f1) in surfaces.faces.iter().enumerate() {
+        if f1.side(s) <= 0.0 {
+            continue;
+        }
+        let s1 = f1.mirror(s);
+        for (j, f2) in surfaces.faces.iter().enumerate() {
+            if i == j {
+                continue;
+            }
+            let s12 = f2.mirror(s1);
+            // Arriving at the sensor from the last bounce B2 on face 2, which is seen along
+            // the line to S12; B1 on face 1 lies on the line from B2 to S1.
+            let Some(b2) = crossing(f2, s, s12) else {
+                continue;
+            };
+            let Some(b1) = crossing(f1, b2, s1) else {
+                continue;
+            };
+            if f2.side(s) <= 0.0 || f2.side(b1) < -1e-3 {
+                continue;
+            }
+            let total = s.distance(s12);
+            if 0.5 * total > max_range_m {
+                continue;
+            }
+            if !visible(scene, s, b1 + f1.normal * 1e-3, 0.01, rays)
+                || !visible(
+                    scene,
+                    b1 + f1.normal * 1e-3,
+                    b2 + f2.normal * 1e-3,
+                    0.01,
+                    rays,
+                )
+                || !visible(scene, s, b2 + f2.normal * 1e-3, 0.01, rays)
+            {
+                continue;
+            }
+            let m1 = surfaces.materials.get(f1.material).sonar;
+            let m2 = surfaces.materials.get(f2.material).sonar;
+            out.push(Echo {
+                outbound_m: s.distance(b1) + b1.distance(b2),
+                point: local(b2),
+                amplitude: m1.reflectance * m2.reflectance / total
+                    * directivity(bearing(b1))
+                    * directivity(bearing(b2)),
+            });
+        }
+    }
+
+    // Edges diffract.
+    let k = 10f64.powf(EDGE_DIFFRACTION_DB / 20.0);
+    for e in &surfaces.edges {
+        let range = s.distance(e.point);
+        if range > max_range_m || range < 1e-3 || !visible(scene, s, e.point, 0.02, rays) {
+            continue;
+        }
+        let m = surfaces.materials.get(e.material).sonar;
+        out.push(Echo {
+            outbound_m: range,
+            point: local(e.point),
+            amplitude: k * m.reflectance / (2.0 * range) * directivity(bearing(e.point)).powi(2),
+        });
+    }
+    merge_coincident(out)
+}
+
+/// Where the segment `p`→`q` crosses the face, the face's ends included to within 5 mm: a
+/// point transceiver looking into a 90° corner is reached only by the double bounce through
+/// the corner itself (its second-order image is the sensor mirrored through the corner point).
+fn crossing(f: &sim::surfaces::Face, p: DVec2, q: DVec2) -> Option<DVec2> {
+    let (dp, dq) = (f.side(p), f.side(q));
+    let x = if dp.abs() < 1e-9 {
+        // `p` lies on the face's line (the corner point itself).
+        p
+    } else if dp * dq < 0.0 {
+        p + (q - p) * (dp / (dp - dq))
+    } else {
+        return None;
+    };
+    let len = f.length();
+    let t = (x - f.a).dot(f.b - f.a) / (len * len);
+    let tol = 0.005 / len;
+    (t > -tol && t < 1.0 + tol).then_some(x)
+}
+
+/// Keeps one of echoes that arrive at the same time from the same point: the two orders of a
+/// corner's double bounce are two halves of one retro-reflected beam, not two echoes.
+fn merge_coincident(mut echoes: Vec<Echo>) -> Vec<Echo> {
+    echoes.sort_by(|a, b| a.path_m().total_cmp(&b.path_m()));
+    let mut out: Vec<Echo> = Vec::with_capacity(echoes.len());
+    for e in echoes {
+        if let Some(last) = out.last_mut()
+            && (last.path_m() - e.path_m()).abs() < 1e-3
+            && last.point.distance(e.point) < 1e-3
+        {
+            last.amplitude = last.amplitude.max(e.amplitude);
+            continue;
+        }
+        out.push(e);
+    }
+    out
+}
