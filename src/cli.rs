@@ -76,6 +76,15 @@ pub struct InspectArgs {
     /// Print the report as JSON instead of a table.
     #[arg(long)]
     pub json: bool,
+    /// Also draw consecutive samples (LiDAR | radar | sonar, ground truth in red) to a PNG.
+    #[arg(long, value_name = "FILE.png")]
+    pub png: Option<PathBuf>,
+    /// First sample drawn (index into the corpus).
+    #[arg(long, value_name = "K", default_value_t = 0, requires = "png")]
+    pub from: u64,
+    /// Number of samples drawn.
+    #[arg(long, value_name = "N", default_value_t = 6, requires = "png")]
+    pub rows: usize,
 }
 
 #[derive(Debug, Subcommand)]

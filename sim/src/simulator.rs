@@ -208,6 +208,13 @@ impl Simulator {
         Pose2::new(t.x as f64, t.y as f64, body.rotation().angle() as f64)
     }
 
+    /// Ground-truth velocity of the base: linear (world frame, m/s) and angular (rad/s).
+    pub fn velocity(&self) -> (DVec2, f64) {
+        let body = &self.physics.bodies[self.robot];
+        let v = body.linvel();
+        (DVec2::new(v.x as f64, v.y as f64), body.angvel() as f64)
+    }
+
     /// Wheel-odometry estimate of the robot pose (identity at the start).
     pub fn odom_from_robot(&self) -> Pose2 {
         self.odometry.odom_from_robot()

@@ -76,6 +76,26 @@ pub fn run(args: &InspectArgs) -> anyhow::Result<ExitCode> {
             report.shards.len()
         );
     }
+    if let Some(png) = &args.png {
+        if args.rows == 0 || args.rows > 64 {
+            anyhow::bail!("--rows must be in 1..=64, got {}", args.rows);
+        }
+        let strip = sensors::corpus::strip::render_strip(&args.dir, args.from, args.rows)?;
+        std::fs::write(png, &strip.png).map_err(|e| anyhow::anyhow!("{}: {e}", png.display()))?;
+        eprintln!(
+            "wrote {}: {} samples of sequence {} ({}), columns {}{}",
+            png.display(),
+            strip.rows,
+            strip.sequence.index,
+            strip.sequence.world,
+            strip.columns.join(" | "),
+            if strip.overlay {
+                "; red: ground-truth geometry"
+            } else {
+                "; no overlay (the world could not be loaded)"
+            }
+        );
+    }
     let mut failed = false;
     for s in &report.shards {
         if let Some(p) = &s.problem {

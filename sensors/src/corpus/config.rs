@@ -7,9 +7,34 @@
 
 use crate::grid::Grid;
 use crate::lidar::LidarConfig;
+use crate::radar::RadarConfig;
+use crate::sonar::SonarConfig;
 use serde::{Deserialize, Serialize};
 use sim::SimConfig;
 use sim::procedural::Kind;
+
+/// A sensor modality.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, PartialOrd, Ord, Hash, Serialize, Deserialize)]
+#[serde(rename_all = "lowercase")]
+pub enum Modality {
+    /// Hokuyo UST-20LX, 40 Hz.
+    Lidar,
+    /// TI IWR1443, 30 Hz.
+    Radar,
+    /// eRTIS, 10 Hz.
+    Sonar,
+}
+
+impl Modality {
+    /// The name used in topics and frames.
+    pub fn name(self) -> &'static str {
+        match self {
+            Modality::Lidar => "lidar",
+            Modality::Radar => "radar",
+            Modality::Sonar => "sonar",
+        }
+    }
+}
 
 /// Where the sequences' worlds come from.
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
@@ -23,6 +48,25 @@ pub enum WorldSource {
         /// The world.
         world: String,
     },
+    /// One sequence per listed world, each driven to the end of its route; split `eval`.
+    Held {
+        /// The worlds.
+        worlds: Vec<String>,
+    },
+}
+
+/// How the sensors' frames are recorded.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize)]
+#[serde(tag = "kind", rename_all = "snake_case", deny_unknown_fields)]
+pub enum Recording {
+    /// A sample per frame of the anchor sensor, with the other sensors' nearest frames
+    /// (skew at most half their period) and a `/pairing` record of the skews.
+    Paired {
+        /// The sensor whose frames define the samples (the slowest one).
+        anchor: Modality,
+    },
+    /// Every frame of every sensor at its own rate (for SLAM evaluation).
+    Native,
 }
 
 /// The effective configuration of a corpus, written into its manifest.
@@ -35,6 +79,10 @@ pub struct CorpusConfig {
     pub seed: u64,
     /// Where worlds come from.
     pub worlds: WorldSource,
+    /// The sensors recorded (always LiDAR, the binding modality).
+    pub modalities: Vec<Modality>,
+    /// How frames are recorded.
+    pub recording: Recording,
     /// Number of sequences.
     pub sequences: u64,
     /// Samples per sequence; `None` runs each sequence until the robot's task ends.
@@ -49,6 +97,10 @@ pub struct CorpusConfig {
     pub grid: Grid,
     /// The LiDAR.
     pub lidar: LidarConfig,
+    /// The radar.
+    pub radar: RadarConfig,
+    /// The sonar.
+    pub sonar: SonarConfig,
     /// The simulator.
     pub sim: SimConfig,
 }
@@ -66,15 +118,42 @@ pub const PRESETS: &[(&str, &str)] = &[
         "quick",
         "3,200 LiDAR samples: 16 sequences of 200 scans in procedural worlds; 64x64 grid (tests and demos)",
     ),
+    (
+        "paired",
+        "50,000 synchronised LiDAR + radar + sonar samples at the sonar's 10 Hz: 200 sequences of 250 in procedural worlds; 128x128 grid",
+    ),
+    (
+        "paired-radar",
+        "50,000 LiDAR + radar samples at the radar's 30 Hz: 200 sequences of 250; 128x128 grid",
+    ),
+    (
+        "paired-sonar",
+        "50,000 LiDAR + sonar samples at 10 Hz: 200 sequences of 250; 128x128 grid",
+    ),
+    (
+        "quick-paired",
+        "3,000 LiDAR + radar + sonar samples: 12 sequences of 250; 64x64 grid (tests and demos)",
+    ),
+    (
+        "eval",
+        "held-out shipped worlds (hallway, office, flat, loop, lab) driven end to end, every sensor at its own rate, split eval; 128x128 grid",
+    ),
 ];
 
+/// The shipped worlds of the `eval` preset (never used by the training presets, whose worlds
+/// are procedural).
+pub const EVAL_WORLDS: [&str; 5] = ["hallway", "office", "flat", "loop", "lab"];
+
 impl CorpusConfig {
-    /// The named preset with root `seed`.
-    pub fn preset(name: &str, seed: u64) -> Result<Self, String> {
-        let base = CorpusConfig {
-            preset: name.to_string(),
+    fn base(preset: &str, seed: u64) -> Self {
+        CorpusConfig {
+            preset: preset.to_string(),
             seed,
             worlds: WorldSource::Procedural,
+            modalities: vec![Modality::Lidar],
+            recording: Recording::Paired {
+                anchor: Modality::Lidar,
+            },
             sequences: 0,
             samples_per_sequence: Some(200),
             max_samples: None,
@@ -82,8 +161,24 @@ impl CorpusConfig {
             val_every: 10,
             grid: Grid::default(),
             lidar: LidarConfig::default(),
+            radar: RadarConfig::default(),
+            sonar: SonarConfig::default(),
             sim: SimConfig::default(),
+        }
+    }
+
+    /// The named preset with root `seed`.
+    pub fn preset(name: &str, seed: u64) -> Result<Self, String> {
+        let base = Self::base(name, seed);
+        let paired = |modalities: Vec<Modality>, anchor: Modality| CorpusConfig {
+            modalities,
+            recording: Recording::Paired { anchor },
+            sequences: 200,
+            samples_per_sequence: Some(250),
+            sequences_per_shard: 5,
+            ..Self::base(name, seed)
         };
+        use Modality::{Lidar, Radar, Sonar};
         match name {
             "pretrain" => Ok(CorpusConfig {
                 sequences: 1000,
@@ -93,6 +188,26 @@ impl CorpusConfig {
                 sequences: 16,
                 sequences_per_shard: 4,
                 grid: Grid::quick(),
+                ..base
+            }),
+            "paired" => Ok(paired(vec![Lidar, Radar, Sonar], Sonar)),
+            "paired-radar" => Ok(paired(vec![Lidar, Radar], Radar)),
+            "paired-sonar" => Ok(paired(vec![Lidar, Sonar], Sonar)),
+            "quick-paired" => Ok(CorpusConfig {
+                sequences: 12,
+                sequences_per_shard: 3,
+                grid: Grid::quick(),
+                ..paired(vec![Lidar, Radar, Sonar], Sonar)
+            }),
+            "eval" => Ok(CorpusConfig {
+                worlds: WorldSource::Held {
+                    worlds: EVAL_WORLDS.iter().map(|w| w.to_string()).collect(),
+                },
+                modalities: vec![Lidar, Radar, Sonar],
+                recording: Recording::Native,
+                sequences: EVAL_WORLDS.len() as u64,
+                samples_per_sequence: None,
+                sequences_per_shard: 1,
                 ..base
             }),
             other => Err(format!(
@@ -106,22 +221,19 @@ impl CorpusConfig {
         }
     }
 
-    /// One sequence through one world, until the robot's task ends.
+    /// One sequence through one world, until the robot's task ends: every sensor at its own
+    /// rate, as `eval` records.
     pub fn world(world: &str, seed: u64) -> Self {
         CorpusConfig {
-            preset: "world".to_string(),
-            seed,
             worlds: WorldSource::Named {
                 world: world.to_string(),
             },
+            modalities: vec![Modality::Lidar, Modality::Radar, Modality::Sonar],
+            recording: Recording::Native,
             sequences: 1,
             samples_per_sequence: None,
-            max_samples: None,
             sequences_per_shard: 1,
-            val_every: 10,
-            grid: Grid::default(),
-            lidar: LidarConfig::default(),
-            sim: SimConfig::default(),
+            ..Self::base("world", seed)
         }
     }
 
@@ -134,10 +246,28 @@ impl CorpusConfig {
         self
     }
 
+    /// Whether the corpus records `m`.
+    pub fn has(&self, m: Modality) -> bool {
+        self.modalities.contains(&m)
+    }
+
     /// Checks the configuration; the error names the bad field.
     pub fn validate(&self) -> Result<(), String> {
         self.grid.validate()?;
         self.lidar.validate()?;
+        self.radar.validate()?;
+        self.sonar.validate()?;
+        if !self.has(Modality::Lidar) {
+            return Err("every corpus records LiDAR, the binding modality".into());
+        }
+        if let Recording::Paired { anchor } = self.recording
+            && !self.has(anchor)
+        {
+            return Err(format!(
+                "the anchor {} is not among the modalities",
+                anchor.name()
+            ));
+        }
         if self.sequences == 0 {
             return Err("the corpus has no sequences".into());
         }
@@ -150,19 +280,19 @@ impl CorpusConfig {
         if self.val_every == 0 {
             return Err("val_every must be at least 1".into());
         }
-        if self.sim.step_ns <= 0 || self.lidar_period_ns() % self.sim.step_ns != 0 {
-            return Err(format!(
-                "the LiDAR period ({} ns) must be a whole number of simulator steps ({} ns)",
-                self.lidar_period_ns(),
-                self.sim.step_ns
-            ));
+        if self.sim.step_ns <= 0 {
+            return Err("sim.step_ns must be positive".into());
         }
         Ok(())
     }
 
-    /// The LiDAR scan period, nanoseconds.
-    pub fn lidar_period_ns(&self) -> i64 {
-        (1e9 / self.lidar.rate_hz).round() as i64
+    /// Frame period of `m`, nanoseconds.
+    pub fn period_ns(&self, m: Modality) -> i64 {
+        match m {
+            Modality::Lidar => (1e9 / self.lidar.rate_hz).round() as i64,
+            Modality::Radar => self.radar.period_ns(),
+            Modality::Sonar => self.sonar.period_ns(),
+        }
     }
 
     /// Canonical JSON of the configuration.
@@ -183,21 +313,31 @@ impl CorpusConfig {
             (Some(per), None) => Some(per),
             (None, max) => max,
         };
+        let unit = |tag: &[u8]| (mix(seed, index, tag) >> 11) as f64 / (1u64 << 53) as f64;
         let (world, start_fraction) = match &self.worlds {
             WorldSource::Procedural => {
                 let kind = Kind::ALL[(mix(seed, index, b"kind") % Kind::ALL.len() as u64) as usize];
                 let world_seed = mix(seed, index, b"world") % 1_000_000_000;
-                let fraction = (mix(seed, index, b"start") >> 11) as f64 / (1u64 << 53) as f64;
-                (format!("procedural:{kind}:{world_seed}"), 0.6 * fraction)
+                (
+                    format!("procedural:{kind}:{world_seed}"),
+                    0.6 * unit(b"start"),
+                )
             }
             WorldSource::Named { world } => (world.clone(), 0.0),
+            WorldSource::Held { worlds } => (worlds[index as usize % worlds.len()].clone(), 0.0),
         };
-        let split =
-            if mix(seed, index, b"split").is_multiple_of(self.val_every) && self.sequences > 1 {
-                "val"
-            } else {
-                "train"
-            };
+        let split = if matches!(self.worlds, WorldSource::Held { .. }) {
+            "eval"
+        } else if mix(seed, index, b"split").is_multiple_of(self.val_every) && self.sequences > 1 {
+            "val"
+        } else {
+            "train"
+        };
+        // Free-running sensor clocks: each starts at its own random phase.
+        let offsets_ns = [Modality::Lidar, Modality::Radar, Modality::Sonar].map(|m| {
+            let tag = [b"phase-".as_slice(), m.name().as_bytes()].concat();
+            (unit(&tag) * self.period_ns(m) as f64) as i64
+        });
         SequencePlan {
             index,
             world,
@@ -206,6 +346,7 @@ impl CorpusConfig {
             split: split.to_string(),
             sim_seed: mix(seed, index, b"sim"),
             sensor_seed: mix(seed, index, b"lidar"),
+            offsets_ns,
         }
     }
 
@@ -227,12 +368,14 @@ pub struct SequencePlan {
     pub start_fraction: f64,
     /// Samples to record; `None` until the task ends.
     pub samples: Option<u64>,
-    /// `train` or `val`.
+    /// `train`, `val` or `eval`.
     pub split: String,
     /// Seed of the simulator (slip, odometry, exploration).
     pub sim_seed: u64,
     /// Seed of the sensor noise.
     pub sensor_seed: u64,
+    /// Clock phase of LiDAR, radar and sonar, nanoseconds in [0, period).
+    pub offsets_ns: [i64; 3],
 }
 
 /// A 64-bit hash of (seed, index, tag): SplitMix64's finaliser (Steele, Lea & Flood,
@@ -289,6 +432,28 @@ mod tests {
             .count();
         assert!((60..=140).contains(&val), "{val}");
         assert_eq!(c.sequence(17), c.sequence(17));
+    }
+
+    #[test]
+    fn paired_presets_have_50k_samples_and_eval_holds_the_shipped_worlds() {
+        for name in ["paired", "paired-radar", "paired-sonar"] {
+            let c = CorpusConfig::preset(name, 0).expect("known");
+            assert_eq!(
+                c.sequences * c.samples_per_sequence.expect("fixed"),
+                50_000,
+                "{name}"
+            );
+            assert!(c.validate().is_ok());
+        }
+        let eval = CorpusConfig::preset("eval", 0).expect("known");
+        let worlds: Vec<String> = (0..eval.sequences)
+            .map(|i| eval.sequence(i).world)
+            .collect();
+        assert_eq!(worlds, EVAL_WORLDS.map(String::from).to_vec());
+        assert!((0..eval.sequences).all(|i| eval.sequence(i).split == "eval"));
+        // Training presets never draw a shipped world.
+        let paired = CorpusConfig::preset("paired", 0).expect("known");
+        assert!((0..paired.sequences).all(|i| paired.sequence(i).world.starts_with("procedural:")));
     }
 
     #[test]

@@ -11,26 +11,21 @@
 //!   present and says whether the corpus is complete.
 
 use super::CorpusError;
-use super::config::{CorpusConfig, MAX_SEQUENCE_NS, SequencePlan, WorldSource};
-use crate::lidar::Lidar;
+use super::config::{CorpusConfig, Modality, WorldSource};
+use super::sequence::{Counters, Sensors, write_sequence};
 use crate::record::manifest::{
-    MANIFEST_FORMAT, Manifest, SequenceRecord, ShardRecord, ToolRecord, TopicRecord, read_json,
-    write_json,
+    MANIFEST_FORMAT, Manifest, ShardRecord, ToolRecord, TopicRecord, read_json, write_json,
 };
-use crate::record::messages;
 use crate::record::writer::{ShardWriter, hex, partial_path, sha256_file};
 use crate::record::{
-    TOPIC_GROUND_TRUTH, TOPIC_LIDAR_HEATMAP, TOPIC_LIDAR_SCAN, TOPIC_ODOMETRY, TOPIC_TF,
-    log_time_ns,
+    TOPIC_GROUND_TRUTH, TOPIC_LIDAR_HEATMAP, TOPIC_LIDAR_SCAN, TOPIC_ODOMETRY, TOPIC_PAIRING,
+    TOPIC_RADAR_HEATMAP, TOPIC_SONAR_HEATMAP, TOPIC_TF,
 };
-use rand::SeedableRng;
-use rand_chacha::ChaCha8Rng;
 use rayon::prelude::*;
 use sha2::{Digest, Sha256};
-use sim::Simulator;
 use std::collections::BTreeMap;
 use std::path::{Path, PathBuf};
-use std::sync::atomic::{AtomicU64, Ordering};
+use std::sync::atomic::Ordering;
 
 /// Name and version written into every shard and manifest.
 pub const TOOL_NAME: &str = "bindsim";
@@ -57,8 +52,10 @@ pub struct GenerateReport {
     pub samples_written: u64,
     /// Samples in the skipped shards.
     pub samples_skipped: u64,
-    /// LiDAR rays cast by this run.
+    /// Rays cast by this run's sensors.
     pub rays_cast: u64,
+    /// Frames this run captured per modality (LiDAR, radar, sonar).
+    pub frames: [u64; 3],
     /// Bytes this run wrote into shards.
     pub bytes_written: u64,
     /// Whether every shard of the corpus is now present.
@@ -82,14 +79,14 @@ pub fn config_sha256(config: &CorpusConfig) -> String {
     hex(&Sha256::digest(config.to_json().to_string().as_bytes()))
 }
 
-/// The topics a LiDAR corpus holds.
-pub fn lidar_topics() -> Vec<TopicRecord> {
+/// The topics a corpus of `config` holds.
+pub fn topics(config: &CorpusConfig) -> Vec<TopicRecord> {
     let t = |topic: &str, schema: &str, description: &str| TopicRecord {
         topic: topic.into(),
         schema: schema.into(),
         description: description.into(),
     };
-    vec![
+    let mut out = vec![
         t(
             TOPIC_LIDAR_SCAN,
             "foxglove.LaserScan",
@@ -100,22 +97,48 @@ pub fn lidar_topics() -> Vec<TopicRecord> {
             "foxglove.RawImage",
             "LiDAR range-azimuth heatmap on the shared grid (mono8)",
         ),
+    ];
+    if config.has(Modality::Radar) {
+        out.push(t(
+            TOPIC_RADAR_HEATMAP,
+            "foxglove.RawImage",
+            "IWR1443 range-azimuth heatmap on the shared grid (mono8, dB above noise)",
+        ));
+    }
+    if config.has(Modality::Sonar) {
+        out.push(t(
+            TOPIC_SONAR_HEATMAP,
+            "foxglove.RawImage",
+            "eRTIS energyscape on the shared grid (mono8, dB above noise)",
+        ));
+    }
+    if config.modalities.len() > 1
+        && matches!(config.recording, super::config::Recording::Paired { .. })
+    {
+        out.push(t(
+            TOPIC_PAIRING,
+            "bindsim.Pairing",
+            "per paired sample: capture time and skew of each member frame (JSON)",
+        ));
+    }
+    out.extend([
         t(
             TOPIC_GROUND_TRUTH,
             "foxglove.PoseInFrame",
-            "ground-truth pose of base_link in world",
+            "ground-truth pose of base_link in world at every capture",
         ),
         t(
             TOPIC_ODOMETRY,
             "foxglove.PoseInFrame",
-            "wheel-odometry pose of base_link in odom",
+            "wheel-odometry pose of base_link in odom at every capture",
         ),
         t(
             TOPIC_TF,
             "foxglove.FrameTransform",
-            "world->base_link per sample, base_link->lidar per sequence",
+            "world->base_link at every capture, base_link->sensors per sequence",
         ),
-    ]
+    ]);
+    out
 }
 
 /// Generates (or resumes) the corpus of `config` in `out`.
@@ -133,8 +156,16 @@ pub fn generate(
             "--shard {k} --of {n}: need 0 <= K < N"
         )));
     }
-    if let WorldSource::Named { world } = &config.worlds {
-        sim::world_file::load_world(world).map_err(CorpusError::World)?;
+    match &config.worlds {
+        WorldSource::Named { world } => {
+            sim::world_file::load_world(world).map_err(CorpusError::World)?;
+        }
+        WorldSource::Held { worlds } => {
+            for w in worlds {
+                sim::world_file::load_world(w).map_err(CorpusError::World)?;
+            }
+        }
+        WorldSource::Procedural => {}
     }
     std::fs::create_dir_all(out).map_err(|e| CorpusError::io(out, e))?;
     let fingerprint = config_sha256(config);
@@ -150,7 +181,7 @@ pub fn generate(
             CorpusError::Config(format!("cannot start {} threads: {e}", options.threads))
         })?;
 
-    let rays = AtomicU64::new(0);
+    let counters = Counters::default();
     let results: Vec<Result<(ShardRecord, bool), CorpusError>> = pool.install(|| {
         mine.par_iter()
             .map(|&s| {
@@ -158,13 +189,14 @@ pub fn generate(
                     progress(record.samples);
                     return Ok((record, false));
                 }
-                let record = write_shard(config, &fingerprint, out, s, progress, &rays)?;
+                let record = write_shard(config, &fingerprint, out, s, progress, &counters)?;
                 Ok((record, true))
             })
             .collect()
     });
     let mut report = GenerateReport {
-        rays_cast: rays.load(Ordering::Relaxed),
+        rays_cast: counters.rays.load(Ordering::Relaxed),
+        frames: [0, 1, 2].map(|i| counters.frames[i].load(Ordering::Relaxed)),
         ..Default::default()
     };
     for r in results {
@@ -232,7 +264,7 @@ fn write_shard(
     out: &Path,
     s: u64,
     progress: &(dyn Fn(u64) + Sync),
-    rays: &AtomicU64,
+    counters: &Counters,
 ) -> Result<ShardRecord, CorpusError> {
     let shard_path = out.join(shard_file(s));
     let record_path = out.join(shard_record_file(s));
@@ -243,10 +275,24 @@ fn write_shard(
         }
     }
     let mut writer = ShardWriter::create(&shard_path, &format!("{TOOL_NAME} {TOOL_VERSION}"))?;
+    let sensors = Sensors::new(config);
     let mut sequences = Vec::new();
     for index in config.shard_sequences(s) {
         let plan = config.sequence(index);
-        sequences.push(write_sequence(config, &plan, &mut writer, progress, rays)?);
+        sequences.push(write_sequence(
+            config,
+            &sensors,
+            &plan,
+            &mut writer,
+            progress,
+            counters,
+        )?);
+    }
+    let mut frames = BTreeMap::new();
+    for q in &sequences {
+        for (m, n) in &q.frames {
+            *frames.entry(m.clone()).or_insert(0) += n;
+        }
     }
     let written = writer.finish()?;
     let record = ShardRecord {
@@ -254,109 +300,13 @@ fn write_shard(
         file: shard_file(s),
         config_sha256: fingerprint.to_string(),
         samples: sequences.iter().map(|q| q.samples).sum(),
+        frames,
         messages: written.messages,
         bytes: written.bytes,
         sha256: written.sha256,
         sequences,
     };
     write_json(&record_path, &record)?;
-    Ok(record)
-}
-
-/// Resolves the world of a planned sequence.
-pub fn sequence_world(plan: &SequencePlan) -> Result<sim::World, CorpusError> {
-    let mut world = sim::world_file::load_world(&plan.world).map_err(CorpusError::World)?;
-    if plan.start_fraction > 0.0 {
-        sim::procedural::start_along_route(&mut world, plan.start_fraction);
-    }
-    Ok(world)
-}
-
-fn write_sequence(
-    config: &CorpusConfig,
-    plan: &SequencePlan,
-    writer: &mut ShardWriter,
-    progress: &(dyn Fn(u64) + Sync),
-    rays: &AtomicU64,
-) -> Result<SequenceRecord, CorpusError> {
-    let world = sequence_world(plan)?;
-    let mut sim = Simulator::new(world, config.sim, plan.sim_seed);
-    let lidar = Lidar::new(config.lidar);
-    let mut rng = ChaCha8Rng::seed_from_u64(plan.sensor_seed);
-    let robot_from_sensor = config.sim.robot.robot_from_sensor;
-    let period = config.lidar_period_ns();
-    let t0 = log_time_ns(plan.index, 0);
-    writer.write(
-        TOPIC_TF,
-        t0,
-        &messages::frame_transform("base_link", "lidar", robot_from_sensor, t0),
-    )?;
-    let mut k: u64 = 0;
-    let mut last = t0;
-    loop {
-        let t_ns = k as i64 * period;
-        let enough = match plan.samples {
-            Some(n) => k >= n,
-            None => k > 0 && sim.is_done(),
-        };
-        if enough || t_ns > MAX_SEQUENCE_NS {
-            break;
-        }
-        sim.advance_to(t_ns);
-        let (world_from_robot, odom_from_robot) = sim.poses_at(t_ns);
-        let scan = lidar.measure(&sim.scene(), world_from_robot * robot_from_sensor, &mut rng);
-        rays.fetch_add(scan.rays_cast, Ordering::Relaxed);
-        let heatmap = Lidar::heatmap(&scan, &config.grid);
-        let t = log_time_ns(plan.index, t_ns);
-        writer.write(
-            TOPIC_LIDAR_SCAN,
-            t,
-            &messages::laser_scan("lidar", &scan, t),
-        )?;
-        writer.write(
-            TOPIC_LIDAR_HEATMAP,
-            t,
-            &messages::heatmap_image("lidar", &heatmap, t),
-        )?;
-        writer.write(
-            TOPIC_GROUND_TRUTH,
-            t,
-            &messages::pose_in_frame("world", world_from_robot, t),
-        )?;
-        writer.write(
-            TOPIC_ODOMETRY,
-            t,
-            &messages::pose_in_frame("odom", odom_from_robot, t),
-        )?;
-        writer.write(
-            TOPIC_TF,
-            t,
-            &messages::frame_transform("world", "base_link", world_from_robot, t),
-        )?;
-        progress(1);
-        last = t;
-        k += 1;
-    }
-    let record = SequenceRecord {
-        index: plan.index,
-        world: plan.world.clone(),
-        split: plan.split.clone(),
-        samples: k,
-        start_ns: t0,
-        end_ns: last,
-    };
-    let meta: BTreeMap<String, String> = [
-        ("index", record.index.to_string()),
-        ("world", record.world.clone()),
-        ("split", record.split.clone()),
-        ("samples", record.samples.to_string()),
-        ("start_ns", record.start_ns.to_string()),
-        ("end_ns", record.end_ns.to_string()),
-    ]
-    .into_iter()
-    .map(|(k, v)| (k.to_string(), v))
-    .collect();
-    writer.metadata("bindsim.sequence", meta)?;
     Ok(record)
 }
 
@@ -388,7 +338,7 @@ pub fn write_manifest(
         config: config.to_json(),
         grid: config.grid,
         heatmap_encoding: crate::grid::HEATMAP_ENCODING.to_string(),
-        topics: lidar_topics(),
+        topics: topics(config),
         shard_count: config.shard_count(),
         complete: shards.len() as u64 == config.shard_count(),
         samples: shards.iter().map(|s| s.samples).sum(),

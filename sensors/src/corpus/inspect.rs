@@ -2,10 +2,12 @@
 
 use super::CorpusError;
 use crate::record::RecordError;
-use crate::record::TOPIC_LIDAR_SCAN;
 use crate::record::manifest::{Manifest, read_json};
 use crate::record::reader::ShardReader;
 use crate::record::writer::sha256_file;
+use crate::record::{
+    TOPIC_LIDAR_HEATMAP, TOPIC_LIDAR_SCAN, TOPIC_PAIRING, TOPIC_RADAR_HEATMAP, TOPIC_SONAR_HEATMAP,
+};
 use rayon::prelude::*;
 use std::collections::BTreeMap;
 use std::path::Path;
@@ -154,10 +156,24 @@ fn verify_shard(
     let reader = ShardReader::open(path).map_err(|e: RecordError| e.to_string())?;
     let counts = reader.topic_counts().map_err(|e| e.to_string())?;
     let schemas = reader.topic_schemas().map_err(|e| e.to_string())?;
-    let scans = counts.get(TOPIC_LIDAR_SCAN).copied().unwrap_or(0);
-    if scans != record.samples {
+    let frames = |m: &str| record.frames.get(m).copied().unwrap_or(0);
+    let expected = [
+        (TOPIC_LIDAR_SCAN, frames("lidar")),
+        (TOPIC_LIDAR_HEATMAP, frames("lidar")),
+        (TOPIC_RADAR_HEATMAP, frames("radar")),
+        (TOPIC_SONAR_HEATMAP, frames("sonar")),
+    ];
+    for (topic, want) in expected {
+        let got = counts.get(topic).copied().unwrap_or(0);
+        if got != want {
+            return Err(format!("{got} messages on {topic}, manifest says {want}"));
+        }
+    }
+    if let Some(&pairs) = counts.get(TOPIC_PAIRING)
+        && pairs != record.samples
+    {
         return Err(format!(
-            "{scans} scans, manifest says {} samples",
+            "{pairs} pairing records, manifest says {} samples",
             record.samples
         ));
     }

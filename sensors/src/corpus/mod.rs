@@ -4,8 +4,10 @@ pub mod config;
 pub mod config_file;
 pub mod generate;
 pub mod inspect;
+pub mod sequence;
+pub mod strip;
 
-pub use config::{CorpusConfig, WorldSource};
+pub use config::{CorpusConfig, Modality, Recording, WorldSource};
 pub use generate::{GenerateOptions, GenerateReport, generate};
 pub use inspect::{InspectReport, inspect};
 

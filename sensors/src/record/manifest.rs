@@ -4,6 +4,7 @@ use super::RecordError;
 use super::writer::write_atomically;
 use crate::grid::Grid;
 use serde::{Deserialize, Serialize};
+use std::collections::BTreeMap;
 use std::path::Path;
 
 /// Format tag of the manifest; bumped on incompatible changes.
@@ -19,11 +20,16 @@ pub struct SequenceRecord {
     pub world: String,
     /// `train` or `val`; split by world.
     pub split: String,
-    /// Samples written.
+    /// Samples written (paired samples, or LiDAR scans when every frame is recorded).
     pub samples: u64,
-    /// Log time of the first sample, ns since the Unix epoch.
+    /// Frames written per modality.
+    pub frames: BTreeMap<String, u64>,
+    /// Largest |capture − anchor| time per paired modality, ns.
+    #[serde(default, skip_serializing_if = "BTreeMap::is_empty")]
+    pub max_skew_ns: BTreeMap<String, i64>,
+    /// Log time of the first frame, ns since the Unix epoch.
     pub start_ns: u64,
-    /// Log time of the last sample, ns since the Unix epoch.
+    /// Log time of the last frame, ns since the Unix epoch.
     pub end_ns: u64,
 }
 
@@ -39,6 +45,8 @@ pub struct ShardRecord {
     pub config_sha256: String,
     /// Samples in the shard.
     pub samples: u64,
+    /// Frames per modality in the shard.
+    pub frames: BTreeMap<String, u64>,
     /// Messages in the shard.
     pub messages: u64,
     /// File size, bytes.

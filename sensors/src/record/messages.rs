@@ -2,12 +2,51 @@
 
 use crate::grid::{Grid, Heatmap};
 use crate::lidar::LaserScan;
-use foxglove::bytes::Bytes;
+use foxglove::bytes::{BufMut, Bytes};
 use foxglove::messages::{
     FrameTransform, LaserScan as FgLaserScan, Pose, PoseInFrame, Quaternion, RawImage, Timestamp,
     Vector3,
 };
 use sim::Pose2;
+
+/// One paired sample: when each member frame was captured and how far from the anchor.
+///
+/// Recorded on `/pairing` as JSON (schema `bindsim.Pairing`, JSON Schema) at the anchor's log
+/// time; every member frame sits on its own topic at its own capture time.
+#[derive(Debug, Clone, PartialEq, serde::Serialize, serde::Deserialize)]
+pub struct Pairing {
+    /// The anchor modality (`sonar`, `radar` or `lidar`).
+    pub anchor: String,
+    /// Index of the sample within its sequence.
+    pub sample: u64,
+    /// Capture log time of each member frame, ns since the Unix epoch.
+    pub frames_ns: std::collections::BTreeMap<String, u64>,
+    /// Capture time minus anchor time per member, ns.
+    pub skew_ns: std::collections::BTreeMap<String, i64>,
+}
+
+const PAIRING_SCHEMA: &str = r#"{"title":"bindsim.Pairing","type":"object","properties":{"anchor":{"type":"string"},"sample":{"type":"integer"},"frames_ns":{"type":"object","additionalProperties":{"type":"integer"}},"skew_ns":{"type":"object","additionalProperties":{"type":"integer"}}},"required":["anchor","sample","frames_ns","skew_ns"]}"#;
+
+impl foxglove::Encode for Pairing {
+    type Error = serde_json::Error;
+
+    fn get_schema() -> Option<foxglove::Schema> {
+        Some(foxglove::Schema::new(
+            "bindsim.Pairing",
+            "jsonschema",
+            PAIRING_SCHEMA.as_bytes(),
+        ))
+    }
+
+    fn get_message_encoding() -> String {
+        "json".to_string()
+    }
+
+    fn encode(&self, buf: &mut impl BufMut) -> Result<(), Self::Error> {
+        buf.put_slice(&serde_json::to_vec(self)?);
+        Ok(())
+    }
+}
 
 /// A Foxglove timestamp from nanoseconds since the Unix epoch.
 pub fn timestamp(log_time_ns: u64) -> Timestamp {

@@ -9,15 +9,18 @@
 //!                        only after the shard is complete, so its presence marks completion
 //! ```
 //!
-//! Topics (all messages of one sample share its log time):
+//! Topics (each frame at its capture time, with the ground-truth and odometry poses then):
 //!
 //! | topic | schema | frame |
 //! |---|---|---|
 //! | `/lidar/scan` | `foxglove.LaserScan` | `lidar` |
 //! | `/lidar/heatmap` | `foxglove.RawImage` (mono8) | `lidar` |
+//! | `/radar/heatmap` | `foxglove.RawImage` (mono8) | `radar` |
+//! | `/sonar/heatmap` | `foxglove.RawImage` (mono8) | `sonar` |
+//! | `/pairing` | `bindsim.Pairing` (JSON) | — |
 //! | `/ground_truth/pose` | `foxglove.PoseInFrame` (base_link in world) | `world` |
 //! | `/odometry/pose` | `foxglove.PoseInFrame` (base_link in odom) | `odom` |
-//! | `/tf` | `foxglove.FrameTransform` (world→base_link each sample; base_link→lidar once per sequence) | — |
+//! | `/tf` | `foxglove.FrameTransform` (world→base_link at every capture; base_link→sensor once per sequence) | — |
 //!
 //! Time: sequence `s` of a corpus starts at [`SEQUENCE_EPOCH_S`] + `s` × [`SEQUENCE_STRIDE_S`]
 //! seconds (Unix time), so sequences never overlap in time and a reader ordering by log time
@@ -37,6 +40,12 @@ pub const SEQUENCE_STRIDE_S: u64 = 3_600;
 pub const TOPIC_LIDAR_SCAN: &str = "/lidar/scan";
 /// Topic of LiDAR heatmaps on the shared grid.
 pub const TOPIC_LIDAR_HEATMAP: &str = "/lidar/heatmap";
+/// Topic of radar heatmaps on the shared grid.
+pub const TOPIC_RADAR_HEATMAP: &str = "/radar/heatmap";
+/// Topic of sonar heatmaps on the shared grid.
+pub const TOPIC_SONAR_HEATMAP: &str = "/sonar/heatmap";
+/// Topic of pairing records.
+pub const TOPIC_PAIRING: &str = "/pairing";
 /// Topic of ground-truth base poses.
 pub const TOPIC_GROUND_TRUTH: &str = "/ground_truth/pose";
 /// Topic of wheel-odometry base poses.

@@ -135,6 +135,8 @@ pub struct Sonar {
 /// Heatmap: dB above the noise mapped to 0 at 3 dB, to 1 at 53 dB.
 const HEATMAP_FLOOR_DB: f64 = 3.0;
 const HEATMAP_SPAN_DB: f64 = 50.0;
+/// Background removal factor of the toolbox (`generate2DEnergyscape.m`).
+const BACKGROUND_FACTOR: f64 = 1.5;
 
 impl Sonar {
     /// A sonar rendering onto `grid`.
@@ -227,18 +229,26 @@ impl Sonar {
         }
     }
 
-    /// The heatmap of an energyscape: log, 3 dB above the noise → 0, 53 dB → 1.
+    /// The heatmap of an energyscape: background removal, log, 3 dB above the noise → 0,
+    /// 53 dB → 1.
+    ///
+    /// Background removal is the toolbox's step 8 (`sensor-reference.md` §1.4): subtract
+    /// 1.5 × the mean over azimuth of each range row and clip at 0, which takes out the
+    /// range rings a 32-element delay-and-sum array leaves around every strong echo.
     pub fn heatmap(&self, energy: &[f64]) -> Heatmap {
         let floor_db = 20.0 * self.noise_amplitude.log10() + HEATMAP_FLOOR_DB;
+        let cols = self.grid.azimuth_bins as usize;
+        let mut values = Vec::with_capacity(energy.len());
+        for row in energy.chunks(cols) {
+            let mean = row.iter().sum::<f64>() / cols as f64;
+            values.extend(row.iter().map(|&e| {
+                let kept = (e - BACKGROUND_FACTOR * mean).max(0.0) + self.noise_amplitude;
+                ((20.0 * kept.log10() - floor_db) / HEATMAP_SPAN_DB).clamp(0.0, 1.0) as f32
+            }));
+        }
         Heatmap {
             grid: self.grid,
-            values: energy
-                .iter()
-                .map(|&e| {
-                    ((20.0 * e.max(1e-30).log10() - floor_db) / HEATMAP_SPAN_DB).clamp(0.0, 1.0)
-                        as f32
-                })
-                .collect(),
+            values,
         }
     }
 }
