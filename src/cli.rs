@@ -34,7 +34,7 @@ pub enum Command {
 #[derive(Debug, Args)]
 #[command(group(clap::ArgGroup::new("source").required(true).args(["preset", "world"])))]
 pub struct GenerateArgs {
-    /// Corpus preset: pretrain (200,000 samples), quick (3,200 samples).
+    /// Corpus preset: pretrain, quick, paired, paired-radar, paired-sonar, quick-paired, eval.
     #[arg(long, value_name = "NAME")]
     pub preset: Option<String>,
     /// One world instead of a preset: a shipped name, procedural:KIND:SEED, or a TOML file.
@@ -55,7 +55,8 @@ pub struct GenerateArgs {
     /// Number of jobs the corpus is split across (with --shard).
     #[arg(long, value_name = "N", requires = "shard")]
     pub of: Option<u64>,
-    /// Cap the corpus at N samples (the last sequence is cut short).
+    /// Cap the corpus at N samples (the last sequence is cut short); for presets that run
+    /// each sequence to the end of its route (eval, --world), cap every sequence at N.
     #[arg(long, value_name = "N")]
     pub samples: Option<u64>,
     /// TOML overrides of the grid, LiDAR and simulator settings ([grid], [lidar], [sim]).

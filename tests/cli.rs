@@ -56,16 +56,25 @@ fn path_str(p: &Path) -> &str {
 }
 
 fn generate(dir: &Path, extra: &[&str]) -> Output {
+    generate_preset("quick", dir, extra)
+}
+
+fn generate_preset(preset: &str, dir: &Path, extra: &[&str]) -> Output {
     let mut args = vec![
         "generate",
         "--preset",
-        "quick",
+        preset,
         "--out",
         path_str(dir),
         "--quiet",
     ];
     args.extend_from_slice(extra);
     ok(&args)
+}
+
+fn manifest_json(dir: &Path) -> serde_json::Value {
+    serde_json::from_slice(&std::fs::read(dir.join("manifest.json")).expect("manifest"))
+        .expect("json")
 }
 
 #[test]
@@ -82,6 +91,68 @@ fn same_seed_gives_identical_shards_whatever_the_thread_count() {
     let c = tmp();
     generate(c.path(), &["--samples", "1000", "--seed", "1"]);
     assert_ne!(shard_hashes(c.path()), ha);
+}
+
+#[test]
+fn paired_corpora_are_deterministic_whatever_the_thread_count() {
+    let (a, b) = (tmp(), tmp());
+    generate_preset(
+        "quick-paired",
+        a.path(),
+        &["--samples", "900", "--threads", "1"],
+    );
+    generate_preset(
+        "quick-paired",
+        b.path(),
+        &["--samples", "900", "--threads", "2"],
+    );
+    let ha = shard_hashes(a.path());
+    assert_eq!(ha.len(), 4, "{ha:?}");
+    assert_eq!(ha, shard_hashes(b.path()));
+    let m = manifest_json(a.path());
+    assert_eq!(m["samples"], 900);
+    let topics: Vec<&str> = m["topics"]
+        .as_array()
+        .expect("topics")
+        .iter()
+        .map(|t| t["topic"].as_str().expect("name"))
+        .collect();
+    for t in [
+        "/lidar/heatmap",
+        "/radar/heatmap",
+        "/sonar/heatmap",
+        "/pairing",
+    ] {
+        assert!(topics.contains(&t), "{t} missing: {topics:?}");
+    }
+    // Every sample pairs the three sensors within half their periods.
+    for shard in m["shards"].as_array().expect("shards") {
+        for q in shard["sequences"].as_array().expect("sequences") {
+            let skew = &q["max_skew_ns"];
+            assert_eq!(skew["sonar"], 0);
+            assert!(skew["lidar"].as_i64().expect("lidar") <= 12_500_000);
+            assert!(skew["radar"].as_i64().expect("radar") <= 16_666_667);
+            assert_eq!(q["frames"]["radar"], q["samples"]);
+        }
+    }
+}
+
+#[test]
+fn paired_shards_of_a_split_run_are_the_shards_of_the_unsharded_run() {
+    let (whole, split) = (tmp(), tmp());
+    generate_preset("quick-paired", whole.path(), &["--samples", "1000"]);
+    generate_preset(
+        "quick-paired",
+        split.path(),
+        &["--samples", "1000", "--shard", "1", "--of", "2"],
+    );
+    generate_preset(
+        "quick-paired",
+        split.path(),
+        &["--samples", "1000", "--shard", "0", "--of", "2"],
+    );
+    assert_eq!(shard_hashes(whole.path()), shard_hashes(split.path()));
+    assert_eq!(manifest_json(whole.path()), manifest_json(split.path()));
 }
 
 #[test]
@@ -112,15 +183,24 @@ fn shards_of_a_split_run_are_the_shards_of_the_unsharded_run() {
 
 #[test]
 fn a_run_killed_mid_way_and_rerun_finishes_with_identical_shards() {
+    killed_and_rerun("quick", "3200", 4);
+}
+
+#[test]
+fn a_paired_run_killed_mid_way_and_rerun_finishes_with_identical_shards() {
+    killed_and_rerun("quick-paired", "2250", 3);
+}
+
+fn killed_and_rerun(preset: &str, samples: &str, shards: usize) {
     let (reference, killed) = (tmp(), tmp());
-    let args = ["--samples", "3200", "--threads", "1"];
-    generate(reference.path(), &args);
+    let args = ["--samples", samples, "--threads", "1"];
+    generate_preset(preset, reference.path(), &args);
 
     let mut child = bindsim()
         .args([
             "generate",
             "--preset",
-            "quick",
+            preset,
             "--out",
             path_str(killed.path()),
             "--quiet",
@@ -142,12 +222,12 @@ fn a_run_killed_mid_way_and_rerun_finishes_with_identical_shards() {
     }
     child.kill().expect("SIGKILL");
     child.wait().expect("reaped");
-    let records = (0..4)
+    let records = (0..shards)
         .filter(|s| killed.path().join(format!("shard-{s:05}.json")).exists())
         .count();
-    assert!(records < 4, "the run was not killed mid-way");
+    assert!(records < shards, "the run was not killed mid-way");
     // Nothing unfinished may look finished: every shard file present has its record...
-    for s in 0..4 {
+    for s in 0..shards {
         let shard = killed.path().join(format!("shard-{s:05}.mcap"));
         let record = killed.path().join(format!("shard-{s:05}.json"));
         assert!(
@@ -157,7 +237,7 @@ fn a_run_killed_mid_way_and_rerun_finishes_with_identical_shards() {
         );
     }
 
-    let rerun = generate(killed.path(), &args);
+    let rerun = generate_preset(preset, killed.path(), &args);
     assert!(
         stderr(&rerun).contains("verified and kept"),
         "{}",
@@ -241,19 +321,80 @@ fn the_official_python_reader_reads_every_message() {
         eprintln!("skipped: python3 with mcap and mcap-protobuf-support is not installed");
         return;
     }
+    let script = PathBuf::from(env!("CARGO_MANIFEST_DIR")).join("tests/python/read_corpus.py");
+    let read = |dir: &Path| -> serde_json::Value {
+        let out = Command::new("python3")
+            .arg(&script)
+            .arg(dir)
+            .output()
+            .expect("python3 runs");
+        assert!(out.status.success(), "{}", stderr(&out));
+        serde_json::from_slice(&out.stdout).expect("json")
+    };
     let dir = tmp();
     generate(dir.path(), &["--samples", "1000"]);
-    let script = PathBuf::from(env!("CARGO_MANIFEST_DIR")).join("tests/python/read_corpus.py");
-    let out = Command::new("python3")
-        .arg(script)
-        .arg(dir.path())
-        .output()
-        .expect("python3 runs");
-    assert!(out.status.success(), "{}", stderr(&out));
-    let report: serde_json::Value = serde_json::from_slice(&out.stdout).expect("json");
+    let report = read(dir.path());
     assert_eq!(report["samples"], 1000);
     assert_eq!(report["messages"]["/lidar/scan"], 1000);
     assert_eq!(report["messages"]["/lidar/heatmap"], 1000);
+    let paired = tmp();
+    generate_preset("quick-paired", paired.path(), &["--samples", "600"]);
+    let report = read(paired.path());
+    for topic in [
+        "/lidar/heatmap",
+        "/radar/heatmap",
+        "/sonar/heatmap",
+        "/pairing",
+    ] {
+        assert_eq!(report["messages"][topic], 600, "{topic}");
+    }
+    let eval = tmp();
+    generate_preset("eval", eval.path(), &["--samples", "80"]);
+    let report = read(eval.path());
+    // Five worlds, 80 LiDAR scans each at 40 Hz, radar at 30 Hz and sonar at 10 Hz beside.
+    assert_eq!(report["messages"]["/lidar/scan"], 400);
+    let radar = report["messages"]["/radar/heatmap"]
+        .as_u64()
+        .expect("radar");
+    let sonar = report["messages"]["/sonar/heatmap"]
+        .as_u64()
+        .expect("sonar");
+    assert!((295..=305).contains(&radar), "{radar}");
+    assert!((95..=105).contains(&sonar), "{sonar}");
+}
+
+#[test]
+fn eval_holds_the_shipped_worlds_split_eval() {
+    let dir = tmp();
+    generate_preset("eval", dir.path(), &["--samples", "40"]);
+    let m = manifest_json(dir.path());
+    let worlds: Vec<&str> = m["shards"]
+        .as_array()
+        .expect("shards")
+        .iter()
+        .flat_map(|s| s["sequences"].as_array().expect("sequences"))
+        .map(|q| {
+            assert_eq!(q["split"], "eval");
+            q["world"].as_str().expect("world")
+        })
+        .collect();
+    assert_eq!(worlds, ["hallway", "office", "flat", "loop", "lab"]);
+    // And the strip of a paired corpus draws three panels per row with the overlay.
+    let png = dir.path().join("strip.png");
+    let out = ok(&[
+        "inspect",
+        path_str(dir.path()),
+        "--png",
+        path_str(&png),
+        "--rows",
+        "3",
+    ]);
+    assert!(
+        stderr(&out).contains("lidar | radar | sonar; red: ground-truth geometry"),
+        "{}",
+        stderr(&out)
+    );
+    assert_eq!(&std::fs::read(&png).expect("png")[..4], b"\x89PNG");
 }
 
 #[test]
