@@ -118,6 +118,15 @@ pub enum WorldsCommand {
 
 #[derive(Debug, Subcommand)]
 pub enum BenchCommand {
+    /// Time each sensor model alone on one core: frames/s and rays/s per sensor.
+    Sensors {
+        /// World to drive through (shipped name, procedural:KIND:SEED or a file).
+        #[arg(long, default_value = "lab")]
+        world: String,
+        /// Frames per sensor.
+        #[arg(long, default_value_t = 300)]
+        frames: usize,
+    },
     /// Time corpus generation: samples/s, rays/s, MB/s, peak RSS.
     Generate {
         /// Preset to generate.

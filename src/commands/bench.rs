@@ -69,7 +69,70 @@ pub fn generate(
         "bytes_written": report.bytes_written,
         "mb_per_s": (report.bytes_written as f64 / wall_s / 1e4).round() / 100.0,
         "peak_rss_mib": rss.map(|b| (b as f64 / 1048576.0 * 10.0).round() / 10.0),
+        "frames": {"lidar": report.frames[0], "radar": report.frames[1], "sonar": report.frames[2]},
+        "frames_per_s_per_core": {
+            "lidar": (report.frames[0] as f64 / wall_s / threads as f64).round(),
+            "radar": (report.frames[1] as f64 / wall_s / threads as f64).round(),
+            "sonar": (report.frames[2] as f64 / wall_s / threads as f64).round(),
+        },
     });
+    println!("{}", serde_json::to_string_pretty(&json)?);
+    Ok(ExitCode::SUCCESS)
+}
+
+/// Frames of each sensor along the world's route, each model timed alone on this thread.
+pub fn sensors(world: &str, frames: usize) -> anyhow::Result<ExitCode> {
+    use rand::SeedableRng;
+    use sensors::grid::Grid;
+    if frames == 0 {
+        anyhow::bail!("--frames must be at least 1");
+    }
+    let w = sim::world_file::load_world(world)?;
+    let surfaces = sim::surfaces::Surfaces::of(&w);
+    let mut simulator = sim::Simulator::new(w, sim::SimConfig::default(), 0);
+    let robot_from_sensor = simulator.config().robot.robot_from_sensor;
+    // Poses along the route, 100 ms apart, so every model sees the same views.
+    let mut views = Vec::with_capacity(frames);
+    for k in 0..frames {
+        simulator.advance_to(k as i64 * 100_000_000);
+        views.push(simulator.world_from_robot() * robot_from_sensor);
+    }
+    let scene = simulator.scene();
+    let grid = Grid::default();
+    let mut rng = rand_chacha::ChaCha8Rng::seed_from_u64(0);
+    let lidar = sensors::lidar::Lidar::new(Default::default());
+    let radar = sensors::radar::Radar::new(Default::default());
+    let sonar = sensors::sonar::Sonar::new(Default::default(), grid);
+    let mut report = serde_json::Map::new();
+    let mut time = |name: &str, f: &mut dyn FnMut(sim::Pose2) -> u64| {
+        let start = Instant::now();
+        let rays: u64 = views.iter().map(|&v| f(v)).sum();
+        let s = start.elapsed().as_secs_f64();
+        report.insert(
+            name.to_string(),
+            serde_json::json!({
+                "frames_per_s_per_core": (frames as f64 / s).round(),
+                "ms_per_frame": (s * 1e3 / frames as f64 * 1000.0).round() / 1000.0,
+                "rays_per_s": (rays as f64 / s).round(),
+            }),
+        );
+    };
+    time("lidar", &mut |v| {
+        let scan = lidar.measure(&scene, v, &mut rng);
+        std::hint::black_box(sensors::lidar::Lidar::heatmap(&scan, &grid));
+        scan.rays_cast
+    });
+    time("radar", &mut |v| {
+        let f = radar.measure(&scene, &surfaces, v, glam::DVec2::ZERO, &mut rng);
+        std::hint::black_box(sensors::radar::Radar::heatmap(&f.map, &grid));
+        f.rays_cast
+    });
+    time("sonar", &mut |v| {
+        let f = sonar.measure(&scene, &surfaces, &[], v, &mut rng);
+        std::hint::black_box(sonar.heatmap(&f.energy));
+        f.rays_cast
+    });
+    let json = serde_json::json!({"bench": "sensors", "world": world, "frames": frames, "grid": "128x128", "sensors": report});
     println!("{}", serde_json::to_string_pretty(&json)?);
     Ok(ExitCode::SUCCESS)
 }

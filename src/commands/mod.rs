@@ -15,6 +15,7 @@ pub fn run(cli: Cli) -> anyhow::Result<ExitCode> {
         Command::Inspect(args) => inspect::run(&args),
         Command::Worlds { command } => worlds::run(&command),
         Command::Bench { command } => match command {
+            BenchCommand::Sensors { world, frames } => bench::sensors(&world, frames),
             BenchCommand::Generate {
                 preset,
                 threads,

@@ -113,6 +113,8 @@ const REFERENCE_SNR_DB: f64 = 15.0;
 const MULTIPATH_DECIMATION: usize = 4;
 /// Scatterers farther than this make no multipath that lands on a 5 m grid, metres.
 const MULTIPATH_RANGE_M: f64 = 5.5;
+/// Paths this far below the per-cell noise floor are not synthesised (with noise on), dB.
+pub const NEGLIGIBLE_DB: f64 = 20.0;
 /// Range of the TX→RX coupling path, metres.
 const LEAKAGE_RANGE_M: f64 = 0.04;
 /// Heatmap: dB above the noise floor mapped to 0, and the span mapped onto [0, 1].
@@ -318,8 +320,23 @@ impl Radar {
     }
 
     /// Synthesises the frame of `paths` (noise drawn from `rng` if enabled).
+    ///
+    /// With noise on, paths whose own peak would sit more than [`NEGLIGIBLE_DB`] below the
+    /// noise floor are left out: each adds under 1 % of the noise power even in its own cell.
     pub fn frame(&self, paths: &[Path], rng: &mut ChaCha8Rng) -> RangeAngleMap {
-        let x = signal::if_samples(&self.config, paths, self.config.noise.then_some(rng));
+        let x = if self.config.noise {
+            let gain = (self.config.adc_samples * CHANNELS) as f64;
+            let floor = (signal::noise_power(&self.config) as f64).sqrt() / gain;
+            let threshold = floor * 10f64.powf(-NEGLIGIBLE_DB / 20.0);
+            let kept: Vec<Path> = paths
+                .iter()
+                .filter(|p| p.amplitude >= threshold)
+                .copied()
+                .collect();
+            signal::if_samples(&self.config, &kept, Some(rng))
+        } else {
+            signal::if_samples(&self.config, paths, None)
+        };
         signal::range_angle_map(&self.config, &self.chain, &x)
     }
 

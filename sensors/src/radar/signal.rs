@@ -99,46 +99,75 @@ pub fn noise_power(config: &RadarConfig) -> f32 {
 }
 
 /// IF samples, `[channel][sample]`, for `paths`, plus thermal noise when `rng` is given.
+///
+/// The beat tone of each path is generated in eight interleaved lanes (sample i in lane
+/// i mod 8, advanced by rot⁸), so a path costs nine sin/cos and vectorised multiply-adds; the
+/// accumulators are split into real and imaginary planes for the same reason.
 pub fn if_samples(
     config: &RadarConfig,
     paths: &[Path],
     rng: Option<&mut ChaCha8Rng>,
 ) -> Vec<Complex32> {
+    const LANES: usize = 8;
     let n = config.adc_samples;
-    let mut x = vec![Complex32::new(0.0, 0.0); CHANNELS * n];
+    let blocks = n.div_ceil(LANES);
+    let padded = blocks * LANES;
+    let mut re = vec![0.0f32; CHANNELS * padded];
+    let mut im = vec![0.0f32; CHANNELS * padded];
     let lambda = config.wavelength_m();
     let f_start = config.start_frequency_hz + config.slope_hz_per_s * config.adc_start_s;
     // Element positions along the array (y, metres): TX1 at 0, TX3 at 2λ; RX at 0…3λ/2.
     let y_tx = [0.0, 2.0 * lambda];
     let y_rx = [0.0, 0.5 * lambda, lambda, 1.5 * lambda];
-    let mut base = vec![Complex32::new(0.0, 0.0); n];
+    let mut base_re = vec![0.0f32; padded];
+    let mut base_im = vec![0.0f32; padded];
     for p in paths {
         let tau = p.length_m / C_MPS;
         let omega = TAU * config.slope_hz_per_s * tau / config.sample_rate_hz;
         let phi0 = TAU * f_start * tau + p.phase_rad;
-        // Beat tone by recurrence, renormalised every 32 samples to stop drift.
-        let rot = Complex32::from_polar(1.0, omega as f32);
-        let mut z = Complex32::new(0.0, 0.0);
-        for (i, b) in base.iter_mut().enumerate() {
-            if i % 32 == 0 {
-                z = Complex32::from_polar(1.0, (phi0 + omega * i as f64).rem_euclid(TAU) as f32);
+        let (mut zr, mut zi) = ([0.0f32; LANES], [0.0f32; LANES]);
+        for l in 0..LANES {
+            let (s, c) = (phi0 + omega * l as f64).rem_euclid(TAU).sin_cos();
+            zr[l] = c as f32;
+            zi[l] = s as f32;
+        }
+        let (s8, c8) = (omega * LANES as f64).rem_euclid(TAU).sin_cos();
+        let (rr, ri) = (c8 as f32, s8 as f32);
+        for b in 0..blocks {
+            let o = b * LANES;
+            base_re[o..o + LANES].copy_from_slice(&zr);
+            base_im[o..o + LANES].copy_from_slice(&zi);
+            for l in 0..LANES {
+                let (a, bi) = (zr[l], zi[l]);
+                zr[l] = a * rr - bi * ri;
+                zi[l] = a * ri + bi * rr;
             }
-            *b = z;
-            z *= rot;
         }
         let tdm = TAU * f_start * p.length_rate_mps * config.chirp_period_s / C_MPS;
         for (t, &yt) in y_tx.iter().enumerate() {
             for (r, &yr) in y_rx.iter().enumerate() {
                 let phase = -TAU * (yt * p.sin_dep + yr * p.sin_arr) / lambda
                     + if t == 1 { tdm } else { 0.0 };
-                let c = Complex32::from_polar(p.amplitude as f32, phase.rem_euclid(TAU) as f32);
+                let (s, c) = phase.rem_euclid(TAU).sin_cos();
+                let (cr, ci) = ((p.amplitude * c) as f32, (p.amplitude * s) as f32);
                 let v = t * 4 + r;
-                for (xv, b) in x[v * n..(v + 1) * n].iter_mut().zip(&base) {
-                    *xv += c * b;
+                let xr = &mut re[v * padded..(v + 1) * padded];
+                let xi = &mut im[v * padded..(v + 1) * padded];
+                for ((xr, xi), (&br, &bi)) in xr
+                    .iter_mut()
+                    .zip(xi.iter_mut())
+                    .zip(base_re.iter().zip(&base_im))
+                {
+                    *xr += cr * br - ci * bi;
+                    *xi += cr * bi + ci * br;
                 }
             }
         }
     }
+    let mut x: Vec<Complex32> = (0..CHANNELS)
+        .flat_map(|v| (0..n).map(move |i| (v, i)))
+        .map(|(v, i)| Complex32::new(re[v * padded + i], im[v * padded + i]))
+        .collect();
     if let Some(rng) = rng {
         let s = (config.noise_sigma() / std::f64::consts::SQRT_2) as f32;
         for xv in x.iter_mut() {
