@@ -23,7 +23,9 @@
 //! −12 dB two way), the reference's ±60° field of view; TI's pattern for this board was not
 //! found (§2.4). Thermal noise is set so a 1 m² point target at 10 m on boresight has 15 dB
 //! SNR per range-angle cell of a single chirp pair (an assumption of the same order as TI's
-//! range estimates for this class of device).
+//! range estimates for this class of device), plus the 12 dB of the frame's 16 chirp loops
+//! (`frameCfg … 16 …`) integrated coherently at zero Doppler, as TI's range-azimuth heat map
+//! is formed; one chirp pair is synthesised with the noise of the integrated frame.
 
 pub mod multipath;
 pub mod scatter;
@@ -107,8 +109,9 @@ impl Default for RadarConfig {
     }
 }
 
-/// SNR of a 1 m² target at 10 m on boresight per range-angle cell, dB (module docs).
-const REFERENCE_SNR_DB: f64 = 15.0;
+/// SNR of a 1 m² target at 10 m on boresight per range-angle cell, dB: 15 dB per chirp
+/// pair + 10 log₁₀ 16 for the integrated loops (module docs).
+const REFERENCE_SNR_DB: f64 = 15.0 + 12.04;
 /// Multipath is traced from every this-many-th scatterer (power scaled to match).
 const MULTIPATH_DECIMATION: usize = 4;
 /// Scatterers farther than this make no multipath that lands on a 5 m grid, metres.

@@ -71,6 +71,11 @@ fn minus_3_db_width_of_a_target_matches_the_window() {
         }
         let width_m = (hi - lo) as f64 * step;
         let predicted = bins * config.range_resolution_m();
+        eprintln!(
+            "radar -3 dB range width {window:?}: {:.2} cm, window-predicted {:.2} cm",
+            width_m * 100.0,
+            predicted * 100.0
+        );
         assert!(
             (width_m / predicted - 1.0).abs() < 0.15,
             "{window:?}: {width_m} vs {predicted}"
@@ -112,6 +117,10 @@ fn resolves(sep: f64) -> bool {
     }
     let (a, b) = (peaks[0], peaks[peaks.len() - 1]);
     let dip = (a..=b).map(|i| avg[i]).fold(f64::INFINITY, f64::min);
+    eprintln!(
+        "radar two targets {sep} cells apart: dip {:.2} dB",
+        db(avg[a].min(avg[b])) - db(dip)
+    );
     db(avg[a].min(avg[b])) - db(dip) >= 1.0
 }
 
@@ -159,6 +168,7 @@ fn first_angle_sidelobe_and_main_lobe_follow_the_8_element_array_factor() {
         side += 1;
     }
     let measured_db = db(p[side]) - db(p[peak]);
+    eprintln!("radar first angle sidelobe {measured_db:.2} dB");
     // The array factor of 8 uniform elements: |sin(Nψ/2) / (N sin(ψ/2))|², first sidelobe
     // found numerically.
     let af = |psi: f64| ((8.0 * psi / 2.0).sin() / (8.0 * (psi / 2.0).sin())).powi(2);
@@ -174,6 +184,11 @@ fn first_angle_sidelobe_and_main_lobe_follow_the_8_element_array_factor() {
     // Main lobe: peak to first null, in azimuth, ≈ 2/N rad.
     let u_null = 2.0 * (null - peak) as f64 / n as f64;
     let width_rad = u_null.asin();
+    eprintln!(
+        "radar main lobe peak-to-null {:.2} deg (2/N = {:.2} deg)",
+        width_rad.to_degrees(),
+        (2.0f64 / 8.0).to_degrees()
+    );
     assert!(
         (width_rad / (2.0 / 8.0) - 1.0).abs() < 0.15,
         "{}",
@@ -187,7 +202,11 @@ fn a_target_to_the_left_appears_to_the_left() {
     let radar = Radar::new(config);
     let bearing = 20f64.to_radians();
     let map = radar.frame(
-        &[target(3.0, bearing, 0.0)],
+        // A 1 m² target at 3 m: amplitude 1/R², inside the heatmap's 50 dB span.
+        &[Path {
+            amplitude: 1.0 / 9.0,
+            ..target(3.0, bearing, 0.0)
+        }],
         &mut ChaCha8Rng::seed_from_u64(0),
     );
     let best = (0..map.power.len())
@@ -275,6 +294,7 @@ fn a_target_in_front_of_a_wall_has_a_ghost_at_its_mirror_position() {
     // Two bounces cost Γ² and the longer legs 1/R'² in amplitude.
     let expected = 20.0 * (gamma * gamma * (r_target / (2.0 * r_wall - r_target)).powi(2)).log10();
     let measured = best - target_db;
+    eprintln!("radar ghost at bins {at:?}: {measured:.2} dB vs target, expected {expected:.2} dB");
     assert!(
         (measured - expected).abs() < 1.5,
         "ghost {measured:.1} dB, expected {expected:.1} dB"
