@@ -59,7 +59,7 @@ pub struct GenerateArgs {
     /// each sequence to the end of its route (eval, --world), cap every sequence at N.
     #[arg(long, value_name = "N")]
     pub samples: Option<u64>,
-    /// TOML overrides of the grid, LiDAR and simulator settings ([grid], [lidar], [sim]).
+    /// TOML overrides of the grid, LiDAR and simulator settings (tables grid, lidar, sim).
     #[arg(long, value_name = "FILE.toml")]
     pub config: Option<PathBuf>,
     /// No progress bar.

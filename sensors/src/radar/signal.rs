@@ -1,7 +1,7 @@
 //! The FMCW signal chain: IF samples per virtual channel → window → range FFT → angle FFT.
 //!
 //! A propagation path of total length L (transmitter → … → receiver) delays the chirp by
-//! τ = L / c. De-chirping leaves the beat tone s[n] = A exp(j(2π S τ n / f_s + 2π f₀' τ)),
+//! τ = L / c. De-chirping leaves the beat tone s\[n\] = A exp(j(2π S τ n / f_s + 2π f₀' τ)),
 //! f₀' the frequency at the first ADC sample (Stove, "Linear FMCW radar techniques", IEE
 //! Proc. F 139(5), 1992). The virtual channel (TX t, RX r) adds the array phase
 //! −2π (y_t sin θ_dep + y_r sin θ_arr) / λ, and TX3's chirp, one chirp period later, sees the

@@ -1,7 +1,7 @@
 //! The eRTIS in-air imaging sonar (Cosys-Lab; Kerstens et al., "ERTIS: a fully embedded real
 //! time 3D imaging sonar sensor for robotic applications", ICRA 2019).
 //!
-//! - [`array`]: 32 MEMS microphones in the pseudo-random planar layout of Cosys-Lab's
+//! - [`mod@array`]: 32 MEMS microphones in the pseudo-random planar layout of Cosys-Lab's
 //!   Acoustic-Imaging-Toolbox, the emitter 5 cm above, the 80→20 kHz 2 ms hyperbolic call at
 //!   450 kHz; c = 343 m/s.
 //! - [`absorption`]: ISO 9613-1 air absorption (≈ 1.3 dB/m at 40 kHz), applied per frequency.
