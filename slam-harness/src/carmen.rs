@@ -1,0 +1,299 @@
+//! CARMEN log import (the Radish datasets: MIT CSAIL, Intel, ACES…).
+//!
+//! Lines read (CARMEN `logger` formats):
+//! - `FLASER n r₁…rₙ x y θ odom_x odom_y odom_θ ipc_timestamp hostname logger_timestamp`
+//! - `ROBOTLASER1 type start_angle fov resolution max_range accuracy remission_mode n r₁…rₙ
+//!   m e₁…eₘ laser_x laser_y laser_θ robot_x robot_y robot_θ tv rv fwd side turn ipc_timestamp
+//!   hostname logger_timestamp`
+//! - `ODOM x y θ tv rv accel ipc_timestamp hostname logger_timestamp`
+//! - `PARAM name value …` — `laser_front_laser_resolution`, `laser_front_laser_fov`,
+//!   `robot_front_laser_max` are used when present.
+//!
+//! Other message types are skipped. A FLASER scan spans 180° from −90°; its resolution is
+//! 180/(n−1)° for odd beam counts (181, 361) and 180/n° for even ones (180, 360), unless a
+//! PARAM says otherwise. Times are the log's `ipc_timestamp`s, so trajectories line up with
+//! references made from the same log; where they are too coarse to order the scans (some
+//! files print them with `%g`), the scans are re-timed evenly and a note says so. Returns at
+//! or beyond the maximum range (81.91 m in SICK logs) are no-returns.
+
+use crate::scan::Scan;
+use crate::trajectory::{Stamped, Trajectory};
+use glam::DVec2;
+use sim::Pose2;
+use std::io::Read;
+use std::path::Path;
+
+/// Longest usable range when no PARAM gives one, metres.
+pub const DEFAULT_MAX_RANGE_M: f64 = 40.0;
+
+/// A CARMEN log that cannot be read, with where and why.
+#[derive(Debug, Clone, PartialEq, Eq, thiserror::Error)]
+#[error("{file}:{line}: {message}")]
+pub struct CarmenError {
+    /// The file.
+    pub file: String,
+    /// 1-based line (0: the file as a whole).
+    pub line: usize,
+    /// What is wrong.
+    pub message: String,
+}
+
+/// What a log holds.
+#[derive(Debug, Clone, Default, PartialEq)]
+pub struct CarmenLog {
+    /// Laser scans, in log order, with the odometry recorded beside each.
+    pub scans: Vec<Scan>,
+    /// The pose field of each scan line (corrected poses in `*-corrected` logs).
+    pub scan_poses: Trajectory,
+    /// ODOM lines (or the scans' odometry fields when there are none).
+    pub odometry: Trajectory,
+    /// Notes for the user (re-timed scans, skipped lines).
+    pub notes: Vec<String>,
+}
+
+struct Fields<'a> {
+    items: Vec<&'a str>,
+    at: usize,
+    line: usize,
+    file: &'a str,
+}
+
+impl Fields<'_> {
+    fn err(&self, message: String) -> CarmenError {
+        CarmenError {
+            file: self.file.to_string(),
+            line: self.line,
+            message,
+        }
+    }
+
+    fn f64(&mut self, what: &str) -> Result<f64, CarmenError> {
+        let raw = *self
+            .items
+            .get(self.at)
+            .ok_or_else(|| self.err(format!("{} ends before its {what}", self.items[0])))?;
+        self.at += 1;
+        raw.parse::<f64>()
+            .ok()
+            .filter(|v| v.is_finite())
+            .ok_or_else(|| self.err(format!("{} {what} \"{raw}\" is not a finite number", self.items[0])))
+    }
+
+    fn count(&mut self, what: &str) -> Result<usize, CarmenError> {
+        let v = self.f64(what)?;
+        if v < 0.0 || v.fract() != 0.0 || v > 100_000.0 {
+            return Err(self.err(format!("{} {what} {v} is not a beam count", self.items[0])));
+        }
+        Ok(v as usize)
+    }
+
+    fn skip(&mut self, n: usize) {
+        self.at += n;
+    }
+}
+
+/// Reads a log (`.gz` is decompressed).
+pub fn read_carmen(path: &Path) -> Result<CarmenLog, CarmenError> {
+    let file = path.display().to_string();
+    let fail = |message: String| CarmenError {
+        file: file.clone(),
+        line: 0,
+        message,
+    };
+    let bytes = std::fs::read(path).map_err(|e| fail(format!("cannot read: {e}")))?;
+    let text = if path.extension().is_some_and(|e| e == "gz") {
+        let mut s = String::new();
+        flate2::read::GzDecoder::new(&bytes[..])
+            .read_to_string(&mut s)
+            .map_err(|e| fail(format!("not a readable gzip file: {e}")))?;
+        s
+    } else {
+        String::from_utf8(bytes).map_err(|_| fail("not a text file".into()))?
+    };
+    parse_carmen(&text, &file)
+}
+
+/// Parses log text; `file` names it in errors.
+pub fn parse_carmen(text: &str, file: &str) -> Result<CarmenLog, CarmenError> {
+    let mut log = CarmenLog::default();
+    let mut resolution_deg: Option<f64> = None;
+    let mut fov_deg: Option<f64> = None;
+    let mut max_range_m = DEFAULT_MAX_RANGE_M;
+    let mut scan_odometry: Vec<Stamped> = Vec::new();
+    for (i, raw) in text.lines().enumerate() {
+        let line = raw.trim();
+        if line.is_empty() || line.starts_with('#') {
+            continue;
+        }
+        let items: Vec<&str> = line.split_whitespace().collect();
+        let mut f = Fields {
+            items,
+            at: 1,
+            line: i + 1,
+            file,
+        };
+        match f.items[0] {
+            "PARAM" => {
+                let (name, value) = (f.items.get(1).copied(), f.items.get(2).and_then(|v| v.parse::<f64>().ok()));
+                match (name, value) {
+                    (Some("laser_front_laser_resolution"), Some(v)) if v > 0.0 => resolution_deg = Some(v),
+                    (Some("laser_front_laser_fov"), Some(v)) if v > 0.0 => fov_deg = Some(v),
+                    (Some("robot_front_laser_max"), Some(v)) if v > 0.0 => max_range_m = v,
+                    _ => {}
+                }
+            }
+            "FLASER" => {
+                let n = f.count("beam count")?;
+                if n == 0 {
+                    return Err(f.err("FLASER with no beams".into()));
+                }
+                let mut ranges = Vec::with_capacity(n);
+                for k in 0..n {
+                    ranges.push(f.f64(&format!("range {}", k + 1))?);
+                }
+                let pose = Pose2::new(f.f64("x")?, f.f64("y")?, f.f64("theta")?);
+                let odom = Pose2::new(f.f64("odom_x")?, f.f64("odom_y")?, f.f64("odom_theta")?);
+                let t = f.f64("ipc_timestamp")?;
+                let fov = fov_deg.unwrap_or(180.0).to_radians();
+                let step = match resolution_deg {
+                    Some(r) => r.to_radians(),
+                    None if n % 2 == 1 => fov / (n - 1).max(1) as f64,
+                    None => fov / n as f64,
+                };
+                push_scan(&mut log, &mut scan_odometry, t, -0.5 * fov, step, &ranges, max_range_m, pose, odom);
+            }
+            "ROBOTLASER1" => {
+                f.skip(1);
+                let start = f.f64("start_angle")?;
+                let _fov = f.f64("field_of_view")?;
+                let step = f.f64("angular_resolution")?;
+                let max = f.f64("maximum_range")?;
+                f.skip(2);
+                let n = f.count("num_readings")?;
+                let mut ranges = Vec::with_capacity(n);
+                for k in 0..n {
+                    ranges.push(f.f64(&format!("range {}", k + 1))?);
+                }
+                let m = f.count("num_remissions")?;
+                f.skip(m);
+                let laser = Pose2::new(f.f64("laser_pose_x")?, f.f64("laser_pose_y")?, f.f64("laser_pose_theta")?);
+                let robot = Pose2::new(f.f64("robot_pose_x")?, f.f64("robot_pose_y")?, f.f64("robot_pose_theta")?);
+                f.skip(5);
+                let t = f.f64("ipc_timestamp")?;
+                // The laser pose is the log's estimate; its odometry is the robot pose field.
+                push_scan(&mut log, &mut scan_odometry, t, start, step, &ranges, max, laser, robot);
+            }
+            "ODOM" => {
+                let pose = Pose2::new(f.f64("x")?, f.f64("y")?, f.f64("theta")?);
+                f.skip(3);
+                let t = f.f64("ipc_timestamp")?;
+                log.odometry.poses.push(Stamped { t_s: t, pose });
+            }
+            _ => {}
+        }
+    }
+    if log.scans.is_empty() {
+        return Err(CarmenError {
+            file: file.to_string(),
+            line: 0,
+            message: "no FLASER or ROBOTLASER1 scans".into(),
+        });
+    }
+    let ordered = log.scans.windows(2).all(|w| w[1].t_s > w[0].t_s);
+    if !ordered {
+        // Coarse timestamps: keep the order, space the scans evenly over the logged span.
+        let (t0, t1) = (log.scans[0].t_s, log.scans[log.scans.len() - 1].t_s);
+        let dt = ((t1 - t0) / (log.scans.len() - 1).max(1) as f64).max(0.1);
+        for (k, s) in log.scans.iter_mut().enumerate() {
+            s.t_s = t0 + k as f64 * dt;
+        }
+        for (k, s) in log.scan_poses.poses.iter_mut().enumerate() {
+            s.t_s = t0 + k as f64 * dt;
+        }
+        for (k, s) in scan_odometry.iter_mut().enumerate() {
+            s.t_s = t0 + k as f64 * dt;
+        }
+        log.odometry.poses.clear();
+        log.notes.push(format!(
+            "{file}: scan timestamps do not increase (coarse %g times?); scans re-timed {dt:.3} s apart, \
+             odometry taken from the scan lines"
+        ));
+    }
+    if log.odometry.poses.is_empty() || !log.odometry.poses.windows(2).all(|w| w[1].t_s >= w[0].t_s) {
+        log.odometry.poses = scan_odometry;
+    }
+    Ok(log)
+}
+
+#[allow(clippy::too_many_arguments)]
+fn push_scan(
+    log: &mut CarmenLog,
+    scan_odometry: &mut Vec<Stamped>,
+    t: f64,
+    start: f64,
+    step: f64,
+    ranges: &[f64],
+    max_range_m: f64,
+    pose: Pose2,
+    odom: Pose2,
+) {
+    let points = ranges
+        .iter()
+        .enumerate()
+        .filter(|(_, r)| **r > 0.01 && **r < max_range_m * 0.999)
+        .map(|(k, &r)| DVec2::from_angle(start + k as f64 * step) * r)
+        .collect();
+    log.scans.push(Scan {
+        t_s: t,
+        points,
+        odometry: Some(odom),
+    });
+    log.scan_poses.poses.push(Stamped { t_s: t, pose });
+    scan_odometry.push(Stamped { t_s: t, pose: odom });
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn flaser_lines_give_scans_with_inferred_resolution() {
+        let ranges: Vec<String> = (0..361).map(|_| "2.0".to_string()).collect();
+        let text = format!("FLASER 361 {} 1 2 0.5 1 2 0.5 100.25 host 0.1\n", ranges.join(" "));
+        let log = parse_carmen(&text, "t.clf").expect("valid");
+        assert_eq!(log.scans.len(), 1);
+        let s = &log.scans[0];
+        assert_eq!(s.points.len(), 361);
+        assert!((s.points[0] - DVec2::new(0.0, -2.0)).length() < 1e-9);
+        assert!((s.points[180] - DVec2::new(2.0, 0.0)).length() < 1e-9);
+        assert!((s.points[360] - DVec2::new(0.0, 2.0)).length() < 1e-9);
+        assert_eq!(log.scans[0].t_s, 100.25);
+        assert_eq!(log.scan_poses.poses[0].pose, Pose2::new(1.0, 2.0, 0.5));
+    }
+
+    #[test]
+    fn even_beam_counts_are_one_degree_and_max_range_is_no_return() {
+        let mut ranges: Vec<String> = (0..180).map(|_| "3.0".to_string()).collect();
+        ranges[5] = "81.91".into();
+        let text = format!("PARAM robot_front_laser_max 81.9\nFLASER 180 {} 0 0 0 0 0 0 5 h 5\n", ranges.join(" "));
+        let log = parse_carmen(&text, "t.log").expect("valid");
+        assert_eq!(log.scans[0].points.len(), 179);
+        let a1 = log.scans[0].points[1].y.atan2(log.scans[0].points[1].x);
+        let a0 = log.scans[0].points[0].y.atan2(log.scans[0].points[0].x);
+        assert!(((a1 - a0).to_degrees() - 1.0).abs() < 1e-9);
+    }
+
+    #[test]
+    fn malformed_lines_name_file_and_line() {
+        let e = parse_carmen("# c\nFLASER 3 1 2\n", "bad.clf").expect_err("short");
+        assert_eq!((e.line, e.file.as_str()), (2, "bad.clf"));
+        assert!(e.message.contains("range 3"), "{e}");
+        let e = parse_carmen("FLASER 2 1 x 0 0 0 0 0 0 1 h 1\n", "bad.clf").expect_err("bad number");
+        assert!(e.to_string().starts_with("bad.clf:1: FLASER range 2 \"x\""), "{e}");
+        let e = parse_carmen("ODOM 1 2\n", "bad.clf").expect_err("short odom");
+        assert_eq!(e.line, 1);
+        assert!(parse_carmen("", "empty.clf").is_err());
+        let e = parse_carmen("FLASER 2.5 1 2 0 0 0 0 0 0 1 h 1\n", "bad.clf").expect_err("fractional count");
+        assert!(e.message.contains("beam count"));
+    }
+}

@@ -1,0 +1,214 @@
+//! Multi-resolution correlative scan matching by branch and bound.
+//!
+//! Olson, "Real-time correlative scan matching", ICRA 2009, and its branch-and-bound form in
+//! Hess et al., "Real-time loop closure in 2D LIDAR SLAM", ICRA 2016, §V-C (Algorithm 3):
+//! precompute grids M_h whose cells hold the maximum of the probability grid over a
+//! 2ʰ × 2ʰ window, so the score of a coarse candidate bounds every finer candidate below it;
+//! search rotations at the step δθ = arccos(1 − r²/2d²) (r the resolution, d the farthest
+//! point), expanding the best candidates first and pruning any whose bound cannot beat the
+//! best leaf found.
+
+use crate::grid::ProbabilityGrid;
+use glam::DVec2;
+use sim::Pose2;
+
+/// Max-pooled copies of a grid for branch and bound.
+#[derive(Debug, Clone)]
+pub struct Precomputed {
+    /// M_h for h = 0 … depth − 1, each `width × height`, `[y][x]`.
+    levels: Vec<Vec<f32>>,
+    width: usize,
+    height: usize,
+    origin: DVec2,
+    resolution_m: f64,
+}
+
+impl Precomputed {
+    /// Precomputes `depth` levels of `grid`.
+    pub fn new(grid: &ProbabilityGrid, depth: usize) -> Self {
+        let (w, h) = grid.size();
+        let base: Vec<f32> = (0..h as i64)
+            .flat_map(|y| (0..w as i64).map(move |x| (x, y)))
+            .map(|(x, y)| grid.probability(x, y))
+            .collect();
+        let mut levels = vec![base];
+        for k in 1..depth.max(1) {
+            let half = 1usize << (k - 1);
+            let prev = &levels[k - 1];
+            let at = |x: usize, y: usize| if x < w && y < h { prev[y * w + x] } else { 0.0 };
+            let mut next = vec![0.0f32; w * h];
+            for y in 0..h {
+                for x in 0..w {
+                    next[y * w + x] = at(x, y).max(at(x + half, y)).max(at(x, y + half)).max(at(x + half, y + half));
+                }
+            }
+            levels.push(next);
+        }
+        Precomputed {
+            levels,
+            width: w,
+            height: h,
+            origin: grid.origin(),
+            resolution_m: grid.resolution_m(),
+        }
+    }
+
+    fn value(&self, level: usize, x: i64, y: i64) -> f32 {
+        if x < 0 || y < 0 || x >= self.width as i64 || y >= self.height as i64 {
+            return crate::grid::P_UNKNOWN;
+        }
+        self.levels[level][y as usize * self.width + x as usize]
+    }
+
+    /// Depth (number of levels).
+    pub fn depth(&self) -> usize {
+        self.levels.len()
+    }
+}
+
+/// Where to search.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct Window {
+    /// Half-width of the translation window, metres.
+    pub linear_m: f64,
+    /// Half-width of the rotation window, radians.
+    pub angular_rad: f64,
+}
+
+/// The best pose found and its score (mean probability, 0–1).
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct Match {
+    /// `grid_from_sensor`.
+    pub pose: Pose2,
+    /// Mean probability of the points at the pose.
+    pub score: f64,
+}
+
+/// Searches around `initial` for the pose scoring best, above `min_score`.
+pub fn search(pre: &Precomputed, points: &[DVec2], initial: Pose2, window: Window, min_score: f64) -> Option<Match> {
+    if points.is_empty() {
+        return None;
+    }
+    let r = pre.resolution_m;
+    let d = points.iter().map(|p| p.length()).fold(0.0, f64::max).max(r * 4.0);
+    let dtheta = (1.0 - r * r / (2.0 * d * d)).acos();
+    let n_angles = (window.angular_rad / dtheta).ceil() as i64;
+    let n_lin = (window.linear_m / r).ceil() as i64;
+    let top = pre.depth() - 1;
+    let step = 1i64 << top;
+
+    // Each rotation's points as cell coordinates relative to the initial translation.
+    let rotated: Vec<(f64, Vec<(i64, i64)>)> = (-n_angles..=n_angles)
+        .map(|k| {
+            let theta = initial.theta_rad + k as f64 * dtheta;
+            let rot = DVec2::from_angle(theta);
+            let cells = points
+                .iter()
+                .map(|&p| {
+                    let q = (rot.rotate(p) + initial.translation() - pre.origin) / r;
+                    (q.x.floor() as i64, q.y.floor() as i64)
+                })
+                .collect();
+            (theta, cells)
+        })
+        .collect();
+    let n = points.len() as f32;
+    let score = |level: usize, cells: &[(i64, i64)], dx: i64, dy: i64| -> f32 {
+        cells.iter().map(|&(x, y)| pre.value(level, x + dx, y + dy)).sum::<f32>() / n
+    };
+
+    #[derive(Clone, Copy)]
+    struct Cand {
+        angle: usize,
+        dx: i64,
+        dy: i64,
+        level: usize,
+        score: f32,
+    }
+    let mut stack: Vec<Cand> = Vec::new();
+    for (a, (_, cells)) in rotated.iter().enumerate() {
+        let mut dy = -n_lin;
+        while dy <= n_lin {
+            let mut dx = -n_lin;
+            while dx <= n_lin {
+                stack.push(Cand {
+                    angle: a,
+                    dx,
+                    dy,
+                    level: top,
+                    score: score(top, cells, dx, dy),
+                });
+                dx += step;
+            }
+            dy += step;
+        }
+    }
+    // Depth-first, best child last so it is popped first.
+    stack.sort_by(|a, b| a.score.total_cmp(&b.score));
+    let mut best: Option<Cand> = None;
+    let mut best_score = min_score as f32;
+    while let Some(c) = stack.pop() {
+        if c.score <= best_score {
+            continue;
+        }
+        if c.level == 0 {
+            best_score = c.score;
+            best = Some(c);
+            continue;
+        }
+        let half = 1i64 << (c.level - 1);
+        let cells = &rotated[c.angle].1;
+        let mut children: Vec<Cand> = [(0, 0), (half, 0), (0, half), (half, half)]
+            .iter()
+            .map(|&(ox, oy)| (c.dx + ox, c.dy + oy))
+            .filter(|&(dx, dy)| dx <= n_lin && dy <= n_lin)
+            .map(|(dx, dy)| Cand {
+                angle: c.angle,
+                dx,
+                dy,
+                level: c.level - 1,
+                score: score(c.level - 1, cells, dx, dy),
+            })
+            .collect();
+        children.sort_by(|a, b| a.score.total_cmp(&b.score));
+        stack.extend(children);
+    }
+    best.map(|c| {
+        let t = initial.translation() + DVec2::new(c.dx as f64, c.dy as f64) * r;
+        Match {
+            pose: Pose2::new(t.x, t.y, rotated[c.angle].0),
+            score: c.score as f64,
+        }
+    })
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::grid::ProbabilityGrid;
+
+    #[test]
+    fn branch_and_bound_finds_a_large_offset_exhaustive_search_would() {
+        let mut pts = Vec::new();
+        for i in 0..100 {
+            let s = -2.0 + i as f64 * 0.04;
+            pts.push(DVec2::new(3.0, s));
+            pts.push(DVec2::new(s, 2.0));
+            pts.push(DVec2::new(s * 0.5 - 1.0, -2.0));
+        }
+        pts.push(DVec2::new(1.0, 0.5));
+        let mut g = ProbabilityGrid::new(0.05, DVec2::ZERO);
+        for _ in 0..30 {
+            g.insert(DVec2::ZERO, &pts);
+        }
+        let pre = Precomputed::new(&g, 6);
+        // The sensor is really at the origin; we guess 0.6 m and 12° off.
+        let guess = Pose2::new(0.45, -0.4, 0.21);
+        let m = search(&pre, &pts, guess, Window { linear_m: 1.0, angular_rad: 0.35 }, 0.5).expect("found");
+        assert!(m.pose.translation().length() < 0.06, "{:?}", m.pose);
+        assert!(m.pose.theta_rad.abs() < 0.02, "{:?}", m.pose);
+        assert!(m.score > 0.6, "{}", m.score);
+        // Nothing that fits exists far away.
+        assert!(search(&pre, &pts, Pose2::new(30.0, 30.0, 0.0), Window { linear_m: 0.5, angular_rad: 0.1 }, 0.5).is_none());
+    }
+}

@@ -1,0 +1,231 @@
+//! What the SLAM runs on: a corpus sequence, a CARMEN log, or a world simulated on the fly.
+
+use crate::carmen::{CarmenError, read_carmen};
+use crate::scan::{HEATMAP_THRESHOLD, Scan, points_of_heatmap, points_of_laser_scan};
+use crate::trajectory::{Stamped, Trajectory, TumError};
+use foxglove::messages::{LaserScan as FgLaserScan, PoseInFrame, RawImage};
+use sensors::corpus::CorpusConfig;
+use sensors::record::manifest::{Manifest, read_json};
+use sensors::record::messages::{heatmap_from, pose2, scan_from};
+use sensors::record::reader::{ShardReader, decode};
+use sensors::record::{RecordError, TOPIC_GROUND_TRUTH, TOPIC_ODOMETRY};
+use sim::Pose2;
+use std::collections::BTreeMap;
+use std::path::{Path, PathBuf};
+
+/// Which measurements become scans.
+#[derive(Debug, Clone, PartialEq, Eq)]
+pub enum Source {
+    /// The raw UST-20LX scans (270°, 20 m).
+    Lidar,
+    /// Peaks of the LiDAR heatmap (the 100°, 5 m crop).
+    LidarHeatmap,
+    /// Peaks of the radar heatmap.
+    Radar,
+    /// Peaks of the sonar heatmap.
+    Sonar,
+    /// Peaks of any heatmap topic (e.g. predicted LiDAR).
+    Topic(String),
+}
+
+impl std::str::FromStr for Source {
+    type Err = String;
+
+    fn from_str(s: &str) -> Result<Self, String> {
+        match s {
+            "lidar" => Ok(Source::Lidar),
+            "lidar-heatmap" => Ok(Source::LidarHeatmap),
+            "radar" => Ok(Source::Radar),
+            "sonar" => Ok(Source::Sonar),
+            t if t.starts_with('/') => Ok(Source::Topic(t.to_string())),
+            other => Err(format!(
+                "unknown source \"{other}\" (lidar, lidar-heatmap, radar, sonar, or a heatmap topic such as /predicted/heatmap)"
+            )),
+        }
+    }
+}
+
+impl Source {
+    /// The topic the source reads.
+    pub fn topic(&self) -> String {
+        match self {
+            Source::Lidar => "/lidar/scan".into(),
+            Source::LidarHeatmap => "/lidar/heatmap".into(),
+            Source::Radar => "/radar/heatmap".into(),
+            Source::Sonar => "/sonar/heatmap".into(),
+            Source::Topic(t) => t.clone(),
+        }
+    }
+
+    /// A short name for reports.
+    pub fn name(&self) -> String {
+        match self {
+            Source::Lidar => "lidar".into(),
+            Source::LidarHeatmap => "lidar-heatmap".into(),
+            Source::Radar => "radar".into(),
+            Source::Sonar => "sonar".into(),
+            Source::Topic(t) => t.clone(),
+        }
+    }
+}
+
+/// Why an input could not be loaded; one line naming the file.
+#[derive(Debug, thiserror::Error)]
+pub enum InputError {
+    /// A corpus file.
+    #[error("{0}")]
+    Record(#[from] RecordError),
+    /// A CARMEN log.
+    #[error("{0}")]
+    Carmen(#[from] CarmenError),
+    /// A TUM file.
+    #[error("{0}")]
+    Tum(#[from] TumError),
+    /// Anything else, already worded.
+    #[error("{0}")]
+    Other(String),
+}
+
+/// Scans with what is known about them.
+#[derive(Debug, Clone, Default)]
+pub struct Input {
+    /// The scans, in time order.
+    pub scans: Vec<Scan>,
+    /// True sensor poses at the scan times, if known.
+    pub ground_truth: Option<Trajectory>,
+    /// Odometry sensor poses at the scan times, if recorded.
+    pub odometry: Option<Trajectory>,
+    /// The world the scans came from, if known (for the reference map).
+    pub world: Option<String>,
+    /// `robot_from_sensor`, if known (trajectories are reported for the robot base).
+    pub robot_from_sensor: Option<Pose2>,
+    /// Notes to pass on to the user.
+    pub notes: Vec<String>,
+}
+
+/// Loads sequence `sequence` of the corpus in `dir` as scans of `source`.
+pub fn load_corpus(dir: &Path, sequence: u64, source: &Source) -> Result<Input, InputError> {
+    let manifest: Manifest = read_json(&dir.join("manifest.json"))?;
+    let config: CorpusConfig = serde_json::from_value(manifest.config.clone())
+        .map_err(|e| InputError::Other(format!("{}: the manifest's config does not parse: {e}", dir.display())))?;
+    let (shard, record) = manifest
+        .shards
+        .iter()
+        .find_map(|s| s.sequences.iter().find(|q| q.index == sequence).map(|q| (s, q.clone())))
+        .ok_or_else(|| {
+            let known: Vec<String> = manifest.shards.iter().flat_map(|s| &s.sequences).map(|q| q.index.to_string()).collect();
+            InputError::Other(format!(
+                "{}: no sequence {sequence} (the corpus has {})",
+                dir.display(),
+                if known.is_empty() { "none".into() } else { known.join(", ") }
+            ))
+        })?;
+    let topic = source.topic();
+    if !manifest.topics.iter().any(|t| t.topic == topic) {
+        return Err(InputError::Other(format!(
+            "{}: no {topic} topic for source {} (topics: {})",
+            dir.display(),
+            source.name(),
+            manifest.topics.iter().map(|t| t.topic.as_str()).collect::<Vec<_>>().join(", ")
+        )));
+    }
+    let path: PathBuf = dir.join(&shard.file);
+    let reader = ShardReader::open(&path)?;
+    let robot_from_sensor = config.sim.robot.robot_from_sensor;
+    let mut truth: BTreeMap<u64, Pose2> = BTreeMap::new();
+    let mut odom: BTreeMap<u64, Pose2> = BTreeMap::new();
+    let mut scans = Vec::new();
+    for msg in reader.messages()? {
+        let msg = msg?;
+        if msg.log_time_ns < record.start_ns || msg.log_time_ns > record.end_ns {
+            continue;
+        }
+        let t_s = msg.log_time_ns as f64 * 1e-9;
+        if msg.topic == TOPIC_GROUND_TRUTH || msg.topic == TOPIC_ODOMETRY {
+            let p: PoseInFrame = decode(&path, &msg)?;
+            if let Some(pose) = &p.pose {
+                let sensor = pose2(pose) * robot_from_sensor;
+                let map = if msg.topic == TOPIC_GROUND_TRUTH { &mut truth } else { &mut odom };
+                map.insert(msg.log_time_ns, sensor);
+            }
+        } else if msg.topic == topic {
+            let points = if *source == Source::Lidar {
+                let s: FgLaserScan = decode(&path, &msg)?;
+                points_of_laser_scan(&scan_from(&s), config.lidar.range_min_m, config.lidar.range_max_m)
+            } else {
+                let img: RawImage = decode(&path, &msg)?;
+                let h = heatmap_from(&img, &manifest.grid).map_err(|e| InputError::Other(format!("{}: {topic}: {e}", path.display())))?;
+                points_of_heatmap(&h, HEATMAP_THRESHOLD)
+            };
+            scans.push((msg.log_time_ns, t_s, points));
+        }
+    }
+    let mut gt = Trajectory::default();
+    let mut od = Trajectory::default();
+    let scans = scans
+        .into_iter()
+        .map(|(ns, t_s, points)| {
+            if let Some(p) = truth.get(&ns) {
+                gt.poses.push(Stamped { t_s, pose: *p });
+            }
+            let odometry = odom.get(&ns).copied();
+            if let Some(p) = odometry {
+                od.poses.push(Stamped { t_s, pose: p });
+            }
+            Scan { t_s, points, odometry }
+        })
+        .collect::<Vec<_>>();
+    if scans.is_empty() {
+        return Err(InputError::Other(format!("{}: sequence {sequence} has no {topic} messages", dir.display())));
+    }
+    Ok(Input {
+        scans,
+        ground_truth: (!gt.is_empty()).then_some(gt),
+        odometry: (!od.is_empty()).then_some(od),
+        world: Some(record.world),
+        robot_from_sensor: Some(robot_from_sensor),
+        notes: Vec::new(),
+    })
+}
+
+/// Where a CARMEN log's reference trajectory comes from.
+#[derive(Debug, Clone, PartialEq, Eq)]
+pub enum Reference {
+    /// None.
+    None,
+    /// The pose fields of the scan lines (the corrected logs).
+    LogPoses,
+    /// A TUM file.
+    Tum(PathBuf),
+}
+
+/// Loads a CARMEN log.
+pub fn load_carmen(path: &Path, reference: &Reference) -> Result<Input, InputError> {
+    let log = read_carmen(path)?;
+    let ground_truth = match reference {
+        Reference::None => None,
+        Reference::LogPoses => Some(log.scan_poses.clone()),
+        Reference::Tum(p) => Some(Trajectory::read_tum(p)?),
+    };
+    let odometry = Trajectory {
+        poses: log
+            .scans
+            .iter()
+            .filter_map(|s| s.odometry.map(|pose| Stamped { t_s: s.t_s, pose }))
+            .collect(),
+    };
+    Ok(Input {
+        scans: log.scans,
+        ground_truth,
+        odometry: (!odometry.is_empty()).then_some(odometry),
+        world: None,
+        robot_from_sensor: None,
+        notes: log.notes,
+    })
+}
+
+/// Whether `path` looks like a CARMEN log by its name.
+pub fn is_carmen(path: &Path) -> bool {
+    let name = path.file_name().map(|n| n.to_string_lossy().to_lowercase()).unwrap_or_default();
+    name.ends_with(".clf") || name.ends_with(".log") || name.ends_with(".log.gz") || name.ends_with(".clf.gz")
+}

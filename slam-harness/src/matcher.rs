@@ -1,0 +1,191 @@
+//! Scan-to-grid refinement: nonlinear least squares on the interpolated probability grid.
+//!
+//! Cartographer's `CeresScanMatcher2D` (Hess et al., ICRA 2016, §V, Eq. (CS)): minimise
+//! Σᵢ (w_occ/√n · (1 − P(T ξ pᵢ)))² + (w_t ‖t − t₀‖)² + (w_r (θ − θ₀))² over the pose
+//! ξ = (t, θ), P the bicubic interpolation of the grid, (t₀, θ₀) the prior. Solved by
+//! Levenberg–Marquardt on the 3 × 3 normal equations with analytic Jacobians.
+
+use crate::grid::ProbabilityGrid;
+use glam::DVec2;
+use sim::Pose2;
+
+/// Weights of the refinement (Cartographer 2D defaults).
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct MatchWeights {
+    /// Weight of the occupied-space residuals. (default: 1)
+    pub occupied: f64,
+    /// Weight of the translation prior. (default: 10)
+    pub translation: f64,
+    /// Weight of the rotation prior. (default: 40)
+    pub rotation: f64,
+}
+
+impl Default for MatchWeights {
+    fn default() -> Self {
+        MatchWeights {
+            occupied: 1.0,
+            translation: 10.0,
+            rotation: 40.0,
+        }
+    }
+}
+
+/// The refined pose and its mean matched probability.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct Refined {
+    /// `grid_from_sensor`.
+    pub pose: Pose2,
+    /// Mean interpolated probability of the scan's points at the pose (0–1).
+    pub score: f64,
+}
+
+/// Mean interpolated probability of `points` (sensor frame) placed at `pose`.
+pub fn score(grid: &ProbabilityGrid, points: &[DVec2], pose: Pose2) -> f64 {
+    if points.is_empty() {
+        return 0.0;
+    }
+    points
+        .iter()
+        .map(|&p| grid.interpolate(pose.transform_point(p)).0.clamp(0.0, 1.0))
+        .sum::<f64>()
+        / points.len() as f64
+}
+
+/// Refines `initial` (also the prior) so `points` (sensor frame) fit `grid`.
+pub fn refine(grid: &ProbabilityGrid, points: &[DVec2], initial: Pose2, prior: Pose2, w: MatchWeights) -> Refined {
+    if points.is_empty() {
+        return Refined {
+            pose: initial,
+            score: 0.0,
+        };
+    }
+    let scale = w.occupied / (points.len() as f64).sqrt();
+    let cost_and_normal = |x: [f64; 3]| {
+        let (s, c) = x[2].sin_cos();
+        let mut h = [[0.0f64; 3]; 3];
+        let mut g = [0.0f64; 3];
+        let mut cost = 0.0;
+        for &p in points {
+            let q = DVec2::new(c * p.x - s * p.y + x[0], s * p.x + c * p.y + x[1]);
+            let (v, grad) = grid.interpolate(q);
+            let r = scale * (1.0 - v);
+            // d r / d (tx, ty, θ) = −scale ∇P · (1, 0), (0, 1), (−s px − c py, c px − s py).
+            let dq_dtheta = DVec2::new(-s * p.x - c * p.y, c * p.x - s * p.y);
+            let j = [-scale * grad.x, -scale * grad.y, -scale * grad.dot(dq_dtheta)];
+            cost += r * r;
+            for a in 0..3 {
+                g[a] += j[a] * r;
+                for b in 0..3 {
+                    h[a][b] += j[a] * j[b];
+                }
+            }
+        }
+        let prior_r = [
+            w.translation * (x[0] - prior.x_m),
+            w.translation * (x[1] - prior.y_m),
+            w.rotation * sim::pose::wrap_angle(x[2] - prior.theta_rad),
+        ];
+        let prior_j = [w.translation, w.translation, w.rotation];
+        for a in 0..3 {
+            cost += prior_r[a] * prior_r[a];
+            g[a] += prior_j[a] * prior_r[a];
+            h[a][a] += prior_j[a] * prior_j[a];
+        }
+        (cost, h, g)
+    };
+    let mut x = [initial.x_m, initial.y_m, initial.theta_rad];
+    let mut lambda = 1e-3;
+    let (mut cost, mut h, mut g) = cost_and_normal(x);
+    for _ in 0..30 {
+        let mut a = h;
+        for (k, row) in a.iter_mut().enumerate() {
+            row[k] *= 1.0 + lambda;
+        }
+        let Some(step) = solve3(a, [-g[0], -g[1], -g[2]]) else { break };
+        let candidate = [x[0] + step[0], x[1] + step[1], x[2] + step[2]];
+        let (c2, h2, g2) = cost_and_normal(candidate);
+        if c2 < cost {
+            x = candidate;
+            cost = c2;
+            h = h2;
+            g = g2;
+            lambda = (lambda * 0.3).max(1e-9);
+            if step[0].abs() < 1e-6 && step[1].abs() < 1e-6 && step[2].abs() < 1e-7 {
+                break;
+            }
+        } else {
+            lambda *= 10.0;
+            if lambda > 1e6 {
+                break;
+            }
+        }
+    }
+    let pose = Pose2::new(x[0], x[1], x[2]);
+    Refined {
+        pose,
+        score: score(grid, points, pose),
+    }
+}
+
+/// Solves the 3 × 3 system A x = b (Cramer's rule); `None` if singular.
+fn solve3(a: [[f64; 3]; 3], b: [f64; 3]) -> Option<[f64; 3]> {
+    let det = |m: [[f64; 3]; 3]| {
+        m[0][0] * (m[1][1] * m[2][2] - m[1][2] * m[2][1]) - m[0][1] * (m[1][0] * m[2][2] - m[1][2] * m[2][0])
+            + m[0][2] * (m[1][0] * m[2][1] - m[1][1] * m[2][0])
+    };
+    let d = det(a);
+    if d.abs() < 1e-300 {
+        return None;
+    }
+    let mut out = [0.0; 3];
+    for (k, o) in out.iter_mut().enumerate() {
+        let mut m = a;
+        for r in 0..3 {
+            m[r][k] = b[r];
+        }
+        *o = det(m) / d;
+    }
+    Some(out)
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    /// A room's walls as points, and the grid built from them.
+    pub(crate) fn room() -> (ProbabilityGrid, Vec<DVec2>) {
+        let mut pts = Vec::new();
+        for i in 0..100 {
+            let s = -2.0 + i as f64 * 0.04;
+            pts.push(DVec2::new(3.0, s));
+            pts.push(DVec2::new(s, 2.0));
+            pts.push(DVec2::new(s * 0.5 - 1.0, -2.0));
+        }
+        pts.push(DVec2::new(1.0, 0.5));
+        let mut g = ProbabilityGrid::new(0.05, DVec2::ZERO);
+        for _ in 0..30 {
+            g.insert(DVec2::ZERO, &pts);
+        }
+        (g, pts)
+    }
+
+    #[test]
+    fn refinement_converges_from_a_small_offset() {
+        let (g, pts) = room();
+        let loose = MatchWeights { translation: 0.1, rotation: 0.1, ..Default::default() };
+        // The map's optimum (returns sit at cell centres, so it is within half a cell of the
+        // true pose), and the same optimum reached from 5 cm and 1° away.
+        let best = refine(&g, &pts, Pose2::IDENTITY, Pose2::IDENTITY, loose);
+        assert!(best.pose.translation().length() < 0.036 && best.score > 0.9, "{best:?}");
+        let start = Pose2::new(best.pose.x_m + 0.04, best.pose.y_m - 0.03, best.pose.theta_rad + 0.02);
+        let r = refine(&g, &pts, start, start, loose);
+        assert!(r.pose.translation().distance(best.pose.translation()) < 0.002, "{:?} vs {:?}", r.pose, best.pose);
+        assert!((r.pose.theta_rad - best.pose.theta_rad).abs() < 0.001);
+    }
+
+    #[test]
+    fn solve3_inverts() {
+        let x = solve3([[4.0, 1.0, 0.0], [1.0, 3.0, 1.0], [0.0, 1.0, 2.0]], [1.0, 2.0, 3.0]).expect("regular");
+        assert!((4.0 * x[0] + x[1] - 1.0).abs() < 1e-12 && (x[1] + 2.0 * x[2] - 3.0).abs() < 1e-12);
+    }
+}

@@ -1,0 +1,170 @@
+//! Occupancy maps: export for ROS `map_server`, the reference map of a world, and map IoU
+//! after alignment.
+//!
+//! IoU compares occupied cells: |A ∩ B| / |A ∪ B| on a common lattice, after the rotation and
+//! translation that maximise the overlap (a search over rotations, and over translations by
+//! counting coincident cells — the cross-correlation of the two occupancy images).
+
+use crate::grid::ProbabilityGrid;
+use glam::DVec2;
+use sim::{Pose2, RayCaster};
+use std::collections::HashSet;
+use std::fmt::Write as _;
+
+/// ROS `map_server` thresholds.
+pub const OCCUPIED_THRESHOLD: f32 = 0.65;
+/// ROS `map_server` thresholds.
+pub const FREE_THRESHOLD: f32 = 0.196;
+
+/// A map as `map_server` files: (PGM bytes, YAML text referring to `image_name`).
+pub fn map_server_files(grid: &ProbabilityGrid, image_name: &str) -> (Vec<u8>, String) {
+    let (w, h) = grid.size();
+    let mut pgm = format!("P5\n# bindsim map\n{w} {h}\n255\n").into_bytes();
+    for y in (0..h as i64).rev() {
+        for x in 0..w as i64 {
+            let p = grid.raw(x, y);
+            pgm.push(if p == 0.0 {
+                205
+            } else if p >= OCCUPIED_THRESHOLD {
+                0
+            } else if p <= FREE_THRESHOLD {
+                254
+            } else {
+                (254.0 * (1.0 - p)).round() as u8
+            });
+        }
+    }
+    let o = grid.origin();
+    let mut yaml = String::new();
+    let _ = writeln!(yaml, "image: {image_name}");
+    let _ = writeln!(yaml, "resolution: {}", grid.resolution_m());
+    let _ = writeln!(yaml, "origin: [{:.6}, {:.6}, 0.0]", o.x, o.y);
+    let _ = writeln!(yaml, "negate: 0");
+    let _ = writeln!(yaml, "occupied_thresh: {OCCUPIED_THRESHOLD}");
+    let _ = writeln!(yaml, "free_thresh: {FREE_THRESHOLD}");
+    (pgm, yaml)
+}
+
+/// Occupied cells of a grid, as world positions of their centres.
+pub fn occupied_points(grid: &ProbabilityGrid) -> Vec<DVec2> {
+    grid.known_cells()
+        .filter(|&(_, _, p)| p >= OCCUPIED_THRESHOLD)
+        .map(|(x, y, _)| grid.centre_of(x, y))
+        .collect()
+}
+
+/// Surfaces of the world seen from `poses` (sensor poses), as hit points: the reference map.
+pub fn reference_points(scene: &dyn RayCaster, poses: &[Pose2], max_range_m: f64) -> Vec<DVec2> {
+    let mut out = Vec::new();
+    for pose in poses {
+        for k in 0..1440 {
+            let dir = DVec2::from_angle(pose.theta_rad + k as f64 * std::f64::consts::TAU / 1440.0);
+            if let Some(hit) = scene.cast_ray(pose.translation(), dir, max_range_m) {
+                out.push(pose.translation() + dir * hit.range_m);
+            }
+        }
+    }
+    out
+}
+
+fn lattice(points: &[DVec2], resolution_m: f64) -> HashSet<(i64, i64)> {
+    points
+        .iter()
+        .map(|p| ((p.x / resolution_m).floor() as i64, (p.y / resolution_m).floor() as i64))
+        .collect()
+}
+
+/// The best alignment found and the IoU there.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct Iou {
+    /// Intersection over union of occupied cells.
+    pub iou: f64,
+    /// The transform applied to the first map (`b_from_a`).
+    pub b_from_a: Pose2,
+}
+
+/// IoU of two occupied-cell sets (world points) on a lattice of `resolution_m`, maximised over
+/// rotations within ±`max_angle_rad` of `initial` and translations within ±`max_shift_m`.
+pub fn iou(a: &[DVec2], b: &[DVec2], resolution_m: f64, initial: Pose2, max_angle_rad: f64, max_shift_m: f64) -> Iou {
+    let lb = lattice(b, resolution_m);
+    if a.is_empty() || lb.is_empty() {
+        return Iou {
+            iou: 0.0,
+            b_from_a: initial,
+        };
+    }
+    let centroid = a.iter().copied().sum::<DVec2>() / a.len() as f64;
+    let shift = (max_shift_m / resolution_m).round() as i64;
+    let angle_step = 0.25f64.to_radians();
+    let n_angles = (max_angle_rad / angle_step).round() as i64;
+    let mut best = (0usize, Pose2::IDENTITY, 0usize);
+    // Smallest rotations first, so ties keep the simplest alignment.
+    let angles = std::iter::once(0).chain((1..=n_angles).flat_map(|k| [-k, k]));
+    for k in angles {
+        // Rotate about the centroid, then apply the initial transform.
+        let rot = Pose2::new(centroid.x, centroid.y, k as f64 * angle_step) * Pose2::new(-centroid.x, -centroid.y, 0.0);
+        let moved: Vec<DVec2> = a.iter().map(|&p| (initial * rot).transform_point(p)).collect();
+        let la = lattice(&moved, resolution_m);
+        for dy in -shift..=shift {
+            for dx in -shift..=shift {
+                let hits = la.iter().filter(|&&(x, y)| lb.contains(&(x + dx, y + dy))).count();
+                if hits > best.0 {
+                    let d = Pose2::new(dx as f64 * resolution_m, dy as f64 * resolution_m, 0.0);
+                    best = (hits, d * initial * rot, la.len());
+                }
+            }
+        }
+    }
+    let (inter, transform, na) = best;
+    Iou {
+        iou: inter as f64 / (na + lb.len() - inter) as f64,
+        b_from_a: transform,
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    fn room(res: f64) -> Vec<DVec2> {
+        let mut pts = Vec::new();
+        for i in 0..80 {
+            let s = i as f64 * res;
+            pts.push(DVec2::new(s, 0.0));
+            pts.push(DVec2::new(0.0, s));
+            pts.push(DVec2::new(s, 3.0));
+            pts.push(DVec2::new(1.5 + 0.3 * (s * 2.0).sin(), s));
+        }
+        pts.iter().map(|p| (*p / res).floor() * res + res * 0.5).collect()
+    }
+
+    #[test]
+    fn iou_of_a_map_with_itself_is_one() {
+        let m = room(0.05);
+        let r = iou(&m, &m, 0.05, Pose2::IDENTITY, 0.0, 0.2);
+        assert_eq!(r.iou, 1.0);
+    }
+
+    #[test]
+    fn iou_of_a_shifted_copy_is_one_after_alignment() {
+        let m = room(0.05);
+        let shifted: Vec<DVec2> = m.iter().map(|p| *p + DVec2::new(0.35, -0.2)).collect();
+        let unaligned = iou(&m, &shifted, 0.05, Pose2::IDENTITY, 0.0, 0.0);
+        assert!(unaligned.iou < 0.2, "{}", unaligned.iou);
+        let aligned = iou(&m, &shifted, 0.05, Pose2::IDENTITY, 1f64.to_radians(), 0.5);
+        assert_eq!(aligned.iou, 1.0, "{aligned:?}");
+        assert!((aligned.b_from_a.x_m - 0.35).abs() < 1e-9 && (aligned.b_from_a.y_m + 0.2).abs() < 1e-9, "{aligned:?}");
+    }
+
+    #[test]
+    fn pgm_has_ros_values_and_yaml_the_origin() {
+        let mut g = ProbabilityGrid::new(0.05, DVec2::ZERO);
+        for _ in 0..100 {
+            g.insert(DVec2::ZERO, &[DVec2::new(1.0, 0.0)]);
+        }
+        let (pgm, yaml) = map_server_files(&g, "map.pgm");
+        assert!(pgm.starts_with(b"P5\n"));
+        assert!(pgm.contains(&0) && pgm.contains(&254) && pgm.contains(&205));
+        assert!(yaml.contains("resolution: 0.05") && yaml.contains("image: map.pgm"));
+    }
+}

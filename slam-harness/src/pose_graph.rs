@@ -1,0 +1,361 @@
+//! The pose graph of submaps and scan nodes, optimised by sparse Gauss–Newton.
+//!
+//! As Cartographer's 2D pose graph (Hess et al., ICRA 2016, §V, Eq. (SPA)): variables are the
+//! global poses of submaps Ξᵐ and of nodes Ξˢ; every constraint relates one submap and one
+//! node, ξᵢⱼ = submap_from_node measured by scan matching, with residual
+//! E = [R(−θᵢ)(tⱼ − tᵢ) − t_z, θⱼ − θᵢ − θ_z] scaled by translation and rotation weights, and a
+//! Huber loss on loop closures. Because no constraint joins two nodes, the node blocks of the
+//! normal equations are 3 × 3 and independent: they are eliminated by the Schur complement,
+//! leaving a dense system over the submaps, solved by Cholesky with Levenberg–Marquardt
+//! damping. Submap 0 is held fixed (the gauge).
+
+use glam::DVec2;
+use sim::Pose2;
+use sim::pose::wrap_angle;
+
+/// A measured relation between a submap and a node.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct Constraint {
+    /// Submap index.
+    pub submap: usize,
+    /// Node index.
+    pub node: usize,
+    /// `submap_from_node` as measured.
+    pub relative: Pose2,
+    /// Translation weight (1/σ), per metre.
+    pub translation_weight: f64,
+    /// Rotation weight (1/σ), per radian.
+    pub rotation_weight: f64,
+    /// Huber scale on the weighted residual norm, for loop closures.
+    pub huber: Option<f64>,
+}
+
+/// Submap and node poses with their constraints.
+#[derive(Debug, Clone, Default, PartialEq)]
+pub struct PoseGraph {
+    /// Global submap poses.
+    pub submaps: Vec<Pose2>,
+    /// Global node poses.
+    pub nodes: Vec<Pose2>,
+    /// Constraints.
+    pub constraints: Vec<Constraint>,
+}
+
+type M3 = [[f64; 3]; 3];
+
+/// The node's position in the submap frame, R(−θ_s)(t_n − t_s).
+fn in_submap(s: Pose2, n: Pose2) -> DVec2 {
+    let d = DVec2::new(n.x_m - s.x_m, n.y_m - s.y_m);
+    let (sin, cos) = s.theta_rad.sin_cos();
+    DVec2::new(cos * d.x + sin * d.y, -sin * d.x + cos * d.y)
+}
+
+/// The weighted residual of a constraint.
+fn residual(c: &Constraint, s: Pose2, n: Pose2) -> [f64; 3] {
+    let r = in_submap(s, n);
+    [
+        c.translation_weight * (r.x - c.relative.x_m),
+        c.translation_weight * (r.y - c.relative.y_m),
+        c.rotation_weight * wrap_angle(n.theta_rad - s.theta_rad - c.relative.theta_rad),
+    ]
+}
+
+/// ∂residual/∂(submap pose) and ∂residual/∂(node pose), rows = residual components.
+fn jacobians(c: &Constraint, s: Pose2, n: Pose2) -> (M3, M3) {
+    let (sin, cos) = s.theta_rad.sin_cos();
+    let (wt, wr) = (c.translation_weight, c.rotation_weight);
+    let r = in_submap(s, n);
+    // R(−θ) = [[cos, sin], [−sin, cos]]; ∂(R(−θ) d)/∂θ = (r_y, −r_x).
+    let js = [[-wt * cos, -wt * sin, wt * r.y], [wt * sin, -wt * cos, -wt * r.x], [0.0, 0.0, -wr]];
+    let jn = [[wt * cos, wt * sin, 0.0], [-wt * sin, wt * cos, 0.0], [0.0, 0.0, wr]];
+    (js, jn)
+}
+
+fn mul_tt(a: &M3, b: &M3) -> M3 {
+    // aᵀ b
+    let mut out = [[0.0; 3]; 3];
+    for i in 0..3 {
+        for j in 0..3 {
+            out[i][j] = (0..3).map(|k| a[k][i] * b[k][j]).sum();
+        }
+    }
+    out
+}
+
+fn mul(a: &M3, b: &M3) -> M3 {
+    let mut out = [[0.0; 3]; 3];
+    for i in 0..3 {
+        for j in 0..3 {
+            out[i][j] = (0..3).map(|k| a[i][k] * b[k][j]).sum();
+        }
+    }
+    out
+}
+
+fn inv3(m: &M3) -> Option<M3> {
+    let det = m[0][0] * (m[1][1] * m[2][2] - m[1][2] * m[2][1]) - m[0][1] * (m[1][0] * m[2][2] - m[1][2] * m[2][0])
+        + m[0][2] * (m[1][0] * m[2][1] - m[1][1] * m[2][0]);
+    if det.abs() < 1e-300 {
+        return None;
+    }
+    let c = |i: usize, j: usize| {
+        let (a, b) = ((i + 1) % 3, (i + 2) % 3);
+        let (x, y) = ((j + 1) % 3, (j + 2) % 3);
+        m[a][x] * m[b][y] - m[a][y] * m[b][x]
+    };
+    let mut out = [[0.0; 3]; 3];
+    for i in 0..3 {
+        for j in 0..3 {
+            out[j][i] = c(i, j) / det;
+        }
+    }
+    Some(out)
+}
+
+impl PoseGraph {
+    fn cost(&self, submaps: &[Pose2], nodes: &[Pose2]) -> f64 {
+        self.constraints
+            .iter()
+            .map(|c| {
+                let e = residual(c, submaps[c.submap], nodes[c.node]);
+                let sq = e.iter().map(|v| v * v).sum::<f64>();
+                match c.huber {
+                    Some(k) if sq.sqrt() > k => 2.0 * k * sq.sqrt() - k * k,
+                    _ => sq,
+                }
+            })
+            .sum()
+    }
+
+    /// Optimises all poses but submap 0's; returns the final cost.
+    pub fn optimize(&mut self, iterations: usize) -> f64 {
+        let (ks, kn) = (self.submaps.len(), self.nodes.len());
+        if ks < 2 || self.constraints.is_empty() {
+            return self.cost(&self.submaps, &self.nodes);
+        }
+        let mut lambda = 1e-4;
+        let mut cost = self.cost(&self.submaps, &self.nodes);
+        for _ in 0..iterations {
+            // Normal equations, node blocks kept apart for the Schur complement.
+            let mut hss = vec![0.0f64; 9 * ks * ks];
+            let mut bs = vec![0.0f64; 3 * ks];
+            let mut hnn = vec![[[0.0f64; 3]; 3]; kn];
+            let mut bn = vec![[0.0f64; 3]; kn];
+            let mut hsn: Vec<Vec<(usize, M3)>> = vec![Vec::new(); kn];
+            for c in &self.constraints {
+                let (s, n) = (self.submaps[c.submap], self.nodes[c.node]);
+                let e = residual(c, s, n);
+                let (js, jn) = jacobians(c, s, n);
+                let norm = e.iter().map(|v| v * v).sum::<f64>().sqrt();
+                let w = match c.huber {
+                    Some(k) if norm > k => k / norm,
+                    _ => 1.0,
+                };
+                let mut hss_c = mul_tt(&js, &js);
+                let mut hsn_c = mul_tt(&js, &jn);
+                let mut hnn_c = mul_tt(&jn, &jn);
+                for m in [&mut hss_c, &mut hsn_c, &mut hnn_c] {
+                    for row in m.iter_mut() {
+                        for v in row.iter_mut() {
+                            *v *= w;
+                        }
+                    }
+                }
+                let (k, j) = (c.submap, c.node);
+                for a in 0..3 {
+                    bs[3 * k + a] += w * (0..3).map(|r| js[r][a] * e[r]).sum::<f64>();
+                    bn[j][a] += w * (0..3).map(|r| jn[r][a] * e[r]).sum::<f64>();
+                    for b in 0..3 {
+                        hss[(3 * k + a) * 3 * ks + 3 * k + b] += hss_c[a][b];
+                        hnn[j][a][b] += hnn_c[a][b];
+                    }
+                }
+                match hsn[j].iter_mut().find(|(kk, _)| *kk == k) {
+                    Some((_, m)) => {
+                        for a in 0..3 {
+                            for b in 0..3 {
+                                m[a][b] += hsn_c[a][b];
+                            }
+                        }
+                    }
+                    None => hsn[j].push((k, hsn_c)),
+                }
+            }
+            // Schur complement onto the submaps.
+            let mut s_mat = hss.clone();
+            let mut s_b = bs.clone();
+            let mut hnn_inv = vec![[[0.0f64; 3]; 3]; kn];
+            for j in 0..kn {
+                let mut h = hnn[j];
+                for (a, row) in h.iter_mut().enumerate() {
+                    row[a] += lambda * row[a].max(1e-9) + 1e-12;
+                }
+                let Some(inv) = inv3(&h) else { continue };
+                hnn_inv[j] = inv;
+                for &(k, ref hkj) in &hsn[j] {
+                    let hkj_inv = mul(hkj, &inv);
+                    for a in 0..3 {
+                        s_b[3 * k + a] -= (0..3).map(|b| hkj_inv[a][b] * bn[j][b]).sum::<f64>();
+                    }
+                    for &(l, ref hlj) in &hsn[j] {
+                        for a in 0..3 {
+                            for b in 0..3 {
+                                // H_kj H_jj⁻¹ H_jl, H_jl = H_ljᵀ.
+                                let v: f64 = (0..3).map(|m| hkj_inv[a][m] * hlj[b][m]).sum();
+                                s_mat[(3 * k + a) * 3 * ks + 3 * l + b] -= v;
+                            }
+                        }
+                    }
+                }
+            }
+            // Drop submap 0, damp, solve.
+            let dim = 3 * (ks - 1);
+            let mut a = vec![0.0f64; dim * dim];
+            let mut rhs = vec![0.0f64; dim];
+            for i in 0..dim {
+                rhs[i] = -s_b[i + 3];
+                for j in 0..dim {
+                    a[i * dim + j] = s_mat[(i + 3) * 3 * ks + j + 3];
+                }
+                a[i * dim + i] += lambda * a[i * dim + i].max(1e-9) + 1e-12;
+            }
+            let Some(ds) = cholesky_solve(&mut a, &rhs, dim) else {
+                lambda *= 10.0;
+                continue;
+            };
+            let mut submaps = self.submaps.clone();
+            for k in 1..ks {
+                let s = submaps[k];
+                submaps[k] = Pose2::new(s.x_m + ds[3 * k - 3], s.y_m + ds[3 * k - 2], s.theta_rad + ds[3 * k - 1]);
+            }
+            let mut nodes = self.nodes.clone();
+            for j in 0..kn {
+                let mut rhs_j = [-bn[j][0], -bn[j][1], -bn[j][2]];
+                for &(k, ref hkj) in &hsn[j] {
+                    if k == 0 {
+                        continue;
+                    }
+                    for a in 0..3 {
+                        // H_jk δs_k, H_jk = H_kjᵀ.
+                        rhs_j[a] -= (0..3).map(|b| hkj[b][a] * ds[3 * k - 3 + b]).sum::<f64>();
+                    }
+                }
+                let dn: Vec<f64> = (0..3).map(|a| (0..3).map(|b| hnn_inv[j][a][b] * rhs_j[b]).sum()).collect();
+                let n = nodes[j];
+                nodes[j] = Pose2::new(n.x_m + dn[0], n.y_m + dn[1], n.theta_rad + dn[2]);
+            }
+            let new_cost = self.cost(&submaps, &nodes);
+            if new_cost < cost {
+                let done = (cost - new_cost) < 1e-9 * cost.max(1e-12);
+                self.submaps = submaps;
+                self.nodes = nodes;
+                cost = new_cost;
+                lambda = (lambda * 0.3).max(1e-12);
+                if done {
+                    break;
+                }
+            } else {
+                lambda *= 10.0;
+                if lambda > 1e8 {
+                    break;
+                }
+            }
+        }
+        cost
+    }
+}
+
+/// Solves A x = b for symmetric positive-definite A (row-major `n × n`, overwritten).
+fn cholesky_solve(a: &mut [f64], b: &[f64], n: usize) -> Option<Vec<f64>> {
+    for j in 0..n {
+        let mut d = a[j * n + j];
+        for k in 0..j {
+            d -= a[j * n + k] * a[j * n + k];
+        }
+        if d <= 0.0 {
+            return None;
+        }
+        let d = d.sqrt();
+        a[j * n + j] = d;
+        for i in j + 1..n {
+            let mut s = a[i * n + j];
+            for k in 0..j {
+                s -= a[i * n + k] * a[j * n + k];
+            }
+            a[i * n + j] = s / d;
+        }
+    }
+    let mut y = b.to_vec();
+    for i in 0..n {
+        for k in 0..i {
+            y[i] -= a[i * n + k] * y[k];
+        }
+        y[i] /= a[i * n + i];
+    }
+    for i in (0..n).rev() {
+        for k in i + 1..n {
+            y[i] -= a[k * n + i] * y[k];
+        }
+        y[i] /= a[i * n + i];
+    }
+    Some(y)
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    fn constraint(submap: usize, node: usize, relative: Pose2, huber: Option<f64>) -> Constraint {
+        Constraint {
+            submap,
+            node,
+            relative,
+            translation_weight: 100.0,
+            rotation_weight: 100.0,
+            huber,
+        }
+    }
+
+    #[test]
+    fn a_loop_closure_pulls_a_drifted_chain_back() {
+        // Truth: submaps on a square 4 m a side; node j sits at submap j (and is also seen
+        // from submap j+1); node 4 closes the loop at submap 0.
+        let truth: Vec<Pose2> = (0..4)
+            .map(|k| {
+                let a = k as f64 * std::f64::consts::FRAC_PI_2;
+                let c = [DVec2::ZERO, DVec2::new(4.0, 0.0), DVec2::new(4.0, 4.0), DVec2::new(0.0, 4.0)][k];
+                Pose2::new(c.x, c.y, a)
+            })
+            .collect();
+        let node_truth: Vec<Pose2> = (0..5).map(|j| truth[j % 4] * Pose2::new(0.2, 0.1, 0.0)).collect();
+        let mut g = PoseGraph {
+            // Drifted initial guesses.
+            submaps: truth.iter().enumerate().map(|(k, p)| Pose2::new(p.x_m + 0.1 * k as f64, p.y_m - 0.08 * k as f64, p.theta_rad + 0.02 * k as f64)).collect(),
+            nodes: node_truth.iter().enumerate().map(|(j, p)| Pose2::new(p.x_m + 0.12 * j as f64, p.y_m, p.theta_rad - 0.03 * j as f64)).collect(),
+            constraints: Vec::new(),
+        };
+        for j in 0..5 {
+            let own = j % 4;
+            g.constraints.push(constraint(own, j, truth[own].inverse() * node_truth[j], None));
+            if j + 1 < 4 {
+                g.constraints.push(constraint(j + 1, j, truth[j + 1].inverse() * node_truth[j], None));
+            }
+        }
+        g.constraints.push(constraint(0, 3, truth[0].inverse() * node_truth[3], Some(10.0)));
+        let cost = g.optimize(50);
+        assert!(cost < 1e-12, "{cost}");
+        for (k, s) in g.submaps.iter().enumerate() {
+            assert!(s.translation().distance(truth[k].translation()) < 1e-6, "{k}: {s:?}");
+        }
+        for (j, n) in g.nodes.iter().enumerate() {
+            assert!(n.translation().distance(node_truth[j].translation()) < 1e-6, "{j}: {n:?}");
+        }
+    }
+
+    #[test]
+    fn cholesky_solves_spd_systems() {
+        let mut a = vec![4.0, 1.0, 1.0, 3.0];
+        let x = cholesky_solve(&mut a, &[1.0, 2.0], 2).expect("spd");
+        assert!((4.0 * x[0] + x[1] - 1.0).abs() < 1e-12 && (x[0] + 3.0 * x[1] - 2.0).abs() < 1e-12);
+    }
+}

@@ -1,0 +1,190 @@
+//! One SLAM run end to end: scans in; trajectory, map, metrics and files out.
+
+use crate::ape::{Ape, Rpe, ape, rpe};
+use crate::input::Input;
+use crate::occupancy::{self, Iou};
+use crate::slam::{Slam, SlamConfig, SlamResult};
+use crate::trajectory::{Stamped, Trajectory};
+use glam::DVec2;
+use serde::Serialize;
+use sim::Pose2;
+use std::path::Path;
+use std::time::Instant;
+
+/// Pose pairs further apart in time than this are not associated, seconds (evo's default).
+pub const MAX_DT_S: f64 = 0.01;
+
+/// What a run measured.
+#[derive(Debug, Clone, Serialize)]
+pub struct Report {
+    /// The input.
+    pub input: String,
+    /// The scan source.
+    pub source: String,
+    /// The SLAM settings.
+    pub config: SlamConfig,
+    /// Scans processed.
+    pub scans: usize,
+    /// Scans per second of SLAM processing (one core).
+    pub scans_per_s: f64,
+    /// Nodes (scans inserted into submaps).
+    pub nodes: usize,
+    /// Submaps made.
+    pub submaps: usize,
+    /// Loop-closure constraints found.
+    pub loop_closures: usize,
+    /// APE of the estimate after SE(2) alignment, if the truth is known.
+    pub ape: Option<Ape>,
+    /// APE of the raw odometry, if both are known.
+    pub ape_odometry: Option<Ape>,
+    /// RPE per metre of path.
+    pub rpe: Option<Rpe>,
+    /// IoU of the map's occupied cells with the reference map, if the world is known.
+    pub map_iou: Option<f64>,
+    /// Notes.
+    pub notes: Vec<String>,
+}
+
+/// Everything a run produced.
+#[derive(Debug, Clone)]
+pub struct Run {
+    /// The measurements.
+    pub report: Report,
+    /// The estimated trajectory (robot base if the extrinsic is known, else sensor).
+    pub estimate: Trajectory,
+    /// The true trajectory in the same frame, if known.
+    pub ground_truth: Option<Trajectory>,
+    /// The SLAM's output.
+    pub slam: SlamResult,
+    /// Reference map points (world frame), if computed.
+    pub reference_map: Vec<DVec2>,
+    /// The map IoU alignment.
+    pub map_alignment: Option<Iou>,
+}
+
+fn to_base(t: &Trajectory, robot_from_sensor: Option<Pose2>) -> Trajectory {
+    match robot_from_sensor {
+        None => t.clone(),
+        Some(r) => {
+            let sensor_from_robot = r.inverse();
+            Trajectory {
+                poses: t.poses.iter().map(|s| Stamped { t_s: s.t_s, pose: s.pose * sensor_from_robot }).collect(),
+            }
+        }
+    }
+}
+
+/// Runs the SLAM on `input` and measures it; `label` names the input in the report.
+pub fn run(input: &Input, config: SlamConfig, label: &str, source: &str) -> Run {
+    let start = Instant::now();
+    let mut slam = Slam::new(config);
+    for s in &input.scans {
+        slam.add_scan(s);
+    }
+    let result = slam.finish();
+    let secs = start.elapsed().as_secs_f64();
+    let estimate = to_base(&result.trajectory, input.robot_from_sensor);
+    let ground_truth = input.ground_truth.as_ref().map(|g| to_base(g, input.robot_from_sensor));
+    let odometry = input.odometry.as_ref().map(|o| to_base(o, input.robot_from_sensor));
+    let ape_est = ground_truth.as_ref().map(|g| ape(&estimate, g, MAX_DT_S, true));
+    let ape_odom = match (&odometry, &ground_truth) {
+        (Some(o), Some(g)) => Some(ape(o, g, MAX_DT_S, true)),
+        _ => None,
+    };
+    let rpe_est = ground_truth.as_ref().map(|g| rpe(&estimate, g, MAX_DT_S, 1.0));
+
+    // Reference map: the world's static surfaces seen from the true sensor poses.
+    let mut reference_map = Vec::new();
+    let mut map_alignment = None;
+    if let (Some(world), Some(gt_sensor), Some(a)) = (&input.world, &input.ground_truth, &ape_est)
+        && let Ok(mut w) = sim::world_file::load_world(world)
+    {
+        w.actors.clear();
+        let static_sim = sim::Simulator::new(w, sim::SimConfig::default(), 0);
+        let poses: Vec<Pose2> = gt_sensor.poses.iter().step_by(20).map(|s| s.pose).collect();
+        reference_map = occupancy::reference_points(&static_sim.scene(), &poses, config.max_range_m.min(20.0));
+        let occupied = occupancy::occupied_points(&result.map);
+        // The map lives in the SLAM frame of the sensor: the APE alignment (of base poses)
+        // carries it into the world up to the lever arm, which the search absorbs.
+        let initial = a.alignment;
+        map_alignment = Some(occupancy::iou(&occupied, &reference_map, config.resolution_m, initial, 2f64.to_radians(), 0.25));
+    }
+    let report = Report {
+        input: label.to_string(),
+        source: source.to_string(),
+        config,
+        scans: input.scans.len(),
+        scans_per_s: input.scans.len() as f64 / secs.max(1e-9),
+        nodes: result.nodes,
+        submaps: result.submaps,
+        loop_closures: result.loop_closures,
+        ape: ape_est,
+        ape_odometry: ape_odom,
+        rpe: rpe_est,
+        map_iou: map_alignment.map(|m| m.iou),
+        notes: input.notes.clone(),
+    };
+    Run {
+        report,
+        estimate,
+        ground_truth,
+        slam: result,
+        reference_map,
+        map_alignment,
+    }
+}
+
+/// Writes `trajectory.tum`, `ground_truth.tum`, `map.pgm`, `map.yaml`, `map.png` and
+/// `report.json` into `out`.
+pub fn write(run: &Run, out: &Path) -> std::io::Result<()> {
+    std::fs::create_dir_all(out)?;
+    std::fs::write(out.join("trajectory.tum"), run.estimate.to_tum())?;
+    if let Some(g) = &run.ground_truth {
+        std::fs::write(out.join("ground_truth.tum"), g.to_tum())?;
+    }
+    let (pgm, yaml) = occupancy::map_server_files(&run.slam.map, "map.pgm");
+    std::fs::write(out.join("map.pgm"), pgm)?;
+    std::fs::write(out.join("map.yaml"), yaml)?;
+    std::fs::write(out.join("map.png"), map_png(run).map_err(std::io::Error::other)?)?;
+    let mut json = serde_json::to_value(&run.report).map_err(std::io::Error::other)?;
+    // Flat keys for scripts: ape.rmse_m and friends.
+    if let Some(a) = &run.report.ape {
+        json["ape"]["rmse_m"] = a.stats.rmse.into();
+        json["ape"]["mean_m"] = a.stats.mean.into();
+        json["ape"]["median_m"] = a.stats.median.into();
+        json["ape"]["std_m"] = a.stats.std.into();
+        json["ape"]["min_m"] = a.stats.min.into();
+        json["ape"]["max_m"] = a.stats.max.into();
+    }
+    let mut text = serde_json::to_string_pretty(&json).map_err(std::io::Error::other)?;
+    text.push('\n');
+    std::fs::write(out.join("report.json"), text)
+}
+
+/// The map with the estimate (orange) and the aligned ground truth (blue) drawn on it.
+fn map_png(run: &Run) -> Result<Vec<u8>, String> {
+    let map = &run.slam.map;
+    let (w, h) = map.size();
+    let lo = map.origin();
+    let hi = lo + DVec2::new(w as f64, h as f64) * map.resolution_m();
+    let mut canvas = sim::render::Canvas::new(lo, hi, 0.2, 40.0);
+    let r = map.resolution_m();
+    for (x, y, p) in map.known_cells() {
+        let c = map.centre_of(x, y);
+        let shade = (255.0 * (1.0 - p)).round() as u8;
+        let half = DVec2::splat(0.5 * r);
+        canvas.fill_polygon(
+            &[c - half, c + DVec2::new(half.x, -half.y), c + half, c + DVec2::new(-half.x, half.y)],
+            [shade, shade, shade, 255],
+        );
+    }
+    // Ground truth into the map frame: the inverse of the APE alignment (of base poses).
+    if let (Some(g), Some(a)) = (&run.ground_truth, &run.report.ape) {
+        let map_from_world = a.alignment.inverse();
+        let pts: Vec<DVec2> = g.poses.iter().map(|s| map_from_world.transform_point(s.pose.translation())).collect();
+        canvas.polyline(&pts, 0.03, [40, 90, 220, 220]);
+    }
+    let est: Vec<DVec2> = run.estimate.poses.iter().map(|s| s.pose.translation()).collect();
+    canvas.polyline(&est, 0.03, [230, 120, 0, 255]);
+    canvas.encode_png()
+}

@@ -1,0 +1,444 @@
+//! The SLAM: local scan-to-submap matching and a global pose graph with loop closure, in
+//! the manner of Cartographer's 2D SLAM (Hess et al., "Real-time loop closure in 2D LIDAR
+//! SLAM", ICRA 2016).
+//!
+//! Local SLAM, per scan:
+//! 1. adaptive voxel filter (at least 200 points with the coarsest voxel ≤ 0.5 m);
+//! 2. prediction — `none`: constant velocity from the last two matched poses; `weighted` and
+//!    `full`: the odometry increment since the last scan;
+//! 3. refinement against the older of the two active submaps ([`crate::matcher`]), with the
+//!    prediction as prior (weights 10 / 40; `full`: 1000 / 1000). If the result fits poorly
+//!    (mean probability < 0.55), a branch-and-bound search (±0.5 m, ±20°) seeds a second
+//!    refinement and the better one is kept;
+//! 4. motion filter: the scan becomes a node and is inserted into both active submaps when it
+//!    moved 0.2 m or turned 1° since the last node, or 5 s passed. A submap takes 90 nodes
+//!    and a new one starts when the newest is half full, so each node lands in two.
+//!
+//! Global SLAM: every third node is matched by branch and bound (±2 m, ±25°) against every
+//! finished submap within 10 m that it was not inserted into; a match scoring ≥ 0.55 becomes
+//! a loop-closure constraint (Huber-robust). The graph ([`crate::pose_graph`]) is optimised
+//! every 30 nodes and at the end; every scan's pose is then its submap's global pose times
+//! its pose in that submap.
+
+use crate::correlative::{self, Precomputed, Window};
+use crate::grid::ProbabilityGrid;
+use crate::matcher::{self, MatchWeights};
+use crate::pose_graph::{Constraint, PoseGraph};
+use crate::scan::{Scan, voxel_filter};
+use crate::trajectory::{Stamped, Trajectory};
+use glam::DVec2;
+use serde::{Deserialize, Serialize};
+use sim::Pose2;
+use std::collections::BTreeMap;
+
+/// How much the SLAM relies on odometry.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize)]
+#[serde(rename_all = "lowercase")]
+pub enum OdometryMode {
+    /// Scan matching is the only source of motion (the paper's "no odom").
+    None,
+    /// Odometry predicts each pose; scan matching corrects it.
+    Weighted,
+    /// Odometry dominates; scan matching only nudges.
+    Full,
+}
+
+impl std::str::FromStr for OdometryMode {
+    type Err = String;
+
+    fn from_str(s: &str) -> Result<Self, String> {
+        match s {
+            "none" => Ok(OdometryMode::None),
+            "weighted" => Ok(OdometryMode::Weighted),
+            "full" => Ok(OdometryMode::Full),
+            other => Err(format!("unknown odometry mode \"{other}\" (none, weighted, full)")),
+        }
+    }
+}
+
+/// SLAM settings: few, with defaults that work on every shipped world.
+#[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields, default)]
+pub struct SlamConfig {
+    /// Submap cell size, metres. (default: 0.05)
+    pub resolution_m: f64,
+    /// Nodes per submap. (default: 90)
+    pub nodes_per_submap: usize,
+    /// Returns farther than this are dropped, metres. (default: 25)
+    pub max_range_m: f64,
+    /// Odometry reliance. (default: none)
+    pub odometry: OdometryMode,
+    /// Whether loop closure runs. (default: true)
+    pub loop_closure: bool,
+}
+
+impl Default for SlamConfig {
+    fn default() -> Self {
+        SlamConfig {
+            resolution_m: 0.05,
+            nodes_per_submap: 90,
+            max_range_m: 25.0,
+            odometry: OdometryMode::None,
+            loop_closure: true,
+        }
+    }
+}
+
+const MOTION_DISTANCE_M: f64 = 0.2;
+const MOTION_ANGLE_RAD: f64 = 1.0 * std::f64::consts::PI / 180.0;
+const MOTION_TIME_S: f64 = 5.0;
+const POOR_MATCH: f64 = 0.55;
+const LOOP_MIN_SCORE: f64 = 0.55;
+const LOOP_MAX_DISTANCE_M: f64 = 10.0;
+const OPTIMIZE_EVERY: usize = 30;
+/// Constraint weights of Cartographer's 2D optimisation problem (`matcher_*` for
+/// intra-submap, `loop_closure_*` for loop closures, Huber scale 1e1).
+const INTRA_TRANSLATION_WEIGHT: f64 = 5e2;
+const INTRA_ROTATION_WEIGHT: f64 = 1.6e3;
+const LOOP_TRANSLATION_WEIGHT: f64 = 1.1e4;
+const LOOP_ROTATION_WEIGHT: f64 = 1e5;
+const LOOP_HUBER: f64 = 10.0;
+
+struct Submap {
+    /// Local pose of the submap's origin (its first node).
+    local: Pose2,
+    grid: ProbabilityGrid,
+    nodes: usize,
+    finished: bool,
+    precomputed: Option<Precomputed>,
+}
+
+struct Node {
+    points: Vec<DVec2>,
+    submaps: Vec<usize>,
+}
+
+/// The result of a run.
+#[derive(Debug, Clone)]
+pub struct SlamResult {
+    /// The sensor's trajectory, one pose per scan, in the map frame.
+    pub trajectory: Trajectory,
+    /// The map, every node re-inserted at its optimised pose.
+    pub map: ProbabilityGrid,
+    /// Loop closures found.
+    pub loop_closures: usize,
+    /// Nodes and submaps.
+    pub nodes: usize,
+    /// Submaps made.
+    pub submaps: usize,
+}
+
+/// A running SLAM.
+pub struct Slam {
+    config: SlamConfig,
+    submaps: Vec<Submap>,
+    nodes: Vec<Node>,
+    graph: PoseGraph,
+    /// Per scan: time, the submap it was matched against, its local pose.
+    scans: Vec<(f64, usize, Pose2)>,
+    last: Option<(f64, Pose2, Option<Pose2>)>,
+    before_last: Option<(f64, Pose2)>,
+    last_node: Option<(f64, Pose2)>,
+    loop_closures: usize,
+    rescue_cache: BTreeMap<usize, (usize, Precomputed)>,
+}
+
+impl std::fmt::Debug for Slam {
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        f.debug_struct("Slam")
+            .field("scans", &self.scans.len())
+            .field("nodes", &self.nodes.len())
+            .field("submaps", &self.submaps.len())
+            .finish_non_exhaustive()
+    }
+}
+
+/// Cartographer's adaptive voxel filter: the coarsest voxel (≤ 0.5 m) keeping ≥ 200 points.
+fn adaptive_filter(points: &[DVec2]) -> Vec<DVec2> {
+    let fine = voxel_filter(points, 0.025);
+    if fine.len() <= 200 {
+        return fine;
+    }
+    let (mut lo, mut hi) = (0.025, 0.5);
+    let coarse = voxel_filter(&fine, hi);
+    if coarse.len() >= 200 {
+        return coarse;
+    }
+    let mut best = fine;
+    for _ in 0..8 {
+        let mid = 0.5 * (lo + hi);
+        let f = voxel_filter(&best, mid);
+        if f.len() >= 200 {
+            best = f;
+            lo = mid;
+        } else {
+            hi = mid;
+        }
+    }
+    best
+}
+
+/// Pose increment `a⁻¹ b` scaled by `s` (translation and angle linearly).
+fn scaled_delta(a: Pose2, b: Pose2, s: f64) -> Pose2 {
+    let d = a.inverse() * b;
+    Pose2::new(d.x_m * s, d.y_m * s, d.theta_rad * s)
+}
+
+impl Slam {
+    /// A SLAM with `config`.
+    pub fn new(config: SlamConfig) -> Self {
+        Slam {
+            config,
+            submaps: Vec::new(),
+            nodes: Vec::new(),
+            graph: PoseGraph::default(),
+            scans: Vec::new(),
+            last: None,
+            before_last: None,
+            last_node: None,
+            loop_closures: 0,
+            rescue_cache: BTreeMap::new(),
+        }
+    }
+
+    fn weights(&self) -> MatchWeights {
+        match self.config.odometry {
+            OdometryMode::Full => MatchWeights {
+                translation: 1000.0,
+                rotation: 1000.0,
+                ..Default::default()
+            },
+            _ => MatchWeights::default(),
+        }
+    }
+
+    /// The global-from-local correction of submap `k`.
+    fn correction(&self, k: usize) -> Pose2 {
+        match self.graph.submaps.get(k) {
+            Some(g) => *g * self.submaps[k].local.inverse(),
+            None => Pose2::IDENTITY,
+        }
+    }
+
+    /// Processes one scan.
+    pub fn add_scan(&mut self, scan: &Scan) {
+        let in_range: Vec<DVec2> = scan
+            .points
+            .iter()
+            .copied()
+            .filter(|p| p.length() <= self.config.max_range_m)
+            .collect();
+        let dense = voxel_filter(&in_range, 0.025);
+        let sparse = adaptive_filter(&in_range);
+        let t = scan.t_s;
+        let odom = scan.odometry;
+        let uses_odometry = self.config.odometry != OdometryMode::None;
+
+        let Some((t_last, last, last_odom)) = self.last else {
+            // The first scan defines the local frame.
+            self.submaps.push(Submap {
+                local: Pose2::IDENTITY,
+                grid: ProbabilityGrid::new(self.config.resolution_m, DVec2::ZERO),
+                nodes: 0,
+                finished: false,
+                precomputed: None,
+            });
+            self.graph.submaps.push(Pose2::IDENTITY);
+            self.insert_node(t, Pose2::IDENTITY, dense);
+            self.scans.push((t, 0, Pose2::IDENTITY));
+            self.last = Some((t, Pose2::IDENTITY, odom));
+            return;
+        };
+        let predicted = match (uses_odometry, last_odom, odom) {
+            (true, Some(o0), Some(o1)) => last * (o0.inverse() * o1),
+            _ => match self.before_last {
+                Some((t0, p0)) if t_last > t0 => last * scaled_delta(p0, last, (t - t_last) / (t_last - t0)),
+                _ => last,
+            },
+        };
+        let target = self.matching_submap();
+        let w = self.weights();
+        let grid = &self.submaps[target].grid;
+        let mut best = matcher::refine(grid, &sparse, predicted, predicted, w);
+        if best.score < POOR_MATCH && self.config.odometry != OdometryMode::Full {
+            if let Some(seed) = self.rescue(target, &sparse, predicted) {
+                let grid = &self.submaps[target].grid;
+                let again = matcher::refine(grid, &sparse, seed, seed, w);
+                if again.score > best.score {
+                    best = again;
+                }
+            }
+        }
+        let pose = best.pose;
+        self.scans.push((t, target, pose));
+        self.before_last = Some((t_last, last));
+        self.last = Some((t, pose, odom));
+        let moved = match self.last_node {
+            Some((tn, pn)) => {
+                let d = pn.inverse() * pose;
+                d.translation().length() > MOTION_DISTANCE_M
+                    || d.theta_rad.abs() > MOTION_ANGLE_RAD
+                    || t - tn > MOTION_TIME_S
+            }
+            None => true,
+        };
+        if moved {
+            self.insert_node(t, pose, dense);
+        }
+    }
+
+    fn matching_submap(&self) -> usize {
+        self.submaps
+            .iter()
+            .enumerate()
+            .filter(|(_, s)| !s.finished)
+            .map(|(i, _)| i)
+            .next()
+            .unwrap_or(self.submaps.len() - 1)
+    }
+
+    /// A branch-and-bound seed around `predicted` for a poorly fitting scan.
+    fn rescue(&mut self, target: usize, points: &[DVec2], predicted: Pose2) -> Option<Pose2> {
+        let nodes = self.submaps[target].nodes;
+        let fresh = matches!(self.rescue_cache.get(&target), Some((n, _)) if *n == nodes);
+        if !fresh {
+            let pre = Precomputed::new(&self.submaps[target].grid, 4);
+            self.rescue_cache.clear();
+            self.rescue_cache.insert(target, (nodes, pre));
+        }
+        let (_, pre) = self.rescue_cache.get(&target)?;
+        let window = Window {
+            linear_m: 0.5,
+            angular_rad: 20f64.to_radians(),
+        };
+        correlative::search(pre, points, predicted, window, 0.3).map(|m| m.pose)
+    }
+
+    fn insert_node(&mut self, t: f64, pose: Pose2, points: Vec<DVec2>) {
+        let j = self.nodes.len();
+        let world: Vec<DVec2> = points.iter().map(|&p| pose.transform_point(p)).collect();
+        // A new submap starts when the newest active one is half full (so two are active).
+        let newest = self.submaps.len() - 1;
+        if self.submaps[newest].nodes >= self.config.nodes_per_submap / 2 && self.active().len() < 2 {
+            self.submaps.push(Submap {
+                local: pose,
+                grid: ProbabilityGrid::new(self.config.resolution_m, pose.translation()),
+                nodes: 0,
+                finished: false,
+                precomputed: None,
+            });
+            let correction = self.correction(newest);
+            self.graph.submaps.push(correction * pose);
+        }
+        let correction = self.correction(self.submaps.len() - 1);
+        self.graph.nodes.push(correction * pose);
+        let mut inserted = Vec::new();
+        for k in self.active() {
+            let s = &mut self.submaps[k];
+            s.grid.insert(pose.translation(), &world);
+            s.nodes += 1;
+            inserted.push(k);
+            self.graph.constraints.push(Constraint {
+                submap: k,
+                node: j,
+                relative: s.local.inverse() * pose,
+                translation_weight: INTRA_TRANSLATION_WEIGHT,
+                rotation_weight: INTRA_ROTATION_WEIGHT,
+                huber: None,
+            });
+            if s.nodes >= self.config.nodes_per_submap {
+                s.finished = true;
+                s.precomputed = Some(Precomputed::new(&s.grid, 7));
+            }
+        }
+        self.nodes.push(Node {
+            points,
+            submaps: inserted,
+        });
+        self.last_node = Some((t, pose));
+        if self.config.loop_closure {
+            if j % 3 == 0 {
+                self.close_loops(j);
+            }
+            if j > 0 && j % OPTIMIZE_EVERY == 0 {
+                self.graph.optimize(10);
+            }
+        }
+    }
+
+    fn active(&self) -> Vec<usize> {
+        self.submaps
+            .iter()
+            .enumerate()
+            .filter(|(_, s)| !s.finished)
+            .map(|(i, _)| i)
+            .collect()
+    }
+
+    fn close_loops(&mut self, j: usize) {
+        let node_global = self.graph.nodes[j];
+        let node = &self.nodes[j];
+        let mut found = Vec::new();
+        for (k, s) in self.submaps.iter().enumerate() {
+            let Some(pre) = &s.precomputed else { continue };
+            if node.submaps.contains(&k) {
+                continue;
+            }
+            let submap_global = self.graph.submaps[k];
+            if submap_global.translation().distance(node_global.translation()) > LOOP_MAX_DISTANCE_M {
+                continue;
+            }
+            // The node's pose guessed in the submap grid's (local) coordinates.
+            let guess = s.local * (submap_global.inverse() * node_global);
+            let window = Window {
+                linear_m: 2.0,
+                angular_rad: 25f64.to_radians(),
+            };
+            let sparse = adaptive_filter(&node.points);
+            let Some(m) = correlative::search(pre, &sparse, guess, window, LOOP_MIN_SCORE) else { continue };
+            let refined = matcher::refine(&s.grid, &sparse, m.pose, m.pose, MatchWeights { translation: 0.0, rotation: 0.0, ..Default::default() });
+            if refined.score < LOOP_MIN_SCORE {
+                continue;
+            }
+            found.push(Constraint {
+                submap: k,
+                node: j,
+                relative: s.local.inverse() * refined.pose,
+                translation_weight: LOOP_TRANSLATION_WEIGHT,
+                rotation_weight: LOOP_ROTATION_WEIGHT,
+                huber: Some(LOOP_HUBER),
+            });
+        }
+        self.loop_closures += found.len();
+        self.graph.constraints.extend(found);
+    }
+
+    /// Optimises once more and returns the trajectory and the map.
+    pub fn finish(mut self) -> SlamResult {
+        if self.config.loop_closure {
+            self.graph.optimize(30);
+        }
+        let trajectory = Trajectory {
+            poses: self
+                .scans
+                .iter()
+                .map(|&(t_s, k, local)| Stamped {
+                    t_s,
+                    pose: self.graph.submaps[k] * (self.submaps[k].local.inverse() * local),
+                })
+                .collect(),
+        };
+        let mut map = ProbabilityGrid::new(self.config.resolution_m, DVec2::ZERO);
+        for (node, global) in self.nodes.iter().zip(&self.graph.nodes) {
+            let world: Vec<DVec2> = node.points.iter().map(|&p| global.transform_point(p)).collect();
+            map.insert(global.translation(), &world);
+        }
+        SlamResult {
+            trajectory,
+            map,
+            loop_closures: self.loop_closures,
+            nodes: self.nodes.len(),
+            submaps: self.submaps.len(),
+        }
+    }
+}
