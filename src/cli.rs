@@ -24,6 +24,8 @@ pub enum Command {
         #[command(subcommand)]
         command: WorldsCommand,
     },
+    /// Run the scan-matching SLAM on a corpus, a CARMEN log or a world; report APE and IoU.
+    Slam(SlamArgs),
     /// Benchmarks that report throughput and memory.
     Bench {
         #[command(subcommand)]
@@ -65,6 +67,35 @@ pub struct GenerateArgs {
     /// No progress bar.
     #[arg(long)]
     pub quiet: bool,
+}
+
+#[derive(Debug, Args)]
+pub struct SlamArgs {
+    /// A corpus folder, a CARMEN log (.clf, .log, .log.gz), or a world (shipped name,
+    /// procedural:KIND:SEED, or a TOML file) to simulate on the fly.
+    #[arg(long, value_name = "CORPUS_OR_LOG")]
+    pub input: String,
+    /// Output folder: trajectory.tum, ground_truth.tum, map.pgm/.yaml/.png, report.json.
+    #[arg(long, value_name = "DIR")]
+    pub out: PathBuf,
+    /// Scans from: lidar, lidar-heatmap, radar, sonar, or a heatmap topic (/predicted/heatmap).
+    #[arg(long, default_value = "lidar")]
+    pub source: String,
+    /// Odometry reliance: none (scan matching only), weighted, full.
+    #[arg(long, default_value = "none")]
+    pub odometry: String,
+    /// Sequence of a corpus to run.
+    #[arg(long, default_value_t = 0)]
+    pub sequence: u64,
+    /// Reference for a CARMEN log: `log` (its scan poses, for corrected logs) or a TUM file.
+    #[arg(long, value_name = "log|FILE.tum")]
+    pub reference: Option<String>,
+    /// Seed of a simulated world's drive.
+    #[arg(long, default_value_t = 0)]
+    pub seed: u64,
+    /// No loop closure (local SLAM only).
+    #[arg(long)]
+    pub no_loop_closure: bool,
 }
 
 #[derive(Debug, Args)]

@@ -64,16 +64,21 @@ impl Stats {
 }
 
 /// Pairs of (estimate, reference) poses close in time.
-pub fn associate(estimate: &Trajectory, reference: &Trajectory, max_dt_s: f64) -> Vec<(Stamped, Stamped)> {
+pub fn associate(
+    estimate: &Trajectory,
+    reference: &Trajectory,
+    max_dt_s: f64,
+) -> Vec<(Stamped, Stamped)> {
     let refs = &reference.poses;
     let mut best: Vec<Option<(f64, usize)>> = vec![None; refs.len()];
     for (i, e) in estimate.poses.iter().enumerate() {
         let k = refs.partition_point(|r| r.t_s < e.t_s);
         let candidates = [k.checked_sub(1), (k < refs.len()).then_some(k)];
-        let nearest = candidates
-            .into_iter()
-            .flatten()
-            .min_by(|&a, &b| (refs[a].t_s - e.t_s).abs().total_cmp(&(refs[b].t_s - e.t_s).abs()));
+        let nearest = candidates.into_iter().flatten().min_by(|&a, &b| {
+            (refs[a].t_s - e.t_s)
+                .abs()
+                .total_cmp(&(refs[b].t_s - e.t_s).abs())
+        });
         if let Some(j) = nearest {
             let dt = (refs[j].t_s - e.t_s).abs();
             if dt <= max_dt_s && best[j].is_none_or(|(d, _)| dt < d) {
@@ -129,10 +134,18 @@ pub struct Ape {
 /// APE with (`align`) or without SE(2) alignment.
 pub fn ape(estimate: &Trajectory, reference: &Trajectory, max_dt_s: f64, align: bool) -> Ape {
     let pairs = associate(estimate, reference, max_dt_s);
-    let alignment = if align { umeyama_se2(&pairs) } else { Pose2::IDENTITY };
+    let alignment = if align {
+        umeyama_se2(&pairs)
+    } else {
+        Pose2::IDENTITY
+    };
     let errors: Vec<f64> = pairs
         .iter()
-        .map(|(e, r)| alignment.transform_point(e.pose.translation()).distance(r.pose.translation()))
+        .map(|(e, r)| {
+            alignment
+                .transform_point(e.pose.translation())
+                .distance(r.pose.translation())
+        })
         .collect();
     Ape {
         stats: Stats::of(&errors),
@@ -162,7 +175,11 @@ pub fn rpe(estimate: &Trajectory, reference: &Trajectory, max_dt_s: f64, delta_m
         let mut travelled = 0.0;
         let mut j = i;
         while j + 1 < pairs.len() && travelled < delta_m {
-            travelled += pairs[j].1.pose.translation().distance(pairs[j + 1].1.pose.translation());
+            travelled += pairs[j]
+                .1
+                .pose
+                .translation()
+                .distance(pairs[j + 1].1.pose.translation());
             j += 1;
         }
         if travelled < delta_m {
@@ -264,13 +281,27 @@ mod tests {
     fn rpe_of_a_drifting_estimate_measures_the_drift() {
         // Reference: straight line at 0.1 m per pose; estimate stretched by 1 %.
         let reference = Trajectory {
-            poses: (0..101).map(|i| Stamped { t_s: i as f64, pose: Pose2::new(i as f64 * 0.1, 0.0, 0.0) }).collect(),
+            poses: (0..101)
+                .map(|i| Stamped {
+                    t_s: i as f64,
+                    pose: Pose2::new(i as f64 * 0.1, 0.0, 0.0),
+                })
+                .collect(),
         };
         let estimate = Trajectory {
-            poses: (0..101).map(|i| Stamped { t_s: i as f64, pose: Pose2::new(i as f64 * 0.101, 0.0, 0.0) }).collect(),
+            poses: (0..101)
+                .map(|i| Stamped {
+                    t_s: i as f64,
+                    pose: Pose2::new(i as f64 * 0.101, 0.0, 0.0),
+                })
+                .collect(),
         };
         let r = rpe(&estimate, &reference, 0.01, 1.0);
         assert_eq!(r.translation.count, 10);
-        assert!((r.translation.mean - 0.01).abs() < 1e-9, "{:?}", r.translation);
+        assert!(
+            (r.translation.mean - 0.01).abs() < 1e-9,
+            "{:?}",
+            r.translation
+        );
     }
 }

@@ -76,7 +76,12 @@ impl Fields<'_> {
         raw.parse::<f64>()
             .ok()
             .filter(|v| v.is_finite())
-            .ok_or_else(|| self.err(format!("{} {what} \"{raw}\" is not a finite number", self.items[0])))
+            .ok_or_else(|| {
+                self.err(format!(
+                    "{} {what} \"{raw}\" is not a finite number",
+                    self.items[0]
+                ))
+            })
     }
 
     fn count(&mut self, what: &str) -> Result<usize, CarmenError> {
@@ -134,9 +139,14 @@ pub fn parse_carmen(text: &str, file: &str) -> Result<CarmenLog, CarmenError> {
         };
         match f.items[0] {
             "PARAM" => {
-                let (name, value) = (f.items.get(1).copied(), f.items.get(2).and_then(|v| v.parse::<f64>().ok()));
+                let (name, value) = (
+                    f.items.get(1).copied(),
+                    f.items.get(2).and_then(|v| v.parse::<f64>().ok()),
+                );
                 match (name, value) {
-                    (Some("laser_front_laser_resolution"), Some(v)) if v > 0.0 => resolution_deg = Some(v),
+                    (Some("laser_front_laser_resolution"), Some(v)) if v > 0.0 => {
+                        resolution_deg = Some(v)
+                    }
                     (Some("laser_front_laser_fov"), Some(v)) if v > 0.0 => fov_deg = Some(v),
                     (Some("robot_front_laser_max"), Some(v)) if v > 0.0 => max_range_m = v,
                     _ => {}
@@ -160,7 +170,17 @@ pub fn parse_carmen(text: &str, file: &str) -> Result<CarmenLog, CarmenError> {
                     None if n % 2 == 1 => fov / (n - 1).max(1) as f64,
                     None => fov / n as f64,
                 };
-                push_scan(&mut log, &mut scan_odometry, t, -0.5 * fov, step, &ranges, max_range_m, pose, odom);
+                push_scan(
+                    &mut log,
+                    &mut scan_odometry,
+                    t,
+                    -0.5 * fov,
+                    step,
+                    &ranges,
+                    max_range_m,
+                    pose,
+                    odom,
+                );
             }
             "ROBOTLASER1" => {
                 f.skip(1);
@@ -176,12 +196,30 @@ pub fn parse_carmen(text: &str, file: &str) -> Result<CarmenLog, CarmenError> {
                 }
                 let m = f.count("num_remissions")?;
                 f.skip(m);
-                let laser = Pose2::new(f.f64("laser_pose_x")?, f.f64("laser_pose_y")?, f.f64("laser_pose_theta")?);
-                let robot = Pose2::new(f.f64("robot_pose_x")?, f.f64("robot_pose_y")?, f.f64("robot_pose_theta")?);
+                let laser = Pose2::new(
+                    f.f64("laser_pose_x")?,
+                    f.f64("laser_pose_y")?,
+                    f.f64("laser_pose_theta")?,
+                );
+                let robot = Pose2::new(
+                    f.f64("robot_pose_x")?,
+                    f.f64("robot_pose_y")?,
+                    f.f64("robot_pose_theta")?,
+                );
                 f.skip(5);
                 let t = f.f64("ipc_timestamp")?;
                 // The laser pose is the log's estimate; its odometry is the robot pose field.
-                push_scan(&mut log, &mut scan_odometry, t, start, step, &ranges, max, laser, robot);
+                push_scan(
+                    &mut log,
+                    &mut scan_odometry,
+                    t,
+                    start,
+                    step,
+                    &ranges,
+                    max,
+                    laser,
+                    robot,
+                );
             }
             "ODOM" => {
                 let pose = Pose2::new(f.f64("x")?, f.f64("y")?, f.f64("theta")?);
@@ -219,7 +257,8 @@ pub fn parse_carmen(text: &str, file: &str) -> Result<CarmenLog, CarmenError> {
              odometry taken from the scan lines"
         ));
     }
-    if log.odometry.poses.is_empty() || !log.odometry.poses.windows(2).all(|w| w[1].t_s >= w[0].t_s) {
+    if log.odometry.poses.is_empty() || !log.odometry.poses.windows(2).all(|w| w[1].t_s >= w[0].t_s)
+    {
         log.odometry.poses = scan_odometry;
     }
     Ok(log)
@@ -259,7 +298,10 @@ mod tests {
     #[test]
     fn flaser_lines_give_scans_with_inferred_resolution() {
         let ranges: Vec<String> = (0..361).map(|_| "2.0".to_string()).collect();
-        let text = format!("FLASER 361 {} 1 2 0.5 1 2 0.5 100.25 host 0.1\n", ranges.join(" "));
+        let text = format!(
+            "FLASER 361 {} 1 2 0.5 1 2 0.5 100.25 host 0.1\n",
+            ranges.join(" ")
+        );
         let log = parse_carmen(&text, "t.clf").expect("valid");
         assert_eq!(log.scans.len(), 1);
         let s = &log.scans[0];
@@ -275,7 +317,10 @@ mod tests {
     fn even_beam_counts_are_one_degree_and_max_range_is_no_return() {
         let mut ranges: Vec<String> = (0..180).map(|_| "3.0".to_string()).collect();
         ranges[5] = "81.91".into();
-        let text = format!("PARAM robot_front_laser_max 81.9\nFLASER 180 {} 0 0 0 0 0 0 5 h 5\n", ranges.join(" "));
+        let text = format!(
+            "PARAM robot_front_laser_max 81.9\nFLASER 180 {} 0 0 0 0 0 0 5 h 5\n",
+            ranges.join(" ")
+        );
         let log = parse_carmen(&text, "t.log").expect("valid");
         assert_eq!(log.scans[0].points.len(), 179);
         let a1 = log.scans[0].points[1].y.atan2(log.scans[0].points[1].x);
@@ -288,12 +333,17 @@ mod tests {
         let e = parse_carmen("# c\nFLASER 3 1 2\n", "bad.clf").expect_err("short");
         assert_eq!((e.line, e.file.as_str()), (2, "bad.clf"));
         assert!(e.message.contains("range 3"), "{e}");
-        let e = parse_carmen("FLASER 2 1 x 0 0 0 0 0 0 1 h 1\n", "bad.clf").expect_err("bad number");
-        assert!(e.to_string().starts_with("bad.clf:1: FLASER range 2 \"x\""), "{e}");
+        let e =
+            parse_carmen("FLASER 2 1 x 0 0 0 0 0 0 1 h 1\n", "bad.clf").expect_err("bad number");
+        assert!(
+            e.to_string().starts_with("bad.clf:1: FLASER range 2 \"x\""),
+            "{e}"
+        );
         let e = parse_carmen("ODOM 1 2\n", "bad.clf").expect_err("short odom");
         assert_eq!(e.line, 1);
         assert!(parse_carmen("", "empty.clf").is_err());
-        let e = parse_carmen("FLASER 2.5 1 2 0 0 0 0 0 0 1 h 1\n", "bad.clf").expect_err("fractional count");
+        let e = parse_carmen("FLASER 2.5 1 2 0 0 0 0 0 0 1 h 1\n", "bad.clf")
+            .expect_err("fractional count");
         assert!(e.message.contains("beam count"));
     }
 }

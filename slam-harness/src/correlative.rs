@@ -39,7 +39,10 @@ impl Precomputed {
             let mut next = vec![0.0f32; w * h];
             for y in 0..h {
                 for x in 0..w {
-                    next[y * w + x] = at(x, y).max(at(x + half, y)).max(at(x, y + half)).max(at(x + half, y + half));
+                    next[y * w + x] = at(x, y)
+                        .max(at(x + half, y))
+                        .max(at(x, y + half))
+                        .max(at(x + half, y + half));
                 }
             }
             levels.push(next);
@@ -85,12 +88,22 @@ pub struct Match {
 }
 
 /// Searches around `initial` for the pose scoring best, above `min_score`.
-pub fn search(pre: &Precomputed, points: &[DVec2], initial: Pose2, window: Window, min_score: f64) -> Option<Match> {
+pub fn search(
+    pre: &Precomputed,
+    points: &[DVec2],
+    initial: Pose2,
+    window: Window,
+    min_score: f64,
+) -> Option<Match> {
     if points.is_empty() {
         return None;
     }
     let r = pre.resolution_m;
-    let d = points.iter().map(|p| p.length()).fold(0.0, f64::max).max(r * 4.0);
+    let d = points
+        .iter()
+        .map(|p| p.length())
+        .fold(0.0, f64::max)
+        .max(r * 4.0);
     let dtheta = (1.0 - r * r / (2.0 * d * d)).acos();
     let n_angles = (window.angular_rad / dtheta).ceil() as i64;
     let n_lin = (window.linear_m / r).ceil() as i64;
@@ -114,7 +127,11 @@ pub fn search(pre: &Precomputed, points: &[DVec2], initial: Pose2, window: Windo
         .collect();
     let n = points.len() as f32;
     let score = |level: usize, cells: &[(i64, i64)], dx: i64, dy: i64| -> f32 {
-        cells.iter().map(|&(x, y)| pre.value(level, x + dx, y + dy)).sum::<f32>() / n
+        cells
+            .iter()
+            .map(|&(x, y)| pre.value(level, x + dx, y + dy))
+            .sum::<f32>()
+            / n
     };
 
     #[derive(Clone, Copy)]
@@ -204,11 +221,33 @@ mod tests {
         let pre = Precomputed::new(&g, 6);
         // The sensor is really at the origin; we guess 0.6 m and 12° off.
         let guess = Pose2::new(0.45, -0.4, 0.21);
-        let m = search(&pre, &pts, guess, Window { linear_m: 1.0, angular_rad: 0.35 }, 0.5).expect("found");
+        let m = search(
+            &pre,
+            &pts,
+            guess,
+            Window {
+                linear_m: 1.0,
+                angular_rad: 0.35,
+            },
+            0.5,
+        )
+        .expect("found");
         assert!(m.pose.translation().length() < 0.06, "{:?}", m.pose);
         assert!(m.pose.theta_rad.abs() < 0.02, "{:?}", m.pose);
         assert!(m.score > 0.6, "{}", m.score);
         // Nothing that fits exists far away.
-        assert!(search(&pre, &pts, Pose2::new(30.0, 30.0, 0.0), Window { linear_m: 0.5, angular_rad: 0.1 }, 0.5).is_none());
+        assert!(
+            search(
+                &pre,
+                &pts,
+                Pose2::new(30.0, 30.0, 0.0),
+                Window {
+                    linear_m: 0.5,
+                    angular_rad: 0.1
+                },
+                0.5
+            )
+            .is_none()
+        );
     }
 }

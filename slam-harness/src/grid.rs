@@ -4,7 +4,8 @@
 //! SLAM", ICRA 2016, §IV): each cell holds the probability that it is occupied, updated per
 //! scan by odds multiplication with p_hit = 0.55 for the cell of a return and p_miss = 0.49 for
 //! the cells the beam crossed, clamped to [0.12, 0.97]; a cell is updated at most once per
-//! scan. Unknown cells read as 0.1 to the matcher. The grid grows as scans reach beyond it.
+//! scan. Unknown cells read as 0.1 when scoring a match, 0.5 (neutral) when refining one.
+//! The grid grows as scans reach beyond it.
 
 use glam::DVec2;
 
@@ -18,6 +19,9 @@ pub const P_MIN: f32 = 0.12;
 pub const P_MAX: f32 = 0.97;
 /// What an unknown cell reads as.
 pub const P_UNKNOWN: f32 = 0.1;
+/// What an unknown cell reads as to the refinement: neutral, so a scan reaching past the
+/// mapped region is not dragged back into it (which limited-range scans otherwise are).
+pub const P_NEUTRAL: f32 = 0.5;
 
 /// A growable probability grid in a fixed frame.
 #[derive(Debug, Clone, PartialEq)]
@@ -96,14 +100,37 @@ impl ProbabilityGrid {
     fn ensure(&mut self, p: DVec2) {
         let (x, y) = self.cell_of(p);
         let margin = 16;
-        if x >= margin && y >= margin && x < self.width as i64 - margin && y < self.height as i64 - margin {
+        if x >= margin
+            && y >= margin
+            && x < self.width as i64 - margin
+            && y < self.height as i64 - margin
+        {
             return;
         }
-        let grow_left = if x < margin { (margin - x) as usize + self.width / 2 } else { 0 };
-        let grow_down = if y < margin { (margin - y) as usize + self.height / 2 } else { 0 };
-        let grow_right = if x >= self.width as i64 - margin { (x - self.width as i64 + margin) as usize + self.width / 2 } else { 0 };
-        let grow_up = if y >= self.height as i64 - margin { (y - self.height as i64 + margin) as usize + self.height / 2 } else { 0 };
-        let (w, h) = (self.width + grow_left + grow_right, self.height + grow_down + grow_up);
+        let grow_left = if x < margin {
+            (margin - x) as usize + self.width / 2
+        } else {
+            0
+        };
+        let grow_down = if y < margin {
+            (margin - y) as usize + self.height / 2
+        } else {
+            0
+        };
+        let grow_right = if x >= self.width as i64 - margin {
+            (x - self.width as i64 + margin) as usize + self.width / 2
+        } else {
+            0
+        };
+        let grow_up = if y >= self.height as i64 - margin {
+            (y - self.height as i64 + margin) as usize + self.height / 2
+        } else {
+            0
+        };
+        let (w, h) = (
+            self.width + grow_left + grow_right,
+            self.height + grow_down + grow_up,
+        );
         let mut cells = vec![0.0; w * h];
         let mut stamp = vec![0; w * h];
         for row in 0..self.height {
@@ -172,6 +199,11 @@ impl ProbabilityGrid {
     /// bicubic interpolation of the cell probabilities (Keys, "Cubic convolution
     /// interpolation for digital image processing", IEEE T-ASSP 29(6), 1981).
     pub fn interpolate(&self, p: DVec2) -> (f64, DVec2) {
+        self.interpolate_with(p, P_NEUTRAL)
+    }
+
+    /// [`Self::interpolate`] with unknown cells read as `unknown`.
+    pub fn interpolate_with(&self, p: DVec2, unknown: f32) -> (f64, DVec2) {
         let q = (p - self.origin) / self.resolution_m - 0.5;
         let (x0, y0) = (q.x.floor() as i64, q.y.floor() as i64);
         let (fx, fy) = (q.x - x0 as f64, q.y - y0 as f64);
@@ -181,7 +213,8 @@ impl ProbabilityGrid {
         for (j, (wyj, dwyj)) in wy.iter().zip(&dwy).enumerate() {
             let (mut row, mut drow) = (0.0, 0.0);
             for (i, (wxi, dwxi)) in wx.iter().zip(&dwx).enumerate() {
-                let c = self.probability(x0 - 1 + i as i64, y0 - 1 + j as i64) as f64;
+                let raw = self.raw(x0 - 1 + i as i64, y0 - 1 + j as i64);
+                let c = if raw == 0.0 { unknown } else { raw } as f64;
                 row += wxi * c;
                 drow += dwxi * c;
             }
@@ -194,9 +227,11 @@ impl ProbabilityGrid {
 
     /// All cells as (x, y, raw probability) for known cells.
     pub fn known_cells(&self) -> impl Iterator<Item = (i64, i64, f32)> + '_ {
-        self.cells.iter().enumerate().filter(|(_, p)| **p > 0.0).map(move |(i, &p)| {
-            ((i % self.width) as i64, (i / self.width) as i64, p)
-        })
+        self.cells
+            .iter()
+            .enumerate()
+            .filter(|(_, p)| **p > 0.0)
+            .map(move |(i, &p)| ((i % self.width) as i64, (i / self.width) as i64, p))
     }
 }
 
@@ -249,15 +284,22 @@ mod tests {
     #[test]
     fn interpolation_gradient_matches_finite_differences() {
         let mut g = ProbabilityGrid::new(0.05, DVec2::ZERO);
-        let wall: Vec<DVec2> = (0..60).map(|i| DVec2::new(1.0, -1.5 + i as f64 * 0.05)).collect();
+        let wall: Vec<DVec2> = (0..60)
+            .map(|i| DVec2::new(1.0, -1.5 + i as f64 * 0.05))
+            .collect();
         for _ in 0..10 {
             g.insert(DVec2::ZERO, &wall);
         }
         let p = DVec2::new(0.987, 0.31);
         let (_, grad) = g.interpolate(p);
         let h = 1e-5;
-        let fx = (g.interpolate(p + DVec2::X * h).0 - g.interpolate(p - DVec2::X * h).0) / (2.0 * h);
-        let fy = (g.interpolate(p + DVec2::Y * h).0 - g.interpolate(p - DVec2::Y * h).0) / (2.0 * h);
-        assert!((grad.x - fx).abs() < 1e-4 && (grad.y - fy).abs() < 1e-4, "{grad} vs ({fx}, {fy})");
+        let fx =
+            (g.interpolate(p + DVec2::X * h).0 - g.interpolate(p - DVec2::X * h).0) / (2.0 * h);
+        let fy =
+            (g.interpolate(p + DVec2::Y * h).0 - g.interpolate(p - DVec2::Y * h).0) / (2.0 * h);
+        assert!(
+            (grad.x - fx).abs() < 1e-4 && (grad.y - fy).abs() < 1e-4,
+            "{grad} vs ({fx}, {fy})"
+        );
     }
 }

@@ -106,18 +106,36 @@ pub struct Input {
 /// Loads sequence `sequence` of the corpus in `dir` as scans of `source`.
 pub fn load_corpus(dir: &Path, sequence: u64, source: &Source) -> Result<Input, InputError> {
     let manifest: Manifest = read_json(&dir.join("manifest.json"))?;
-    let config: CorpusConfig = serde_json::from_value(manifest.config.clone())
-        .map_err(|e| InputError::Other(format!("{}: the manifest's config does not parse: {e}", dir.display())))?;
+    let config: CorpusConfig = serde_json::from_value(manifest.config.clone()).map_err(|e| {
+        InputError::Other(format!(
+            "{}: the manifest's config does not parse: {e}",
+            dir.display()
+        ))
+    })?;
     let (shard, record) = manifest
         .shards
         .iter()
-        .find_map(|s| s.sequences.iter().find(|q| q.index == sequence).map(|q| (s, q.clone())))
+        .find_map(|s| {
+            s.sequences
+                .iter()
+                .find(|q| q.index == sequence)
+                .map(|q| (s, q.clone()))
+        })
         .ok_or_else(|| {
-            let known: Vec<String> = manifest.shards.iter().flat_map(|s| &s.sequences).map(|q| q.index.to_string()).collect();
+            let known: Vec<String> = manifest
+                .shards
+                .iter()
+                .flat_map(|s| &s.sequences)
+                .map(|q| q.index.to_string())
+                .collect();
             InputError::Other(format!(
                 "{}: no sequence {sequence} (the corpus has {})",
                 dir.display(),
-                if known.is_empty() { "none".into() } else { known.join(", ") }
+                if known.is_empty() {
+                    "none".into()
+                } else {
+                    known.join(", ")
+                }
             ))
         })?;
     let topic = source.topic();
@@ -126,7 +144,12 @@ pub fn load_corpus(dir: &Path, sequence: u64, source: &Source) -> Result<Input, 
             "{}: no {topic} topic for source {} (topics: {})",
             dir.display(),
             source.name(),
-            manifest.topics.iter().map(|t| t.topic.as_str()).collect::<Vec<_>>().join(", ")
+            manifest
+                .topics
+                .iter()
+                .map(|t| t.topic.as_str())
+                .collect::<Vec<_>>()
+                .join(", ")
         )));
     }
     let path: PathBuf = dir.join(&shard.file);
@@ -145,16 +168,25 @@ pub fn load_corpus(dir: &Path, sequence: u64, source: &Source) -> Result<Input, 
             let p: PoseInFrame = decode(&path, &msg)?;
             if let Some(pose) = &p.pose {
                 let sensor = pose2(pose) * robot_from_sensor;
-                let map = if msg.topic == TOPIC_GROUND_TRUTH { &mut truth } else { &mut odom };
+                let map = if msg.topic == TOPIC_GROUND_TRUTH {
+                    &mut truth
+                } else {
+                    &mut odom
+                };
                 map.insert(msg.log_time_ns, sensor);
             }
         } else if msg.topic == topic {
             let points = if *source == Source::Lidar {
                 let s: FgLaserScan = decode(&path, &msg)?;
-                points_of_laser_scan(&scan_from(&s), config.lidar.range_min_m, config.lidar.range_max_m)
+                points_of_laser_scan(
+                    &scan_from(&s),
+                    config.lidar.range_min_m,
+                    config.lidar.range_max_m,
+                )
             } else {
                 let img: RawImage = decode(&path, &msg)?;
-                let h = heatmap_from(&img, &manifest.grid).map_err(|e| InputError::Other(format!("{}: {topic}: {e}", path.display())))?;
+                let h = heatmap_from(&img, &manifest.grid)
+                    .map_err(|e| InputError::Other(format!("{}: {topic}: {e}", path.display())))?;
                 points_of_heatmap(&h, HEATMAP_THRESHOLD)
             };
             scans.push((msg.log_time_ns, t_s, points));
@@ -172,11 +204,18 @@ pub fn load_corpus(dir: &Path, sequence: u64, source: &Source) -> Result<Input, 
             if let Some(p) = odometry {
                 od.poses.push(Stamped { t_s, pose: p });
             }
-            Scan { t_s, points, odometry }
+            Scan {
+                t_s,
+                points,
+                odometry,
+            }
         })
         .collect::<Vec<_>>();
     if scans.is_empty() {
-        return Err(InputError::Other(format!("{}: sequence {sequence} has no {topic} messages", dir.display())));
+        return Err(InputError::Other(format!(
+            "{}: sequence {sequence} has no {topic} messages",
+            dir.display()
+        )));
     }
     Ok(Input {
         scans,
@@ -226,6 +265,12 @@ pub fn load_carmen(path: &Path, reference: &Reference) -> Result<Input, InputErr
 
 /// Whether `path` looks like a CARMEN log by its name.
 pub fn is_carmen(path: &Path) -> bool {
-    let name = path.file_name().map(|n| n.to_string_lossy().to_lowercase()).unwrap_or_default();
-    name.ends_with(".clf") || name.ends_with(".log") || name.ends_with(".log.gz") || name.ends_with(".clf.gz")
+    let name = path
+        .file_name()
+        .map(|n| n.to_string_lossy().to_lowercase())
+        .unwrap_or_default();
+    name.ends_with(".clf")
+        || name.ends_with(".log")
+        || name.ends_with(".log.gz")
+        || name.ends_with(".clf.gz")
 }

@@ -1,13 +1,19 @@
 //! Scan-to-grid refinement: nonlinear least squares on the interpolated probability grid.
 //!
 //! Cartographer's `CeresScanMatcher2D` (Hess et al., ICRA 2016, §V, Eq. (CS)): minimise
-//! Σᵢ (w_occ/√n · (1 − P(T ξ pᵢ)))² + (w_t ‖t − t₀‖)² + (w_r (θ − θ₀))² over the pose
+//! Σᵢ (w_occ/√N · (1 − P(T ξ pᵢ)))² + (w_t ‖t − t₀‖)² + (w_r (θ − θ₀))² over the pose
 //! ξ = (t, θ), P the bicubic interpolation of the grid, (t₀, θ₀) the prior. Solved by
-//! Levenberg–Marquardt on the 3 × 3 normal equations with analytic Jacobians.
+//! Levenberg–Marquardt on the 3 × 3 normal equations with analytic Jacobians. Unlike
+//! Cartographer (N = the scan's point count) N is fixed at [`N_REF`], so a sparse scan (a
+//! heatmap's hundred peaks) leans on the motion prior more than a dense one.
 
 use crate::grid::ProbabilityGrid;
 use glam::DVec2;
 use sim::Pose2;
+
+/// Point count at which the occupied-space weight equals Cartographer's per-scan weight
+/// (`w_occ / √n`); scans with fewer points weigh proportionally less against the prior.
+pub const N_REF: f64 = 400.0;
 
 /// Weights of the refinement (Cartographer 2D defaults).
 #[derive(Debug, Clone, Copy, PartialEq)]
@@ -39,27 +45,39 @@ pub struct Refined {
     pub score: f64,
 }
 
-/// Mean interpolated probability of `points` (sensor frame) placed at `pose`.
+/// Mean interpolated probability of `points` (sensor frame) placed at `pose`, unknown cells
+/// counting as [`crate::grid::P_UNKNOWN`].
 pub fn score(grid: &ProbabilityGrid, points: &[DVec2], pose: Pose2) -> f64 {
     if points.is_empty() {
         return 0.0;
     }
     points
         .iter()
-        .map(|&p| grid.interpolate(pose.transform_point(p)).0.clamp(0.0, 1.0))
+        .map(|&p| {
+            grid.interpolate_with(pose.transform_point(p), crate::grid::P_UNKNOWN)
+                .0
+                .clamp(0.0, 1.0)
+        })
         .sum::<f64>()
         / points.len() as f64
 }
 
 /// Refines `initial` (also the prior) so `points` (sensor frame) fit `grid`.
-pub fn refine(grid: &ProbabilityGrid, points: &[DVec2], initial: Pose2, prior: Pose2, w: MatchWeights) -> Refined {
+pub fn refine(
+    grid: &ProbabilityGrid,
+    points: &[DVec2],
+    initial: Pose2,
+    prior: Pose2,
+    w: MatchWeights,
+) -> Refined {
     if points.is_empty() {
         return Refined {
             pose: initial,
             score: 0.0,
         };
     }
-    let scale = w.occupied / (points.len() as f64).sqrt();
+    // Information grows with the number of points: each residual weighs w / √N_REF.
+    let scale = w.occupied / N_REF.sqrt();
     let cost_and_normal = |x: [f64; 3]| {
         let (s, c) = x[2].sin_cos();
         let mut h = [[0.0f64; 3]; 3];
@@ -71,7 +89,11 @@ pub fn refine(grid: &ProbabilityGrid, points: &[DVec2], initial: Pose2, prior: P
             let r = scale * (1.0 - v);
             // d r / d (tx, ty, θ) = −scale ∇P · (1, 0), (0, 1), (−s px − c py, c px − s py).
             let dq_dtheta = DVec2::new(-s * p.x - c * p.y, c * p.x - s * p.y);
-            let j = [-scale * grad.x, -scale * grad.y, -scale * grad.dot(dq_dtheta)];
+            let j = [
+                -scale * grad.x,
+                -scale * grad.y,
+                -scale * grad.dot(dq_dtheta),
+            ];
             cost += r * r;
             for a in 0..3 {
                 g[a] += j[a] * r;
@@ -101,7 +123,9 @@ pub fn refine(grid: &ProbabilityGrid, points: &[DVec2], initial: Pose2, prior: P
         for (k, row) in a.iter_mut().enumerate() {
             row[k] *= 1.0 + lambda;
         }
-        let Some(step) = solve3(a, [-g[0], -g[1], -g[2]]) else { break };
+        let Some(step) = solve3(a, [-g[0], -g[1], -g[2]]) else {
+            break;
+        };
         let candidate = [x[0] + step[0], x[1] + step[1], x[2] + step[2]];
         let (c2, h2, g2) = cost_and_normal(candidate);
         if c2 < cost {
@@ -130,7 +154,8 @@ pub fn refine(grid: &ProbabilityGrid, points: &[DVec2], initial: Pose2, prior: P
 /// Solves the 3 × 3 system A x = b (Cramer's rule); `None` if singular.
 fn solve3(a: [[f64; 3]; 3], b: [f64; 3]) -> Option<[f64; 3]> {
     let det = |m: [[f64; 3]; 3]| {
-        m[0][0] * (m[1][1] * m[2][2] - m[1][2] * m[2][1]) - m[0][1] * (m[1][0] * m[2][2] - m[1][2] * m[2][0])
+        m[0][0] * (m[1][1] * m[2][2] - m[1][2] * m[2][1])
+            - m[0][1] * (m[1][0] * m[2][2] - m[1][2] * m[2][0])
             + m[0][2] * (m[1][0] * m[2][1] - m[1][1] * m[2][0])
     };
     let d = det(a);
@@ -172,20 +197,40 @@ mod tests {
     #[test]
     fn refinement_converges_from_a_small_offset() {
         let (g, pts) = room();
-        let loose = MatchWeights { translation: 0.1, rotation: 0.1, ..Default::default() };
+        let loose = MatchWeights {
+            translation: 0.1,
+            rotation: 0.1,
+            ..Default::default()
+        };
         // The map's optimum (returns sit at cell centres, so it is within half a cell of the
         // true pose), and the same optimum reached from 5 cm and 1° away.
         let best = refine(&g, &pts, Pose2::IDENTITY, Pose2::IDENTITY, loose);
-        assert!(best.pose.translation().length() < 0.036 && best.score > 0.9, "{best:?}");
-        let start = Pose2::new(best.pose.x_m + 0.04, best.pose.y_m - 0.03, best.pose.theta_rad + 0.02);
+        assert!(
+            best.pose.translation().length() < 0.036 && best.score > 0.9,
+            "{best:?}"
+        );
+        let start = Pose2::new(
+            best.pose.x_m + 0.04,
+            best.pose.y_m - 0.03,
+            best.pose.theta_rad + 0.02,
+        );
         let r = refine(&g, &pts, start, start, loose);
-        assert!(r.pose.translation().distance(best.pose.translation()) < 0.002, "{:?} vs {:?}", r.pose, best.pose);
+        assert!(
+            r.pose.translation().distance(best.pose.translation()) < 0.002,
+            "{:?} vs {:?}",
+            r.pose,
+            best.pose
+        );
         assert!((r.pose.theta_rad - best.pose.theta_rad).abs() < 0.001);
     }
 
     #[test]
     fn solve3_inverts() {
-        let x = solve3([[4.0, 1.0, 0.0], [1.0, 3.0, 1.0], [0.0, 1.0, 2.0]], [1.0, 2.0, 3.0]).expect("regular");
+        let x = solve3(
+            [[4.0, 1.0, 0.0], [1.0, 3.0, 1.0], [0.0, 1.0, 2.0]],
+            [1.0, 2.0, 3.0],
+        )
+        .expect("regular");
         assert!((4.0 * x[0] + x[1] - 1.0).abs() < 1e-12 && (x[1] + 2.0 * x[2] - 3.0).abs() < 1e-12);
     }
 }

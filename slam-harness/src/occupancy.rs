@@ -70,7 +70,12 @@ pub fn reference_points(scene: &dyn RayCaster, poses: &[Pose2], max_range_m: f64
 fn lattice(points: &[DVec2], resolution_m: f64) -> HashSet<(i64, i64)> {
     points
         .iter()
-        .map(|p| ((p.x / resolution_m).floor() as i64, (p.y / resolution_m).floor() as i64))
+        .map(|p| {
+            (
+                (p.x / resolution_m).floor() as i64,
+                (p.y / resolution_m).floor() as i64,
+            )
+        })
         .collect()
 }
 
@@ -85,7 +90,14 @@ pub struct Iou {
 
 /// IoU of two occupied-cell sets (world points) on a lattice of `resolution_m`, maximised over
 /// rotations within ±`max_angle_rad` of `initial` and translations within ±`max_shift_m`.
-pub fn iou(a: &[DVec2], b: &[DVec2], resolution_m: f64, initial: Pose2, max_angle_rad: f64, max_shift_m: f64) -> Iou {
+pub fn iou(
+    a: &[DVec2],
+    b: &[DVec2],
+    resolution_m: f64,
+    initial: Pose2,
+    max_angle_rad: f64,
+    max_shift_m: f64,
+) -> Iou {
     let lb = lattice(b, resolution_m);
     if a.is_empty() || lb.is_empty() {
         return Iou {
@@ -102,12 +114,19 @@ pub fn iou(a: &[DVec2], b: &[DVec2], resolution_m: f64, initial: Pose2, max_angl
     let angles = std::iter::once(0).chain((1..=n_angles).flat_map(|k| [-k, k]));
     for k in angles {
         // Rotate about the centroid, then apply the initial transform.
-        let rot = Pose2::new(centroid.x, centroid.y, k as f64 * angle_step) * Pose2::new(-centroid.x, -centroid.y, 0.0);
-        let moved: Vec<DVec2> = a.iter().map(|&p| (initial * rot).transform_point(p)).collect();
+        let rot = Pose2::new(centroid.x, centroid.y, k as f64 * angle_step)
+            * Pose2::new(-centroid.x, -centroid.y, 0.0);
+        let moved: Vec<DVec2> = a
+            .iter()
+            .map(|&p| (initial * rot).transform_point(p))
+            .collect();
         let la = lattice(&moved, resolution_m);
         for dy in -shift..=shift {
             for dx in -shift..=shift {
-                let hits = la.iter().filter(|&&(x, y)| lb.contains(&(x + dx, y + dy))).count();
+                let hits = la
+                    .iter()
+                    .filter(|&&(x, y)| lb.contains(&(x + dx, y + dy)))
+                    .count();
                 if hits > best.0 {
                     let d = Pose2::new(dx as f64 * resolution_m, dy as f64 * resolution_m, 0.0);
                     best = (hits, d * initial * rot, la.len());
@@ -135,7 +154,9 @@ mod tests {
             pts.push(DVec2::new(s, 3.0));
             pts.push(DVec2::new(1.5 + 0.3 * (s * 2.0).sin(), s));
         }
-        pts.iter().map(|p| (*p / res).floor() * res + res * 0.5).collect()
+        pts.iter()
+            .map(|p| (*p / res).floor() * res + res * 0.5)
+            .collect()
     }
 
     #[test]
@@ -153,7 +174,10 @@ mod tests {
         assert!(unaligned.iou < 0.2, "{}", unaligned.iou);
         let aligned = iou(&m, &shifted, 0.05, Pose2::IDENTITY, 1f64.to_radians(), 0.5);
         assert_eq!(aligned.iou, 1.0, "{aligned:?}");
-        assert!((aligned.b_from_a.x_m - 0.35).abs() < 1e-9 && (aligned.b_from_a.y_m + 0.2).abs() < 1e-9, "{aligned:?}");
+        assert!(
+            (aligned.b_from_a.x_m - 0.35).abs() < 1e-9 && (aligned.b_from_a.y_m + 0.2).abs() < 1e-9,
+            "{aligned:?}"
+        );
     }
 
     #[test]

@@ -9,6 +9,9 @@
 //! leaving a dense system over the submaps, solved by Cholesky with Levenberg–Marquardt
 //! damping. Submap 0 is held fixed (the gauge).
 
+// Index loops below mirror the matrix algebra they implement.
+#![allow(clippy::needless_range_loop)]
+
 use glam::DVec2;
 use sim::Pose2;
 use sim::pose::wrap_angle;
@@ -66,8 +69,16 @@ fn jacobians(c: &Constraint, s: Pose2, n: Pose2) -> (M3, M3) {
     let (wt, wr) = (c.translation_weight, c.rotation_weight);
     let r = in_submap(s, n);
     // R(−θ) = [[cos, sin], [−sin, cos]]; ∂(R(−θ) d)/∂θ = (r_y, −r_x).
-    let js = [[-wt * cos, -wt * sin, wt * r.y], [wt * sin, -wt * cos, -wt * r.x], [0.0, 0.0, -wr]];
-    let jn = [[wt * cos, wt * sin, 0.0], [-wt * sin, wt * cos, 0.0], [0.0, 0.0, wr]];
+    let js = [
+        [-wt * cos, -wt * sin, wt * r.y],
+        [wt * sin, -wt * cos, -wt * r.x],
+        [0.0, 0.0, -wr],
+    ];
+    let jn = [
+        [wt * cos, wt * sin, 0.0],
+        [-wt * sin, wt * cos, 0.0],
+        [0.0, 0.0, wr],
+    ];
     (js, jn)
 }
 
@@ -93,7 +104,8 @@ fn mul(a: &M3, b: &M3) -> M3 {
 }
 
 fn inv3(m: &M3) -> Option<M3> {
-    let det = m[0][0] * (m[1][1] * m[2][2] - m[1][2] * m[2][1]) - m[0][1] * (m[1][0] * m[2][2] - m[1][2] * m[2][0])
+    let det = m[0][0] * (m[1][1] * m[2][2] - m[1][2] * m[2][1])
+        - m[0][1] * (m[1][0] * m[2][2] - m[1][2] * m[2][0])
         + m[0][2] * (m[1][0] * m[2][1] - m[1][1] * m[2][0]);
     if det.abs() < 1e-300 {
         return None;
@@ -226,7 +238,11 @@ impl PoseGraph {
             let mut submaps = self.submaps.clone();
             for k in 1..ks {
                 let s = submaps[k];
-                submaps[k] = Pose2::new(s.x_m + ds[3 * k - 3], s.y_m + ds[3 * k - 2], s.theta_rad + ds[3 * k - 1]);
+                submaps[k] = Pose2::new(
+                    s.x_m + ds[3 * k - 3],
+                    s.y_m + ds[3 * k - 2],
+                    s.theta_rad + ds[3 * k - 1],
+                );
             }
             let mut nodes = self.nodes.clone();
             for j in 0..kn {
@@ -240,7 +256,9 @@ impl PoseGraph {
                         rhs_j[a] -= (0..3).map(|b| hkj[b][a] * ds[3 * k - 3 + b]).sum::<f64>();
                     }
                 }
-                let dn: Vec<f64> = (0..3).map(|a| (0..3).map(|b| hnn_inv[j][a][b] * rhs_j[b]).sum()).collect();
+                let dn: Vec<f64> = (0..3)
+                    .map(|a| (0..3).map(|b| hnn_inv[j][a][b] * rhs_j[b]).sum())
+                    .collect();
                 let n = nodes[j];
                 nodes[j] = Pose2::new(n.x_m + dn[0], n.y_m + dn[1], n.theta_rad + dn[2]);
             }
@@ -323,32 +341,80 @@ mod tests {
         let truth: Vec<Pose2> = (0..4)
             .map(|k| {
                 let a = k as f64 * std::f64::consts::FRAC_PI_2;
-                let c = [DVec2::ZERO, DVec2::new(4.0, 0.0), DVec2::new(4.0, 4.0), DVec2::new(0.0, 4.0)][k];
+                let c = [
+                    DVec2::ZERO,
+                    DVec2::new(4.0, 0.0),
+                    DVec2::new(4.0, 4.0),
+                    DVec2::new(0.0, 4.0),
+                ][k];
                 Pose2::new(c.x, c.y, a)
             })
             .collect();
-        let node_truth: Vec<Pose2> = (0..5).map(|j| truth[j % 4] * Pose2::new(0.2, 0.1, 0.0)).collect();
+        let node_truth: Vec<Pose2> = (0..5)
+            .map(|j| truth[j % 4] * Pose2::new(0.2, 0.1, 0.0))
+            .collect();
         let mut g = PoseGraph {
             // Drifted initial guesses.
-            submaps: truth.iter().enumerate().map(|(k, p)| Pose2::new(p.x_m + 0.1 * k as f64, p.y_m - 0.08 * k as f64, p.theta_rad + 0.02 * k as f64)).collect(),
-            nodes: node_truth.iter().enumerate().map(|(j, p)| Pose2::new(p.x_m + 0.12 * j as f64, p.y_m, p.theta_rad - 0.03 * j as f64)).collect(),
+            submaps: truth
+                .iter()
+                .enumerate()
+                .map(|(k, p)| {
+                    Pose2::new(
+                        p.x_m + 0.1 * k as f64,
+                        p.y_m - 0.08 * k as f64,
+                        p.theta_rad + 0.02 * k as f64,
+                    )
+                })
+                .collect(),
+            nodes: node_truth
+                .iter()
+                .enumerate()
+                .map(|(j, p)| {
+                    Pose2::new(
+                        p.x_m + 0.12 * j as f64,
+                        p.y_m,
+                        p.theta_rad - 0.03 * j as f64,
+                    )
+                })
+                .collect(),
             constraints: Vec::new(),
         };
         for j in 0..5 {
             let own = j % 4;
-            g.constraints.push(constraint(own, j, truth[own].inverse() * node_truth[j], None));
+            g.constraints.push(constraint(
+                own,
+                j,
+                truth[own].inverse() * node_truth[j],
+                None,
+            ));
             if j + 1 < 4 {
-                g.constraints.push(constraint(j + 1, j, truth[j + 1].inverse() * node_truth[j], None));
+                g.constraints.push(constraint(
+                    j + 1,
+                    j,
+                    truth[j + 1].inverse() * node_truth[j],
+                    None,
+                ));
             }
         }
-        g.constraints.push(constraint(0, 3, truth[0].inverse() * node_truth[3], Some(10.0)));
+        g.constraints.push(constraint(
+            0,
+            3,
+            truth[0].inverse() * node_truth[3],
+            Some(10.0),
+        ));
         let cost = g.optimize(50);
         assert!(cost < 1e-12, "{cost}");
         for (k, s) in g.submaps.iter().enumerate() {
-            assert!(s.translation().distance(truth[k].translation()) < 1e-6, "{k}: {s:?}");
+            assert!(
+                s.translation().distance(truth[k].translation()) < 1e-6,
+                "{k}: {s:?}"
+            );
         }
         for (j, n) in g.nodes.iter().enumerate() {
-            assert!(n.translation().distance(node_truth[j].translation()) < 1e-6, "{j}: {n:?}");
+            assert!(
+                n.translation().distance(node_truth[j].translation()) < 1e-6,
+                "{j}: {n:?}"
+            );
         }
     }
 

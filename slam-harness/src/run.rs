@@ -68,7 +68,14 @@ fn to_base(t: &Trajectory, robot_from_sensor: Option<Pose2>) -> Trajectory {
         Some(r) => {
             let sensor_from_robot = r.inverse();
             Trajectory {
-                poses: t.poses.iter().map(|s| Stamped { t_s: s.t_s, pose: s.pose * sensor_from_robot }).collect(),
+                poses: t
+                    .poses
+                    .iter()
+                    .map(|s| Stamped {
+                        t_s: s.t_s,
+                        pose: s.pose * sensor_from_robot,
+                    })
+                    .collect(),
             }
         }
     }
@@ -84,14 +91,24 @@ pub fn run(input: &Input, config: SlamConfig, label: &str, source: &str) -> Run 
     let result = slam.finish();
     let secs = start.elapsed().as_secs_f64();
     let estimate = to_base(&result.trajectory, input.robot_from_sensor);
-    let ground_truth = input.ground_truth.as_ref().map(|g| to_base(g, input.robot_from_sensor));
-    let odometry = input.odometry.as_ref().map(|o| to_base(o, input.robot_from_sensor));
-    let ape_est = ground_truth.as_ref().map(|g| ape(&estimate, g, MAX_DT_S, true));
+    let ground_truth = input
+        .ground_truth
+        .as_ref()
+        .map(|g| to_base(g, input.robot_from_sensor));
+    let odometry = input
+        .odometry
+        .as_ref()
+        .map(|o| to_base(o, input.robot_from_sensor));
+    let ape_est = ground_truth
+        .as_ref()
+        .map(|g| ape(&estimate, g, MAX_DT_S, true));
     let ape_odom = match (&odometry, &ground_truth) {
         (Some(o), Some(g)) => Some(ape(o, g, MAX_DT_S, true)),
         _ => None,
     };
-    let rpe_est = ground_truth.as_ref().map(|g| rpe(&estimate, g, MAX_DT_S, 1.0));
+    let rpe_est = ground_truth
+        .as_ref()
+        .map(|g| rpe(&estimate, g, MAX_DT_S, 1.0));
 
     // Reference map: the world's static surfaces seen from the true sensor poses.
     let mut reference_map = Vec::new();
@@ -102,12 +119,20 @@ pub fn run(input: &Input, config: SlamConfig, label: &str, source: &str) -> Run 
         w.actors.clear();
         let static_sim = sim::Simulator::new(w, sim::SimConfig::default(), 0);
         let poses: Vec<Pose2> = gt_sensor.poses.iter().step_by(20).map(|s| s.pose).collect();
-        reference_map = occupancy::reference_points(&static_sim.scene(), &poses, config.max_range_m.min(20.0));
+        reference_map =
+            occupancy::reference_points(&static_sim.scene(), &poses, config.max_range_m.min(20.0));
         let occupied = occupancy::occupied_points(&result.map);
         // The map lives in the SLAM frame of the sensor: the APE alignment (of base poses)
         // carries it into the world up to the lever arm, which the search absorbs.
         let initial = a.alignment;
-        map_alignment = Some(occupancy::iou(&occupied, &reference_map, config.resolution_m, initial, 2f64.to_radians(), 0.25));
+        map_alignment = Some(occupancy::iou(
+            &occupied,
+            &reference_map,
+            config.resolution_m,
+            initial,
+            2f64.to_radians(),
+            0.25,
+        ));
     }
     let report = Report {
         input: label.to_string(),
@@ -145,7 +170,10 @@ pub fn write(run: &Run, out: &Path) -> std::io::Result<()> {
     let (pgm, yaml) = occupancy::map_server_files(&run.slam.map, "map.pgm");
     std::fs::write(out.join("map.pgm"), pgm)?;
     std::fs::write(out.join("map.yaml"), yaml)?;
-    std::fs::write(out.join("map.png"), map_png(run).map_err(std::io::Error::other)?)?;
+    std::fs::write(
+        out.join("map.png"),
+        map_png(run).map_err(std::io::Error::other)?,
+    )?;
     let mut json = serde_json::to_value(&run.report).map_err(std::io::Error::other)?;
     // Flat keys for scripts: ape.rmse_m and friends.
     if let Some(a) = &run.report.ape {
@@ -174,17 +202,31 @@ fn map_png(run: &Run) -> Result<Vec<u8>, String> {
         let shade = (255.0 * (1.0 - p)).round() as u8;
         let half = DVec2::splat(0.5 * r);
         canvas.fill_polygon(
-            &[c - half, c + DVec2::new(half.x, -half.y), c + half, c + DVec2::new(-half.x, half.y)],
+            &[
+                c - half,
+                c + DVec2::new(half.x, -half.y),
+                c + half,
+                c + DVec2::new(-half.x, half.y),
+            ],
             [shade, shade, shade, 255],
         );
     }
     // Ground truth into the map frame: the inverse of the APE alignment (of base poses).
     if let (Some(g), Some(a)) = (&run.ground_truth, &run.report.ape) {
         let map_from_world = a.alignment.inverse();
-        let pts: Vec<DVec2> = g.poses.iter().map(|s| map_from_world.transform_point(s.pose.translation())).collect();
+        let pts: Vec<DVec2> = g
+            .poses
+            .iter()
+            .map(|s| map_from_world.transform_point(s.pose.translation()))
+            .collect();
         canvas.polyline(&pts, 0.03, [40, 90, 220, 220]);
     }
-    let est: Vec<DVec2> = run.estimate.poses.iter().map(|s| s.pose.translation()).collect();
+    let est: Vec<DVec2> = run
+        .estimate
+        .poses
+        .iter()
+        .map(|s| s.pose.translation())
+        .collect();
     canvas.polyline(&est, 0.03, [230, 120, 0, 255]);
     canvas.encode_png()
 }

@@ -51,7 +51,11 @@ pub fn points_of_heatmap(h: &Heatmap, threshold: f32) -> Vec<DVec2> {
         let offset = if at > 0 && at + 1 < rows {
             let (a, b, c) = (h.at(at - 1, j), best, h.at(at + 1, j));
             let denom = a - 2.0 * b + c;
-            if denom.abs() > 1e-9 { (0.5 * (a - c) / denom).clamp(-0.5, 0.5) } else { 0.0 }
+            if denom.abs() > 1e-9 {
+                (0.5 * (a - c) / denom).clamp(-0.5, 0.5)
+            } else {
+                0.0
+            }
         } else {
             0.0
         } as f64;
@@ -93,14 +97,20 @@ mod tests {
         let j = grid.azimuth_bin(az).expect("inside");
         let p = pts
             .iter()
-            .min_by(|a, b| (a.y.atan2(a.x) - grid.azimuth_of(j)).abs().total_cmp(&(b.y.atan2(b.x) - grid.azimuth_of(j)).abs()))
+            .min_by(|a, b| {
+                (a.y.atan2(a.x) - grid.azimuth_of(j))
+                    .abs()
+                    .total_cmp(&(b.y.atan2(b.x) - grid.azimuth_of(j)).abs())
+            })
             .expect("a point");
         assert!((p.length() - range).abs() < 0.01, "{}", p.length());
     }
 
     #[test]
     fn voxel_filter_keeps_one_point_per_cell() {
-        let pts: Vec<DVec2> = (0..100).map(|i| DVec2::new(i as f64 * 0.001, 0.0)).collect();
+        let pts: Vec<DVec2> = (0..100)
+            .map(|i| DVec2::new(i as f64 * 0.001, 0.0))
+            .collect();
         let kept = voxel_filter(&pts, 0.05);
         assert_eq!(kept.len(), 2);
         assert_eq!(voxel_filter(&pts, 0.05), kept);

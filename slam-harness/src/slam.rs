@@ -4,12 +4,12 @@
 //!
 //! Local SLAM, per scan:
 //! 1. adaptive voxel filter (at least 200 points with the coarsest voxel ≤ 0.5 m);
-//! 2. prediction — `none`: constant velocity from the last two matched poses; `weighted` and
+//! 2. prediction — `none`: constant velocity over the last ten matched poses; `weighted` and
 //!    `full`: the odometry increment since the last scan;
 //! 3. refinement against the older of the two active submaps ([`crate::matcher`]), with the
 //!    prediction as prior (weights 10 / 40; `full`: 1000 / 1000). If the result fits poorly
-//!    (mean probability < 0.55), a branch-and-bound search (±0.5 m, ±20°) seeds a second
-//!    refinement and the better one is kept;
+//!    (mean probability < 0.35, as after a large unpredicted motion), a branch-and-bound
+//!    search (±0.5 m, ±20°) seeds a second refinement, kept if it fits clearly better (+0.1);
 //! 4. motion filter: the scan becomes a node and is inserted into both active submaps when it
 //!    moved 0.2 m or turned 1° since the last node, or 5 s passed. A submap takes 90 nodes
 //!    and a new one starts when the newest is half full, so each node lands in two.
@@ -51,7 +51,9 @@ impl std::str::FromStr for OdometryMode {
             "none" => Ok(OdometryMode::None),
             "weighted" => Ok(OdometryMode::Weighted),
             "full" => Ok(OdometryMode::Full),
-            other => Err(format!("unknown odometry mode \"{other}\" (none, weighted, full)")),
+            other => Err(format!(
+                "unknown odometry mode \"{other}\" (none, weighted, full)"
+            )),
         }
     }
 }
@@ -87,7 +89,13 @@ impl Default for SlamConfig {
 const MOTION_DISTANCE_M: f64 = 0.2;
 const MOTION_ANGLE_RAD: f64 = 1.0 * std::f64::consts::PI / 180.0;
 const MOTION_TIME_S: f64 = 5.0;
-const POOR_MATCH: f64 = 0.55;
+const POOR_MATCH: f64 = 0.35;
+const RESCUE_MARGIN: f64 = 0.1;
+/// Prior weight of the constant-velocity prediction when there is no odometry.
+const PRIOR_NONE: f64 = 0.3;
+/// Matched poses the constant-velocity prediction averages over (a quarter second at 40 Hz):
+/// differencing consecutive noisy poses would feed their noise back into the prediction.
+const VELOCITY_WINDOW: usize = 10;
 const LOOP_MIN_SCORE: f64 = 0.55;
 const LOOP_MAX_DISTANCE_M: f64 = 10.0;
 const OPTIMIZE_EVERY: usize = 30;
@@ -137,7 +145,8 @@ pub struct Slam {
     /// Per scan: time, the submap it was matched against, its local pose.
     scans: Vec<(f64, usize, Pose2)>,
     last: Option<(f64, Pose2, Option<Pose2>)>,
-    before_last: Option<(f64, Pose2)>,
+    /// Recent matched poses, oldest first, for the velocity estimate.
+    recent: std::collections::VecDeque<(f64, Pose2)>,
     last_node: Option<(f64, Pose2)>,
     loop_closures: usize,
     rescue_cache: BTreeMap<usize, (usize, Precomputed)>,
@@ -194,7 +203,7 @@ impl Slam {
             graph: PoseGraph::default(),
             scans: Vec::new(),
             last: None,
-            before_last: None,
+            recent: std::collections::VecDeque::new(),
             last_node: None,
             loop_closures: 0,
             rescue_cache: BTreeMap::new(),
@@ -208,7 +217,12 @@ impl Slam {
                 rotation: 1000.0,
                 ..Default::default()
             },
-            _ => MatchWeights::default(),
+            OdometryMode::Weighted => MatchWeights::default(),
+            OdometryMode::None => MatchWeights {
+                translation: PRIOR_NONE,
+                rotation: PRIOR_NONE,
+                ..Default::default()
+            },
         }
     }
 
@@ -246,13 +260,16 @@ impl Slam {
             self.graph.submaps.push(Pose2::IDENTITY);
             self.insert_node(t, Pose2::IDENTITY, dense);
             self.scans.push((t, 0, Pose2::IDENTITY));
+            self.recent.push_back((t, Pose2::IDENTITY));
             self.last = Some((t, Pose2::IDENTITY, odom));
             return;
         };
         let predicted = match (uses_odometry, last_odom, odom) {
             (true, Some(o0), Some(o1)) => last * (o0.inverse() * o1),
-            _ => match self.before_last {
-                Some((t0, p0)) if t_last > t0 => last * scaled_delta(p0, last, (t - t_last) / (t_last - t0)),
+            _ => match self.recent.front() {
+                Some(&(t0, p0)) if t_last > t0 => {
+                    last * scaled_delta(p0, last, (t - t_last) / (t_last - t0))
+                }
                 _ => last,
             },
         };
@@ -260,18 +277,24 @@ impl Slam {
         let w = self.weights();
         let grid = &self.submaps[target].grid;
         let mut best = matcher::refine(grid, &sparse, predicted, predicted, w);
-        if best.score < POOR_MATCH && self.config.odometry != OdometryMode::Full {
-            if let Some(seed) = self.rescue(target, &sparse, predicted) {
-                let grid = &self.submaps[target].grid;
-                let again = matcher::refine(grid, &sparse, seed, seed, w);
-                if again.score > best.score {
-                    best = again;
-                }
+        if best.score < POOR_MATCH
+            && self.config.odometry != OdometryMode::Full
+            && let Some(seed) = self.rescue(target, &sparse, predicted)
+        {
+            let grid = &self.submaps[target].grid;
+            let again = matcher::refine(grid, &sparse, seed, seed, w);
+            // Only a clearly better fit replaces the prediction's: in corridors a shifted
+            // pose can fit almost as well.
+            if again.score > best.score + RESCUE_MARGIN {
+                best = again;
             }
         }
         let pose = best.pose;
         self.scans.push((t, target, pose));
-        self.before_last = Some((t_last, last));
+        self.recent.push_back((t, pose));
+        if self.recent.len() > VELOCITY_WINDOW {
+            self.recent.pop_front();
+        }
         self.last = Some((t, pose, odom));
         let moved = match self.last_node {
             Some((tn, pn)) => {
@@ -319,7 +342,8 @@ impl Slam {
         let world: Vec<DVec2> = points.iter().map(|&p| pose.transform_point(p)).collect();
         // A new submap starts when the newest active one is half full (so two are active).
         let newest = self.submaps.len() - 1;
-        if self.submaps[newest].nodes >= self.config.nodes_per_submap / 2 && self.active().len() < 2 {
+        if self.submaps[newest].nodes >= self.config.nodes_per_submap / 2 && self.active().len() < 2
+        {
             self.submaps.push(Submap {
                 local: pose,
                 grid: ProbabilityGrid::new(self.config.resolution_m, pose.translation()),
@@ -357,10 +381,10 @@ impl Slam {
         });
         self.last_node = Some((t, pose));
         if self.config.loop_closure {
-            if j % 3 == 0 {
+            if j.is_multiple_of(3) {
                 self.close_loops(j);
             }
-            if j > 0 && j % OPTIMIZE_EVERY == 0 {
+            if j > 0 && j.is_multiple_of(OPTIMIZE_EVERY) {
                 self.graph.optimize(10);
             }
         }
@@ -385,7 +409,11 @@ impl Slam {
                 continue;
             }
             let submap_global = self.graph.submaps[k];
-            if submap_global.translation().distance(node_global.translation()) > LOOP_MAX_DISTANCE_M {
+            if submap_global
+                .translation()
+                .distance(node_global.translation())
+                > LOOP_MAX_DISTANCE_M
+            {
                 continue;
             }
             // The node's pose guessed in the submap grid's (local) coordinates.
@@ -395,8 +423,20 @@ impl Slam {
                 angular_rad: 25f64.to_radians(),
             };
             let sparse = adaptive_filter(&node.points);
-            let Some(m) = correlative::search(pre, &sparse, guess, window, LOOP_MIN_SCORE) else { continue };
-            let refined = matcher::refine(&s.grid, &sparse, m.pose, m.pose, MatchWeights { translation: 0.0, rotation: 0.0, ..Default::default() });
+            let Some(m) = correlative::search(pre, &sparse, guess, window, LOOP_MIN_SCORE) else {
+                continue;
+            };
+            let refined = matcher::refine(
+                &s.grid,
+                &sparse,
+                m.pose,
+                m.pose,
+                MatchWeights {
+                    translation: 0.0,
+                    rotation: 0.0,
+                    ..Default::default()
+                },
+            );
             if refined.score < LOOP_MIN_SCORE {
                 continue;
             }
@@ -430,7 +470,11 @@ impl Slam {
         };
         let mut map = ProbabilityGrid::new(self.config.resolution_m, DVec2::ZERO);
         for (node, global) in self.nodes.iter().zip(&self.graph.nodes) {
-            let world: Vec<DVec2> = node.points.iter().map(|&p| global.transform_point(p)).collect();
+            let world: Vec<DVec2> = node
+                .points
+                .iter()
+                .map(|&p| global.transform_point(p))
+                .collect();
             map.insert(global.translation(), &world);
         }
         SlamResult {

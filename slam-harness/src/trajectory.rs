@@ -90,7 +90,10 @@ impl Trajectory {
             if fields.len() != 8 {
                 return Err(err(
                     i + 1,
-                    format!("expected 8 fields `t x y z qx qy qz qw`, found {}", fields.len()),
+                    format!(
+                        "expected 8 fields `t x y z qx qy qz qw`, found {}",
+                        fields.len()
+                    ),
                 ));
             }
             let mut v = [0.0f64; 8];
@@ -99,7 +102,12 @@ impl Trajectory {
                     .parse::<f64>()
                     .ok()
                     .filter(|x| x.is_finite())
-                    .ok_or_else(|| err(i + 1, format!("field {} (\"{f}\") is not a finite number", k + 1)))?;
+                    .ok_or_else(|| {
+                        err(
+                            i + 1,
+                            format!("field {} (\"{f}\") is not a finite number", k + 1),
+                        )
+                    })?;
             }
             let [t, x, y, _z, qx, qy, qz, qw] = v;
             let norm = (qx * qx + qy * qy + qz * qz + qw * qw).sqrt();
@@ -109,7 +117,10 @@ impl Trajectory {
             if let Some(last) = poses.last()
                 && t < last.t_s
             {
-                return Err(err(i + 1, format!("time {t} goes backwards (previous {})", last.t_s)));
+                return Err(err(
+                    i + 1,
+                    format!("time {t} goes backwards (previous {})", last.t_s),
+                ));
             }
             let yaw = (2.0 * (qw * qz + qx * qy)).atan2(1.0 - 2.0 * (qy * qy + qz * qz));
             poses.push(Stamped {
@@ -156,7 +167,8 @@ mod tests {
 
     #[test]
     fn malformed_lines_name_the_line() {
-        let e = Trajectory::parse_tum("# header\n0 1 2 0 0 0 0 1\n1 2 x 0 0 0 0 1\n", "bad.tum").expect_err("bad number");
+        let e = Trajectory::parse_tum("# header\n0 1 2 0 0 0 0 1\n1 2 x 0 0 0 0 1\n", "bad.tum")
+            .expect_err("bad number");
         assert_eq!(e.line, 3);
         assert!(e.to_string().starts_with("bad.tum:3: field 3"));
         let e = Trajectory::parse_tum("0 1 2 0 0 0 0 1\n1 2 3\n", "bad.tum").expect_err("short");

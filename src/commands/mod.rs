@@ -3,6 +3,7 @@
 mod bench;
 mod generate;
 mod inspect;
+mod slam;
 mod worlds;
 
 use crate::cli::{BenchCommand, Cli, Command};
@@ -14,6 +15,7 @@ pub fn run(cli: Cli) -> anyhow::Result<ExitCode> {
         Command::Generate(args) => generate::run(&args),
         Command::Inspect(args) => inspect::run(&args),
         Command::Worlds { command } => worlds::run(&command),
+        Command::Slam(args) => slam::run(&args),
         Command::Bench { command } => match command {
             BenchCommand::Sensors { world, frames } => bench::sensors(&world, frames),
             BenchCommand::Generate {

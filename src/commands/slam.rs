@@ -1,0 +1,120 @@
+//! `bindsim slam`.
+
+use crate::cli::SlamArgs;
+use anyhow::Context;
+use sensors::corpus::{self, CorpusConfig, GenerateOptions, Modality};
+use slam_harness::input::{self, Input, Reference, Source};
+use slam_harness::slam::{OdometryMode, SlamConfig};
+use std::path::Path;
+use std::process::ExitCode;
+
+/// Loads the scans `input` names: a corpus, a CARMEN log, or a world simulated into
+/// `out/corpus`.
+pub fn load(
+    input_spec: &str,
+    source: &Source,
+    sequence: u64,
+    reference: Option<&str>,
+    seed: u64,
+    out: &Path,
+) -> anyhow::Result<Input> {
+    let path = Path::new(input_spec);
+    if path.is_dir() {
+        if !path.join("manifest.json").exists() {
+            anyhow::bail!("{input_spec}: a folder without manifest.json is not a bindsim corpus");
+        }
+        return Ok(input::load_corpus(path, sequence, source)?);
+    }
+    if input::is_carmen(path) {
+        if !path.exists() {
+            anyhow::bail!("{input_spec}: no such file");
+        }
+        if *source != Source::Lidar {
+            anyhow::bail!("{input_spec}: a CARMEN log holds laser scans only (--source lidar)");
+        }
+        let reference = match reference {
+            None => Reference::None,
+            Some("log") => Reference::LogPoses,
+            Some(file) => Reference::Tum(file.into()),
+        };
+        return Ok(input::load_carmen(path, &reference)?);
+    }
+    // A world: simulate one drive, every modality the source needs.
+    sim::world_file::load_world(input_spec)?;
+    let mut config = CorpusConfig::world(input_spec, seed);
+    config.modalities = match source {
+        Source::Lidar | Source::LidarHeatmap => vec![Modality::Lidar],
+        Source::Radar => vec![Modality::Lidar, Modality::Radar],
+        Source::Sonar => vec![Modality::Lidar, Modality::Sonar],
+        Source::Topic(_) => vec![Modality::Lidar, Modality::Radar, Modality::Sonar],
+    };
+    let dir = out.join("corpus");
+    let threads = super::threads(None)?;
+    corpus::generate(
+        &config,
+        &dir,
+        &GenerateOptions {
+            threads,
+            shard: None,
+        },
+        &|_| {},
+    )?;
+    Ok(input::load_corpus(&dir, 0, source)?)
+}
+
+pub fn run(args: &SlamArgs) -> anyhow::Result<ExitCode> {
+    let source: Source = args.source.parse().map_err(anyhow::Error::msg)?;
+    let odometry: OdometryMode = args.odometry.parse().map_err(anyhow::Error::msg)?;
+    let input = load(
+        &args.input,
+        &source,
+        args.sequence,
+        args.reference.as_deref(),
+        args.seed,
+        &args.out,
+    )?;
+    if odometry != OdometryMode::None && input.odometry.is_none() {
+        anyhow::bail!("{}: no odometry recorded; use --odometry none", args.input);
+    }
+    let config = SlamConfig {
+        odometry,
+        loop_closure: !args.no_loop_closure,
+        ..SlamConfig::default()
+    };
+    let run = slam_harness::run::run(&input, config, &args.input, &source.name());
+    slam_harness::run::write(&run, &args.out)
+        .with_context(|| format!("writing {}", args.out.display()))?;
+    for n in &run.report.notes {
+        eprintln!("note: {n}");
+    }
+    let r = &run.report;
+    let ape = r
+        .ape
+        .as_ref()
+        .map(|a| {
+            format!(
+                "APE RMSE {:.4} m (mean {:.4}, max {:.4}, {} poses)",
+                a.stats.rmse, a.stats.mean, a.stats.max, a.pairs
+            )
+        })
+        .unwrap_or_else(|| "no ground truth".into());
+    let odo = r
+        .ape_odometry
+        .as_ref()
+        .map(|a| format!("; raw odometry APE RMSE {:.4} m", a.stats.rmse))
+        .unwrap_or_default();
+    let iou = r
+        .map_iou
+        .map(|v| format!("; map IoU {v:.3}"))
+        .unwrap_or_default();
+    eprintln!(
+        "{} scans ({:.0} scans/s), {} nodes, {} submaps, {} loop closures: {ape}{odo}{iou}; wrote {}",
+        r.scans,
+        r.scans_per_s,
+        r.nodes,
+        r.submaps,
+        r.loop_closures,
+        args.out.display()
+    );
+    Ok(ExitCode::SUCCESS)
+}
