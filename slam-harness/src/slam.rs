@@ -97,7 +97,10 @@ const PRIOR_NONE: f64 = 0.3;
 /// differencing consecutive noisy poses would feed their noise back into the prediction.
 const VELOCITY_WINDOW: usize = 10;
 const LOOP_MIN_SCORE: f64 = 0.55;
-const LOOP_MAX_DISTANCE_M: f64 = 10.0;
+const LOOP_MAX_DISTANCE_M: f64 = 15.0;
+/// Loop-closure search window (Cartographer's constraint builder: 7 m, 30°).
+const LOOP_WINDOW_M: f64 = 7.0;
+const LOOP_WINDOW_DEG: f64 = 30.0;
 const OPTIMIZE_EVERY: usize = 30;
 /// Constraint weights of Cartographer's 2D optimisation problem (`matcher_*` for
 /// intra-submap, `loop_closure_*` for loop closures, Huber scale 1e1).
@@ -372,7 +375,7 @@ impl Slam {
             });
             if s.nodes >= self.config.nodes_per_submap {
                 s.finished = true;
-                s.precomputed = Some(Precomputed::new(&s.grid, 7));
+                s.precomputed = Some(Precomputed::new(&s.grid, 8));
             }
         }
         self.nodes.push(Node {
@@ -419,8 +422,8 @@ impl Slam {
             // The node's pose guessed in the submap grid's (local) coordinates.
             let guess = s.local * (submap_global.inverse() * node_global);
             let window = Window {
-                linear_m: 2.0,
-                angular_rad: 25f64.to_radians(),
+                linear_m: LOOP_WINDOW_M,
+                angular_rad: LOOP_WINDOW_DEG.to_radians(),
             };
             let sparse = adaptive_filter(&node.points);
             let Some(m) = correlative::search(pre, &sparse, guess, window, LOOP_MIN_SCORE) else {
