@@ -6,6 +6,7 @@
 //! - [`grid`], [`matcher`], [`correlative`], [`pose_graph`], [`slam`]: local SLAM on
 //!   probability-grid submaps, branch-and-bound loop closure, sparse pose-graph optimisation.
 //! - [`ape`], [`occupancy`]: APE/RPE with evo's conventions, occupancy maps and their IoU.
+//! - [`metrics`]: PSNR, correlation-peak distance, Lucas–Kanade, FVMD, rank correlations.
 //! - [`trajectory`]: TUM files.
 //! - [`run`]: one run end to end.
 
@@ -15,6 +16,7 @@ pub mod correlative;
 pub mod grid;
 pub mod input;
 pub mod matcher;
+pub mod metrics;
 pub mod occupancy;
 pub mod pose_graph;
 pub mod run;
