@@ -52,14 +52,12 @@ pub fn magnitude_weight(dx: f64, dy: f64) -> f64 {
 pub fn clip_feature(tracks: &[Vec<(f64, f64)>]) -> Vec<f64> {
     let mut f = vec![0.0; FEATURE];
     for t in 0..CLIP {
-        for p in 0..GRID * GRID {
+        for (p, &now) in tracks[t].iter().enumerate().take(GRID * GRID) {
             let v = if t == 0 {
                 (0.0, 0.0)
             } else {
-                (
-                    tracks[t][p].0 - tracks[t - 1][p].0,
-                    tracks[t][p].1 - tracks[t - 1][p].1,
-                )
+                let before = tracks[t - 1][p];
+                (now.0 - before.0, now.1 - before.1)
             };
             let a = if t < 2 { (0.0, 0.0) } else { v };
             let (row, col) = (p / GRID, p % GRID);
