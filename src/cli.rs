@@ -26,6 +26,10 @@ pub enum Command {
     },
     /// Run the scan-matching SLAM on a corpus, a CARMEN log or a world; report APE and IoU.
     Slam(SlamArgs),
+    /// Compare predicted and reference heatmap sequences: PSNR, peak distance, FVMD (JSON).
+    Metrics(MetricsArgs),
+    /// Run every scenario of a folder, print a table, write JUnit XML; exit 1 on a regression.
+    Regress(RegressArgs),
     /// Benchmarks that report throughput and memory.
     Bench {
         #[command(subcommand)]
@@ -96,6 +100,37 @@ pub struct SlamArgs {
     /// No loop closure (local SLAM only).
     #[arg(long)]
     pub no_loop_closure: bool,
+}
+
+#[derive(Debug, Args)]
+pub struct MetricsArgs {
+    /// Corpus holding the predicted heatmaps.
+    #[arg(long, value_name = "DIR")]
+    pub pred: PathBuf,
+    /// Corpus holding the reference heatmaps.
+    #[arg(long = "ref", value_name = "DIR")]
+    pub reference: PathBuf,
+    /// Topic of the predictions (default: /predicted/heatmap if present, else /lidar/heatmap).
+    #[arg(long, value_name = "TOPIC")]
+    pub pred_topic: Option<String>,
+    /// Topic of the reference.
+    #[arg(long, value_name = "TOPIC", default_value = "/lidar/heatmap")]
+    pub ref_topic: String,
+    /// Sequence compared (the same index in both corpora).
+    #[arg(long, default_value_t = 0)]
+    pub sequence: u64,
+}
+
+#[derive(Debug, Args)]
+pub struct RegressArgs {
+    /// Folder of scenario files (*.toml).
+    pub dir: PathBuf,
+    /// Write a JUnit XML report here.
+    #[arg(long, value_name = "FILE")]
+    pub junit: Option<PathBuf>,
+    /// Keep each scenario's SLAM outputs under this folder.
+    #[arg(long, value_name = "DIR")]
+    pub out: Option<PathBuf>,
 }
 
 #[derive(Debug, Args)]

@@ -274,3 +274,53 @@ pub fn is_carmen(path: &Path) -> bool {
         || name.ends_with(".log.gz")
         || name.ends_with(".clf.gz")
 }
+
+/// The heatmaps of `topic` in sequence `sequence` of the corpus in `dir`, with their log
+/// times (ns), in time order, and the corpus grid.
+pub fn load_heatmaps(
+    dir: &Path,
+    sequence: u64,
+    topic: &str,
+) -> Result<(Vec<(u64, sensors::grid::Heatmap)>, sensors::grid::Grid), InputError> {
+    let manifest: Manifest = read_json(&dir.join("manifest.json"))?;
+    if !manifest.topics.iter().any(|t| t.topic == topic) {
+        return Err(InputError::Other(format!(
+            "{}: no {topic} topic (topics: {})",
+            dir.display(),
+            manifest
+                .topics
+                .iter()
+                .map(|t| t.topic.as_str())
+                .collect::<Vec<_>>()
+                .join(", ")
+        )));
+    }
+    let (shard, record) = manifest
+        .shards
+        .iter()
+        .find_map(|s| {
+            s.sequences
+                .iter()
+                .find(|q| q.index == sequence)
+                .map(|q| (s, q.clone()))
+        })
+        .ok_or_else(|| InputError::Other(format!("{}: no sequence {sequence}", dir.display())))?;
+    let path = dir.join(&shard.file);
+    let reader = ShardReader::open(&path)?;
+    let mut out = Vec::new();
+    for msg in reader.messages()? {
+        let msg = msg?;
+        if msg.topic != topic
+            || msg.log_time_ns < record.start_ns
+            || msg.log_time_ns > record.end_ns
+        {
+            continue;
+        }
+        let img: RawImage = decode(&path, &msg)?;
+        let h = heatmap_from(&img, &manifest.grid)
+            .map_err(|e| InputError::Other(format!("{}: {topic}: {e}", path.display())))?;
+        out.push((msg.log_time_ns, h));
+    }
+    out.sort_by_key(|(t, _)| *t);
+    Ok((out, manifest.grid))
+}

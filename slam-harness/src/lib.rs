@@ -8,7 +8,7 @@
 //! - [`ape`], [`occupancy`]: APE/RPE with evo's conventions, occupancy maps and their IoU.
 //! - [`metrics`]: PSNR, correlation-peak distance, Lucas–Kanade, FVMD, rank correlations.
 //! - [`trajectory`]: TUM files.
-//! - [`run`]: one run end to end.
+//! - [`run`]: one run end to end; [`scenario`]: scenario files and JUnit reports.
 
 pub mod ape;
 pub mod carmen;
@@ -21,5 +21,6 @@ pub mod occupancy;
 pub mod pose_graph;
 pub mod run;
 pub mod scan;
+pub mod scenario;
 pub mod slam;
 pub mod trajectory;

@@ -93,14 +93,17 @@ const POOR_MATCH: f64 = 0.35;
 const RESCUE_MARGIN: f64 = 0.1;
 /// Prior weight of the constant-velocity prediction when there is no odometry.
 const PRIOR_NONE: f64 = 0.3;
+/// Prior weight of the odometry prediction in `weighted` mode: odometry leads, scans decide.
+const PRIOR_WEIGHTED: f64 = 1.0;
 /// Matched poses the constant-velocity prediction averages over (a quarter second at 40 Hz):
 /// differencing consecutive noisy poses would feed their noise back into the prediction.
 const VELOCITY_WINDOW: usize = 10;
 const LOOP_MIN_SCORE: f64 = 0.55;
-const LOOP_MAX_DISTANCE_M: f64 = 15.0;
-/// Loop-closure search window (Cartographer's constraint builder: 7 m, 30°).
-const LOOP_WINDOW_M: f64 = 7.0;
-const LOOP_WINDOW_DEG: f64 = 30.0;
+const LOOP_MAX_DISTANCE_M: f64 = 10.0;
+/// Loop-closure search window around the current estimate. Cartographer searches 7 m and
+/// 30°; the shipped office, a grid of identical desk clusters, aliases at that width.
+const LOOP_WINDOW_M: f64 = 2.0;
+const LOOP_WINDOW_DEG: f64 = 25.0;
 const OPTIMIZE_EVERY: usize = 30;
 /// Constraint weights of Cartographer's 2D optimisation problem (`matcher_*` for
 /// intra-submap, `loop_closure_*` for loop closures, Huber scale 1e1).
@@ -220,7 +223,11 @@ impl Slam {
                 rotation: 1000.0,
                 ..Default::default()
             },
-            OdometryMode::Weighted => MatchWeights::default(),
+            OdometryMode::Weighted => MatchWeights {
+                translation: PRIOR_WEIGHTED,
+                rotation: PRIOR_WEIGHTED,
+                ..Default::default()
+            },
             OdometryMode::None => MatchWeights {
                 translation: PRIOR_NONE,
                 rotation: PRIOR_NONE,

@@ -3,6 +3,8 @@
 mod bench;
 mod generate;
 mod inspect;
+mod metrics;
+mod regress;
 mod slam;
 mod worlds;
 
@@ -16,6 +18,8 @@ pub fn run(cli: Cli) -> anyhow::Result<ExitCode> {
         Command::Inspect(args) => inspect::run(&args),
         Command::Worlds { command } => worlds::run(&command),
         Command::Slam(args) => slam::run(&args),
+        Command::Metrics(args) => metrics::run(&args),
+        Command::Regress(args) => regress::run(&args),
         Command::Bench { command } => match command {
             BenchCommand::Sensors { world, frames } => bench::sensors(&world, frames),
             BenchCommand::Generate {

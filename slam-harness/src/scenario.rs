@@ -1,0 +1,279 @@
+//! Scenarios: a world, a drive, a sensor source, an odometry mode, and the thresholds a run
+//! must meet — the unit of `bindsim regress`.
+//!
+//! ```toml
+//! name = "loop-lidar-none"
+//! description = "Two laps of the loop on raw LiDAR without odometry"
+//! world = "loop"          # shipped name, procedural:KIND:SEED, or a file relative to this one
+//! source = "lidar"        # lidar, lidar-heatmap, radar, sonar
+//! odometry = "none"       # none, weighted, full
+//! seed = 0                # optional
+//!
+//! [thresholds]
+//! ape_rmse_max_m = 0.03
+//! map_iou_min = 0.5       # optional
+//! ```
+
+use crate::input::Source;
+use crate::slam::OdometryMode;
+use serde::Deserialize;
+use std::path::{Path, PathBuf};
+
+/// A scenario, validated.
+#[derive(Debug, Clone, PartialEq)]
+pub struct Scenario {
+    /// The file it came from.
+    pub file: PathBuf,
+    /// Unique name.
+    pub name: String,
+    /// What it checks.
+    pub description: String,
+    /// The world spec (shipped name, procedural name or resolved path).
+    pub world: String,
+    /// Scan source.
+    pub source: Source,
+    /// Odometry mode.
+    pub odometry: OdometryMode,
+    /// Seed of the drive.
+    pub seed: u64,
+    /// Largest acceptable APE RMSE, metres.
+    pub ape_rmse_max_m: f64,
+    /// Smallest acceptable map IoU, if checked.
+    pub map_iou_min: Option<f64>,
+}
+
+#[derive(Deserialize)]
+#[serde(deny_unknown_fields)]
+struct Spec {
+    name: String,
+    #[serde(default)]
+    description: String,
+    world: String,
+    source: String,
+    odometry: String,
+    #[serde(default)]
+    seed: u64,
+    thresholds: Thresholds,
+}
+
+#[derive(Deserialize)]
+#[serde(deny_unknown_fields)]
+struct Thresholds {
+    ape_rmse_max_m: f64,
+    map_iou_min: Option<f64>,
+}
+
+/// A scenario file that cannot be used: `file:line: message`.
+#[derive(Debug, Clone, PartialEq, Eq, thiserror::Error)]
+#[error("{file}:{line}: {message}")]
+pub struct ScenarioError {
+    /// The file.
+    pub file: String,
+    /// 1-based line (0: the file as a whole).
+    pub line: usize,
+    /// What is wrong.
+    pub message: String,
+}
+
+fn line_of(text: &str, key: &str) -> usize {
+    text.lines()
+        .position(|l| l.trim_start().starts_with(key))
+        .map(|i| i + 1)
+        .unwrap_or(0)
+}
+
+/// Parses a scenario; `path` names it and anchors relative world paths.
+pub fn parse_scenario(text: &str, path: &Path) -> Result<Scenario, ScenarioError> {
+    let file = path.display().to_string();
+    let err = |line: usize, message: String| ScenarioError {
+        file: file.clone(),
+        line,
+        message,
+    };
+    let spec: Spec = toml::from_str(text).map_err(|e| {
+        let line = e
+            .span()
+            .map(|s| {
+                text.as_bytes()[..s.start.min(text.len())]
+                    .iter()
+                    .filter(|&&b| b == b'\n')
+                    .count()
+                    + 1
+            })
+            .unwrap_or(0);
+        err(line, e.message().trim().replace('\n', " "))
+    })?;
+    let source: Source = spec
+        .source
+        .parse()
+        .map_err(|m| err(line_of(text, "source"), m))?;
+    let odometry: OdometryMode = spec
+        .odometry
+        .parse()
+        .map_err(|m| err(line_of(text, "odometry"), m))?;
+    let t = &spec.thresholds;
+    if !(t.ape_rmse_max_m.is_finite() && t.ape_rmse_max_m > 0.0) {
+        return Err(err(
+            line_of(text, "ape_rmse_max_m"),
+            format!("ape_rmse_max_m must be positive, got {}", t.ape_rmse_max_m),
+        ));
+    }
+    if let Some(v) = t.map_iou_min
+        && !(0.0..=1.0).contains(&v)
+    {
+        return Err(err(
+            line_of(text, "map_iou_min"),
+            format!("map_iou_min must be in [0, 1], got {v}"),
+        ));
+    }
+    // A world that is neither shipped nor procedural is a file next to the scenario.
+    let world =
+        if sim::shipped::source(&spec.world).is_some() || spec.world.starts_with("procedural:") {
+            spec.world.clone()
+        } else {
+            path.parent()
+                .unwrap_or(Path::new("."))
+                .join(&spec.world)
+                .display()
+                .to_string()
+        };
+    sim::world_file::load_world(&world).map_err(|e| err(line_of(text, "world"), e.to_string()))?;
+    Ok(Scenario {
+        file: path.to_path_buf(),
+        name: spec.name,
+        description: spec.description,
+        world,
+        source,
+        odometry,
+        seed: spec.seed,
+        ape_rmse_max_m: t.ape_rmse_max_m,
+        map_iou_min: t.map_iou_min,
+    })
+}
+
+/// Reads every `*.toml` of `dir`, sorted by file name.
+pub fn read_scenarios(dir: &Path) -> Result<Vec<Scenario>, ScenarioError> {
+    let fail = |message: String| ScenarioError {
+        file: dir.display().to_string(),
+        line: 0,
+        message,
+    };
+    let mut files: Vec<PathBuf> = std::fs::read_dir(dir)
+        .map_err(|e| fail(format!("cannot read the folder: {e}")))?
+        .filter_map(|e| e.ok().map(|e| e.path()))
+        .filter(|p| p.extension().is_some_and(|x| x == "toml"))
+        .collect();
+    files.sort();
+    if files.is_empty() {
+        return Err(fail("no *.toml scenario files".into()));
+    }
+    let mut out: Vec<Scenario> = Vec::new();
+    for f in files {
+        let text = std::fs::read_to_string(&f).map_err(|e| ScenarioError {
+            file: f.display().to_string(),
+            line: 0,
+            message: format!("cannot read: {e}"),
+        })?;
+        let s = parse_scenario(&text, &f)?;
+        if let Some(dup) = out.iter().find(|o| o.name == s.name) {
+            return Err(ScenarioError {
+                file: f.display().to_string(),
+                line: line_of(&text, "name"),
+                message: format!("name \"{}\" is also used by {}", s.name, dup.file.display()),
+            });
+        }
+        out.push(s);
+    }
+    Ok(out)
+}
+
+/// JUnit XML for (scenario name, seconds, failure message) results.
+pub fn junit_xml(suite: &str, results: &[(String, f64, Option<String>)]) -> String {
+    let esc = |s: &str| {
+        s.replace('&', "&amp;")
+            .replace('<', "&lt;")
+            .replace('>', "&gt;")
+            .replace('"', "&quot;")
+    };
+    let failures = results.iter().filter(|r| r.2.is_some()).count();
+    let total: f64 = results.iter().map(|r| r.1).sum();
+    let mut xml = format!(
+        "<?xml version=\"1.0\" encoding=\"UTF-8\"?>\n<testsuites>\n  <testsuite name=\"{}\" tests=\"{}\" failures=\"{failures}\" errors=\"0\" time=\"{total:.3}\">\n",
+        esc(suite),
+        results.len()
+    );
+    for (name, secs, failure) in results {
+        xml.push_str(&format!(
+            "    <testcase classname=\"{}\" name=\"{}\" time=\"{secs:.3}\"",
+            esc(suite),
+            esc(name)
+        ));
+        match failure {
+            None => xml.push_str("/>\n"),
+            Some(m) => xml.push_str(&format!(
+                ">\n      <failure message=\"{}\"/>\n    </testcase>\n",
+                esc(m)
+            )),
+        }
+    }
+    xml.push_str("  </testsuite>\n</testsuites>\n");
+    xml
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    const GOOD: &str = "name = \"t\"\nworld = \"office\"\nsource = \"lidar\"\nodometry = \"none\"\n\n[thresholds]\nape_rmse_max_m = 0.03\n";
+
+    #[test]
+    fn a_scenario_parses() {
+        let s = parse_scenario(GOOD, Path::new("s.toml")).expect("valid");
+        assert_eq!(
+            (s.world.as_str(), s.odometry, s.seed),
+            ("office", OdometryMode::None, 0)
+        );
+        assert_eq!(s.map_iou_min, None);
+    }
+
+    #[test]
+    fn malformed_scenarios_name_file_and_line() {
+        let e = parse_scenario(
+            &GOOD.replace("odometry = \"none\"", "odometry = \"some\""),
+            Path::new("s.toml"),
+        )
+        .expect_err("mode");
+        assert_eq!((e.line, e.file.as_str()), (4, "s.toml"));
+        let e = parse_scenario(
+            &GOOD.replace("ape_rmse_max_m = 0.03", "ape_rmse_max_m = -1"),
+            Path::new("s.toml"),
+        )
+        .expect_err("threshold");
+        assert_eq!(e.line, 7);
+        let e = parse_scenario(
+            &GOOD.replace("world = \"office\"", "world = \"nowhere.toml\""),
+            Path::new("s.toml"),
+        )
+        .expect_err("world");
+        assert_eq!(e.line, 2);
+        let e = parse_scenario(&format!("{GOOD}colour = 1\n"), Path::new("s.toml"))
+            .expect_err("unknown");
+        assert!(e.message.contains("colour"), "{e}");
+    }
+
+    #[test]
+    fn junit_marks_failures() {
+        let xml = junit_xml(
+            "regress",
+            &[
+                ("a".into(), 1.0, None),
+                ("b<".into(), 2.0, Some("APE 0.1 > 0.03".into())),
+            ],
+        );
+        assert!(xml.contains("tests=\"2\" failures=\"1\""));
+        assert!(
+            xml.contains("name=\"b&lt;\"")
+                && xml.contains("<failure message=\"APE 0.1 &gt; 0.03\"/>")
+        );
+    }
+}
