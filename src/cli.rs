@@ -184,6 +184,12 @@ pub enum WorldsCommand {
 
 #[derive(Debug, Subcommand)]
 pub enum BenchCommand {
+    /// Time the SLAM on one core: local SLAM (scan matching and submaps) and with loop closure.
+    Slam {
+        /// World whose drive is recorded first (shipped name, procedural:KIND:SEED or a file).
+        #[arg(long, default_value = "lab")]
+        world: String,
+    },
     /// Time each sensor model alone on one core: frames/s and rays/s per sensor.
     Sensors {
         /// World to drive through (shipped name, procedural:KIND:SEED or a file).

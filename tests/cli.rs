@@ -577,3 +577,153 @@ fn a_single_world_runs_to_the_end_of_its_route() {
     assert!((1200..3200).contains(&samples), "{samples}");
     assert_eq!(manifest["shards"][0]["sequences"][0]["world"], "flat");
 }
+
+#[test]
+fn slam_on_a_shipped_world_writes_its_files_and_meets_the_lidar_target() {
+    let dir = tmp();
+    let out = dir.path().join("slam");
+    let o = ok(&["slam", "--input", "flat", "--out", path_str(&out)]);
+    assert!(stderr(&o).contains("APE RMSE"), "{}", stderr(&o));
+    for f in [
+        "trajectory.tum",
+        "ground_truth.tum",
+        "map.pgm",
+        "map.yaml",
+        "map.png",
+        "report.json",
+    ] {
+        assert!(out.join(f).exists(), "{f} missing");
+    }
+    let report: serde_json::Value =
+        serde_json::from_slice(&std::fs::read(out.join("report.json")).expect("report"))
+            .expect("json");
+    for key in ["rmse_m", "mean_m", "median_m", "std_m", "max_m"] {
+        assert!(report["ape"][key].is_f64(), "ape.{key} missing: {report}");
+    }
+    assert!(
+        report["rpe"].is_object() && report["map_iou"].is_f64() && report["scans_per_s"].is_f64()
+    );
+    let rmse = report["ape"]["rmse_m"].as_f64().expect("rmse");
+    assert!(rmse <= 0.03, "APE RMSE {rmse}");
+    // The TUM files are what evo reads: 8 fields per line.
+    let tum = std::fs::read_to_string(out.join("trajectory.tum")).expect("tum");
+    assert!(
+        tum.lines()
+            .skip(1)
+            .all(|l| l.split_whitespace().count() == 8)
+    );
+}
+
+fn scenario(dir: &Path, name: &str, max: f64) {
+    std::fs::write(
+        dir.join(format!("{name}.toml")),
+        format!("name = \"{name}\"\nworld = \"flat\"\nsource = \"lidar\"\nodometry = \"weighted\"\n\n[thresholds]\nape_rmse_max_m = {max}\n"),
+    )
+    .expect("write");
+}
+
+#[test]
+fn regress_reports_a_table_and_junit_and_fails_on_a_regression() {
+    let dir = tmp();
+    let scenarios = dir.path().join("scenarios");
+    std::fs::create_dir(&scenarios).expect("dir");
+    scenario(&scenarios, "a-passes", 0.03);
+    scenario(&scenarios, "b-too-strict", 0.0001);
+    let junit = dir.path().join("junit.xml");
+    let out = run(&["regress", path_str(&scenarios), "--junit", path_str(&junit)]);
+    assert_eq!(out.status.code(), Some(1), "{}", stderr(&out));
+    let table = String::from_utf8_lossy(&out.stdout);
+    assert!(
+        table.contains("a-passes") && table.contains("REGRESSION: APE RMSE"),
+        "{table}"
+    );
+    assert!(table.contains("2 scenarios, 1 regressions"), "{table}");
+    let xml = std::fs::read_to_string(&junit).expect("junit");
+    assert!(
+        xml.contains("tests=\"2\" failures=\"1\"") && xml.contains("<failure message=\"APE RMSE"),
+        "{xml}"
+    );
+    // Only the passing one: exit 0.
+    std::fs::remove_file(scenarios.join("b-too-strict.toml")).expect("rm");
+    ok(&["regress", path_str(&scenarios)]);
+}
+
+#[test]
+fn malformed_logs_trajectories_and_scenarios_are_one_line_errors() {
+    let dir = tmp();
+    let log = dir.path().join("bad.clf");
+    std::fs::write(
+        &log,
+        "# a log\nFLASER 3 1.0 2.0 3.0 0 0 0 0 0 0 1 host 1\nFLASER 3 1.0 x 2.0 0 0 0 0 0 0 2 host 2\n",
+    )
+    .expect("write");
+    let out_dir = dir.path().join("out");
+    let o = run(&[
+        "slam",
+        "--input",
+        path_str(&log),
+        "--out",
+        path_str(&out_dir),
+    ]);
+    assert_eq!(o.status.code(), Some(2));
+    let err = stderr(&o);
+    assert_eq!(err.lines().count(), 1, "{err}");
+    assert!(err.contains("bad.clf:3: FLASER range 2 \"x\""), "{err}");
+
+    let good_log = dir.path().join("good.clf");
+    let ranges = vec!["2.0"; 181].join(" ");
+    std::fs::write(
+        &good_log,
+        format!("FLASER 181 {ranges} 0 0 0 0 0 0 1 h 1\nFLASER 181 {ranges} 0 0 0 0 0 0 2 h 2\n"),
+    )
+    .expect("write");
+    let tum = dir.path().join("bad.tum");
+    std::fs::write(
+        &tum,
+        "# t x y z qx qy qz qw\n1 0 0 0 0 0 0 1\n2 0 0 0 0 0 0\n",
+    )
+    .expect("write");
+    let o = run(&[
+        "slam",
+        "--input",
+        path_str(&good_log),
+        "--reference",
+        path_str(&tum),
+        "--out",
+        path_str(&out_dir),
+    ]);
+    assert_eq!(o.status.code(), Some(2));
+    assert!(
+        stderr(&o).contains("bad.tum:3: expected 8 fields"),
+        "{}",
+        stderr(&o)
+    );
+
+    let scenarios = dir.path().join("scenarios");
+    std::fs::create_dir(&scenarios).expect("dir");
+    std::fs::write(scenarios.join("x.toml"), "name = \"x\"\nworld = \"flat\"\nsource = \"lidar\"\nodometry = \"sometimes\"\n\n[thresholds]\nape_rmse_max_m = 0.03\n").expect("write");
+    let o = run(&["regress", path_str(&scenarios)]);
+    assert_eq!(o.status.code(), Some(2));
+    let err = stderr(&o);
+    assert_eq!(err.lines().count(), 1, "{err}");
+    assert!(err.contains("x.toml:4: unknown odometry mode"), "{err}");
+}
+
+#[test]
+fn metrics_of_a_corpus_against_itself() {
+    let dir = tmp();
+    generate(dir.path(), &["--samples", "200"]);
+    let o = ok(&[
+        "metrics",
+        "--pred",
+        path_str(dir.path()),
+        "--ref",
+        path_str(dir.path()),
+    ]);
+    let m: serde_json::Value = serde_json::from_slice(&o.stdout).expect("json");
+    assert_eq!(m["frames"], 200);
+    assert_eq!(m["identical_frames"], 200);
+    assert_eq!(m["peak_distance_px"], 0.0);
+    let fvmd = m["fvmd"].as_f64().expect("fvmd");
+    assert!(fvmd.abs() < 0.03, "{fvmd}");
+}

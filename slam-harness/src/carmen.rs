@@ -346,4 +346,32 @@ mod tests {
             .expect_err("fractional count");
         assert!(e.message.contains("beam count"));
     }
+
+    #[test]
+    fn the_real_logs_import() {
+        let real = std::path::Path::new(env!("CARGO_MANIFEST_DIR")).join("../../shared/data/real");
+        if !real.exists() {
+            eprintln!(
+                "skipped: {} is absent (a clone outside the workspace)",
+                real.display()
+            );
+            return;
+        }
+        for (file, scans, beams) in [
+            ("mit-csail.clf", 1988, 361),
+            ("csail-corrected.log.gz", 406, 361),
+            ("intel-corrected.log.gz", 910, 180),
+            ("aces-corrected.log.gz", 440, 180),
+        ] {
+            let log = read_carmen(&real.join(file)).unwrap_or_else(|e| panic!("{e}"));
+            assert_eq!(log.scans.len(), scans, "{file}");
+            assert_eq!(log.scan_poses.len(), scans, "{file}");
+            let most = log.scans.iter().map(|s| s.points.len()).max().unwrap_or(0);
+            assert!(most <= beams && most > beams / 2, "{file}: {most} returns");
+            assert!(
+                log.scans.windows(2).all(|w| w[1].t_s > w[0].t_s),
+                "{file}: times"
+            );
+        }
+    }
 }

@@ -73,13 +73,13 @@ impl Source {
 #[derive(Debug, thiserror::Error)]
 pub enum InputError {
     /// A corpus file.
-    #[error("{0}")]
+    #[error(transparent)]
     Record(#[from] RecordError),
     /// A CARMEN log.
-    #[error("{0}")]
+    #[error(transparent)]
     Carmen(#[from] CarmenError),
     /// A TUM file.
-    #[error("{0}")]
+    #[error(transparent)]
     Tum(#[from] TumError),
     /// Anything else, already worded.
     #[error("{0}")]

@@ -136,3 +136,42 @@ pub fn sensors(world: &str, frames: usize) -> anyhow::Result<ExitCode> {
     println!("{}", serde_json::to_string_pretty(&json)?);
     Ok(ExitCode::SUCCESS)
 }
+
+/// Scans per second of the SLAM on the raw LiDAR of one recorded drive, on this thread.
+pub fn slam(world: &str) -> anyhow::Result<ExitCode> {
+    use slam_harness::input::Source;
+    use slam_harness::slam::{Slam, SlamConfig};
+    let temp = std::env::temp_dir().join(format!("bindsim-bench-slam-{}", std::process::id()));
+    let input = super::slam::load(world, &Source::Lidar, 0, None, 0, &temp);
+    let _ = std::fs::remove_dir_all(&temp);
+    let input = input?;
+    let beams = input.scans.iter().map(|s| s.points.len()).sum::<usize>() as f64
+        / input.scans.len().max(1) as f64;
+    let mut report = serde_json::Map::new();
+    for (name, loop_closure) in [("local", false), ("with_loop_closure", true)] {
+        let start = Instant::now();
+        let mut slam = Slam::new(SlamConfig {
+            loop_closure,
+            ..SlamConfig::default()
+        });
+        for s in &input.scans {
+            slam.add_scan(s);
+        }
+        let result = slam.finish();
+        let secs = start.elapsed().as_secs_f64();
+        report.insert(
+            name.to_string(),
+            serde_json::json!({
+                "scans_per_s": (input.scans.len() as f64 / secs).round(),
+                "ms_per_scan": (secs * 1e3 / input.scans.len() as f64 * 1000.0).round() / 1000.0,
+                "loop_closures": result.loop_closures,
+            }),
+        );
+    }
+    let json = serde_json::json!({
+        "bench": "slam", "world": world, "scans": input.scans.len(),
+        "returns_per_scan": beams.round(), "beams_per_scan": 1081, "threads": 1, "slam": report,
+    });
+    println!("{}", serde_json::to_string_pretty(&json)?);
+    Ok(ExitCode::SUCCESS)
+}

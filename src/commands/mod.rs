@@ -22,6 +22,7 @@ pub fn run(cli: Cli) -> anyhow::Result<ExitCode> {
         Command::Regress(args) => regress::run(&args),
         Command::Bench { command } => match command {
             BenchCommand::Sensors { world, frames } => bench::sensors(&world, frames),
+            BenchCommand::Slam { world } => bench::slam(&world),
             BenchCommand::Generate {
                 preset,
                 threads,

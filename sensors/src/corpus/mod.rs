@@ -20,10 +20,10 @@ pub enum CorpusError {
     #[error("{0}")]
     Config(String),
     /// A world could not be loaded.
-    #[error("{0}")]
+    #[error(transparent)]
     World(sim::WorldFileError),
     /// A corpus file could not be read or written.
-    #[error("{0}")]
+    #[error(transparent)]
     Record(#[from] RecordError),
     /// The output folder holds something this run must not overwrite.
     #[error("{0}")]
