@@ -151,6 +151,9 @@ pub struct Slam {
     /// Per scan: time, the submap it was matched against, its local pose.
     scans: Vec<(f64, usize, Pose2)>,
     last: Option<(f64, Pose2, Option<Pose2>)>,
+    /// Matched pose and odometry of the last scan whose odometry reading was new: after a
+    /// stretch of repeated readings the next new one is applied from here.
+    odometry_anchor: Option<(Pose2, Pose2)>,
     /// Recent matched poses, oldest first, for the velocity estimate.
     recent: std::collections::VecDeque<(f64, Pose2)>,
     last_node: Option<(f64, Pose2)>,
@@ -209,6 +212,7 @@ impl Slam {
             graph: PoseGraph::default(),
             scans: Vec::new(),
             last: None,
+            odometry_anchor: None,
             recent: std::collections::VecDeque::new(),
             last_node: None,
             loop_closures: 0,
@@ -233,6 +237,15 @@ impl Slam {
                 rotation: PRIOR_NONE,
                 ..Default::default()
             },
+        }
+    }
+
+    /// Prior weights for a constant-velocity prediction (no odometry, or none new).
+    fn velocity_weights(&self) -> MatchWeights {
+        MatchWeights {
+            translation: PRIOR_NONE,
+            rotation: PRIOR_NONE,
+            ..Default::default()
         }
     }
 
@@ -272,33 +285,45 @@ impl Slam {
             self.scans.push((t, 0, Pose2::IDENTITY));
             self.recent.push_back((t, Pose2::IDENTITY));
             self.last = Some((t, Pose2::IDENTITY, odom));
+            self.odometry_anchor = odom.map(|o| (Pose2::IDENTITY, o));
             return;
         };
-        let predicted = match (uses_odometry, last_odom, odom) {
-            (true, Some(o0), Some(o1)) => last * (o0.inverse() * o1),
-            _ => match self.recent.front() {
-                Some(&(t0, p0)) if t_last > t0 => {
-                    last * scaled_delta(p0, last, (t - t_last) / (t_last - t0))
-                }
-                _ => last,
-            },
+        // A reading equal to the previous one is either a standing robot or a stalled
+        // odometry stream (the MIT CSAIL log repeats readings for a second while the robot
+        // turns 50°, then jumps): such a scan is matched from both the standing and the
+        // constant-velocity prediction, and the next new reading is applied from the last
+        // scan that had one.
+        let odometry_is_new = odom.is_some() && odom != last_odom;
+        let velocity_prediction = match self.recent.front() {
+            Some(&(t0, p0)) if t_last > t0 => {
+                last * scaled_delta(p0, last, (t - t_last) / (t_last - t0))
+            }
+            _ => last,
+        };
+        let odometry_prediction = match (uses_odometry, odom, self.odometry_anchor) {
+            (true, Some(o1), Some((anchor, o0))) if odometry_is_new => {
+                Some(anchor * (o0.inverse() * o1))
+            }
+            _ => None,
         };
         let target = self.matching_submap();
-        let w = self.weights();
-        let grid = &self.submaps[target].grid;
-        let mut best = matcher::refine(grid, &sparse, predicted, predicted, w);
-        if best.score < POOR_MATCH
-            && self.config.odometry != OdometryMode::Full
-            && let Some(seed) = self.rescue(target, &sparse, predicted)
-        {
-            let grid = &self.submaps[target].grid;
-            let again = matcher::refine(grid, &sparse, seed, seed, w);
-            // Only a clearly better fit replaces the prediction's: in corridors a shifted
-            // pose can fit almost as well.
-            if again.score > best.score + RESCUE_MARGIN {
-                best = again;
+        let best = match odometry_prediction {
+            Some(predicted) => self.match_scan(target, &sparse, predicted, self.weights()),
+            None => {
+                let w = self.velocity_weights();
+                let moving = self.match_scan(target, &sparse, velocity_prediction, w);
+                if uses_odometry && odom.is_some() {
+                    let standing = self.match_scan(target, &sparse, last, w);
+                    if standing.score >= moving.score {
+                        standing
+                    } else {
+                        moving
+                    }
+                } else {
+                    moving
+                }
             }
-        }
+        };
         let pose = best.pose;
         self.scans.push((t, target, pose));
         self.recent.push_back((t, pose));
@@ -306,6 +331,9 @@ impl Slam {
             self.recent.pop_front();
         }
         self.last = Some((t, pose, odom));
+        if odometry_is_new {
+            self.odometry_anchor = odom.map(|o| (pose, o));
+        }
         let moved = match self.last_node {
             Some((tn, pn)) => {
                 let d = pn.inverse() * pose;
@@ -318,6 +346,32 @@ impl Slam {
         if moved {
             self.insert_node(t, pose, dense);
         }
+    }
+
+    /// Refines `predicted` against submap `target`, with a branch-and-bound rescue when the
+    /// fit is poor (except in `full` mode, which trusts the prediction).
+    fn match_scan(
+        &mut self,
+        target: usize,
+        sparse: &[DVec2],
+        predicted: Pose2,
+        w: MatchWeights,
+    ) -> matcher::Refined {
+        let grid = &self.submaps[target].grid;
+        let mut best = matcher::refine(grid, sparse, predicted, predicted, w);
+        if best.score < POOR_MATCH
+            && self.config.odometry != OdometryMode::Full
+            && let Some(seed) = self.rescue(target, sparse, predicted)
+        {
+            let grid = &self.submaps[target].grid;
+            let again = matcher::refine(grid, sparse, seed, seed, w);
+            // Only a clearly better fit replaces the prediction's: in corridors a shifted
+            // pose can fit almost as well.
+            if again.score > best.score + RESCUE_MARGIN {
+                best = again;
+            }
+        }
+        best
     }
 
     fn matching_submap(&self) -> usize {
@@ -494,5 +548,99 @@ impl Slam {
             nodes: self.nodes.len(),
             submaps: self.submaps.len(),
         }
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::ape::ape;
+
+    /// Walls of an irregular 12 × 8 m room with two pillars: segments, world frame.
+    fn room() -> Vec<(DVec2, DVec2)> {
+        let ring = |pts: &[(f64, f64)]| -> Vec<(DVec2, DVec2)> {
+            (0..pts.len())
+                .map(|k| {
+                    let (a, b) = (pts[k], pts[(k + 1) % pts.len()]);
+                    (DVec2::new(a.0, a.1), DVec2::new(b.0, b.1))
+                })
+                .collect()
+        };
+        let mut walls = ring(&[
+            (-6.0, -4.0),
+            (6.0, -4.0),
+            (6.0, 1.0),
+            (4.5, 4.0),
+            (-6.0, 4.0),
+        ]);
+        walls.extend(ring(&[(1.0, 1.0), (1.6, 1.0), (1.6, 1.6), (1.0, 1.6)]));
+        walls.extend(ring(&[(-3.0, -2.5), (-2.2, -2.5), (-2.6, -1.8)]));
+        walls
+    }
+
+    /// A noiseless 360° scan of `walls` from `world_from_sensor`, one beam per half degree.
+    fn scan_of(walls: &[(DVec2, DVec2)], world_from_sensor: Pose2) -> Vec<DVec2> {
+        let origin = world_from_sensor.translation();
+        (0..720)
+            .filter_map(|k| {
+                let local = DVec2::from_angle((k as f64 * 0.5).to_radians());
+                let dir = world_from_sensor.transform_vector(local);
+                walls
+                    .iter()
+                    .filter_map(|&(a, b)| {
+                        // origin + s·dir = a + u·(b − a), s > 0, u ∈ [0, 1].
+                        let e = b - a;
+                        let denom = dir.perp_dot(e);
+                        if denom.abs() < 1e-12 {
+                            return None;
+                        }
+                        let s = (a - origin).perp_dot(e) / denom;
+                        let u = (a - origin).perp_dot(dir) / denom;
+                        (s > 0.0 && (0.0..=1.0).contains(&u)).then_some(s)
+                    })
+                    .min_by(f64::total_cmp)
+                    .map(|s| local * s)
+            })
+            .collect()
+    }
+
+    #[test]
+    fn a_stalled_odometry_stream_is_not_counted_twice() {
+        // The robot drives forward while turning 8° per scan; its odometry is exact but
+        // repeats each reading for five scans and then jumps, as the MIT CSAIL log's does.
+        let walls = room();
+        let truth: Vec<Pose2> = (0..60)
+            .map(|k| {
+                let theta = (8.0 * k as f64).to_radians();
+                Pose2::new(-1.0 + 0.03 * k as f64, -0.5 + 0.01 * k as f64, theta)
+            })
+            .collect();
+        let config = SlamConfig {
+            odometry: OdometryMode::Weighted,
+            loop_closure: false,
+            ..SlamConfig::default()
+        };
+        let mut slam = Slam::new(config);
+        for (k, pose) in truth.iter().enumerate() {
+            slam.add_scan(&Scan {
+                t_s: 0.1 * k as f64,
+                points: scan_of(&walls, *pose),
+                odometry: Some(truth[k - k % 6]),
+            });
+        }
+        let reference = Trajectory {
+            poses: truth
+                .iter()
+                .enumerate()
+                .map(|(k, &pose)| Stamped {
+                    t_s: 0.1 * k as f64,
+                    pose,
+                })
+                .collect(),
+        };
+        let result = slam.finish();
+        let error = ape(&result.trajectory, &reference, 0.01, true);
+        assert_eq!(error.pairs, truth.len());
+        assert!(error.stats.max < 0.05, "{:?}", error.stats);
     }
 }
