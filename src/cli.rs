@@ -100,6 +100,10 @@ pub struct SlamArgs {
     /// No loop closure (local SLAM only).
     #[arg(long)]
     pub no_loop_closure: bool,
+    /// Also write the run over time as a Rerun recording (scans, poses, map, both
+    /// trajectories); open it with a Rerun viewer 0.36.
+    #[arg(long, value_name = "FILE.rrd")]
+    pub rerun: Option<PathBuf>,
 }
 
 #[derive(Debug, Args)]

@@ -4,6 +4,8 @@
 
 mod cli;
 mod commands;
+#[cfg(feature = "rerun")]
+mod recording;
 
 use clap::Parser;
 use std::process::ExitCode;

@@ -727,3 +727,71 @@ fn metrics_of_a_corpus_against_itself() {
     let fvmd = m["fvmd"].as_f64().expect("fvmd");
     assert!(fvmd.abs() < 0.03, "{fvmd}");
 }
+
+/// Entity path → rows logged, read back with Rerun's own decoder.
+#[cfg(feature = "rerun")]
+fn rrd_rows(path: &Path) -> BTreeMap<String, usize> {
+    let file = std::io::BufReader::new(std::fs::File::open(path).expect("open rrd"));
+    let mut rows = BTreeMap::new();
+    for msg in re_log_encoding::rrd::DecoderApp::decode_eager(file).expect("an rrd file") {
+        if let re_log_types::LogMsg::ArrowMsg(_, arrow) = msg.expect("a message") {
+            let schema = arrow.batch.schema();
+            if let Some(entity) = schema.metadata().get("rerun:entity_path") {
+                *rows.entry(entity.clone()).or_default() += arrow.batch.num_rows();
+            }
+        }
+    }
+    rows
+}
+
+#[cfg(feature = "rerun")]
+#[test]
+fn slam_writes_a_rerun_recording_of_the_run() {
+    let dir = tmp();
+    let out = dir.path().join("slam");
+    let rrd = dir.path().join("run.rrd");
+    ok(&[
+        "slam",
+        "--input",
+        "flat",
+        "--out",
+        path_str(&out),
+        "--rerun",
+        path_str(&rrd),
+    ]);
+    let report: serde_json::Value =
+        serde_json::from_slice(&std::fs::read(out.join("report.json")).expect("report"))
+            .expect("json");
+    let scans = report["scans"].as_u64().expect("scans") as usize;
+    let rows = rrd_rows(&rrd);
+    // Static entities once each; every scan's points, both poses and the error over time.
+    for entity in [
+        "/world/map",
+        "/world/reference_map",
+        "/world/estimate/path",
+        "/world/truth/path",
+    ] {
+        assert_eq!(rows.get(entity), Some(&1), "{entity}: {rows:?}");
+    }
+    for entity in [
+        "/world/scan",
+        "/world/estimate/pose",
+        "/world/truth/pose",
+        "/ape/error_m",
+    ] {
+        assert_eq!(rows.get(entity), Some(&scans), "{entity}: {rows:?}");
+    }
+    // A recording name without .rrd is refused before any work.
+    let bad = run(&[
+        "slam",
+        "--input",
+        "flat",
+        "--out",
+        path_str(&out),
+        "--rerun",
+        path_str(&dir.path().join("run.txt")),
+    ]);
+    assert_eq!(bad.status.code(), Some(2));
+    assert_eq!(stderr(&bad).lines().count(), 1, "{}", stderr(&bad));
+    assert!(stderr(&bad).contains("run.txt"), "{}", stderr(&bad));
+}

@@ -63,6 +63,19 @@ pub fn load(
 }
 
 pub fn run(args: &SlamArgs) -> anyhow::Result<ExitCode> {
+    if let Some(path) = &args.rerun {
+        if cfg!(not(feature = "rerun")) {
+            anyhow::bail!(
+                "--rerun: this bindsim was built without the `rerun` cargo feature (rebuild with default features)"
+            );
+        }
+        if path.extension().is_none_or(|e| e != "rrd") {
+            anyhow::bail!(
+                "--rerun {}: the recording's name must end in .rrd",
+                path.display()
+            );
+        }
+    }
     let source: Source = args.source.parse().map_err(anyhow::Error::msg)?;
     let odometry: OdometryMode = args.odometry.parse().map_err(anyhow::Error::msg)?;
     let input = load(
@@ -84,6 +97,10 @@ pub fn run(args: &SlamArgs) -> anyhow::Result<ExitCode> {
     let run = slam_harness::run::run(&input, config, &args.input, &source.name());
     slam_harness::run::write(&run, &args.out)
         .with_context(|| format!("writing {}", args.out.display()))?;
+    #[cfg(feature = "rerun")]
+    if let Some(path) = &args.rerun {
+        crate::recording::write(path, &input, &run)?;
+    }
     for n in &run.report.notes {
         eprintln!("note: {n}");
     }

@@ -1,0 +1,162 @@
+//! `bindsim slam --rerun FILE.rrd`: a SLAM run over time as a Rerun recording.
+//!
+//! Entities (2D, metres; the estimate carried into the reference frame by the APE alignment
+//! when the truth is known, so both trajectories overlay):
+//! - `world/reference_map` (static): the reference map's occupied points, if computed;
+//! - `world/map` (static): the SLAM's final map, occupied cells;
+//! - `world/estimate/path`, `world/truth/path` (static): the whole trajectories;
+//! - on the `time` timeline, per scan: `world/scan` (the scan at its optimised pose),
+//!   `world/estimate/pose` and `world/truth/pose` (position and heading), and
+//!   `ape/error_m` (the aligned position error).
+
+use anyhow::Context;
+use glam::DVec2;
+use sim::Pose2;
+use slam_harness::input::Input;
+use slam_harness::occupancy;
+use slam_harness::run::Run;
+use std::path::Path;
+
+const ESTIMATE: rerun::datatypes::Rgba32 = rerun::datatypes::Rgba32::from_rgb(230, 120, 20);
+const TRUTH: rerun::datatypes::Rgba32 = rerun::datatypes::Rgba32::from_rgb(60, 110, 230);
+const SCAN: rerun::datatypes::Rgba32 = rerun::datatypes::Rgba32::from_rgb(200, 30, 30);
+const MAP: rerun::datatypes::Rgba32 = rerun::datatypes::Rgba32::from_rgb(40, 40, 40);
+const REFERENCE: rerun::datatypes::Rgba32 = rerun::datatypes::Rgba32::from_rgb(170, 170, 170);
+/// Length of the heading arrows, metres.
+const HEADING_M: f64 = 0.3;
+
+fn xy(p: DVec2) -> [f32; 2] {
+    [p.x as f32, p.y as f32]
+}
+
+fn pose_arrow(pose: Pose2, colour: rerun::datatypes::Rgba32) -> rerun::Arrows2D {
+    rerun::Arrows2D::from_vectors([xy(pose.heading() * HEADING_M)])
+        .with_origins([xy(pose.translation())])
+        .with_colors([colour])
+}
+
+/// Writes `run` (of `input`) to `path`.
+pub fn write(path: &Path, input: &Input, run: &Run) -> anyhow::Result<()> {
+    let fail = |e: &dyn std::fmt::Display| anyhow::anyhow!("{}: {e}", path.display());
+    let rec = rerun::RecordingStreamBuilder::new("bindsim_slam")
+        .save(path)
+        .map_err(|e| fail(&e))?;
+    // reference_from_map: the APE alignment of base poses, which carries the map frame into
+    // the reference frame up to the lever arm.
+    let reference_from_map = run
+        .report
+        .ape
+        .as_ref()
+        .map_or(Pose2::IDENTITY, |a| a.alignment);
+    let to_ref = |p: DVec2| reference_from_map.transform_point(p);
+    let log = |entity: &str, r: Result<(), rerun::RecordingStreamError>| {
+        r.map_err(|e| fail(&format!("{entity}: {e}")))
+    };
+
+    if !run.reference_map.is_empty() {
+        log(
+            "world/reference_map",
+            rec.log_static(
+                "world/reference_map",
+                &rerun::Points2D::new(run.reference_map.iter().map(|&p| xy(p)))
+                    .with_radii([0.02])
+                    .with_colors([REFERENCE]),
+            ),
+        )?;
+    }
+    let half_cell = (0.5 * run.slam.map.resolution_m()) as f32;
+    log(
+        "world/map",
+        rec.log_static(
+            "world/map",
+            &rerun::Points2D::new(
+                occupancy::occupied_points(&run.slam.map)
+                    .into_iter()
+                    .map(|p| xy(to_ref(p))),
+            )
+            .with_radii([half_cell])
+            .with_colors([MAP]),
+        ),
+    )?;
+    let estimate: Vec<Pose2> = run
+        .estimate
+        .poses
+        .iter()
+        .map(|s| reference_from_map * s.pose)
+        .collect();
+    log(
+        "world/estimate/path",
+        rec.log_static(
+            "world/estimate/path",
+            &rerun::LineStrips2D::new([estimate.iter().map(|p| xy(p.translation()))])
+                .with_colors([ESTIMATE]),
+        ),
+    )?;
+    if let Some(truth) = &run.ground_truth {
+        log(
+            "world/truth/path",
+            rec.log_static(
+                "world/truth/path",
+                &rerun::LineStrips2D::new([truth.poses.iter().map(|s| xy(s.pose.translation()))])
+                    .with_colors([TRUTH]),
+            ),
+        )?;
+    }
+
+    let mut truth_at = run.ground_truth.as_ref().map(|t| t.poses.iter().peekable());
+    for ((scan, sensor), base) in input
+        .scans
+        .iter()
+        .zip(&run.slam.trajectory.poses)
+        .zip(&estimate)
+    {
+        rec.set_duration_secs("time", scan.t_s);
+        let world_from_sensor = reference_from_map * sensor.pose;
+        log(
+            "world/scan",
+            rec.log(
+                "world/scan",
+                &rerun::Points2D::new(
+                    scan.points
+                        .iter()
+                        .map(|&p| xy(world_from_sensor.transform_point(p))),
+                )
+                .with_radii([0.02])
+                .with_colors([SCAN]),
+            ),
+        )?;
+        log(
+            "world/estimate/pose",
+            rec.log("world/estimate/pose", &pose_arrow(*base, ESTIMATE)),
+        )?;
+        // The truth pose recorded at this scan's time (poses are in time order).
+        let truth = truth_at.as_mut().and_then(|it| {
+            while let Some(next) = it.peek() {
+                if next.t_s < scan.t_s - slam_harness::run::MAX_DT_S {
+                    it.next();
+                } else {
+                    break;
+                }
+            }
+            it.peek()
+                .filter(|s| (s.t_s - scan.t_s).abs() <= slam_harness::run::MAX_DT_S)
+                .map(|s| s.pose)
+        });
+        if let Some(truth) = truth {
+            log(
+                "world/truth/pose",
+                rec.log("world/truth/pose", &pose_arrow(truth, TRUTH)),
+            )?;
+            log(
+                "ape/error_m",
+                rec.log(
+                    "ape/error_m",
+                    &rerun::Scalars::new([base.translation().distance(truth.translation())]),
+                ),
+            )?;
+        }
+    }
+    rec.flush_blocking()
+        .with_context(|| format!("{}: flushing the recording", path.display()))?;
+    Ok(())
+}
