@@ -795,3 +795,39 @@ fn slam_writes_a_rerun_recording_of_the_run() {
     assert_eq!(stderr(&bad).lines().count(), 1, "{}", stderr(&bad));
     assert!(stderr(&bad).contains("run.txt"), "{}", stderr(&bad));
 }
+
+#[test]
+fn the_mit_csail_log_with_odometry_beats_its_odometry_and_half_a_metre() {
+    let real = Path::new(env!("CARGO_MANIFEST_DIR")).join("../shared/data/real");
+    if !real.exists() {
+        eprintln!(
+            "skipped: {} is absent (a clone outside the workspace)",
+            real.display()
+        );
+        return;
+    }
+    let dir = tmp();
+    let out = dir.path().join("csail");
+    ok(&[
+        "slam",
+        "--input",
+        path_str(&real.join("mit-csail.clf")),
+        "--reference",
+        path_str(&real.join("mit-csail-gmapping-reference.tum")),
+        "--odometry",
+        "weighted",
+        "--out",
+        path_str(&out),
+    ]);
+    let report: serde_json::Value =
+        serde_json::from_slice(&std::fs::read(out.join("report.json")).expect("report"))
+            .expect("json");
+    let slam = report["ape"]["rmse_m"].as_f64().expect("ape");
+    let odometry = report["ape_odometry"]["stats"]["rmse"]
+        .as_f64()
+        .expect("odometry ape");
+    assert!(
+        slam <= 0.5 && slam < odometry,
+        "SLAM {slam} m, odometry {odometry} m"
+    );
+}

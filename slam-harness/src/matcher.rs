@@ -24,6 +24,9 @@ pub struct MatchWeights {
     pub translation: f64,
     /// Weight of the rotation prior. (default: 40)
     pub rotation: f64,
+    /// Directions in which the scan's information is below this fraction of the
+    /// best-constrained direction's keep the prior's value; 0 turns this off. (default: 0)
+    pub degeneracy_ratio: f64,
 }
 
 impl Default for MatchWeights {
@@ -32,6 +35,7 @@ impl Default for MatchWeights {
             occupied: 1.0,
             translation: 10.0,
             rotation: 40.0,
+            degeneracy_ratio: 0.0,
         }
     }
 }
@@ -144,11 +148,65 @@ pub fn refine(
             }
         }
     }
+    if w.degeneracy_ratio > 0.0 {
+        x = remap_degenerate(grid, points, x, prior, scale, w.degeneracy_ratio);
+    }
     let pose = Pose2::new(x[0], x[1], x[2]);
     Refined {
         pose,
         score: score(grid, points, pose),
     }
+}
+
+/// Solution remapping (Zhang, Kaess & Singh, "On degeneracy of optimization-based state
+/// estimation problems", ICRA 2016): the update from `prior` to `x` is kept only along the
+/// eigenvectors of the scan term's information JᵀJ (at `x`, pose about the sensor origin)
+/// whose eigenvalue is at least `ratio` of the largest. Along a featureless corridor seen by
+/// a short-range scan the fit is flat but for the pull of the map's frontier, and the
+/// prediction is the better estimate.
+///
+/// Known limits: JᵀJ at the optimum of a peaked grid understates the curvature across the
+/// walls, and translation and rotation couple about the origin, so a weakly observed
+/// combination of sideways shift and turn is also held at the prior. On the shipped worlds
+/// and the MIT CSAIL log it helps (see `DEGENERACY_RATIO`); a curvature-based measure is the
+/// better tool.
+fn remap_degenerate(
+    grid: &ProbabilityGrid,
+    points: &[DVec2],
+    x: [f64; 3],
+    prior: Pose2,
+    scale: f64,
+    ratio: f64,
+) -> [f64; 3] {
+    use nalgebra::{Matrix3, SymmetricEigen, Vector3};
+    let (s, c) = x[2].sin_cos();
+    let mut information = Matrix3::<f64>::zeros();
+    for &p in points {
+        let q = DVec2::new(c * p.x - s * p.y + x[0], s * p.x + c * p.y + x[1]);
+        let (_, grad) = grid.interpolate(q);
+        let dq_dtheta = DVec2::new(-s * p.x - c * p.y, c * p.x - s * p.y);
+        let j = Vector3::new(grad.x, grad.y, grad.dot(dq_dtheta)) * scale;
+        information += j * j.transpose();
+    }
+    let eigen = SymmetricEigen::new(information);
+    let largest = eigen.eigenvalues.max();
+    let update = Vector3::new(
+        x[0] - prior.x_m,
+        x[1] - prior.y_m,
+        sim::pose::wrap_angle(x[2] - prior.theta_rad),
+    );
+    let mut kept = Vector3::zeros();
+    for (k, &lambda) in eigen.eigenvalues.iter().enumerate() {
+        if lambda >= ratio * largest {
+            let v = eigen.eigenvectors.column(k);
+            kept += v * v.dot(&update);
+        }
+    }
+    [
+        prior.x_m + kept[0],
+        prior.y_m + kept[1],
+        prior.theta_rad + kept[2],
+    ]
 }
 
 /// Solves the 3 × 3 system A x = b (Cramer's rule); `None` if singular.
@@ -222,6 +280,60 @@ mod tests {
             best.pose
         );
         assert!((r.pose.theta_rad - best.pose.theta_rad).abs() < 0.001);
+    }
+
+    #[test]
+    fn a_corridor_keeps_the_prior_along_its_axis_and_a_room_is_unchanged() {
+        // Two walls along x, 1 m either side, mapped over x ∈ [−1, 2]: nothing fixes the
+        // along-corridor position but the prior.
+        let wall = |y: f64| (0..60).map(move |i| DVec2::new(-1.0 + i as f64 * 0.05, y));
+        let mapped: Vec<DVec2> = wall(1.0).chain(wall(-1.0)).collect();
+        let mut g = ProbabilityGrid::new(0.05, DVec2::ZERO);
+        for _ in 0..30 {
+            g.insert(DVec2::ZERO, &mapped);
+        }
+        // The scan reaches 0.6 m past the mapped end, whose edge pulls it back.
+        let scan: Vec<DVec2> = wall(1.0)
+            .chain(wall(-1.0))
+            .map(|p| p + DVec2::new(1.5, 0.0))
+            .filter(|p| p.x > 0.0)
+            .collect();
+        let prior = Pose2::new(0.12, 0.06, 0.0);
+        let weights = MatchWeights {
+            translation: 0.1,
+            rotation: 0.1,
+            degeneracy_ratio: 0.1,
+            ..Default::default()
+        };
+        let r = refine(&g, &scan, prior, prior, weights);
+        assert!(
+            (r.pose.x_m - prior.x_m).abs() < 1e-3,
+            "along the corridor: {:?}",
+            r.pose
+        );
+        // Without the remapping the frontier drags the scan back by 0.4 m.
+        let free = MatchWeights {
+            degeneracy_ratio: 0.0,
+            ..weights
+        };
+        let dragged = refine(&g, &scan, prior, prior, free);
+        assert!(dragged.pose.x_m < prior.x_m - 0.3, "{:?}", dragged.pose);
+        // Where every direction is constrained the remapping changes nothing.
+        let (room, pts) = room();
+        let start = Pose2::new(0.04, -0.03, 0.02);
+        let plain = refine(&room, &pts, start, start, free);
+        let remapped = refine(&room, &pts, start, start, weights);
+        assert!(
+            plain
+                .pose
+                .translation()
+                .distance(remapped.pose.translation())
+                < 1e-9
+                && (plain.pose.theta_rad - remapped.pose.theta_rad).abs() < 1e-9,
+            "{:?} vs {:?}",
+            plain.pose,
+            remapped.pose
+        );
     }
 
     #[test]

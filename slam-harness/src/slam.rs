@@ -95,6 +95,11 @@ const RESCUE_MARGIN: f64 = 0.1;
 const PRIOR_NONE: f64 = 0.3;
 /// Prior weight of the odometry prediction in `weighted` mode: odometry leads, scans decide.
 const PRIOR_WEIGHTED: f64 = 1.0;
+/// In `weighted` mode, directions the scan constrains less than this fraction of its best
+/// keep the odometry's value (see [`matcher::MatchWeights::degeneracy_ratio`]). On the
+/// 100°/5 m heatmaps of the shipped worlds it lowers APE by 1.1–4.3×; with only a
+/// constant-velocity prediction to fall back on (`none`) it diverges, so it is off there.
+const DEGENERACY_RATIO: f64 = 0.1;
 /// Matched poses the constant-velocity prediction averages over (a quarter second at 40 Hz):
 /// differencing consecutive noisy poses would feed their noise back into the prediction.
 const VELOCITY_WINDOW: usize = 10;
@@ -230,6 +235,7 @@ impl Slam {
             OdometryMode::Weighted => MatchWeights {
                 translation: PRIOR_WEIGHTED,
                 rotation: PRIOR_WEIGHTED,
+                degeneracy_ratio: DEGENERACY_RATIO,
                 ..Default::default()
             },
             OdometryMode::None => MatchWeights {
