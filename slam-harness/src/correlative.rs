@@ -202,22 +202,10 @@ pub fn search(
 #[cfg(test)]
 mod tests {
     use super::*;
-    use crate::grid::ProbabilityGrid;
 
     #[test]
     fn branch_and_bound_finds_a_large_offset_exhaustive_search_would() {
-        let mut pts = Vec::new();
-        for i in 0..100 {
-            let s = -2.0 + i as f64 * 0.04;
-            pts.push(DVec2::new(3.0, s));
-            pts.push(DVec2::new(s, 2.0));
-            pts.push(DVec2::new(s * 0.5 - 1.0, -2.0));
-        }
-        pts.push(DVec2::new(1.0, 0.5));
-        let mut g = ProbabilityGrid::new(0.05, DVec2::ZERO);
-        for _ in 0..30 {
-            g.insert(DVec2::ZERO, &pts);
-        }
+        let (g, pts) = crate::matcher::tests::room();
         let pre = Precomputed::new(&g, 6);
         // The sensor is really at the origin; we guess 0.6 m and 12° off.
         let guess = Pose2::new(0.45, -0.4, 0.21);

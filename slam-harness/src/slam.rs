@@ -97,7 +97,7 @@ const PRIOR_NONE: f64 = 0.3;
 const PRIOR_WEIGHTED: f64 = 1.0;
 /// In `weighted` mode, directions the scan constrains less than this fraction of its best
 /// keep the odometry's value (see [`matcher::MatchWeights::degeneracy_ratio`]). On the
-/// 100°/5 m heatmaps of the shipped worlds it lowers APE by 1.1–4.3×; with only a
+/// 100°/5 m heatmaps of the shipped worlds it lowers APE by 1.1–2.5× (hallway 9.1 → 5.7 cm, office 35.7 → 14.1); with only a
 /// constant-velocity prediction to fall back on (`none`) it diverges, so it is off there.
 const DEGENERACY_RATIO: f64 = 0.1;
 /// Matched poses the constant-velocity prediction averages over (a quarter second at 40 Hz):
