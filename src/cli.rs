@@ -30,6 +30,10 @@ pub enum Command {
     Metrics(MetricsArgs),
     /// Run every scenario of a folder, print a table, write JUnit XML; exit 1 on a regression.
     Regress(RegressArgs),
+    /// Train a LiDAR-BIND-T stage (1 L2L, 2 R2L/S2L, 3 temporal fusion) or the U-Net baseline.
+    Train(TrainArgs),
+    /// Translate radar/sonar heatmaps into LiDAR heatmaps with trained runs; writes a corpus.
+    Predict(PredictArgs),
     /// Benchmarks that report throughput and memory.
     Bench {
         #[command(subcommand)]
@@ -186,8 +190,89 @@ pub enum WorldsCommand {
     },
 }
 
+#[derive(Debug, Args)]
+#[command(group(clap::ArgGroup::new("what").required(true).args(["stage", "baseline"])))]
+pub struct TrainArgs {
+    /// Stage: 1 (L2L), 2 (R2L/S2L against the frozen LiDAR encoder), 3 (temporal fusion).
+    #[arg(long, value_name = "1|2|3")]
+    pub stage: Option<u8>,
+    /// Train a baseline instead of a stage: unet (R2L-/S2L-BASELINE).
+    #[arg(long, value_name = "unet")]
+    pub baseline: Option<String>,
+    /// Training corpus folder.
+    #[arg(long, value_name = "CORPUS")]
+    pub data: PathBuf,
+    /// Run folder (checkpoint, metrics.csv); an unfinished run there is resumed.
+    #[arg(long, value_name = "RUN")]
+    pub out: PathBuf,
+    /// Modality translated (stages 2, 3, baseline).
+    #[arg(long, value_name = "radar|sonar")]
+    pub modality: Option<String>,
+    /// Run to start from: the stage-1 run for stage 2, the stage-2 run for stage 3.
+    #[arg(long, value_name = "RUN")]
+    pub from: Option<PathBuf>,
+    /// quick: 64x64 corpora cut to a few thousand samples, minutes on a CPU; full: the paper's.
+    #[arg(long, default_value = "quick")]
+    pub scale: String,
+    /// Compute device (cuda and wgpu need the matching cargo feature).
+    #[arg(long, default_value = "cpu")]
+    pub device: String,
+    /// Variants, comma-separated or repeated (see `--variant help`).
+    #[arg(long, value_name = "NAME", value_delimiter = ',')]
+    pub variant: Vec<String>,
+    /// Optimiser steps (default: the scale's).
+    #[arg(long, value_name = "N")]
+    pub steps: Option<usize>,
+    /// Windows per batch (default: the scale's).
+    #[arg(long, value_name = "N")]
+    pub batch: Option<usize>,
+    /// Seed of initialisation and batch sampling.
+    #[arg(long, default_value_t = 0)]
+    pub seed: u64,
+}
+
+#[derive(Debug, Args)]
+pub struct PredictArgs {
+    /// Trained run folders (one per source; stage-3 runs with --temporal).
+    #[arg(long, value_name = "RUN", num_args = 1.., required = true)]
+    pub model: Vec<PathBuf>,
+    /// Input corpus.
+    #[arg(long, value_name = "CORPUS")]
+    pub data: PathBuf,
+    /// Output corpus folder (topic /predicted/heatmap, plus embeddings.csv and predict.json).
+    #[arg(long, value_name = "CORPUS")]
+    pub out: PathBuf,
+    /// Source modalities, comma-separated: radar, sonar (lidar: the L2L reconstruction).
+    #[arg(long, value_delimiter = ',', default_value = "radar")]
+    pub sources: Vec<String>,
+    /// Fuse the last N latents with each source's temporal module (stage-3 runs).
+    #[arg(long)]
+    pub temporal: bool,
+    /// Fuse several sources by adding normalised embeddings, dropping anomalous ones.
+    #[arg(long)]
+    pub fusion: bool,
+    /// Angle beyond which a modality's embedding is flagged anomalous, degrees.
+    #[arg(long, default_value_t = model::fusion::DEFAULT_ANOMALY_DEG)]
+    pub anomaly_deg: f64,
+    /// Only sequences of this split (train, val, eval).
+    #[arg(long)]
+    pub split: Option<String>,
+    /// Compute device.
+    #[arg(long, default_value = "cpu")]
+    pub device: String,
+}
+
 #[derive(Debug, Subcommand)]
 pub enum BenchCommand {
+    /// Time training: samples/s of every stage and network on a generated quick corpus.
+    Train {
+        /// Optimiser steps timed per network (after one warm-up step).
+        #[arg(long, default_value_t = 5)]
+        steps: usize,
+        /// Compute device.
+        #[arg(long, default_value = "cpu")]
+        device: String,
+    },
     /// Time the SLAM on one core: local SLAM (scan matching and submaps) and with loop closure.
     Slam {
         /// World whose drive is recorded first (shipped name, procedural:KIND:SEED or a file).

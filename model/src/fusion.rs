@@ -130,7 +130,11 @@ mod tests {
         let f = fuse(&[&good, &bad, &also], DEFAULT_ANOMALY_DEG, None);
         assert_eq!(f.flagged, vec![false, true, false]);
         // The good ones sit ~45° from the mean of (other good, bad); the bad one ~90° from the goods.
-        assert!(f.deviation_deg[1] > 85.0 && f.deviation_deg[0] < 50.0, "{:?}", f.deviation_deg);
+        assert!(
+            f.deviation_deg[1] > 85.0 && f.deviation_deg[0] < 50.0,
+            "{:?}",
+            f.deviation_deg
+        );
         assert!(f.latent[2].abs() < 1e-6, "{:?}", f.latent);
     }
 

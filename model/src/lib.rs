@@ -15,6 +15,8 @@
 //! The backend is chosen at run time ([`device::select`]): the pure-Rust `flex` CPU backend by
 //! default, `cuda` / `wgpu` when compiled in.
 
+pub use burn::tensor::Device;
+
 pub mod checkpoint;
 pub mod config;
 pub mod data;

@@ -535,7 +535,10 @@ const UNET_CHANNELS: [usize; 3] = [16, 32, 64];
 impl UNet {
     /// A U-Net for `side × side` heatmaps.
     pub fn new(side: usize, device: &Device) -> Self {
-        assert!(side % 8 == 0, "U-Net side {side} must be a multiple of 8");
+        assert!(
+            side.is_multiple_of(8),
+            "U-Net side {side} must be a multiple of 8"
+        );
         let mut down = Vec::new();
         let mut pool = Vec::new();
         let mut c = 1;

@@ -29,7 +29,7 @@ use std::io::Write;
 use std::path::{Path, PathBuf};
 
 /// Topic of the predicted LiDAR heatmaps.
-pub const PREDICTED_TOPIC: &str = "/predicted/heatmap";
+pub const PREDICTED_TOPIC: &str = sensors::record::TOPIC_PREDICTED_HEATMAP;
 /// Frames per inference batch.
 const BATCH: usize = 64;
 
@@ -433,7 +433,7 @@ fn write_corpus(
     let grid = manifest.grid;
     let mut shards = Vec::new();
     for shard in &manifest.shards {
-        let sequences: Vec<_> = shard
+        let mut sequences: Vec<_> = shard
             .sequences
             .iter()
             .filter(|q| predicted.contains_key(&q.index))
@@ -447,7 +447,9 @@ fn write_corpus(
         let reader = ShardReader::open(&in_path)?;
         let mut writer = ShardWriter::create(&out_path, "bindsim predict")?;
         let mut frames: BTreeMap<String, u64> = BTreeMap::new();
-        let within = |t: u64| sequences.iter().any(|q| t >= q.start_ns && t <= q.end_ns);
+        let ranges: Vec<(u64, u64)> = sequences.iter().map(|q| (q.start_ns, q.end_ns)).collect();
+        let within = |t: u64| ranges.iter().any(|&(a, b)| t >= a && t <= b);
+        let mut lidar_per_sequence: BTreeMap<usize, u64> = BTreeMap::new();
         for msg in reader.messages()? {
             let msg = msg?;
             if !within(msg.log_time_ns) {
@@ -457,14 +459,30 @@ fn write_corpus(
                 let img: RawImage = decode(&in_path, &msg)?;
                 writer.write(&msg.topic, msg.log_time_ns, &img)?;
                 *frames.entry("lidar".into()).or_default() += 1;
+                if let Some(k) = sequences
+                    .iter()
+                    .position(|q| msg.log_time_ns >= q.start_ns && msg.log_time_ns <= q.end_ns)
+                {
+                    *lidar_per_sequence.entry(k).or_default() += 1;
+                }
             } else if msg.topic == TOPIC_GROUND_TRUTH || msg.topic == TOPIC_ODOMETRY {
                 let p: PoseInFrame = decode(&in_path, &msg)?;
                 writer.write(&msg.topic, msg.log_time_ns, &p)?;
             }
         }
         let mut count = 0;
-        for q in &sequences {
-            for (t, bytes) in &predicted[&q.index] {
+        for (k, q) in sequences.iter_mut().enumerate() {
+            let own = &predicted[&q.index];
+            q.frames = BTreeMap::from([
+                (
+                    "lidar".to_string(),
+                    lidar_per_sequence.get(&k).copied().unwrap_or(0),
+                ),
+                ("predicted".to_string(), own.len() as u64),
+            ]);
+            q.samples = own.len() as u64;
+            q.max_skew_ns.clear();
+            for (t, bytes) in own {
                 let h = sensors::grid::Heatmap::from_u8(grid, bytes).ok_or_else(|| {
                     PredictError::Config("predicted heatmap does not fit the grid".into())
                 })?;

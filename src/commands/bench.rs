@@ -175,3 +175,96 @@ pub fn slam(world: &str) -> anyhow::Result<ExitCode> {
     println!("{}", serde_json::to_string_pretty(&json)?);
     Ok(ExitCode::SUCCESS)
 }
+
+/// `bindsim bench train`: training samples/s per stage and network on a small generated
+/// quick-paired corpus (64 × 64).
+pub fn train(steps: usize, device_name: &str) -> anyhow::Result<ExitCode> {
+    use model::config::{Scale, Stage, TrainConfig};
+    use sensors::corpus::config::Modality;
+    if steps == 0 {
+        anyhow::bail!("--steps must be at least 1");
+    }
+    let device = super::train::device(device_name)?;
+    let dir = std::env::temp_dir().join(format!("bindsim-bench-train-{}", std::process::id()));
+    let config = corpus::CorpusConfig::preset("quick-paired", 0)
+        .map_err(|e| anyhow::anyhow!(e))?
+        .with_max_samples(500);
+    let options = GenerateOptions {
+        threads: super::threads(None)?,
+        shard: None,
+    };
+    let generated = corpus::generate(&config, &dir, &options, &|_| {});
+    let data = generated.map_err(anyhow::Error::from).and_then(|_| {
+        model::data::load(
+            &dir,
+            &[Modality::Lidar, Modality::Radar, Modality::Sonar],
+            None,
+        )
+        .map_err(anyhow::Error::from)
+    });
+    std::fs::remove_dir_all(&dir).with_context(|| format!("removing {}", dir.display()))?;
+    let data = data?;
+    println!(
+        "training throughput, {steps} steps each after one warm-up, {} samples of {}x{}, device {device_name}",
+        data.samples(),
+        data.grid.azimuth_bins,
+        data.grid.range_bins
+    );
+    println!(
+        "{:<34} {:>6} {:>10} {:>12}",
+        "stage / network", "batch", "frames", "samples/s"
+    );
+    let cases: Vec<(&str, Stage, Option<Modality>, Vec<&str>)> = vec![
+        ("stage 1 L2L spatial", Stage::Lidar, None, vec![]),
+        ("stage 1 L2L vit", Stage::Lidar, None, vec!["vit"]),
+        (
+            "stage 2 R2L spatial",
+            Stage::Cross,
+            Some(Modality::Radar),
+            vec![],
+        ),
+        (
+            "stage 2 S2L spatial",
+            Stage::Cross,
+            Some(Modality::Sonar),
+            vec![],
+        ),
+        (
+            "stage 2 R2L vit",
+            Stage::Cross,
+            Some(Modality::Radar),
+            vec!["vit"],
+        ),
+        (
+            "stage 3 R2L-T temporal fusion",
+            Stage::Temporal,
+            Some(Modality::Radar),
+            vec![],
+        ),
+        (
+            "stage 3 R2L early fusion",
+            Stage::Temporal,
+            Some(Modality::Radar),
+            vec!["early-fusion"],
+        ),
+        (
+            "baseline U-Net R2L",
+            Stage::Baseline,
+            Some(Modality::Radar),
+            vec![],
+        ),
+    ];
+    for (name, stage, m, variants) in cases {
+        let mut c = TrainConfig::new(stage, m, Scale::Quick, 0);
+        for v in variants {
+            c.apply_variant(v).map_err(|e| anyhow::anyhow!(e))?;
+        }
+        let rate = model::train::time_steps(&c, &data, steps, &device)?;
+        println!(
+            "{name:<34} {:>6} {:>10} {rate:>12.1}",
+            c.batch,
+            c.window_frames()
+        );
+    }
+    Ok(ExitCode::SUCCESS)
+}

@@ -17,9 +17,9 @@ pub fn run(args: &MetricsArgs) -> anyhow::Result<ExitCode> {
             if manifest
                 .topics
                 .iter()
-                .any(|t| t.topic == "/predicted/heatmap")
+                .any(|t| t.topic == sensors::record::TOPIC_PREDICTED_HEATMAP)
             {
-                "/predicted/heatmap".to_string()
+                sensors::record::TOPIC_PREDICTED_HEATMAP.to_string()
             } else {
                 "/lidar/heatmap".to_string()
             }

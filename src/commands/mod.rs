@@ -6,6 +6,7 @@ mod inspect;
 mod metrics;
 mod regress;
 mod slam;
+mod train;
 mod worlds;
 
 use crate::cli::{BenchCommand, Cli, Command};
@@ -20,7 +21,10 @@ pub fn run(cli: Cli) -> anyhow::Result<ExitCode> {
         Command::Slam(args) => slam::run(&args),
         Command::Metrics(args) => metrics::run(&args),
         Command::Regress(args) => regress::run(&args),
+        Command::Train(args) => train::run_train(&args),
+        Command::Predict(args) => train::run_predict(&args),
         Command::Bench { command } => match command {
+            BenchCommand::Train { steps, device } => bench::train(steps, &device),
             BenchCommand::Sensors { world, frames } => bench::sensors(&world, frames),
             BenchCommand::Slam { world } => bench::slam(&world),
             BenchCommand::Generate {

@@ -6,7 +6,8 @@ use crate::record::manifest::{Manifest, read_json};
 use crate::record::reader::ShardReader;
 use crate::record::writer::sha256_file;
 use crate::record::{
-    TOPIC_LIDAR_HEATMAP, TOPIC_LIDAR_SCAN, TOPIC_PAIRING, TOPIC_RADAR_HEATMAP, TOPIC_SONAR_HEATMAP,
+    TOPIC_LIDAR_HEATMAP, TOPIC_LIDAR_SCAN, TOPIC_PAIRING, TOPIC_PREDICTED_HEATMAP,
+    TOPIC_RADAR_HEATMAP, TOPIC_SONAR_HEATMAP,
 };
 use rayon::prelude::*;
 use std::collections::BTreeMap;
@@ -162,8 +163,11 @@ fn verify_shard(
         (TOPIC_LIDAR_HEATMAP, frames("lidar")),
         (TOPIC_RADAR_HEATMAP, frames("radar")),
         (TOPIC_SONAR_HEATMAP, frames("sonar")),
+        (TOPIC_PREDICTED_HEATMAP, frames("predicted")),
     ];
-    for (topic, want) in expected {
+    // Only the topics the corpus declares (a predicted corpus carries no raw scans).
+    let declared = |topic: &str| manifest.topics.iter().any(|t| t.topic == topic);
+    for (topic, want) in expected.into_iter().filter(|(t, _)| declared(t)) {
         let got = counts.get(topic).copied().unwrap_or(0);
         if got != want {
             return Err(format!("{got} messages on {topic}, manifest says {want}"));

@@ -13,8 +13,8 @@ use crate::record::manifest::{Manifest, SequenceRecord, read_json};
 use crate::record::messages::{Pairing, heatmap_from, pose2};
 use crate::record::reader::{ShardReader, decode};
 use crate::record::{
-    TOPIC_GROUND_TRUTH, TOPIC_LIDAR_HEATMAP, TOPIC_PAIRING, TOPIC_RADAR_HEATMAP,
-    TOPIC_SONAR_HEATMAP,
+    TOPIC_GROUND_TRUTH, TOPIC_LIDAR_HEATMAP, TOPIC_PAIRING, TOPIC_PREDICTED_HEATMAP,
+    TOPIC_RADAR_HEATMAP, TOPIC_SONAR_HEATMAP,
 };
 use foxglove::messages::{PoseInFrame, RawImage};
 use glam::DVec2;
@@ -72,6 +72,7 @@ pub fn render_strip(dir: &Path, first: u64, count: usize) -> Result<Strip, Corpu
         (TOPIC_LIDAR_HEATMAP, "lidar"),
         (TOPIC_RADAR_HEATMAP, "radar"),
         (TOPIC_SONAR_HEATMAP, "sonar"),
+        (TOPIC_PREDICTED_HEATMAP, "predicted"),
     ]
     .into_iter()
     .collect();
@@ -100,7 +101,7 @@ pub fn render_strip(dir: &Path, first: u64, count: usize) -> Result<Strip, Corpu
             pairings.push(p);
         }
     }
-    let columns: Vec<&str> = ["lidar", "radar", "sonar"]
+    let columns: Vec<&str> = ["lidar", "radar", "sonar", "predicted"]
         .into_iter()
         .filter(|m| images.contains_key(m))
         .collect();

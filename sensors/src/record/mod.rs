@@ -44,6 +44,8 @@ pub const TOPIC_LIDAR_HEATMAP: &str = "/lidar/heatmap";
 pub const TOPIC_RADAR_HEATMAP: &str = "/radar/heatmap";
 /// Topic of sonar heatmaps on the shared grid.
 pub const TOPIC_SONAR_HEATMAP: &str = "/sonar/heatmap";
+/// LiDAR heatmaps predicted from other modalities (`bindsim predict`).
+pub const TOPIC_PREDICTED_HEATMAP: &str = "/predicted/heatmap";
 /// Topic of pairing records.
 pub const TOPIC_PAIRING: &str = "/pairing";
 /// Topic of ground-truth base poses.

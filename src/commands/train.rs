@@ -1,0 +1,127 @@
+//! `bindsim train` and `bindsim predict`.
+
+use crate::cli::{PredictArgs, TrainArgs};
+use model::config::{Scale, Stage, TrainConfig, VARIANTS};
+use model::device::{DeviceKind, select};
+use sensors::corpus::config::Modality;
+use std::process::ExitCode;
+
+fn modality(name: &str) -> anyhow::Result<Modality> {
+    match name {
+        "lidar" => Ok(Modality::Lidar),
+        "radar" => Ok(Modality::Radar),
+        "sonar" => Ok(Modality::Sonar),
+        other => anyhow::bail!("unknown modality \"{other}\" (known: lidar, radar, sonar)"),
+    }
+}
+
+/// The compute device named by `--device`.
+pub fn device(name: &str) -> anyhow::Result<model::Device> {
+    let kind: DeviceKind = name
+        .parse()
+        .map_err(|e: String| anyhow::anyhow!("--device: {e}"))?;
+    select(kind).map_err(|e| anyhow::anyhow!(e))
+}
+
+/// The typed configuration of `bindsim train`'s flags.
+pub fn config(args: &TrainArgs) -> anyhow::Result<TrainConfig> {
+    let stage = match (args.stage, args.baseline.as_deref()) {
+        (Some(1), None) => Stage::Lidar,
+        (Some(2), None) => Stage::Cross,
+        (Some(3), None) => Stage::Temporal,
+        (None, Some("unet")) => Stage::Baseline,
+        (None, Some(other)) => {
+            anyhow::bail!("--baseline: unknown baseline \"{other}\" (known: unet)")
+        }
+        (Some(n), _) => anyhow::bail!("--stage: {n} is not a stage (1, 2 or 3)"),
+        (None, None) => anyhow::bail!("--stage or --baseline is required"),
+    };
+    let scale = match args.scale.as_str() {
+        "quick" => Scale::Quick,
+        "full" => Scale::Full,
+        other => anyhow::bail!("--scale: unknown scale \"{other}\" (known: quick, full)"),
+    };
+    let m = args.modality.as_deref().map(modality).transpose()?;
+    let mut config = TrainConfig::new(stage, m, scale, args.seed);
+    for v in &args.variant {
+        config
+            .apply_variant(v)
+            .map_err(|e| anyhow::anyhow!("--variant: {e}"))?;
+    }
+    if let Some(n) = args.steps {
+        config.steps = n;
+        config.steps_per_epoch = config.steps_per_epoch.min(n.max(1));
+    }
+    if let Some(n) = args.batch {
+        config.batch = n;
+    }
+    config.validate().map_err(|e| anyhow::anyhow!(e))?;
+    Ok(config)
+}
+
+pub fn run_train(args: &TrainArgs) -> anyhow::Result<ExitCode> {
+    if args.variant.iter().any(|v| v == "help") {
+        for (name, what) in VARIANTS {
+            println!("{name:<20} {what}");
+        }
+        return Ok(ExitCode::SUCCESS);
+    }
+    let config = config(args)?;
+    let options = model::train::TrainOptions {
+        data: args.data.clone(),
+        out: args.out.clone(),
+        from: args.from.clone(),
+        device: device(&args.device)?,
+        progress: true,
+    };
+    let report = model::train::train(&config, &options)?;
+    let metric = |k: &str| report.metrics.get(k).copied().unwrap_or(f64::NAN);
+    if report.steps_run == 0 && report.resumed {
+        println!(
+            "{}: already finished ({} steps); train loss {:.4}, val loss {:.4}",
+            args.out.display(),
+            report.step,
+            metric("train_loss"),
+            metric("val_loss")
+        );
+    } else {
+        println!(
+            "{} {}: {} steps{} ({} trainable parameters), {:.1} samples/s; train loss {:.4}, val loss {:.4} → {}",
+            config.stage.name(),
+            config.modality.map(|m| m.name()).unwrap_or("lidar"),
+            report.step,
+            if report.resumed { " (resumed)" } else { "" },
+            report.trainable_params,
+            report.samples_per_s,
+            metric("train_loss"),
+            metric("val_loss"),
+            args.out.display()
+        );
+    }
+    Ok(ExitCode::SUCCESS)
+}
+
+pub fn run_predict(args: &PredictArgs) -> anyhow::Result<ExitCode> {
+    if !(args.anomaly_deg > 0.0 && args.anomaly_deg <= 180.0) {
+        anyhow::bail!("--anomaly-deg: must be in (0, 180]");
+    }
+    let sources = args
+        .sources
+        .iter()
+        .map(|s| modality(s).map_err(|e| anyhow::anyhow!("--sources: {e}")))
+        .collect::<anyhow::Result<Vec<_>>>()?;
+    let options = model::predict::PredictOptions {
+        models: args.model.clone(),
+        data: args.data.clone(),
+        out: args.out.clone(),
+        sources,
+        temporal: args.temporal,
+        fusion: args.fusion,
+        anomaly_deg: args.anomaly_deg,
+        split: args.split.clone(),
+        device: device(&args.device)?,
+    };
+    let report = model::predict::predict(&options)?;
+    println!("{}", serde_json::to_string_pretty(&report)?);
+    Ok(ExitCode::SUCCESS)
+}
