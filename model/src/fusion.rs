@@ -8,8 +8,12 @@
 //! decoding.
 
 /// Default anomaly threshold: the angle between a modality's embedding and the others' mean
-/// direction beyond which it is dropped, degrees.
-pub const DEFAULT_ANOMALY_DEG: f64 = 60.0;
+/// direction beyond which it is dropped, degrees. The paper gives no number. 90° flags only
+/// embeddings pointing away from the others: at quick scale (embeddings ~70–80° from LiDAR's)
+/// the validation split of `quick-paired` fuses to cosine 0.227 (temporal 0.433) with 90°,
+/// 0.219 (0.381) with 60°, and 0.236 (0.436) with no flagging, so a tighter threshold mostly
+/// drops good modalities.
+pub const DEFAULT_ANOMALY_DEG: f64 = 90.0;
 
 fn norm(v: &[f32]) -> f64 {
     v.iter()
@@ -127,7 +131,7 @@ mod tests {
         let good = [1.0f32, 0.1, 0.0];
         let also = [1.0f32, -0.1, 0.0];
         let bad = [0.0f32, 0.0, 1.0];
-        let f = fuse(&[&good, &bad, &also], DEFAULT_ANOMALY_DEG, None);
+        let f = fuse(&[&good, &bad, &also], 60.0, None);
         assert_eq!(f.flagged, vec![false, true, false]);
         // The good ones sit ~45° from the mean of (other good, bad); the bad one ~90° from the goods.
         assert!(

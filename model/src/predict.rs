@@ -28,6 +28,10 @@ use std::collections::BTreeMap;
 use std::io::Write;
 use std::path::{Path, PathBuf};
 
+/// Per-sample embedding cosine similarities, in the output folder.
+pub const EMBEDDINGS_FILE: &str = "embeddings.csv";
+/// The prediction's summary (what `bindsim predict` prints), in the output folder.
+pub const REPORT_FILE: &str = "predict.json";
 /// Topic of the predicted LiDAR heatmaps.
 pub const PREDICTED_TOPIC: &str = sensors::record::TOPIC_PREDICTED_HEATMAP;
 /// Frames per inference batch.
@@ -262,6 +266,7 @@ pub fn predict(options: &PredictOptions) -> Result<PredictReport, PredictError> 
             "several --sources need --fusion (or predict one source at a time)".into(),
         ));
     }
+    check_out(&options.data, &options.out)?;
     let device = &options.device;
     let runs: Vec<Run> = options
         .models
@@ -297,7 +302,7 @@ pub fn predict(options: &PredictOptions) -> Result<PredictReport, PredictError> 
     let decoder = reference.model.decoder.as_ref().expect("checked");
 
     std::fs::create_dir_all(&options.out).map_err(|e| io(&options.out, e))?;
-    let emb_path = options.out.join("embeddings.csv");
+    let emb_path = options.out.join(EMBEDDINGS_FILE);
     let mut emb_csv =
         std::io::BufWriter::new(std::fs::File::create(&emb_path).map_err(|e| io(&emb_path, e))?);
     let mut header = vec!["sequence".to_string(), "t_ns".to_string()];
@@ -415,7 +420,7 @@ pub fn predict(options: &PredictOptions) -> Result<PredictReport, PredictError> 
         flagged,
         frames_per_s,
     };
-    let report_path = options.out.join("predict.json");
+    let report_path = options.out.join(REPORT_FILE);
     let text = serde_json::to_string_pretty(&report).map_err(|e| io(&report_path, e))?;
     std::fs::write(&report_path, text + "\n").map_err(|e| io(&report_path, e))?;
     Ok(report)
@@ -424,6 +429,33 @@ pub fn predict(options: &PredictOptions) -> Result<PredictReport, PredictError> 
 /// Writes the predicted corpus: per input shard holding a predicted sequence, a shard with
 /// the predictions, the reference LiDAR heatmaps, ground truth and odometry; then the
 /// manifest (input config and grid, its own topics and shard records).
+/// Refuses an output folder that would overwrite data: the input corpus itself, or a folder
+/// holding anything but an earlier prediction (which a rerun replaces).
+fn check_out(data: &Path, out: &Path) -> Result<(), PredictError> {
+    let same = match (data.canonicalize(), out.canonicalize()) {
+        (Ok(a), Ok(b)) => a == b,
+        _ => false,
+    };
+    if same {
+        return Err(PredictError::Config(format!(
+            "{}: --out is the input corpus; choose a new folder",
+            out.display()
+        )));
+    }
+    let Ok(mut entries) = std::fs::read_dir(out) else {
+        return Ok(()); // absent: created later; unreadable: creating files there reports it
+    };
+    let nonempty = entries.next().is_some();
+    // embeddings.csv is the first file a prediction writes, so it marks an interrupted one too.
+    if nonempty && !out.join(EMBEDDINGS_FILE).exists() {
+        return Err(PredictError::Config(format!(
+            "{}: holds files that bindsim predict did not write; choose a new --out",
+            out.display()
+        )));
+    }
+    Ok(())
+}
+
 fn write_corpus(
     input: &Path,
     out: &Path,

@@ -59,6 +59,8 @@ pub fn run(args: &MetricsArgs) -> anyhow::Result<ExitCode> {
     let (p, r): (Vec<Image>, Vec<Image>) = pairs.into_iter().unzip();
     let psnrs: Vec<f64> = p.iter().zip(&r).map(|(a, b)| frames::psnr(a, b)).collect();
     let finite: Vec<f64> = psnrs.iter().copied().filter(|v| v.is_finite()).collect();
+    let (pred_shifts, ref_shifts) = (frames::peak_shifts(&p), frames::peak_shifts(&r));
+    let (pred_clips, ref_clips) = rayon::join(|| fvmd::features(&p), || fvmd::features(&r));
     let json = serde_json::json!({
         "pred": args.pred.display().to_string(),
         "pred_topic": pred_topic,
@@ -68,9 +70,11 @@ pub fn run(args: &MetricsArgs) -> anyhow::Result<ExitCode> {
         "frames": p.len(),
         "psnr_db": if finite.is_empty() { serde_json::Value::Null } else { (finite.iter().sum::<f64>() / finite.len() as f64).into() },
         "identical_frames": psnrs.len() - finite.len(),
-        "peak_distance_px": frames::peak_distance(&p, &r),
-        "fvmd": fvmd::fvmd(&p, &r),
-        "fvmd_clips": fvmd::features(&r).len(),
+        "peak_distance_px": frames::shift_distance(&pred_shifts, &ref_shifts),
+        "pred_moving_pairs": frames::moving_fraction(&pred_shifts),
+        "ref_moving_pairs": frames::moving_fraction(&ref_shifts),
+        "fvmd": (!pred_clips.is_empty() && !ref_clips.is_empty()).then(|| fvmd::frechet(&pred_clips, &ref_clips)),
+        "fvmd_clips": ref_clips.len(),
     });
     println!("{}", serde_json::to_string_pretty(&json)?);
     Ok(ExitCode::SUCCESS)

@@ -90,21 +90,43 @@ pub fn correlation_peak(a: &Image, b: &Image) -> (i64, i64) {
     at
 }
 
+/// The correlation peak of every consecutive pair of `frames` (time order).
+pub fn peak_shifts(frames: &[Image]) -> Vec<(i64, i64)> {
+    frames
+        .windows(2)
+        .map(|w| correlation_peak(&w[0], &w[1]))
+        .collect()
+}
+
+/// Mean distance between two sequences of frame-to-frame shifts, pixels (0 if empty).
+pub fn shift_distance(pred: &[(i64, i64)], reference: &[(i64, i64)]) -> f64 {
+    let n = pred.len().min(reference.len());
+    if n == 0 {
+        return 0.0;
+    }
+    let total: f64 = pred
+        .iter()
+        .zip(reference)
+        .map(|(p, r)| (((p.0 - r.0) as f64).powi(2) + ((p.1 - r.1) as f64).powi(2)).sqrt())
+        .sum();
+    total / n as f64
+}
+
+/// Fraction of shifts that are not (0, 0): how often the integer peak sees motion at all.
+/// Where frames are close in time (30–40 Hz on a 7.8 cm range bin) most shifts are zero, and
+/// the peak distance is then mostly the reference's own motion.
+pub fn moving_fraction(shifts: &[(i64, i64)]) -> f64 {
+    if shifts.is_empty() {
+        return 0.0;
+    }
+    shifts.iter().filter(|&&s| s != (0, 0)).count() as f64 / shifts.len() as f64
+}
+
 /// Mean correlation-peak distance of `pred` against `reference`, pixels; both sequences of
 /// equal length, frames in time order.
 pub fn peak_distance(pred: &[Image], reference: &[Image]) -> f64 {
     let n = pred.len().min(reference.len());
-    if n < 2 {
-        return 0.0;
-    }
-    let total: f64 = (1..n)
-        .map(|t| {
-            let (px, py) = correlation_peak(&pred[t - 1], &pred[t]);
-            let (rx, ry) = correlation_peak(&reference[t - 1], &reference[t]);
-            (((px - rx) as f64).powi(2) + ((py - ry) as f64).powi(2)).sqrt()
-        })
-        .sum();
-    total / (n - 1) as f64
+    shift_distance(&peak_shifts(&pred[..n]), &peak_shifts(&reference[..n]))
 }
 
 #[cfg(test)]
@@ -157,5 +179,7 @@ pub(crate) mod tests {
         let still: Vec<Image> = (0..4).map(|_| blobs(64, 64, (0.0, 0.0))).collect();
         assert!((peak_distance(&still, &moving) - 3.0).abs() < 1e-12);
         assert_eq!(peak_distance(&moving, &moving), 0.0);
+        assert_eq!(moving_fraction(&peak_shifts(&moving)), 1.0);
+        assert_eq!(moving_fraction(&peak_shifts(&still)), 0.0);
     }
 }

@@ -18,6 +18,7 @@
 use super::Image;
 use super::lk;
 use nalgebra::{DMatrix, DVector, SymmetricEigen};
+use rayon::prelude::*;
 
 /// Frames per clip.
 pub const CLIP: usize = 16;
@@ -75,19 +76,22 @@ pub fn clip_feature(tracks: &[Vec<(f64, f64)>]) -> Vec<f64> {
 
 /// Features of every 16-frame clip of `frames` (LK tracks from the grid).
 pub fn features(frames: &[Image]) -> Vec<Vec<f64>> {
-    let mut out = Vec::new();
-    let mut start = 0;
-    while start + CLIP <= frames.len() {
-        let clip = &frames[start..start + CLIP];
-        let mut tracks = vec![grid_points(clip[0].width, clip[0].height)];
-        for t in 1..CLIP {
-            let next = lk::track(&clip[t - 1], &clip[t], &tracks[t - 1]);
-            tracks.push(next);
-        }
-        out.push(clip_feature(&tracks));
-        start += CLIP - 1;
-    }
-    out
+    let starts: Vec<usize> = (0..)
+        .map(|k| k * (CLIP - 1))
+        .take_while(|s| s + CLIP <= frames.len())
+        .collect();
+    starts
+        .par_iter()
+        .map(|&start| {
+            let clip = &frames[start..start + CLIP];
+            let mut tracks = vec![grid_points(clip[0].width, clip[0].height)];
+            for t in 1..CLIP {
+                let next = lk::track(&clip[t - 1], &clip[t], &tracks[t - 1]);
+                tracks.push(next);
+            }
+            clip_feature(&tracks)
+        })
+        .collect()
 }
 
 fn mean_cov(x: &[Vec<f64>]) -> (DVector<f64>, DMatrix<f64>) {

@@ -47,10 +47,52 @@ fn pyramid(img: &Image) -> Vec<Image> {
     levels
 }
 
+/// One axis of a bilinear sample, clamped as [`Image::sample`] clamps: the two pixel indices
+/// and the weight of the second.
+#[derive(Debug, Clone, Copy)]
+struct Tap {
+    lo: usize,
+    hi: usize,
+    frac: f64,
+}
+
+impl Tap {
+    fn new(coord: f64, size: usize) -> Tap {
+        let c = coord.clamp(0.0, (size - 1) as f64);
+        let lo = c.floor() as i64;
+        Tap {
+            lo: lo as usize,
+            hi: (lo + 1).min(size as i64 - 1) as usize,
+            frac: c - lo as f64,
+        }
+    }
+}
+
+/// Bilinear sample from a column and a row tap: the arithmetic of [`Image::sample`], so the
+/// value is bit-identical; bilinear sampling is separable, so a window needs only one tap
+/// per column and one per row instead of a floor per pixel.
+fn sample(img: &Image, col: Tap, row: Tap) -> f64 {
+    let v = |x: usize, y: usize| img.pixels[y * img.width + x] as f64;
+    (v(col.lo, row.lo) * (1.0 - col.frac) + v(col.hi, row.lo) * col.frac) * (1.0 - row.frac)
+        + (v(col.lo, row.hi) * (1.0 - col.frac) + v(col.hi, row.hi) * col.frac) * row.frac
+}
+
+/// Taps for the coordinates `(base + d) + shift`, d = −HALF_WINDOW − 1 … HALF_WINDOW + 1 (the
+/// window and the one-pixel border its central differences need).
+fn taps(base: f64, shift: f64, size: usize, out: &mut Vec<Tap>) {
+    out.clear();
+    out.extend(
+        (-HALF_WINDOW - 1..=HALF_WINDOW + 1).map(|d| Tap::new(base + d as f64 + shift, size)),
+    );
+}
+
 /// Tracks `points` (x, y pixels) from `a` to `b`; returns their positions in `b`.
 pub fn track(a: &Image, b: &Image, points: &[(f64, f64)]) -> Vec<(f64, f64)> {
     let pa = pyramid(a);
     let pb = pyramid(b);
+    let side = (2 * HALF_WINDOW + 1) as usize;
+    let (mut cols, mut rows) = (Vec::new(), Vec::new());
+    let mut window: Vec<(f64, f64, f64)> = Vec::with_capacity(side * side);
     points
         .iter()
         .map(|&(px, py)| {
@@ -59,28 +101,34 @@ pub fn track(a: &Image, b: &Image, points: &[(f64, f64)]) -> Vec<(f64, f64)> {
                 let (i, j) = (&pa[level], &pb[level]);
                 let scale = (1u32 << level) as f64;
                 let (x, y) = (px / scale, py / scale);
-                // Spatial gradient matrix over the window (central differences).
+                // Spatial gradient matrix over the window (central differences); taps[k + 1]
+                // is the window offset k.
+                taps(x, 0.0, i.width, &mut cols);
+                taps(y, 0.0, i.height, &mut rows);
                 let (mut gxx, mut gxy, mut gyy) = (0.0, 0.0, 0.0);
-                let mut grads =
-                    Vec::with_capacity(((2 * HALF_WINDOW + 1) * (2 * HALF_WINDOW + 1)) as usize);
-                for dy in -HALF_WINDOW..=HALF_WINDOW {
-                    for dx in -HALF_WINDOW..=HALF_WINDOW {
-                        let (sx, sy) = (x + dx as f64, y + dy as f64);
-                        let ix = 0.5 * (i.sample(sx + 1.0, sy) - i.sample(sx - 1.0, sy));
-                        let iy = 0.5 * (i.sample(sx, sy + 1.0) - i.sample(sx, sy - 1.0));
+                window.clear();
+                for r in 1..=side {
+                    for c in 1..=side {
+                        let ix = 0.5
+                            * (sample(i, cols[c + 1], rows[r]) - sample(i, cols[c - 1], rows[r]));
+                        let iy = 0.5
+                            * (sample(i, cols[c], rows[r + 1]) - sample(i, cols[c], rows[r - 1]));
                         gxx += ix * ix;
                         gxy += ix * iy;
                         gyy += iy * iy;
-                        grads.push((sx, sy, ix, iy, i.sample(sx, sy)));
+                        window.push((ix, iy, sample(i, cols[c], rows[r])));
                     }
                 }
                 let det = gxx * gyy - gxy * gxy;
                 let mut v = (0.0, 0.0);
                 if det.abs() > 1e-12 {
                     for _ in 0..ITERATIONS {
+                        taps(x, g.0 + v.0, j.width, &mut cols);
+                        taps(y, g.1 + v.1, j.height, &mut rows);
                         let (mut bx, mut by) = (0.0, 0.0);
-                        for &(sx, sy, ix, iy, iv) in &grads {
-                            let diff = iv - j.sample(sx + g.0 + v.0, sy + g.1 + v.1);
+                        for (k, &(ix, iy, iv)) in window.iter().enumerate() {
+                            let (r, c) = (k / side + 1, k % side + 1);
+                            let diff = iv - sample(j, cols[c], rows[r]);
                             bx += diff * ix;
                             by += diff * iy;
                         }
@@ -106,6 +154,18 @@ pub fn track(a: &Image, b: &Image, points: &[(f64, f64)]) -> Vec<(f64, f64)> {
 mod tests {
     use super::*;
     use crate::metrics::frames::tests::blobs;
+
+    #[test]
+    fn separable_taps_sample_exactly_as_the_image_does() {
+        let img = blobs(64, 48, (0.0, 0.0));
+        let coords = [-3.2, 0.0, 0.4, 17.5, 31.999, 46.7, 47.0, 62.3, 63.0, 70.1];
+        for &x in &coords {
+            for &y in &coords {
+                let fast = sample(&img, Tap::new(x, img.width), Tap::new(y, img.height));
+                assert_eq!(fast, img.sample(x, y), "at ({x}, {y})");
+            }
+        }
+    }
 
     #[test]
     fn lk_recovers_a_known_sub_pixel_shift_within_a_tenth_of_a_pixel() {
