@@ -854,6 +854,20 @@ fn train_and_predict_a_tiny_model_whose_output_slam_and_metrics_read() {
         all.extend_from_slice(&tiny);
         run(&all)
     };
+    // `bindsim predict --model RUN --data DATA --out OUT [extra]`.
+    let predict = |model: &Path, data: &Path, out: &Path, extra: &[&str]| -> Output {
+        let mut all = vec![
+            "predict",
+            "--model",
+            path_str(model),
+            "--data",
+            path_str(data),
+            "--out",
+            path_str(out),
+        ];
+        all.extend_from_slice(extra);
+        run(&all)
+    };
     let s1 = train(&[
         "--stage",
         "1",
@@ -881,15 +895,8 @@ fn train_and_predict_a_tiny_model_whose_output_slam_and_metrics_read() {
     assert!(s2.status.success(), "{}", stderr(&s2));
 
     // Predicted LiDAR heatmaps are a corpus: inspect verifies it, metrics and slam read it.
-    let o = ok(&[
-        "predict",
-        "--model",
-        path_str(&p("s2")),
-        "--data",
-        path_str(&p("paired")),
-        "--out",
-        path_str(&p("pred")),
-    ]);
+    let o = predict(&p("s2"), &p("paired"), &p("pred"), &[]);
+    assert!(o.status.success(), "{}", stderr(&o));
     let report: serde_json::Value = serde_json::from_slice(&o.stdout).expect("json");
     let cos = report["cosine"]["radar"].as_f64().expect("cosine");
     assert!((-1.0..=1.0).contains(&cos), "{report}");
@@ -923,26 +930,11 @@ fn train_and_predict_a_tiny_model_whose_output_slam_and_metrics_read() {
     assert!(p("slam").join("report.json").is_file());
 
     // A rerun into its own output replaces it; the input corpus and foreign folders are refused.
-    ok(&[
-        "predict",
-        "--model",
-        path_str(&p("s2")),
-        "--data",
-        path_str(&p("paired")),
-        "--out",
-        path_str(&p("pred")),
-    ]);
+    let o = predict(&p("s2"), &p("paired"), &p("pred"), &[]);
+    assert!(o.status.success(), "{}", stderr(&o));
     let before = shard_hashes(&p("paired"));
     for out in [p("paired"), p("s1")] {
-        let o = run(&[
-            "predict",
-            "--model",
-            path_str(&p("s2")),
-            "--data",
-            path_str(&p("paired")),
-            "--out",
-            path_str(&out),
-        ]);
+        let o = predict(&p("s2"), &p("paired"), &out, &[]);
         one_line_error(&o, &["choose a new"]);
     }
     assert_eq!(shard_hashes(&p("paired")), before);
@@ -970,17 +962,12 @@ fn train_and_predict_a_tiny_model_whose_output_slam_and_metrics_read() {
         &p("grid32"),
         &["--samples", "60", "--config", path_str(&grid)],
     );
-    let o = run(&[
-        "predict",
-        "--model",
-        path_str(&p("s1")),
-        "--sources",
-        "lidar",
-        "--data",
-        path_str(&p("grid32")),
-        "--out",
-        path_str(&p("pred32")),
-    ]);
+    let o = predict(
+        &p("s1"),
+        &p("grid32"),
+        &p("pred32"),
+        &["--sources", "lidar"],
+    );
     one_line_error(&o, &["grid32", "grid"]);
 
     // A stage-1 run cannot seed stage 3 (no radar encoder).
@@ -1006,19 +993,7 @@ fn train_and_predict_a_tiny_model_whose_output_slam_and_metrics_read() {
     }
     let weights = std::fs::read(bad.join("model.safetensors")).expect("read");
     std::fs::write(bad.join("model.safetensors"), &weights[..weights.len() / 2]).expect("write");
-    let predict_bad = || {
-        run(&[
-            "predict",
-            "--model",
-            path_str(&bad),
-            "--sources",
-            "lidar",
-            "--data",
-            path_str(&p("paired")),
-            "--out",
-            path_str(&p("pred-bad")),
-        ])
-    };
+    let predict_bad = || predict(&bad, &p("paired"), &p("pred-bad"), &["--sources", "lidar"]);
     one_line_error(&predict_bad(), &["model.safetensors"]);
     std::fs::write(bad.join("model.safetensors"), &weights).expect("write");
     let mut info: serde_json::Value =
