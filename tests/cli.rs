@@ -880,18 +880,22 @@ fn train_and_predict_a_tiny_model_whose_output_slam_and_metrics_read() {
     for f in ["checkpoint.json", "model.safetensors", "metrics.csv"] {
         assert!(p("s1").join(f).is_file(), "{f} missing");
     }
-    let s2 = train(&[
-        "--stage",
-        "2",
-        "--modality",
-        "radar",
-        "--data",
-        path_str(&p("paired")),
-        "--from",
-        path_str(&p("s1")),
-        "--out",
-        path_str(&p("s2")),
-    ]);
+    // Stage 2 radar from the stage-1 run.
+    let stage2 = |data: &Path, out: &Path| -> Output {
+        train(&[
+            "--stage",
+            "2",
+            "--modality",
+            "radar",
+            "--data",
+            path_str(data),
+            "--from",
+            path_str(&p("s1")),
+            "--out",
+            path_str(out),
+        ])
+    };
+    let s2 = stage2(&p("paired"), &p("s2"));
     assert!(s2.status.success(), "{}", stderr(&s2));
 
     // Predicted LiDAR heatmaps are a corpus: inspect verifies it, metrics and slam read it.
@@ -941,18 +945,7 @@ fn train_and_predict_a_tiny_model_whose_output_slam_and_metrics_read() {
 
     // A missing modality: stage 2 radar on a LiDAR-only corpus.
     generate(&p("lidar-only"), &["--samples", "60"]);
-    let o = train(&[
-        "--stage",
-        "2",
-        "--modality",
-        "radar",
-        "--data",
-        path_str(&p("lidar-only")),
-        "--from",
-        path_str(&p("s1")),
-        "--out",
-        path_str(&p("s2-bad")),
-    ]);
+    let o = stage2(&p("lidar-only"), &p("s2-bad"));
     one_line_error(&o, &["lidar-only", "radar"]);
 
     // A corpus on another grid than the model's.

@@ -73,7 +73,7 @@ pub fn run(args: &MetricsArgs) -> anyhow::Result<ExitCode> {
         "peak_distance_px": frames::shift_distance(&pred_shifts, &ref_shifts),
         "pred_moving_pairs": frames::moving_fraction(&pred_shifts),
         "ref_moving_pairs": frames::moving_fraction(&ref_shifts),
-        "fvmd": (!pred_clips.is_empty() && !ref_clips.is_empty()).then(|| fvmd::frechet(&pred_clips, &ref_clips)),
+        "fvmd": fvmd::fvmd_of_features(&pred_clips, &ref_clips),
         "fvmd_clips": ref_clips.len(),
     });
     println!("{}", serde_json::to_string_pretty(&json)?);

@@ -137,8 +137,12 @@ pub fn frechet(a: &[Vec<f64>], b: &[Vec<f64>]) -> f64 {
 
 /// FVMD between a predicted and a reference frame sequence.
 pub fn fvmd(pred: &[Image], reference: &[Image]) -> Option<f64> {
-    let (a, b) = (features(pred), features(reference));
-    (!a.is_empty() && !b.is_empty()).then(|| frechet(&a, &b))
+    fvmd_of_features(&features(pred), &features(reference))
+}
+
+/// FVMD from clip features already computed ([`features`]); `None` if either side has no clip.
+pub fn fvmd_of_features(pred: &[Vec<f64>], reference: &[Vec<f64>]) -> Option<f64> {
+    (!pred.is_empty() && !reference.is_empty()).then(|| frechet(pred, reference))
 }
 
 #[cfg(test)]
