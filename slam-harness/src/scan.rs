@@ -65,6 +65,53 @@ pub fn points_of_heatmap(h: &Heatmap, threshold: f32) -> Vec<DVec2> {
     out
 }
 
+/// Median bearing step between consecutive returns, radians (0 for fewer than two).
+pub fn median_bearing_step_rad(points: &[DVec2]) -> f64 {
+    let mut steps: Vec<f64> = points
+        .windows(2)
+        .map(|w| w[0].angle_to(w[1]).abs())
+        .collect();
+    if steps.is_empty() {
+        return 0.0;
+    }
+    let mid = steps.len() / 2;
+    *steps.select_nth_unstable_by(mid, f64::total_cmp).1
+}
+
+/// Fills the gap between consecutive returns (sensor frame, in beam order) that lie on one
+/// surface with points every `step_m` or closer, so that a sparse scan marks the whole
+/// surface when it is inserted into a map.
+///
+/// A heatmap gives one return per azimuth column: on a wall seen at grazing incidence 4 m
+/// away its returns are ~25 cm apart, so each insertion hits every fifth cell of the wall and
+/// the map's walls become a comb of hit and unhit cells fixed to the sensor's column pattern.
+/// A later scan, sampled by the same columns, then fits best where its samples fall on the
+/// teeth — at no motion — and the scan matcher stalls along corridors. Two returns are joined
+/// when they are at most `max_gap_m` apart and their segment makes at least `min_angle_rad`
+/// with the beam through its midpoint (a segment along the beam is a jump in depth, from an
+/// object's edge to what lies behind it, not a surface).
+pub fn densify(points: &[DVec2], max_gap_m: f64, min_angle_rad: f64, step_m: f64) -> Vec<DVec2> {
+    let mut out = Vec::with_capacity(points.len() * 2);
+    for (k, &p) in points.iter().enumerate() {
+        out.push(p);
+        let Some(&q) = points.get(k + 1) else {
+            break;
+        };
+        let d = q - p;
+        let length = d.length();
+        if length <= step_m || length > max_gap_m {
+            continue;
+        }
+        let beam = (p + q).normalize_or_zero();
+        if (d / length).perp_dot(beam).abs() < min_angle_rad.sin() {
+            continue;
+        }
+        let n = (length / step_m).ceil() as usize;
+        out.extend((1..n).map(|i| p + d * (i as f64 / n as f64)));
+    }
+    out
+}
+
 /// Keeps one point per `cell_m` square cell (the one nearest the cell's centre), in a
 /// deterministic order — Cartographer's voxel filter in 2D.
 pub fn voxel_filter(points: &[DVec2], cell_m: f64) -> Vec<DVec2> {
@@ -104,6 +151,40 @@ mod tests {
             })
             .expect("a point");
         assert!((p.length() - range).abs() < 0.01, "{}", p.length());
+    }
+
+    #[test]
+    fn densify_fills_a_surface_but_not_a_depth_jump() {
+        // A wall 1 m to the left seen at grazing incidence (returns 0.21 m apart), then a
+        // short jump along the beam to a wall behind, then a gap wider than the limit.
+        let pts = [
+            DVec2::new(3.0, 1.0),
+            DVec2::new(3.21, 1.0),
+            DVec2::new(3.21 * 1.05, 1.05),
+            DVec2::new(6.0, 1.05),
+        ];
+        let out = densify(&pts, 0.3, 8f64.to_radians(), 0.025);
+        // 0.21 m in steps of at most 0.025 m: 9 steps, 8 points inside the first segment;
+        // none in the jump (0.17 m, along the beam) or the gap (2.6 m).
+        assert_eq!(out.len(), pts.len() + 8);
+        assert_eq!(out[0], pts[0]);
+        for (i, q) in out[1..9].iter().enumerate() {
+            let expected = 3.0 + 0.21 * (i + 1) as f64 / 9.0;
+            assert!(
+                (q.y - 1.0).abs() < 1e-12 && (q.x - expected).abs() < 1e-12,
+                "{q}"
+            );
+        }
+        assert_eq!(&out[9..], &pts[1..]);
+    }
+
+    #[test]
+    fn median_bearing_step_of_a_fan() {
+        let fan: Vec<DVec2> = (0..50)
+            .map(|k| DVec2::from_angle((k as f64 * 0.75).to_radians()) * (1.0 + k as f64 * 0.1))
+            .collect();
+        assert!((median_bearing_step_rad(&fan) - 0.75f64.to_radians()).abs() < 1e-12);
+        assert_eq!(median_bearing_step_rad(&fan[..1]), 0.0);
     }
 
     #[test]

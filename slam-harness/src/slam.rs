@@ -12,19 +12,21 @@
 //!    search (±0.5 m, ±20°) seeds a second refinement, kept if it fits clearly better (+0.1);
 //! 4. motion filter: the scan becomes a node and is inserted into both active submaps when it
 //!    moved 0.2 m or turned 1° since the last node, or 5 s passed. A submap takes 90 nodes
-//!    and a new one starts when the newest is half full, so each node lands in two.
+//!    and a new one starts when the newest is half full, so each node lands in two. A sparse
+//!    scan's returns (≥ 0.5° apart, as a heatmap's) are first joined along each surface
+//!    ([`densify`]) so they mark whole walls.
 //!
 //! Global SLAM: every third node is matched by branch and bound (±2 m, ±25°) against every
-//! finished submap within 10 m that it was not inserted into; a match scoring ≥ 0.55 becomes
-//! a loop-closure constraint (Huber-robust). The graph ([`crate::pose_graph`]) is optimised
-//! every 30 nodes and at the end; every scan's pose is then its submap's global pose times
-//! its pose in that submap.
+//! finished submap within 10 m that it was not inserted into; a match scoring ≥ 0.55 (0.65
+//! for a sparse scan) becomes a loop-closure constraint (Huber-robust). The graph
+//! ([`crate::pose_graph`]) is optimised every 30 nodes and at the end; every scan's pose is
+//! then its submap's global pose times its pose in that submap.
 
 use crate::correlative::{self, Precomputed, Window};
 use crate::grid::ProbabilityGrid;
 use crate::matcher::{self, MatchWeights};
 use crate::pose_graph::{Constraint, PoseGraph};
-use crate::scan::{Scan, voxel_filter};
+use crate::scan::{Scan, densify, median_bearing_step_rad, voxel_filter};
 use crate::trajectory::{Stamped, Trajectory};
 use glam::DVec2;
 use serde::{Deserialize, Serialize};
@@ -103,7 +105,23 @@ const DEGENERACY_RATIO: f64 = 0.1;
 /// Matched poses the constant-velocity prediction averages over (a quarter second at 40 Hz):
 /// differencing consecutive noisy poses would feed their noise back into the prediction.
 const VELOCITY_WINDOW: usize = 10;
+/// Returns of one surface closer than this are joined before insertion ([`densify`]), so a
+/// heatmap's one-return-per-column scans mark whole walls (at 5 m and grazing incidence the
+/// returns of a 128-column, 100° heatmap are ~0.25–0.3 m apart).
+const DENSIFY_MAX_GAP_M: f64 = 0.3;
+/// Scans whose returns are at least this far apart in bearing are joined; denser scans (a
+/// 0.25° LiDAR) already mark their walls, and joining their long-range returns fills
+/// doorways (raw-LiDAR APE on flat 0.77 → 1.2 cm with it).
+const SPARSE_STEP_DEG: f64 = 0.5;
+/// Segments closer to the beam than this are depth jumps, not surfaces.
+const DENSIFY_MIN_ANGLE_DEG: f64 = 8.0;
+/// Cartographer's constraint builder accepts 0.55.
 const LOOP_MIN_SCORE: f64 = 0.55;
+/// A sparse scan (a 100° / 5 m heatmap's hundred returns) aliases at 0.55 — the shipped
+/// office's identical desk clusters — so its closures need 0.65 (weighted-odometry heatmap
+/// APE on office 11.8 → 3.8 cm). Dense scans keep 0.55: at 0.65 the MIT CSAIL log loses
+/// closures (APE 0.30 → 0.47 m).
+const LOOP_MIN_SCORE_SPARSE: f64 = 0.65;
 const LOOP_MAX_DISTANCE_M: f64 = 10.0;
 /// Loop-closure search window around the current estimate. Cartographer searches 7 m and
 /// 30°; the shipped office, a grid of identical desk clusters, aliases at that width.
@@ -130,6 +148,8 @@ struct Submap {
 struct Node {
     points: Vec<DVec2>,
     submaps: Vec<usize>,
+    /// Made from a sparse scan (see [`SPARSE_STEP_DEG`]).
+    sparse: bool,
 }
 
 /// The result of a run.
@@ -271,7 +291,18 @@ impl Slam {
             .copied()
             .filter(|p| p.length() <= self.config.max_range_m)
             .collect();
-        let dense = voxel_filter(&in_range, 0.025);
+        let sparse_scan = median_bearing_step_rad(&in_range) >= SPARSE_STEP_DEG.to_radians();
+        let dense = if sparse_scan {
+            let joined = densify(
+                &in_range,
+                DENSIFY_MAX_GAP_M,
+                DENSIFY_MIN_ANGLE_DEG.to_radians(),
+                0.025,
+            );
+            voxel_filter(&joined, 0.025)
+        } else {
+            voxel_filter(&in_range, 0.025)
+        };
         let sparse = adaptive_filter(&in_range);
         let t = scan.t_s;
         let odom = scan.odometry;
@@ -287,7 +318,7 @@ impl Slam {
                 precomputed: None,
             });
             self.graph.submaps.push(Pose2::IDENTITY);
-            self.insert_node(t, Pose2::IDENTITY, dense);
+            self.insert_node(t, Pose2::IDENTITY, dense, sparse_scan);
             self.scans.push((t, 0, Pose2::IDENTITY));
             self.recent.push_back((t, Pose2::IDENTITY));
             self.last = Some((t, Pose2::IDENTITY, odom));
@@ -350,7 +381,7 @@ impl Slam {
             None => true,
         };
         if moved {
-            self.insert_node(t, pose, dense);
+            self.insert_node(t, pose, dense, sparse_scan);
         }
     }
 
@@ -407,7 +438,7 @@ impl Slam {
         correlative::search(pre, points, predicted, window, 0.3).map(|m| m.pose)
     }
 
-    fn insert_node(&mut self, t: f64, pose: Pose2, points: Vec<DVec2>) {
+    fn insert_node(&mut self, t: f64, pose: Pose2, points: Vec<DVec2>, sparse: bool) {
         let j = self.nodes.len();
         let world: Vec<DVec2> = points.iter().map(|&p| pose.transform_point(p)).collect();
         // A new submap starts when the newest active one is half full (so two are active).
@@ -448,6 +479,7 @@ impl Slam {
         self.nodes.push(Node {
             points,
             submaps: inserted,
+            sparse,
         });
         self.last_node = Some((t, pose));
         if self.config.loop_closure {
@@ -472,6 +504,11 @@ impl Slam {
     fn close_loops(&mut self, j: usize) {
         let node_global = self.graph.nodes[j];
         let node = &self.nodes[j];
+        let min_score = if node.sparse {
+            LOOP_MIN_SCORE_SPARSE
+        } else {
+            LOOP_MIN_SCORE
+        };
         let mut found = Vec::new();
         for (k, s) in self.submaps.iter().enumerate() {
             let Some(pre) = &s.precomputed else { continue };
@@ -493,7 +530,7 @@ impl Slam {
                 angular_rad: LOOP_WINDOW_DEG.to_radians(),
             };
             let sparse = adaptive_filter(&node.points);
-            let Some(m) = correlative::search(pre, &sparse, guess, window, LOOP_MIN_SCORE) else {
+            let Some(m) = correlative::search(pre, &sparse, guess, window, min_score) else {
                 continue;
             };
             let refined = matcher::refine(
@@ -507,7 +544,7 @@ impl Slam {
                     ..Default::default()
                 },
             );
-            if refined.score < LOOP_MIN_SCORE {
+            if refined.score < min_score {
                 continue;
             }
             found.push(Constraint {

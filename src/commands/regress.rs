@@ -10,8 +10,14 @@ pub fn run(args: &RegressArgs) -> anyhow::Result<ExitCode> {
     let scenarios = read_scenarios(&args.dir)?;
     let temp = std::env::temp_dir().join(format!("bindsim-regress-{}", std::process::id()));
     let root = args.out.clone().unwrap_or_else(|| temp.clone());
+    let width = scenarios
+        .iter()
+        .map(|s| s.name.len())
+        .max()
+        .unwrap_or(0)
+        .max(8);
     println!(
-        "{:<28} {:<10} {:<14} {:<9} {:>10} {:>9} {:>7} {:>9}  result",
+        "{:<width$} {:<10} {:<14} {:<9} {:>10} {:>9} {:>7} {:>9}  result",
         "scenario", "world", "source", "odometry", "APE RMSE", "limit", "IoU", "scans/s"
     );
     let mut results = Vec::new();
@@ -51,7 +57,7 @@ pub fn run(args: &RegressArgs) -> anyhow::Result<ExitCode> {
             format!("REGRESSION: {}", problems.join("; "))
         };
         println!(
-            "{:<28} {:<10} {:<14} {:<9} {:>10} {:>9} {:>7} {:>9.0}  {verdict}",
+            "{:<width$} {:<10} {:<14} {:<9} {:>10} {:>9} {:>7} {:>9.0}  {verdict}",
             s.name,
             s.world.rsplit('/').next().unwrap_or(&s.world),
             s.source.name(),
