@@ -292,16 +292,19 @@ impl Slam {
             .filter(|p| p.length() <= self.config.max_range_m)
             .collect();
         let sparse_scan = median_bearing_step_rad(&in_range) >= SPARSE_STEP_DEG.to_radians();
-        let dense = if sparse_scan {
-            let joined = densify(
-                &in_range,
-                DENSIFY_MAX_GAP_M,
-                DENSIFY_MIN_ANGLE_DEG.to_radians(),
-                0.025,
-            );
-            voxel_filter(&joined, 0.025)
-        } else {
-            voxel_filter(&in_range, 0.025)
+        // A node's points, made only for the scans that become nodes.
+        let node_points = || {
+            if sparse_scan {
+                let joined = densify(
+                    &in_range,
+                    DENSIFY_MAX_GAP_M,
+                    DENSIFY_MIN_ANGLE_DEG.to_radians(),
+                    0.025,
+                );
+                voxel_filter(&joined, 0.025)
+            } else {
+                voxel_filter(&in_range, 0.025)
+            }
         };
         let sparse = adaptive_filter(&in_range);
         let t = scan.t_s;
@@ -318,7 +321,7 @@ impl Slam {
                 precomputed: None,
             });
             self.graph.submaps.push(Pose2::IDENTITY);
-            self.insert_node(t, Pose2::IDENTITY, dense, sparse_scan);
+            self.insert_node(t, Pose2::IDENTITY, node_points(), sparse_scan);
             self.scans.push((t, 0, Pose2::IDENTITY));
             self.recent.push_back((t, Pose2::IDENTITY));
             self.last = Some((t, Pose2::IDENTITY, odom));
@@ -381,7 +384,7 @@ impl Slam {
             None => true,
         };
         if moved {
-            self.insert_node(t, pose, dense, sparse_scan);
+            self.insert_node(t, pose, node_points(), sparse_scan);
         }
     }
 
