@@ -18,9 +18,11 @@
 //!
 //! Global SLAM: every third node is matched by branch and bound (±2 m, ±25°) against every
 //! finished submap within 10 m that it was not inserted into; a match scoring ≥ 0.55 (0.65
-//! for a sparse scan) becomes a loop-closure constraint (Huber-robust). The graph
-//! ([`crate::pose_graph`]) is optimised every 30 nodes and at the end; every scan's pose is
-//! then its submap's global pose times its pose in that submap.
+//! for a sparse scan) becomes a loop-closure constraint (Huber-robust) unless, for a sparse
+//! scan, the fit is ambiguous (a pose ≥ 0.25 m away fits within 0.05 as well, as anywhere
+//! along a featureless corridor). The graph ([`crate::pose_graph`]) is optimised every 30
+//! nodes and at the end; every scan's pose is then its submap's global pose times its pose
+//! in that submap.
 
 use crate::correlative::{self, Precomputed, Window};
 use crate::grid::ProbabilityGrid;
@@ -122,6 +124,17 @@ const LOOP_MIN_SCORE: f64 = 0.55;
 /// APE on office 11.8 → 3.8 cm). Dense scans keep 0.55: at 0.65 the MIT CSAIL log loses
 /// closures (APE 0.30 → 0.47 m).
 const LOOP_MIN_SCORE_SPARSE: f64 = 0.65;
+/// A sparse scan's loop closure is dropped when a pose at least this far from the match fits
+/// nearly as well (see [`ambiguous_alternative`]).
+const AMBIGUITY_MIN_SHIFT_M: f64 = 0.25;
+/// "Nearly as well": within this much of the match's score. On the 100°/5 m heatmaps of the
+/// shipped `loop` world, a quarter of the closures that pass the score threshold are
+/// 0.3–2.7 m off along a corridor (scoring up to 0.95); with this test weighted-odometry APE
+/// is 14.3 → 7.9 cm (office 3.8 → 2.6, flat 3.4 → 2.7, lab 11.2 → 10.5). A margin of 0.1
+/// rejects more and is no better overall. Dense scans skip the test: their 30 m reach
+/// rarely aliases, and on the MIT CSAIL log the test cost correct corridor closures (APE
+/// 0.30 → 0.34 m).
+const AMBIGUITY_MARGIN: f64 = 0.05;
 const LOOP_MAX_DISTANCE_M: f64 = 10.0;
 /// Loop-closure search window around the current estimate. Cartographer searches 7 m and
 /// 30°; the shipped office, a grid of identical desk clusters, aliases at that width.
@@ -219,6 +232,39 @@ fn adaptive_filter(points: &[DVec2]) -> Vec<DVec2> {
         }
     }
     best
+}
+
+/// The score of a pose at least [`AMBIGUITY_MIN_SHIFT_M`] from `matched` where `points` fit
+/// within [`AMBIGUITY_MARGIN`] of it, if there is one: a uniqueness test in the manner of a
+/// ratio test in place recognition. Seeds 0.5 and 1 m from the match in eight directions are
+/// refined without a prior; in a room a seed either slides back onto the match or stays in a
+/// poor fit, along a corridor it stays where it was put and fits as well.
+fn ambiguous_alternative(
+    grid: &ProbabilityGrid,
+    points: &[DVec2],
+    matched: matcher::Refined,
+) -> Option<f64> {
+    let free = MatchWeights {
+        translation: 0.0,
+        rotation: 0.0,
+        ..Default::default()
+    };
+    let seeds = [0.5, 1.0].into_iter().flat_map(|d| {
+        (0..8).map(move |k| DVec2::from_angle(k as f64 * std::f64::consts::FRAC_PI_4) * d)
+    });
+    seeds
+        .filter_map(|offset| {
+            let seed = Pose2::new(
+                matched.pose.x_m + offset.x,
+                matched.pose.y_m + offset.y,
+                matched.pose.theta_rad,
+            );
+            let r = matcher::refine(grid, points, seed, seed, free);
+            let shift_m = r.pose.translation().distance(matched.pose.translation());
+            (shift_m >= AMBIGUITY_MIN_SHIFT_M && r.score >= matched.score - AMBIGUITY_MARGIN)
+                .then_some(r.score)
+        })
+        .max_by(f64::total_cmp)
 }
 
 /// Pose increment `a⁻¹ b` scaled by `s` (translation and angle linearly).
@@ -547,7 +593,9 @@ impl Slam {
                     ..Default::default()
                 },
             );
-            if refined.score < min_score {
+            if refined.score < min_score
+                || (node.sparse && ambiguous_alternative(&s.grid, &sparse, refined).is_some())
+            {
                 continue;
             }
             found.push(Constraint {
@@ -648,6 +696,65 @@ mod tests {
                     .map(|s| local * s)
             })
             .collect()
+    }
+
+    /// A grid of `walls` mapped from `poses`, and the scan (≤ `max_range_m`) from `at`.
+    fn mapped(
+        walls: &[(DVec2, DVec2)],
+        poses: &[Pose2],
+        at: Pose2,
+        max_range_m: f64,
+    ) -> (ProbabilityGrid, Vec<DVec2>) {
+        let within = |points: Vec<DVec2>| -> Vec<DVec2> {
+            points
+                .into_iter()
+                .filter(|p| p.length() <= max_range_m)
+                .collect()
+        };
+        let mut grid = ProbabilityGrid::new(0.05, DVec2::ZERO);
+        for &pose in poses {
+            let world: Vec<DVec2> = within(scan_of(walls, pose))
+                .iter()
+                .map(|&p| pose.transform_point(p))
+                .collect();
+            grid.insert(pose.translation(), &world);
+        }
+        (grid, within(scan_of(walls, at)))
+    }
+
+    #[test]
+    fn a_match_along_a_featureless_corridor_is_ambiguous_and_one_in_a_room_is_not() {
+        let free = MatchWeights {
+            translation: 0.0,
+            rotation: 0.0,
+            ..Default::default()
+        };
+        let corridor = [
+            (DVec2::new(-12.0, -0.75), DVec2::new(12.0, -0.75)),
+            (DVec2::new(-12.0, 0.75), DVec2::new(12.0, 0.75)),
+        ];
+        let along: Vec<Pose2> = (-8..=8)
+            .map(|k| Pose2::new(0.5 * k as f64, 0.0, 0.0))
+            .collect();
+        let at = Pose2::new(0.1, 0.05, 0.02);
+        let (grid, scan) = mapped(&corridor, &along, at, 5.0);
+        let matched = matcher::refine(&grid, &scan, at, at, free);
+        let alternative = ambiguous_alternative(&grid, &scan, matched);
+        assert!(alternative.is_some(), "corridor match {matched:?} unique");
+
+        let walls = room();
+        let around: Vec<Pose2> = (0..12)
+            .map(|k| Pose2::new(-3.0 + 0.5 * k as f64, -1.0 + 0.1 * k as f64, 0.4 * k as f64))
+            .collect();
+        let at = Pose2::new(0.0, -0.5, 0.3);
+        let (grid, scan) = mapped(&walls, &around, at, 5.0);
+        let matched = matcher::refine(&grid, &scan, at, at, free);
+        assert!(matched.score > 0.6, "{matched:?}");
+        let alternative = ambiguous_alternative(&grid, &scan, matched);
+        assert!(
+            alternative.is_none(),
+            "room match {matched:?} ambiguous: {alternative:?}"
+        );
     }
 
     #[test]
