@@ -9,7 +9,10 @@
 //! 3. refinement against the older of the two active submaps ([`crate::matcher`]), with the
 //!    prediction as prior (weights 10 / 40; `full`: 1000 / 1000). If the result fits poorly
 //!    (mean probability < 0.35, as after a large unpredicted motion), a branch-and-bound
-//!    search (±0.5 m, ±20°) seeds a second refinement, kept if it fits clearly better (+0.1);
+//!    search (±0.5 m, ±20°) seeds a second refinement, kept if it fits clearly better (+0.1).
+//!    In `weighted` mode a sparse scan still fitting poorly (< 0.45, and 0.1 under the
+//!    running mean of recent scores) is refined again with the odometry prior ten times
+//!    stronger;
 //! 4. motion filter: the scan becomes a node and is inserted into both active submaps when it
 //!    moved 0.2 m or turned 1° since the last node, or 5 s passed. A submap takes 90 nodes
 //!    and a new one starts when the newest is half full, so each node lands in two. A sparse
@@ -95,6 +98,22 @@ const MOTION_ANGLE_RAD: f64 = 1.0 * std::f64::consts::PI / 180.0;
 const MOTION_TIME_S: f64 = 5.0;
 const POOR_MATCH: f64 = 0.35;
 const RESCUE_MARGIN: f64 = 0.1;
+/// In `weighted` mode a sparse scan that fits poorly (below this) and clearly worse than the recent
+/// ones (by [`ODOMETRY_FALLBACK_DROP`] under their running mean) is refined again with the
+/// odometry prior [`ODOMETRY_FALLBACK_GAIN`] times stronger: its pull is then not to be
+/// trusted, and the odometry's short-term increment is good to a few per cent. On the shipped
+/// `lab` a person hides the room at arm's length and the robot then turns at ~145°/s into
+/// it; the scans, matched against a submap that barely holds that room, under-rotated ~9° over
+/// the turn. Heatmap APE on lab 10.5 → 5.2 cm (seeds 1 / 2: 12.0 → 6.2, 18.3 → 9.5); the
+/// other worlds never trigger it. It is near a cliff: at 0.5 it also fires at lab's first
+/// turn, when the first submap is young and every score is low, and APE is 155 cm; at 0.4 it
+/// is 7.0 cm. Dense scans are left alone: on the MIT CSAIL log, whose odometry stalls and
+/// jumps, it made APE 0.30 → 2.35 m.
+const ODOMETRY_FALLBACK_SCORE: f64 = 0.45;
+const ODOMETRY_FALLBACK_DROP: f64 = 0.1;
+const ODOMETRY_FALLBACK_GAIN: f64 = 10.0;
+/// Weight of the newest score in the running mean of match scores (a ten-scan memory).
+const SCORE_SMOOTHING: f64 = 0.1;
 /// Prior weight of the constant-velocity prediction when there is no odometry.
 const PRIOR_NONE: f64 = 0.3;
 /// Prior weight of the odometry prediction in `weighted` mode: odometry leads, scans decide.
@@ -197,6 +216,8 @@ pub struct Slam {
     last_node: Option<(f64, Pose2)>,
     loop_closures: usize,
     rescue_cache: BTreeMap<usize, (usize, Precomputed)>,
+    /// Running mean of the match scores (see [`SCORE_SMOOTHING`]).
+    recent_score: f64,
 }
 
 impl std::fmt::Debug for Slam {
@@ -288,6 +309,7 @@ impl Slam {
             last_node: None,
             loop_closures: 0,
             rescue_cache: BTreeMap::new(),
+            recent_score: 0.5,
         }
     }
 
@@ -394,7 +416,25 @@ impl Slam {
         };
         let target = self.matching_submap();
         let best = match odometry_prediction {
-            Some(predicted) => self.match_scan(target, &sparse, predicted, self.weights()),
+            Some(predicted) => {
+                let matched = self.match_scan(target, &sparse, predicted, self.weights());
+                if self.config.odometry == OdometryMode::Weighted
+                    && sparse_scan
+                    && matched.score < ODOMETRY_FALLBACK_SCORE
+                    && matched.score < self.recent_score - ODOMETRY_FALLBACK_DROP
+                {
+                    let grid = &self.submaps[target].grid;
+                    let w = self.weights();
+                    let held = MatchWeights {
+                        translation: w.translation * ODOMETRY_FALLBACK_GAIN,
+                        rotation: w.rotation * ODOMETRY_FALLBACK_GAIN,
+                        ..w
+                    };
+                    matcher::refine(grid, &sparse, predicted, predicted, held)
+                } else {
+                    matched
+                }
+            }
             None => {
                 let w = self.velocity_weights();
                 let moving = self.match_scan(target, &sparse, velocity_prediction, w);
@@ -411,6 +451,7 @@ impl Slam {
             }
         };
         let pose = best.pose;
+        self.recent_score += SCORE_SMOOTHING * (best.score - self.recent_score);
         self.scans.push((t, target, pose));
         self.recent.push_back((t, pose));
         if self.recent.len() > VELOCITY_WINDOW {
