@@ -98,17 +98,17 @@ const MOTION_ANGLE_RAD: f64 = 1.0 * std::f64::consts::PI / 180.0;
 const MOTION_TIME_S: f64 = 5.0;
 const POOR_MATCH: f64 = 0.35;
 const RESCUE_MARGIN: f64 = 0.1;
-/// In `weighted` mode a sparse scan that fits poorly (below this) and clearly worse than the recent
-/// ones (by [`ODOMETRY_FALLBACK_DROP`] under their running mean) is refined again with the
-/// odometry prior [`ODOMETRY_FALLBACK_GAIN`] times stronger: its pull is then not to be
+/// In `weighted` mode a sparse scan that fits poorly (below this) and clearly worse than the
+/// recent ones (by [`ODOMETRY_FALLBACK_DROP`] under their running mean) is refined again with
+/// the odometry prior [`ODOMETRY_FALLBACK_GAIN`] times stronger: its pull is then not to be
 /// trusted, and the odometry's short-term increment is good to a few per cent. On the shipped
 /// `lab` a person hides the room at arm's length and the robot then turns at ~145°/s into
-/// it; the scans, matched against a submap that barely holds that room, under-rotated ~9° over
-/// the turn. Heatmap APE on lab 10.5 → 5.2 cm (seeds 1 / 2: 12.0 → 6.2, 18.3 → 9.5); the
-/// other worlds never trigger it. It is near a cliff: at 0.5 it also fires at lab's first
-/// turn, when the first submap is young and every score is low, and APE is 155 cm; at 0.4 it
-/// is 7.0 cm. Dense scans are left alone: on the MIT CSAIL log, whose odometry stalls and
-/// jumps, it made APE 0.30 → 2.35 m.
+/// it; the scans, matched against a submap that barely holds that room, under-rotated ~9°
+/// over the turn. Heatmap APE on lab 10.5 → 5.2 cm (seeds 1 / 2: 12.0 → 6.2, 18.3 → 9.5);
+/// the other worlds never trigger it. It is near a cliff: at 0.5 it also fires at lab's
+/// first turn, when the first submap is young and every score is low, and APE is 155 cm; at
+/// 0.4 it is 7.0 cm. Dense scans are left alone: on the MIT CSAIL log, whose odometry stalls
+/// and jumps, it made APE 0.30 → 2.35 m.
 const ODOMETRY_FALLBACK_SCORE: f64 = 0.45;
 const ODOMETRY_FALLBACK_DROP: f64 = 0.1;
 const ODOMETRY_FALLBACK_GAIN: f64 = 10.0;
@@ -120,8 +120,9 @@ const PRIOR_NONE: f64 = 0.3;
 const PRIOR_WEIGHTED: f64 = 1.0;
 /// In `weighted` mode, directions the scan constrains less than this fraction of its best
 /// keep the odometry's value (see [`matcher::MatchWeights::degeneracy_ratio`]). On the
-/// 100°/5 m heatmaps of the shipped worlds it lowers APE by 1.1–2.5× (hallway 9.1 → 5.7 cm, office 35.7 → 14.1); with only a
-/// constant-velocity prediction to fall back on (`none`) it diverges, so it is off there.
+/// 100°/5 m heatmaps of the shipped worlds it lowered APE by 1.1–2.5× (hallway 9.1 → 5.7 cm,
+/// office 35.7 → 14.1) when it came in; with only a constant-velocity prediction to fall
+/// back on (`none`) it diverges, so it is off there.
 const DEGENERACY_RATIO: f64 = 0.1;
 /// Matched poses the constant-velocity prediction averages over (a quarter second at 40 Hz):
 /// differencing consecutive noisy poses would feed their noise back into the prediction.
