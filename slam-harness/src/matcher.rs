@@ -29,6 +29,17 @@ pub struct MatchWeights {
     pub degeneracy_ratio: f64,
 }
 
+impl MatchWeights {
+    /// Cartographer's occupied-space weight and no prior: the fit alone decides (loop
+    /// closures, uniqueness tests).
+    pub const WITHOUT_PRIOR: MatchWeights = MatchWeights {
+        occupied: 1.0,
+        translation: 0.0,
+        rotation: 0.0,
+        degeneracy_ratio: 0.0,
+    };
+}
+
 impl Default for MatchWeights {
     fn default() -> Self {
         MatchWeights {

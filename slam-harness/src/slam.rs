@@ -266,11 +266,7 @@ fn ambiguous_alternative(
     points: &[DVec2],
     matched: matcher::Refined,
 ) -> Option<f64> {
-    let free = MatchWeights {
-        translation: 0.0,
-        rotation: 0.0,
-        ..Default::default()
-    };
+    let free = MatchWeights::WITHOUT_PRIOR;
     let seeds = [0.5, 1.0].into_iter().flat_map(|d| {
         (0..8).map(move |k| DVec2::from_angle(k as f64 * std::f64::consts::FRAC_PI_4) * d)
     });
@@ -629,11 +625,7 @@ impl Slam {
                 &sparse,
                 m.pose,
                 m.pose,
-                MatchWeights {
-                    translation: 0.0,
-                    rotation: 0.0,
-                    ..Default::default()
-                },
+                MatchWeights::WITHOUT_PRIOR,
             );
             if refined.score < min_score
                 || (node.sparse && ambiguous_alternative(&s.grid, &sparse, refined).is_some())
@@ -766,11 +758,7 @@ mod tests {
 
     #[test]
     fn a_match_along_a_featureless_corridor_is_ambiguous_and_one_in_a_room_is_not() {
-        let free = MatchWeights {
-            translation: 0.0,
-            rotation: 0.0,
-            ..Default::default()
-        };
+        let free = MatchWeights::WITHOUT_PRIOR;
         let corridor = [
             (DVec2::new(-12.0, -0.75), DVec2::new(12.0, -0.75)),
             (DVec2::new(-12.0, 0.75), DVec2::new(12.0, 0.75)),
