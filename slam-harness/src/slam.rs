@@ -145,7 +145,7 @@ const LOOP_MIN_SCORE: f64 = 0.55;
 /// closures (APE 0.30 → 0.47 m).
 const LOOP_MIN_SCORE_SPARSE: f64 = 0.65;
 /// A sparse scan's loop closure is dropped when a pose at least this far from the match fits
-/// nearly as well (see [`ambiguous_alternative`]).
+/// nearly as well (see [`is_ambiguous`]).
 const AMBIGUITY_MIN_SHIFT_M: f64 = 0.25;
 /// "Nearly as well": within this much of the match's score. On the 100°/5 m heatmaps of the
 /// shipped `loop` world, a quarter of the closures that pass the score threshold are
@@ -256,33 +256,25 @@ fn adaptive_filter(points: &[DVec2]) -> Vec<DVec2> {
     best
 }
 
-/// The score of a pose at least [`AMBIGUITY_MIN_SHIFT_M`] from `matched` where `points` fit
-/// within [`AMBIGUITY_MARGIN`] of it, if there is one: a uniqueness test in the manner of a
-/// ratio test in place recognition. Seeds 0.5 and 1 m from the match in eight directions are
-/// refined without a prior; in a room a seed either slides back onto the match or stays in a
-/// poor fit, along a corridor it stays where it was put and fits as well.
-fn ambiguous_alternative(
-    grid: &ProbabilityGrid,
-    points: &[DVec2],
-    matched: matcher::Refined,
-) -> Option<f64> {
-    let free = MatchWeights::WITHOUT_PRIOR;
-    let seeds = [0.5, 1.0].into_iter().flat_map(|d| {
+/// Whether some pose at least [`AMBIGUITY_MIN_SHIFT_M`] from `matched` fits `points` within
+/// [`AMBIGUITY_MARGIN`] of it: a uniqueness test in the manner of a ratio test in place
+/// recognition. Seeds 0.5 and 1 m from the match in eight directions are refined without a
+/// prior; in a room a seed either slides back onto the match or stays in a poor fit, along a
+/// corridor it stays where it was put and fits as well.
+fn is_ambiguous(grid: &ProbabilityGrid, points: &[DVec2], matched: matcher::Refined) -> bool {
+    let mut seeds = [0.5, 1.0].into_iter().flat_map(|d| {
         (0..8).map(move |k| DVec2::from_angle(k as f64 * std::f64::consts::FRAC_PI_4) * d)
     });
-    seeds
-        .filter_map(|offset| {
-            let seed = Pose2::new(
-                matched.pose.x_m + offset.x,
-                matched.pose.y_m + offset.y,
-                matched.pose.theta_rad,
-            );
-            let r = matcher::refine(grid, points, seed, seed, free);
-            let shift_m = r.pose.translation().distance(matched.pose.translation());
-            (shift_m >= AMBIGUITY_MIN_SHIFT_M && r.score >= matched.score - AMBIGUITY_MARGIN)
-                .then_some(r.score)
-        })
-        .max_by(f64::total_cmp)
+    seeds.any(|offset| {
+        let seed = Pose2::new(
+            matched.pose.x_m + offset.x,
+            matched.pose.y_m + offset.y,
+            matched.pose.theta_rad,
+        );
+        let r = matcher::refine(grid, points, seed, seed, MatchWeights::WITHOUT_PRIOR);
+        let shift_m = r.pose.translation().distance(matched.pose.translation());
+        shift_m >= AMBIGUITY_MIN_SHIFT_M && r.score >= matched.score - AMBIGUITY_MARGIN
+    })
 }
 
 /// Pose increment `a⁻¹ b` scaled by `s` (translation and angle linearly).
@@ -414,14 +406,14 @@ impl Slam {
         let target = self.matching_submap();
         let best = match odometry_prediction {
             Some(predicted) => {
-                let matched = self.match_scan(target, &sparse, predicted, self.weights());
+                let w = self.weights();
+                let matched = self.match_scan(target, &sparse, predicted, w);
                 if self.config.odometry == OdometryMode::Weighted
                     && sparse_scan
                     && matched.score < ODOMETRY_FALLBACK_SCORE
                     && matched.score < self.recent_score - ODOMETRY_FALLBACK_DROP
                 {
                     let grid = &self.submaps[target].grid;
-                    let w = self.weights();
                     let held = MatchWeights {
                         translation: w.translation * ODOMETRY_FALLBACK_GAIN,
                         rotation: w.rotation * ODOMETRY_FALLBACK_GAIN,
@@ -627,8 +619,7 @@ impl Slam {
                 m.pose,
                 MatchWeights::WITHOUT_PRIOR,
             );
-            if refined.score < min_score
-                || (node.sparse && ambiguous_alternative(&s.grid, &sparse, refined).is_some())
+            if refined.score < min_score || (node.sparse && is_ambiguous(&s.grid, &sparse, refined))
             {
                 continue;
             }
@@ -769,8 +760,10 @@ mod tests {
         let at = Pose2::new(0.1, 0.05, 0.02);
         let (grid, scan) = mapped(&corridor, &along, at, 5.0);
         let matched = matcher::refine(&grid, &scan, at, at, free);
-        let alternative = ambiguous_alternative(&grid, &scan, matched);
-        assert!(alternative.is_some(), "corridor match {matched:?} unique");
+        assert!(
+            is_ambiguous(&grid, &scan, matched),
+            "corridor match {matched:?} unique"
+        );
 
         let walls = room();
         let around: Vec<Pose2> = (0..12)
@@ -780,10 +773,9 @@ mod tests {
         let (grid, scan) = mapped(&walls, &around, at, 5.0);
         let matched = matcher::refine(&grid, &scan, at, at, free);
         assert!(matched.score > 0.6, "{matched:?}");
-        let alternative = ambiguous_alternative(&grid, &scan, matched);
         assert!(
-            alternative.is_none(),
-            "room match {matched:?} ambiguous: {alternative:?}"
+            !is_ambiguous(&grid, &scan, matched),
+            "room match {matched:?} ambiguous"
         );
     }
 
