@@ -22,6 +22,9 @@ pub const P_UNKNOWN: f32 = 0.1;
 /// What an unknown cell reads as to the refinement: neutral, so a scan reaching past the
 /// mapped region is not dragged back into it (which limited-range scans otherwise are).
 pub const P_NEUTRAL: f32 = 0.5;
+/// Cells at least this likely occupied (one hit's worth, [`P_HIT`]) are surfaces to
+/// [`ProbabilityGrid::interpolate_surfaces`].
+pub const P_OCCUPIED: f32 = 0.549;
 
 /// A growable probability grid in a fixed frame.
 #[derive(Debug, Clone, PartialEq)]
@@ -204,6 +207,35 @@ impl ProbabilityGrid {
 
     /// [`Self::interpolate`] with unknown cells read as `unknown`.
     pub fn interpolate_with(&self, p: DVec2, unknown: f32) -> (f64, DVec2) {
+        self.interpolate_by(p, |raw| if raw == 0.0 { unknown } else { raw })
+    }
+
+    /// [`Self::interpolate`] on the map's surfaces alone: every cell at least [`P_OCCUPIED`]
+    /// reads as [`P_MAX`], however often it was hit. A wall's older part is more certain than
+    /// the part a turn or the range limit has just revealed, and matched against the
+    /// probabilities a scan slides along the wall towards the older part; against the
+    /// surfaces it does not.
+    pub fn interpolate_surfaces(&self, p: DVec2) -> (f64, DVec2) {
+        self.interpolate_by(p, |raw| {
+            if raw == 0.0 {
+                P_NEUTRAL
+            } else if raw >= P_OCCUPIED {
+                P_MAX
+            } else {
+                raw
+            }
+        })
+    }
+
+    /// Whether every cell the interpolation at `p` reads is known.
+    pub fn support_known(&self, p: DVec2) -> bool {
+        let q = (p - self.origin) / self.resolution_m - 0.5;
+        let (x0, y0) = (q.x.floor() as i64, q.y.floor() as i64);
+        (0..4).all(|j| (0..4).all(|i| self.raw(x0 - 1 + i, y0 - 1 + j) != 0.0))
+    }
+
+    /// Bicubic interpolation of the cells as `read` maps their raw values (0 = unknown).
+    fn interpolate_by(&self, p: DVec2, read: impl Fn(f32) -> f32) -> (f64, DVec2) {
         let q = (p - self.origin) / self.resolution_m - 0.5;
         let (x0, y0) = (q.x.floor() as i64, q.y.floor() as i64);
         let (fx, fy) = (q.x - x0 as f64, q.y - y0 as f64);
@@ -213,8 +245,7 @@ impl ProbabilityGrid {
         for (j, (wyj, dwyj)) in wy.iter().zip(&dwy).enumerate() {
             let (mut row, mut drow) = (0.0, 0.0);
             for (i, (wxi, dwxi)) in wx.iter().zip(&dwx).enumerate() {
-                let raw = self.raw(x0 - 1 + i as i64, y0 - 1 + j as i64);
-                let c = if raw == 0.0 { unknown } else { raw } as f64;
+                let c = read(self.raw(x0 - 1 + i as i64, y0 - 1 + j as i64)) as f64;
                 row += wxi * c;
                 drow += dwxi * c;
             }
@@ -269,6 +300,35 @@ mod tests {
         assert!(g.probability(hx, hy) > 0.8);
         assert!(g.probability(mx, my) < 0.4);
         assert_eq!(g.probability(hx, hy + 10), P_UNKNOWN);
+    }
+
+    #[test]
+    fn surfaces_read_as_certain_however_often_they_were_hit() {
+        let wall = |f: fn(f64) -> DVec2| (0..=20).map(move |i| f(-0.5 + 0.05 * i as f64));
+        let old: Vec<DVec2> = wall(|s| DVec2::new(1.0, s)).collect();
+        let new: Vec<DVec2> = wall(|s| DVec2::new(s, 1.0)).collect();
+        let mut g = ProbabilityGrid::new(0.05, DVec2::ZERO);
+        for _ in 0..20 {
+            g.insert(DVec2::ZERO, &old);
+        }
+        g.insert(DVec2::ZERO, &new);
+        let at = |p: DVec2| g.centre_of(g.cell_of(p).0, g.cell_of(p).1);
+        let (on_new, on_old) = (at(DVec2::new(0.0, 1.0)), at(DVec2::new(1.0, 0.0)));
+        // As probabilities the once-hit wall is far less certain than the old one ...
+        assert!(g.interpolate(on_new).0 < 0.7 && g.interpolate(on_old).0 > 0.9);
+        // ... as surfaces both are walls, and the free space in front of the old one reads
+        // as it did.
+        let (a, b) = (
+            g.interpolate_surfaces(on_new).0,
+            g.interpolate_surfaces(on_old).0,
+        );
+        assert!(a > 0.9 && (a - b).abs() < 0.05, "{a} vs {b}");
+        let free = at(DVec2::new(0.6, 0.0));
+        let free_p = g.interpolate(free).0;
+        assert!(free_p < 0.4 && (g.interpolate_surfaces(free).0 - free_p).abs() < 1e-9);
+        // Support: known in that free space, unknown behind the walls.
+        assert!(g.support_known(free));
+        assert!(!g.support_known(DVec2::new(1.5, 1.5)));
     }
 
     #[test]

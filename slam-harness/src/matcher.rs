@@ -15,6 +15,10 @@ use sim::Pose2;
 /// (`w_occ / √n`); scans with fewer points weigh proportionally less against the prior.
 pub const N_REF: f64 = 400.0;
 
+/// With [`MatchWeights::surfaces_only`], a scan with fewer points on known ground than this
+/// is refined with all of them.
+const MIN_KNOWN_POINTS: usize = 10;
+
 /// Weights of the refinement (Cartographer 2D defaults).
 #[derive(Debug, Clone, Copy, PartialEq)]
 pub struct MatchWeights {
@@ -27,6 +31,12 @@ pub struct MatchWeights {
     /// Directions in which the scan's information is below this fraction of the
     /// best-constrained direction's keep the prior's value; 0 turns this off. (default: 0)
     pub degeneracy_ratio: f64,
+    /// Fit the map's surfaces ([`ProbabilityGrid::interpolate_surfaces`]) rather than its
+    /// probabilities, and leave out the points whose interpolation at the initial pose
+    /// reads an unknown cell ([`ProbabilityGrid::support_known`]): neither a wall's
+    /// confidence nor the map's frontier then pulls the scan back to where the map was
+    /// built. (default: false)
+    pub surfaces_only: bool,
 }
 
 impl MatchWeights {
@@ -37,6 +47,7 @@ impl MatchWeights {
         translation: 0.0,
         rotation: 0.0,
         degeneracy_ratio: 0.0,
+        surfaces_only: false,
     };
 }
 
@@ -47,6 +58,7 @@ impl Default for MatchWeights {
             translation: 10.0,
             rotation: 40.0,
             degeneracy_ratio: 0.0,
+            surfaces_only: false,
         }
     }
 }
@@ -91,6 +103,30 @@ pub fn refine(
             score: 0.0,
         };
     }
+    let all_points = points;
+    let known: Vec<DVec2>;
+    let points = if w.surfaces_only {
+        known = points
+            .iter()
+            .copied()
+            .filter(|&p| grid.support_known(initial.transform_point(p)))
+            .collect();
+        // A scan wholly in new space (the first scans of a submap) keeps all its points.
+        if known.len() >= MIN_KNOWN_POINTS {
+            &known[..]
+        } else {
+            points
+        }
+    } else {
+        points
+    };
+    let interpolate = |q: DVec2| {
+        if w.surfaces_only {
+            grid.interpolate_surfaces(q)
+        } else {
+            grid.interpolate(q)
+        }
+    };
     // Information grows with the number of points: each residual weighs w / √N_REF.
     let scale = w.occupied / N_REF.sqrt();
     let cost_and_normal = |x: [f64; 3]| {
@@ -100,7 +136,7 @@ pub fn refine(
         let mut cost = 0.0;
         for &p in points {
             let q = DVec2::new(c * p.x - s * p.y + x[0], s * p.x + c * p.y + x[1]);
-            let (v, grad) = grid.interpolate(q);
+            let (v, grad) = interpolate(q);
             let r = scale * (1.0 - v);
             // d r / d (tx, ty, θ) = −scale ∇P · (1, 0), (0, 1), (−s px − c py, c px − s py).
             let dq_dtheta = DVec2::new(-s * p.x - c * p.y, c * p.x - s * p.y);
@@ -165,7 +201,7 @@ pub fn refine(
     let pose = Pose2::new(x[0], x[1], x[2]);
     Refined {
         pose,
-        score: score(grid, points, pose),
+        score: score(grid, all_points, pose),
     }
 }
 
@@ -345,6 +381,51 @@ pub(crate) mod tests {
             plain.pose,
             remapped.pose
         );
+    }
+
+    #[test]
+    fn fitting_surfaces_holds_a_scan_that_confidence_and_the_frontier_drag() {
+        // A corridor (walls 1 m either side along x, on cell centres) mapped over x ∈ [−1, 2]: the part
+        // x < 0.5 thirty times, the rest once, as when a turn or the range limit has just
+        // revealed it. Nothing but the prior fixes the position along the corridor.
+        const Y: f64 = 1.025;
+        let wall = |y: f64, x0: f64, x1: f64| {
+            let n = ((x1 - x0) / 0.05).round() as usize;
+            (0..n).map(move |i| DVec2::new(x0 + i as f64 * 0.05, y))
+        };
+        let older: Vec<DVec2> = wall(Y, -1.0, 0.5).chain(wall(-Y, -1.0, 0.5)).collect();
+        let newer: Vec<DVec2> = wall(Y, 0.5, 2.0).chain(wall(-Y, 0.5, 2.0)).collect();
+        let mut g = ProbabilityGrid::new(0.05, DVec2::ZERO);
+        for _ in 0..30 {
+            g.insert(DVec2::ZERO, &older);
+        }
+        g.insert(DVec2::ZERO, &newer);
+        let weights = MatchWeights {
+            translation: 0.1,
+            rotation: 0.1,
+            ..Default::default()
+        };
+        let surfaces = MatchWeights {
+            surfaces_only: true,
+            ..weights
+        };
+        let prior = Pose2::new(0.12, 0.06, 0.0);
+        // Within the mapped part the walls' uneven confidence moves the scan along the
+        // corridor; the surfaces do not (the walls still fix the sideways offset).
+        let inside: Vec<DVec2> = wall(Y, -0.6, 1.4).chain(wall(-Y, -0.6, 1.4)).collect();
+        let dragged = refine(&g, &inside, prior, prior, weights);
+        assert!(
+            (dragged.pose.x_m - prior.x_m).abs() > 0.05,
+            "{:?}",
+            dragged.pose
+        );
+        let held = refine(&g, &inside, prior, prior, surfaces);
+        assert!((held.pose.x_m - prior.x_m).abs() < 0.01, "{:?}", held.pose);
+        assert!(held.pose.y_m.abs() < 0.01, "{:?}", held.pose);
+        // A scan reaching 0.6 m past the mapped end is not pulled back either.
+        let past: Vec<DVec2> = wall(Y, 0.0, 2.5).chain(wall(-Y, 0.0, 2.5)).collect();
+        let held = refine(&g, &past, prior, prior, surfaces);
+        assert!((held.pose.x_m - prior.x_m).abs() < 0.01, "{:?}", held.pose);
     }
 
     #[test]

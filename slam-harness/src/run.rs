@@ -85,6 +85,9 @@ fn to_base(t: &Trajectory, robot_from_sensor: Option<Pose2>) -> Trajectory {
 pub fn run(input: &Input, config: SlamConfig, label: &str, source: &str) -> Run {
     let start = Instant::now();
     let mut slam = Slam::new(config);
+    if let Some(robot_from_sensor) = input.robot_from_sensor {
+        slam = slam.with_robot_from_sensor(robot_from_sensor);
+    }
     for s in &input.scans {
         slam.add_scan(s);
     }

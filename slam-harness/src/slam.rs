@@ -4,8 +4,9 @@
 //!
 //! Local SLAM, per scan:
 //! 1. adaptive voxel filter (at least 200 points with the coarsest voxel ≤ 0.5 m);
-//! 2. prediction — `none`: constant velocity over the last ten matched poses; `weighted` and
-//!    `full`: the odometry increment since the last scan;
+//! 2. prediction — `none`: constant velocity over the last ten matched poses (for a sparse
+//!    scan, a unicycle arc of the base: see `SPARSE_MOTION_TIME_S`); `weighted` and `full`:
+//!    the odometry increment since the last scan;
 //! 3. refinement against the older of the two active submaps ([`crate::matcher`]), with the
 //!    prediction as prior (weights 10 / 40; `full`: 1000 / 1000). If the result fits poorly
 //!    (mean probability < 0.35, as after a large unpredicted motion), a branch-and-bound
@@ -14,10 +15,11 @@
 //!    running mean of recent scores) is refined again with the odometry prior ten times
 //!    stronger;
 //! 4. motion filter: the scan becomes a node and is inserted into both active submaps when it
-//!    moved 0.2 m or turned 1° since the last node, or 5 s passed. A submap takes 90 nodes
-//!    and a new one starts when the newest is half full, so each node lands in two. A sparse
-//!    scan's returns (≥ 0.5° apart, as a heatmap's) are first joined along each surface
-//!    ([`densify`]) so they mark whole walls.
+//!    moved 0.2 m or turned 1° since the last node, or 5 s passed (0.5 s for a sparse scan
+//!    without odometry, which is also matched against the map's surfaces alone). A submap
+//!    takes 90 nodes and a new one starts when the newest is half full, so each node lands in
+//!    two. A sparse scan's returns (≥ 0.5° apart, as a heatmap's) are first joined along each
+//!    surface ([`densify`]) so they mark whole walls.
 //!
 //! Global SLAM: every third node is matched by branch and bound (±2 m, ±25°) against every
 //! finished submap within 10 m that it was not inserted into; a match scoring ≥ 0.55 (0.65
@@ -127,6 +129,29 @@ const DEGENERACY_RATIO: f64 = 0.1;
 /// Matched poses the constant-velocity prediction averages over (a quarter second at 40 Hz):
 /// differencing consecutive noisy poses would feed their noise back into the prediction.
 const VELOCITY_WINDOW: usize = 10;
+/// With no odometry, a sparse scan (a 100° / 5 m heatmap's hundred returns) is matched in
+/// the manner the paper's "no odom" Cartographer cannot afford to get wrong, three ways:
+/// - the prediction is a unicycle arc of the base ([`unicycle_prediction`]): a wheeled base
+///   does not slip sideways, so a sideways slide the matcher made along a single wall is not
+///   fed back into the next prediction, as a free constant-velocity model does;
+/// - the refinement fits the map's surfaces and leaves out points on unknown ground
+///   ([`MatchWeights::surfaces_only`]): along a corridor or a wall that a turn is revealing,
+///   the newly seen part is less certain than the old and the frontier is near, and both
+///   pulled every scan back towards where the map was built (the estimates of hallway,
+///   office, loop and lab came out 5–9 % short);
+/// - a scan becomes a node after [`SPARSE_MOTION_TIME_S`] even if it seems not to move, so a
+///   robot starting down a corridor (where a once-seen wall is barely above unknown) is not
+///   held at the start by a map that never grows.
+///
+/// Heatmap APE with `--odometry none`, seeds 0 / 1 / 2, before → after (cm): hallway 51 / 28 /
+/// 49 → 10 / 8 / 33, office 53 / 50 / 50 → 11 / 16 / 19, flat 12 / 9 / 10 → 28 / 3 / 7, loop
+/// 44 / 65 / 37 → 10 / 4 / 7, lab 56 / 64 / 30 → 19 / 23 / 21: three times better overall,
+/// still short of the 8 cm that weighted odometry reaches, and chaotic — a run can swing by
+/// a factor of two with any small change. Dense scans keep the plain model: on raw LiDAR
+/// all three made APE worse (hallway 0.73 → 2.2, loop 1.3 → 2.8 cm), and in `weighted` mode
+/// the odometry already does their work (heatmap APE with the surface fit there: flat 2.7 →
+/// 5.5, lab 5.2 → 7.0 cm).
+const SPARSE_MOTION_TIME_S: f64 = 0.5;
 /// Returns of one surface closer than this are joined before insertion ([`densify`]), so a
 /// heatmap's one-return-per-column scans mark whole walls (at 5 m and grazing incidence the
 /// returns of a 128-column, 100° heatmap are ~0.25–0.3 m apart).
@@ -219,6 +244,8 @@ pub struct Slam {
     rescue_cache: BTreeMap<usize, (usize, Precomputed)>,
     /// Running mean of the match scores (see [`SCORE_SMOOTHING`]).
     recent_score: f64,
+    /// Where the sensor sits on the base (for [`unicycle_prediction`]).
+    robot_from_sensor: Pose2,
 }
 
 impl std::fmt::Debug for Slam {
@@ -261,7 +288,12 @@ fn adaptive_filter(points: &[DVec2]) -> Vec<DVec2> {
 /// recognition. Seeds 0.5 and 1 m from the match in eight directions are refined without a
 /// prior; in a room a seed either slides back onto the match or stays in a poor fit, along a
 /// corridor it stays where it was put and fits as well.
-fn is_ambiguous(grid: &ProbabilityGrid, points: &[DVec2], matched: matcher::Refined) -> bool {
+fn is_ambiguous(
+    grid: &ProbabilityGrid,
+    points: &[DVec2],
+    matched: matcher::Refined,
+    free: MatchWeights,
+) -> bool {
     let mut seeds = [0.5, 1.0].into_iter().flat_map(|d| {
         (0..8).map(move |k| DVec2::from_angle(k as f64 * std::f64::consts::FRAC_PI_4) * d)
     });
@@ -271,10 +303,25 @@ fn is_ambiguous(grid: &ProbabilityGrid, points: &[DVec2], matched: matcher::Refi
             matched.pose.y_m + offset.y,
             matched.pose.theta_rad,
         );
-        let r = matcher::refine(grid, points, seed, seed, MatchWeights::WITHOUT_PRIOR);
+        let r = matcher::refine(grid, points, seed, seed, free);
         let shift_m = r.pose.translation().distance(matched.pose.translation());
         shift_m >= AMBIGUITY_MIN_SHIFT_M && r.score >= matched.score - AMBIGUITY_MARGIN
     })
+}
+
+/// The next sensor pose of a base driving on a circular arc (a unicycle: forward speed and
+/// turn rate, no side slip), the arc fitted to the base's move from `first` to `last`
+/// (sensor poses, `robot_from_sensor` apart from the base) and continued for `s` times as
+/// long. The chord of an arc through angle Δθ points Δθ/2 off the start heading, so the
+/// base's forward progress is the move's component along that direction.
+fn unicycle_prediction(first: Pose2, last: Pose2, s: f64, robot_from_sensor: Pose2) -> Pose2 {
+    let sensor_from_robot = robot_from_sensor.inverse();
+    let (a, b) = (first * sensor_from_robot, last * sensor_from_robot);
+    let d = a.inverse() * b;
+    let chord_m = d.translation().dot(DVec2::from_angle(0.5 * d.theta_rad)) * s;
+    let theta = d.theta_rad * s;
+    let step = DVec2::from_angle(0.5 * theta) * chord_m;
+    b * Pose2::new(step.x, step.y, theta) * robot_from_sensor
 }
 
 /// Pose increment `a⁻¹ b` scaled by `s` (translation and angle linearly).
@@ -299,7 +346,15 @@ impl Slam {
             loop_closures: 0,
             rescue_cache: BTreeMap::new(),
             recent_score: 0.5,
+            robot_from_sensor: Pose2::IDENTITY,
         }
+    }
+
+    /// The sensor's mount on the base, when known (the identity otherwise: the sensor is
+    /// taken to sit at the base's turning centre).
+    pub fn with_robot_from_sensor(mut self, robot_from_sensor: Pose2) -> Self {
+        self.robot_from_sensor = robot_from_sensor;
+        self
     }
 
     fn weights(&self) -> MatchWeights {
@@ -391,9 +446,15 @@ impl Slam {
         // constant-velocity prediction, and the next new reading is applied from the last
         // scan that had one.
         let odometry_is_new = odom.is_some() && odom != last_odom;
+        let sparse_without_odometry = sparse_scan && !uses_odometry;
         let velocity_prediction = match self.recent.front() {
             Some(&(t0, p0)) if t_last > t0 => {
-                last * scaled_delta(p0, last, (t - t_last) / (t_last - t0))
+                let s = (t - t_last) / (t_last - t0);
+                if sparse_without_odometry {
+                    unicycle_prediction(p0, last, s, self.robot_from_sensor)
+                } else {
+                    last * scaled_delta(p0, last, s)
+                }
             }
             _ => last,
         };
@@ -425,7 +486,10 @@ impl Slam {
                 }
             }
             None => {
-                let w = self.velocity_weights();
+                let w = MatchWeights {
+                    surfaces_only: sparse_without_odometry,
+                    ..self.velocity_weights()
+                };
                 let moving = self.match_scan(target, &sparse, velocity_prediction, w);
                 if uses_odometry && odom.is_some() {
                     let standing = self.match_scan(target, &sparse, last, w);
@@ -450,12 +514,17 @@ impl Slam {
         if odometry_is_new {
             self.odometry_anchor = odom.map(|o| (pose, o));
         }
+        let motion_time_s = if sparse_without_odometry {
+            SPARSE_MOTION_TIME_S
+        } else {
+            MOTION_TIME_S
+        };
         let moved = match self.last_node {
             Some((tn, pn)) => {
                 let d = pn.inverse() * pose;
                 d.translation().length() > MOTION_DISTANCE_M
                     || d.theta_rad.abs() > MOTION_ANGLE_RAD
-                    || t - tn > MOTION_TIME_S
+                    || t - tn > motion_time_s
             }
             None => true,
         };
@@ -588,6 +657,11 @@ impl Slam {
         } else {
             LOOP_MIN_SCORE
         };
+        // Sparse scans without odometry fit surfaces here too, as in local matching.
+        let free = MatchWeights {
+            surfaces_only: node.sparse && self.config.odometry == OdometryMode::None,
+            ..MatchWeights::WITHOUT_PRIOR
+        };
         let mut found = Vec::new();
         for (k, s) in self.submaps.iter().enumerate() {
             let Some(pre) = &s.precomputed else { continue };
@@ -612,14 +686,9 @@ impl Slam {
             let Some(m) = correlative::search(pre, &sparse, guess, window, min_score) else {
                 continue;
             };
-            let refined = matcher::refine(
-                &s.grid,
-                &sparse,
-                m.pose,
-                m.pose,
-                MatchWeights::WITHOUT_PRIOR,
-            );
-            if refined.score < min_score || (node.sparse && is_ambiguous(&s.grid, &sparse, refined))
+            let refined = matcher::refine(&s.grid, &sparse, m.pose, m.pose, free);
+            if refined.score < min_score
+                || (node.sparse && is_ambiguous(&s.grid, &sparse, refined, free))
             {
                 continue;
             }
@@ -761,7 +830,7 @@ mod tests {
         let (grid, scan) = mapped(&corridor, &along, at, 5.0);
         let matched = matcher::refine(&grid, &scan, at, at, free);
         assert!(
-            is_ambiguous(&grid, &scan, matched),
+            is_ambiguous(&grid, &scan, matched, free),
             "corridor match {matched:?} unique"
         );
 
@@ -774,9 +843,35 @@ mod tests {
         let matched = matcher::refine(&grid, &scan, at, at, free);
         assert!(matched.score > 0.6, "{matched:?}");
         assert!(
-            !is_ambiguous(&grid, &scan, matched),
+            !is_ambiguous(&grid, &scan, matched, free),
             "room match {matched:?} ambiguous"
         );
+    }
+
+    #[test]
+    fn the_unicycle_prediction_follows_an_arc_and_drops_a_sideways_slide() {
+        // A base on a circle (0.5 m/s, 40°/s, one pose per 25 ms), its sensor 10 cm ahead.
+        let robot_from_sensor = Pose2::new(0.1, 0.0, 0.0);
+        let base = |k: f64| {
+            let theta = (40.0f64 * 0.025 * k).to_radians();
+            let r = 0.5 / 40f64.to_radians();
+            Pose2::new(r * theta.sin(), r * (1.0 - theta.cos()), theta)
+        };
+        let sensor = |k: f64| base(k) * robot_from_sensor;
+        let next = unicycle_prediction(sensor(0.0), sensor(9.0), 1.0 / 9.0, robot_from_sensor);
+        let error = next.inverse() * sensor(10.0);
+        assert!(
+            error.translation().length() < 1e-3 && error.theta_rad.abs() < 1e-6,
+            "{error:?}"
+        );
+        // Matched poses that slid sideways (1 cm per scan along a wall, heading unchanged)
+        // while the base drove 1.25 cm per scan: the unicycle keeps the forward progress
+        // and drops the slide, which the free constant-velocity model carries on.
+        let slid = |k: f64| Pose2::new(0.0125 * k, 0.01 * k, 0.0);
+        let unicycle = unicycle_prediction(slid(0.0), slid(9.0), 1.0 / 9.0, Pose2::IDENTITY);
+        let free = slid(9.0) * scaled_delta(slid(0.0), slid(9.0), 1.0 / 9.0);
+        assert!((unicycle.x_m - 0.125).abs() < 1e-9 && (unicycle.y_m - 0.09).abs() < 1e-9);
+        assert!((free.y_m - 0.10).abs() < 1e-9);
     }
 
     #[test]
