@@ -129,8 +129,9 @@ const DEGENERACY_RATIO: f64 = 0.1;
 /// Matched poses the constant-velocity prediction averages over (a quarter second at 40 Hz):
 /// differencing consecutive noisy poses would feed their noise back into the prediction.
 const VELOCITY_WINDOW: usize = 10;
-/// With no odometry, a sparse scan (a 100° / 5 m heatmap's hundred returns) is matched in
-/// the manner the paper's "no odom" Cartographer cannot afford to get wrong, three ways:
+/// With no odometry, a sparse scan (a 100° / 5 m heatmap's hundred returns) sees one wall or
+/// a corridor often enough that the prediction alone fixes the pose along it, and is handled
+/// three ways:
 /// - the prediction is a unicycle arc of the base ([`unicycle_prediction`]): a wheeled base
 ///   does not slip sideways, so a sideways slide the matcher made along a single wall is not
 ///   fed back into the next prediction, as a free constant-velocity model does;
