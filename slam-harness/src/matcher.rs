@@ -120,13 +120,40 @@ pub fn refine(
     } else {
         points
     };
-    let interpolate = |q: DVec2| {
-        if w.surfaces_only {
-            grid.interpolate_surfaces(q)
-        } else {
-            grid.interpolate(q)
-        }
+    // One monomorphised loop per reading of the grid: no branch per point on the hot path.
+    let x = if w.surfaces_only {
+        levenberg_marquardt(points, initial, prior, w, |q| grid.interpolate_surfaces(q))
+    } else {
+        levenberg_marquardt(points, initial, prior, w, |q| grid.interpolate(q))
     };
+    let x = if w.degeneracy_ratio > 0.0 {
+        remap_degenerate(
+            grid,
+            points,
+            x,
+            prior,
+            w.occupied / N_REF.sqrt(),
+            w.degeneracy_ratio,
+        )
+    } else {
+        x
+    };
+    let pose = Pose2::new(x[0], x[1], x[2]);
+    Refined {
+        pose,
+        score: score(grid, all_points, pose),
+    }
+}
+
+/// Minimises the refinement's cost over (x, y, θ) from `initial`, the grid read through
+/// `interpolate` (probability and gradient at a point).
+fn levenberg_marquardt(
+    points: &[DVec2],
+    initial: Pose2,
+    prior: Pose2,
+    w: MatchWeights,
+    interpolate: impl Fn(DVec2) -> (f64, DVec2),
+) -> [f64; 3] {
     // Information grows with the number of points: each residual weighs w / √N_REF.
     let scale = w.occupied / N_REF.sqrt();
     let cost_and_normal = |x: [f64; 3]| {
@@ -195,14 +222,7 @@ pub fn refine(
             }
         }
     }
-    if w.degeneracy_ratio > 0.0 {
-        x = remap_degenerate(grid, points, x, prior, scale, w.degeneracy_ratio);
-    }
-    let pose = Pose2::new(x[0], x[1], x[2]);
-    Refined {
-        pose,
-        score: score(grid, all_points, pose),
-    }
+    x
 }
 
 /// Solution remapping (Zhang, Kaess & Singh, "On degeneracy of optimization-based state
