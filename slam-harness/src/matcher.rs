@@ -405,9 +405,9 @@ pub(crate) mod tests {
 
     #[test]
     fn fitting_surfaces_holds_a_scan_that_confidence_and_the_frontier_drag() {
-        // A corridor (walls 1 m either side along x, on cell centres) mapped over x ∈ [−1, 2]: the part
-        // x < 0.5 thirty times, the rest once, as when a turn or the range limit has just
-        // revealed it. Nothing but the prior fixes the position along the corridor.
+        // A corridor (walls 1 m either side along x, on cell centres) mapped over x ∈ [−1, 2]:
+        // the part x < 0.5 thirty times, the rest once, as when a turn or the range limit has
+        // just revealed it. Nothing but the prior fixes the position along the corridor.
         const Y: f64 = 1.025;
         let wall = |y: f64, x0: f64, x1: f64| {
             let n = ((x1 - x0) / 0.05).round() as usize;

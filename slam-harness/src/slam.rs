@@ -371,21 +371,25 @@ impl Slam {
                 degeneracy_ratio: DEGENERACY_RATIO,
                 ..Default::default()
             },
-            OdometryMode::None => MatchWeights {
-                translation: PRIOR_NONE,
-                rotation: PRIOR_NONE,
-                ..Default::default()
-            },
+            OdometryMode::None => self.velocity_weights(false),
         }
     }
 
-    /// Prior weights for a constant-velocity prediction (no odometry, or none new).
-    fn velocity_weights(&self) -> MatchWeights {
+    /// Weights for a constant-velocity prediction (no odometry, or none new) of a scan that
+    /// is `sparse` or not.
+    fn velocity_weights(&self, sparse: bool) -> MatchWeights {
         MatchWeights {
             translation: PRIOR_NONE,
             rotation: PRIOR_NONE,
+            surfaces_only: self.fits_surfaces(sparse),
             ..Default::default()
         }
+    }
+
+    /// Whether a scan that is `sparse` or not is matched against the map's surfaces (sparse
+    /// scans without odometry: see `SPARSE_MOTION_TIME_S`).
+    fn fits_surfaces(&self, sparse: bool) -> bool {
+        sparse && self.config.odometry == OdometryMode::None
     }
 
     /// The global-from-local correction of submap `k`.
@@ -447,7 +451,7 @@ impl Slam {
         // constant-velocity prediction, and the next new reading is applied from the last
         // scan that had one.
         let odometry_is_new = odom.is_some() && odom != last_odom;
-        let sparse_without_odometry = sparse_scan && !uses_odometry;
+        let sparse_without_odometry = self.fits_surfaces(sparse_scan);
         let velocity_prediction = match self.recent.front() {
             Some(&(t0, p0)) if t_last > t0 => {
                 let s = (t - t_last) / (t_last - t0);
@@ -487,10 +491,7 @@ impl Slam {
                 }
             }
             None => {
-                let w = MatchWeights {
-                    surfaces_only: sparse_without_odometry,
-                    ..self.velocity_weights()
-                };
+                let w = self.velocity_weights(sparse_scan);
                 let moving = self.match_scan(target, &sparse, velocity_prediction, w);
                 if uses_odometry && odom.is_some() {
                     let standing = self.match_scan(target, &sparse, last, w);
@@ -660,7 +661,7 @@ impl Slam {
         };
         // Sparse scans without odometry fit surfaces here too, as in local matching.
         let free = MatchWeights {
-            surfaces_only: node.sparse && self.config.odometry == OdometryMode::None,
+            surfaces_only: self.fits_surfaces(node.sparse),
             ..MatchWeights::WITHOUT_PRIOR
         };
         let mut found = Vec::new();
