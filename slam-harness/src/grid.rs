@@ -211,27 +211,22 @@ impl ProbabilityGrid {
     }
 
     /// [`Self::interpolate`] on the map's surfaces alone: every cell at least [`P_OCCUPIED`]
-    /// reads as [`P_MAX`], however often it was hit. A wall's older part is more certain than
-    /// the part a turn or the range limit has just revealed, and matched against the
-    /// probabilities a scan slides along the wall towards the older part; against the
-    /// surfaces it does not.
+    /// reads as [`P_MAX`], however often it was hit, and every other cell, free or unknown,
+    /// as [`P_NEUTRAL`]. Only surfaces then pull a scan. Read as probabilities, three other
+    /// things do: a wall's older part is more certain than the part a turn or the range limit
+    /// has just revealed, and a scan slides along the wall towards the older part; unknown
+    /// ground beyond the map's frontier reads above free ground, and a scan reaching past the
+    /// frontier is pulled back; and free space is more or less certain where rays crossed it
+    /// more or less often, so a point in it — a person who has moved, whose old place one miss
+    /// has already cleared — is pulled along that grain.
     pub fn interpolate_surfaces(&self, p: DVec2) -> (f64, DVec2) {
-        self.interpolate_by(p, |raw| {
-            if raw == 0.0 {
-                P_NEUTRAL
-            } else if raw >= P_OCCUPIED {
-                P_MAX
-            } else {
-                raw
-            }
-        })
+        self.interpolate_by(p, |raw| if raw >= P_OCCUPIED { P_MAX } else { P_NEUTRAL })
     }
 
-    /// Whether every cell the interpolation at `p` reads is known.
-    pub fn support_known(&self, p: DVec2) -> bool {
-        let q = (p - self.origin) / self.resolution_m - 0.5;
-        let (x0, y0) = (q.x.floor() as i64, q.y.floor() as i64);
-        (0..4).all(|j| (0..4).all(|i| self.raw(x0 - 1 + i, y0 - 1 + j) != 0.0))
+    /// Whether the cell holding `p` is known (hit or crossed by a ray).
+    pub fn is_known(&self, p: DVec2) -> bool {
+        let (x, y) = self.cell_of(p);
+        self.raw(x, y) != 0.0
     }
 
     /// Bicubic interpolation of the cells as `read` maps their raw values (0 = unknown).
@@ -316,19 +311,37 @@ mod tests {
         let (on_new, on_old) = (at(DVec2::new(0.0, 1.0)), at(DVec2::new(1.0, 0.0)));
         // As probabilities the once-hit wall is far less certain than the old one ...
         assert!(g.interpolate(on_new).0 < 0.7 && g.interpolate(on_old).0 > 0.9);
-        // ... as surfaces both are walls, and the free space in front of the old one reads
-        // as it did.
+        // ... as surfaces both are walls.
         let (a, b) = (
             g.interpolate_surfaces(on_new).0,
             g.interpolate_surfaces(on_old).0,
         );
         assert!(a > 0.9 && (a - b).abs() < 0.05, "{a} vs {b}");
-        let free = at(DVec2::new(0.6, 0.0));
-        let free_p = g.interpolate(free).0;
-        assert!(free_p < 0.4 && (g.interpolate_surfaces(free).0 - free_p).abs() < 1e-9);
-        // Support: known in that free space, unknown behind the walls.
-        assert!(g.support_known(free));
-        assert!(!g.support_known(DVec2::new(1.5, 1.5)));
+    }
+
+    #[test]
+    fn away_from_surfaces_free_and_unknown_ground_read_alike_and_pull_nothing() {
+        // A wall at x = 2 seen from the origin, its upper half 20 times and its lower half
+        // once: free space crossed by 20 rays above y = 0 and by one below, unknown ground
+        // beyond the fan's edge. As probabilities both boundaries pull, as surfaces neither.
+        let mut g = ProbabilityGrid::new(0.05, DVec2::ZERO);
+        let wall = |from: i32, to: i32| -> Vec<DVec2> {
+            (from..to)
+                .map(|i| DVec2::new(2.0, 0.02 * i as f64))
+                .collect()
+        };
+        for _ in 0..20 {
+            g.insert(DVec2::ZERO, &wall(0, 50));
+        }
+        g.insert(DVec2::ZERO, &wall(-50, 0));
+        let grain = DVec2::new(1.0, 0.0);
+        let frontier = DVec2::new(1.0, 0.5);
+        assert!(g.interpolate(grain).1.length() > 0.5);
+        assert!(g.interpolate(frontier).1.length() > 0.5);
+        for p in [grain, frontier, DVec2::new(1.0, 0.25), DVec2::new(5.0, 5.0)] {
+            let (v, gradient) = g.interpolate_surfaces(p);
+            assert!((v - f64::from(P_NEUTRAL)).abs() < 1e-6 && gradient.length() < 1e-6);
+        }
     }
 
     #[test]

@@ -32,9 +32,9 @@ pub struct MatchWeights {
     /// best-constrained direction's keep the prior's value; 0 turns this off. (default: 0)
     pub degeneracy_ratio: f64,
     /// Fit the map's surfaces ([`ProbabilityGrid::interpolate_surfaces`]) rather than its
-    /// probabilities, and leave out the points whose interpolation at the initial pose
-    /// reads an unknown cell ([`ProbabilityGrid::support_known`]): neither a wall's
-    /// confidence nor the map's frontier then pulls the scan back to where the map was
+    /// probabilities, and leave out the points that land on unknown ground at the initial
+    /// pose ([`ProbabilityGrid::is_known`]): neither a wall's confidence, nor the map's
+    /// frontier, nor the grain of free space then pulls the scan back to where the map was
     /// built. (default: false)
     pub surfaces_only: bool,
 }
@@ -109,7 +109,7 @@ pub fn refine(
         known = points
             .iter()
             .copied()
-            .filter(|&p| grid.support_known(initial.transform_point(p)))
+            .filter(|&p| grid.is_known(initial.transform_point(p)))
             .collect();
         // A scan wholly in new space (the first scans of a submap) keeps all its points.
         if known.len() >= MIN_KNOWN_POINTS {
@@ -442,10 +442,12 @@ pub(crate) mod tests {
         let held = refine(&g, &inside, prior, prior, surfaces);
         assert!((held.pose.x_m - prior.x_m).abs() < 0.01, "{:?}", held.pose);
         assert!(held.pose.y_m.abs() < 0.01, "{:?}", held.pose);
-        // A scan reaching 0.6 m past the mapped end is not pulled back either.
+        // A scan reaching 0.6 m past the mapped end: its points on unknown ground are left
+        // out (with them the walls' ends pull it back 5 cm); the few at the very ends still
+        // feel the edge, by under 2.5 cm.
         let past: Vec<DVec2> = wall(Y, 0.0, 2.5).chain(wall(-Y, 0.0, 2.5)).collect();
         let held = refine(&g, &past, prior, prior, surfaces);
-        assert!((held.pose.x_m - prior.x_m).abs() < 0.01, "{:?}", held.pose);
+        assert!((held.pose.x_m - prior.x_m).abs() < 0.025, "{:?}", held.pose);
     }
 
     #[test]

@@ -118,6 +118,14 @@ const ODOMETRY_FALLBACK_GAIN: f64 = 10.0;
 const SCORE_SMOOTHING: f64 = 0.1;
 /// Prior weight of the constant-velocity prediction when there is no odometry.
 const PRIOR_NONE: f64 = 0.3;
+/// ... and for a sparse scan, fitted to the map's surfaces (see [`SPARSE_MOTION_TIME_S`]):
+/// its hundred returns weigh less against the prior than a dense scan's (see
+/// [`matcher::N_REF`]) and the fit is noisier, so the unicycle prediction holds it more.
+/// Heatmap APE with `--odometry none` summed over the five shipped worlds and seeds 0–2
+/// (measured before points on unknown ground were left out): 197 cm at 0.3, 173 at 0.6, 116
+/// at 1, 414 at 2 (at 2 the lab run diverges: a person walking towards the robot is
+/// followed).
+const PRIOR_NONE_SPARSE: f64 = 1.0;
 /// Prior weight of the odometry prediction in `weighted` mode: odometry leads, scans decide.
 const PRIOR_WEIGHTED: f64 = 1.0;
 /// In `weighted` mode, directions the scan constrains less than this fraction of its best
@@ -135,20 +143,23 @@ const VELOCITY_WINDOW: usize = 10;
 /// - the prediction is a unicycle arc of the base ([`unicycle_prediction`]): a wheeled base
 ///   does not slip sideways, so a sideways slide the matcher made along a single wall is not
 ///   fed back into the next prediction, as a free constant-velocity model does;
-/// - the refinement fits the map's surfaces and leaves out points on unknown ground
-///   ([`MatchWeights::surfaces_only`]): along a corridor or a wall that a turn is revealing,
-///   the newly seen part is less certain than the old and the frontier is near, and both
-///   pulled every scan back towards where the map was built (the estimates of hallway,
-///   office, loop and lab came out 5–9 % short);
+/// - the refinement fits the map's surfaces ([`MatchWeights::surfaces_only`]): along a
+///   corridor or a wall that a turn is revealing, the newly seen part is less certain than
+///   the old and the frontier is near, and both pulled every scan back towards where the map
+///   was built (the estimates of hallway, office, loop and lab came out 5–9 % short); free
+///   and unknown ground read alike and flat, so a person's old place, cleared by one miss,
+///   does not pull, and points on unknown ground are left out (and [`PRIOR_NONE_SPARSE`]
+///   holds the prediction more);
 /// - a scan becomes a node after [`SPARSE_MOTION_TIME_S`] even if it seems not to move, so a
 ///   robot starting down a corridor (where a once-seen wall is barely above unknown) is not
 ///   held at the start by a map that never grows.
 ///
-/// Heatmap APE with `--odometry none`, seeds 0 / 1 / 2, before → after (cm): hallway 51 / 28 /
-/// 49 → 10 / 8 / 33, office 53 / 50 / 50 → 11 / 16 / 19, flat 12 / 9 / 10 → 28 / 3 / 7, loop
-/// 44 / 65 / 37 → 10 / 4 / 7, lab 56 / 64 / 30 → 19 / 23 / 21: three times better overall,
-/// still short of the 8 cm that weighted odometry reaches, and chaotic — a run can swing by
-/// a factor of two with any small change. Dense scans keep the plain model: on raw LiDAR
+/// Heatmap APE with `--odometry none`, seeds 0 / 1 / 2, the plain model → this (cm): hallway
+/// 51 / 28 / 49 → 10 / 5 / 6, office 53 / 50 / 50 → 5 / 2 / 2, flat 12 / 9 / 10 → 6 / 3 / 4,
+/// loop 44 / 65 / 37 → 3 / 17 / 6, lab 56 / 64 / 30 → 30 / 18 / 18: four times better
+/// overall, but lab (people walking beside and towards the robot) stays short of the 8 cm
+/// that weighted odometry reaches, and runs are chaotic — one can swing by a factor of two
+/// with any small change. Dense scans keep the plain model: on raw LiDAR
 /// all three made APE worse (hallway 0.73 → 2.2, loop 1.3 → 2.8 cm), and in `weighted` mode
 /// the odometry already does their work (heatmap APE with the surface fit there: flat 2.7 →
 /// 5.5, lab 5.2 → 7.0 cm).
@@ -378,10 +389,16 @@ impl Slam {
     /// Weights for a constant-velocity prediction (no odometry, or none new) of a scan that
     /// is `sparse` or not.
     fn velocity_weights(&self, sparse: bool) -> MatchWeights {
+        let surfaces_only = self.fits_surfaces(sparse);
+        let prior = if surfaces_only {
+            PRIOR_NONE_SPARSE
+        } else {
+            PRIOR_NONE
+        };
         MatchWeights {
-            translation: PRIOR_NONE,
-            rotation: PRIOR_NONE,
-            surfaces_only: self.fits_surfaces(sparse),
+            translation: prior,
+            rotation: prior,
+            surfaces_only,
             ..Default::default()
         }
     }
