@@ -119,8 +119,9 @@ const SCORE_SMOOTHING: f64 = 0.1;
 /// Prior weight of the constant-velocity prediction when there is no odometry.
 const PRIOR_NONE: f64 = 0.3;
 /// ... and for a sparse scan, fitted to the map's surfaces (see [`SPARSE_MOTION_TIME_S`]):
-/// its hundred returns weigh less against the prior than a dense scan's (see
-/// [`matcher::N_REF`]) and the fit is noisier, so the unicycle prediction holds it more.
+/// the fit of its hundred returns jumps by centimetres from scan to scan where the view
+/// changes fast (an in-place turn, a corner), and the unicycle prediction, which cannot
+/// slide sideways, is the steadier of the two.
 /// Heatmap APE with `--odometry none` summed over the five shipped worlds and seeds 0–2
 /// (measured before points on unknown ground were left out): 197 cm at 0.3, 173 at 0.6, 116
 /// at 1, 414 at 2 (at 2 the lab run diverges: a person walking towards the robot is
