@@ -443,7 +443,7 @@ pub(crate) mod tests {
         assert!((held.pose.x_m - prior.x_m).abs() < 0.01, "{:?}", held.pose);
         assert!(held.pose.y_m.abs() < 0.01, "{:?}", held.pose);
         // A scan reaching 0.6 m past the mapped end: its points on unknown ground are left
-        // out (with them the walls' ends pull it back 5 cm); the few at the very ends still
+        // out (with them the walls' ends pull it back 6.6 cm); the few at the very ends still
         // feel the edge, by under 2.5 cm.
         let past: Vec<DVec2> = wall(Y, 0.0, 2.5).chain(wall(-Y, 0.0, 2.5)).collect();
         let held = refine(&g, &past, prior, prior, surfaces);
