@@ -103,33 +103,36 @@ pub fn refine(
             score: 0.0,
         };
     }
-    let all_points = points;
+    // One monomorphised loop per reading of the grid: no branch per point on the hot path.
     let known: Vec<DVec2>;
-    let points = if w.surfaces_only {
+    let (fitted, x) = if w.surfaces_only {
         known = points
             .iter()
             .copied()
             .filter(|&p| grid.is_known(initial.transform_point(p)))
             .collect();
         // A scan wholly in new space (the first scans of a submap) keeps all its points.
-        if known.len() >= MIN_KNOWN_POINTS {
+        let fitted = if known.len() >= MIN_KNOWN_POINTS {
             &known[..]
         } else {
             points
-        }
+        };
+        let surfaces = |q| grid.interpolate_surfaces(q);
+        (
+            fitted,
+            levenberg_marquardt(fitted, initial, prior, w, surfaces),
+        )
     } else {
-        points
-    };
-    // One monomorphised loop per reading of the grid: no branch per point on the hot path.
-    let x = if w.surfaces_only {
-        levenberg_marquardt(points, initial, prior, w, |q| grid.interpolate_surfaces(q))
-    } else {
-        levenberg_marquardt(points, initial, prior, w, |q| grid.interpolate(q))
+        let probabilities = |q| grid.interpolate(q);
+        (
+            points,
+            levenberg_marquardt(points, initial, prior, w, probabilities),
+        )
     };
     let x = if w.degeneracy_ratio > 0.0 {
         remap_degenerate(
             grid,
-            points,
+            fitted,
             x,
             prior,
             w.occupied / N_REF.sqrt(),
@@ -141,7 +144,7 @@ pub fn refine(
     let pose = Pose2::new(x[0], x[1], x[2]);
     Refined {
         pose,
-        score: score(grid, all_points, pose),
+        score: score(grid, points, pose),
     }
 }
 
