@@ -10,7 +10,8 @@
 //! 3. refinement against the older of the two active submaps ([`crate::matcher`]), with the
 //!    prediction as prior (weights 10 / 40; `full`: 1000 / 1000). If the result fits poorly
 //!    (mean probability < 0.35, as after a large unpredicted motion), a branch-and-bound
-//!    search (±0.5 m, ±20°) seeds a second refinement, kept if it fits clearly better (+0.1).
+//!    search (±0.5 m, ±20°; ±0.15 m for a sparse scan without odometry) seeds a second
+//!    refinement, kept if it fits clearly better (+0.1).
 //!    In `weighted` mode a sparse scan still fitting poorly (< 0.45, and 0.1 under the
 //!    running mean of recent scores) is refined again with the odometry prior ten times
 //!    stronger;
@@ -100,6 +101,16 @@ const MOTION_ANGLE_RAD: f64 = 1.0 * std::f64::consts::PI / 180.0;
 const MOTION_TIME_S: f64 = 5.0;
 const POOR_MATCH: f64 = 0.35;
 const RESCUE_MARGIN: f64 = 0.1;
+/// How far the rescue search reaches from the prediction, metres.
+const RESCUE_WINDOW_M: f64 = 0.5;
+/// The rescue's reach for a sparse scan without odometry: the constant-velocity prediction
+/// is off by what the robot did in a few scans, mostly an unpredicted turn, never by half a
+/// metre. A scan running into new ground (5 m range, the map behind it) scores poorly at the
+/// right pose, and a wide search finds a better fit by sliding back along the walls into the
+/// mapped part; the velocity then carries the jump on. On lab without its people, heatmap,
+/// seed 5: a 0.5 m jump back at t = 4.4 s, the estimate ran backwards for 2.5 s, APE 162 →
+/// 7.0 cm; with the people, seed 0: 30.4 → 23.5 cm. No other shipped world triggers a rescue.
+const RESCUE_WINDOW_SPARSE_M: f64 = 0.15;
 /// In `weighted` mode a sparse scan that fits poorly (below this) and clearly worse than the
 /// recent ones (by [`ODOMETRY_FALLBACK_DROP`] under their running mean) is refined again with
 /// the odometry prior [`ODOMETRY_FALLBACK_GAIN`] times stronger: its pull is then not to be
@@ -157,7 +168,7 @@ const VELOCITY_WINDOW: usize = 10;
 ///
 /// Heatmap APE with `--odometry none`, seeds 0 / 1 / 2, the plain model → this (cm): hallway
 /// 51 / 28 / 49 → 10 / 5 / 6, office 53 / 50 / 50 → 5 / 2 / 2, flat 12 / 9 / 10 → 6 / 3 / 4,
-/// loop 44 / 65 / 37 → 3 / 17 / 6, lab 56 / 64 / 30 → 30 / 18 / 18: four times better
+/// loop 44 / 65 / 37 → 3 / 17 / 6, lab 56 / 64 / 30 → 24 / 18 / 18 (with [`RESCUE_WINDOW_SPARSE_M`]): four times better
 /// overall, but lab (people walking beside and towards the robot) stays short of the 8 cm
 /// that weighted odometry reaches, and runs are chaotic — one can swing by a factor of two
 /// with any small change. Dense scans keep the plain model: on raw LiDAR
@@ -564,9 +575,15 @@ impl Slam {
     ) -> matcher::Refined {
         let grid = &self.submaps[target].grid;
         let mut best = matcher::refine(grid, sparse, predicted, predicted, w);
+        // The surface fit is the sparse scans without odometry (`fits_surfaces`).
+        let rescue_window_m = if w.surfaces_only {
+            RESCUE_WINDOW_SPARSE_M
+        } else {
+            RESCUE_WINDOW_M
+        };
         if best.score < POOR_MATCH
             && self.config.odometry != OdometryMode::Full
-            && let Some(seed) = self.rescue(target, sparse, predicted)
+            && let Some(seed) = self.rescue(target, sparse, predicted, rescue_window_m)
         {
             let grid = &self.submaps[target].grid;
             let again = matcher::refine(grid, sparse, seed, seed, w);
@@ -590,7 +607,13 @@ impl Slam {
     }
 
     /// A branch-and-bound seed around `predicted` for a poorly fitting scan.
-    fn rescue(&mut self, target: usize, points: &[DVec2], predicted: Pose2) -> Option<Pose2> {
+    fn rescue(
+        &mut self,
+        target: usize,
+        points: &[DVec2],
+        predicted: Pose2,
+        linear_m: f64,
+    ) -> Option<Pose2> {
         let nodes = self.submaps[target].nodes;
         let fresh = matches!(self.rescue_cache.get(&target), Some((n, _)) if *n == nodes);
         if !fresh {
@@ -600,7 +623,7 @@ impl Slam {
         }
         let (_, pre) = self.rescue_cache.get(&target)?;
         let window = Window {
-            linear_m: 0.5,
+            linear_m,
             angular_rad: 20f64.to_radians(),
         };
         correlative::search(pre, points, predicted, window, 0.3).map(|m| m.pose)
