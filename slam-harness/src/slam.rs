@@ -109,7 +109,8 @@ const RESCUE_WINDOW_M: f64 = 0.5;
 /// right pose, and a wide search finds a better fit by sliding back along the walls into the
 /// mapped part; the velocity then carries the jump on. On lab without its people, heatmap,
 /// seed 5: a 0.5 m jump back at t = 4.4 s, the estimate ran backwards for 2.5 s, APE 162 →
-/// 7.0 cm; with the people, seed 0: 30.4 → 23.5 cm. No other shipped world triggers a rescue.
+/// 7.0 cm; with the people, seed 0: 30.4 → 23.5 cm. On the other shipped worlds no such scan
+/// triggers a rescue.
 const RESCUE_WINDOW_SPARSE_M: f64 = 0.15;
 /// In `weighted` mode a sparse scan that fits poorly (below this) and clearly worse than the
 /// recent ones (by [`ODOMETRY_FALLBACK_DROP`] under their running mean) is refined again with
@@ -168,13 +169,13 @@ const VELOCITY_WINDOW: usize = 10;
 ///
 /// Heatmap APE with `--odometry none`, seeds 0 / 1 / 2, the plain model → this (cm): hallway
 /// 51 / 28 / 49 → 10 / 5 / 6, office 53 / 50 / 50 → 5 / 2 / 2, flat 12 / 9 / 10 → 6 / 3 / 4,
-/// loop 44 / 65 / 37 → 3 / 17 / 6, lab 56 / 64 / 30 → 24 / 18 / 18 (with [`RESCUE_WINDOW_SPARSE_M`]): four times better
-/// overall, but lab (people walking beside and towards the robot) stays short of the 8 cm
-/// that weighted odometry reaches, and runs are chaotic — one can swing by a factor of two
-/// with any small change. Dense scans keep the plain model: on raw LiDAR
-/// all three made APE worse (hallway 0.73 → 2.2, loop 1.3 → 2.8 cm), and in `weighted` mode
-/// the odometry already does their work (heatmap APE with the surface fit there: flat 2.7 →
-/// 5.5, lab 5.2 → 7.0 cm).
+/// loop 44 / 65 / 37 → 3 / 17 / 6, lab 56 / 64 / 30 → 24 / 18 / 18 (with
+/// [`RESCUE_WINDOW_SPARSE_M`]): four times better overall, but lab (people walking beside
+/// and towards the robot) stays short of the 8 cm that weighted odometry reaches, and runs
+/// are chaotic — one can swing by a factor of two with any small change. Dense scans keep
+/// the plain model: on raw LiDAR all three made APE worse (hallway 0.73 → 2.2, loop 1.3 →
+/// 2.8 cm), and in `weighted` mode the odometry already does their work (heatmap APE with
+/// the surface fit there: flat 2.7 → 5.5, lab 5.2 → 7.0 cm).
 const SPARSE_MOTION_TIME_S: f64 = 0.5;
 /// Returns of one surface closer than this are joined before insertion ([`densify`]), so a
 /// heatmap's one-return-per-column scans mark whole walls (at 5 m and grazing incidence the
