@@ -576,7 +576,7 @@ impl Slam {
     ) -> matcher::Refined {
         let grid = &self.submaps[target].grid;
         let mut best = matcher::refine(grid, sparse, predicted, predicted, w);
-        // The surface fit is the sparse scans without odometry (`fits_surfaces`).
+        // `surfaces_only` marks exactly the sparse scans without odometry (`fits_surfaces`).
         let rescue_window_m = if w.surfaces_only {
             RESCUE_WINDOW_SPARSE_M
         } else {
