@@ -17,6 +17,7 @@ pub mod grid;
 pub mod input;
 pub mod matcher;
 pub mod metrics;
+pub mod moving;
 pub mod occupancy;
 pub mod pose_graph;
 pub mod run;

@@ -7,6 +7,8 @@
 //! 2. prediction — `none`: constant velocity over the last ten matched poses (for a sparse
 //!    scan, a unicycle arc of the base: see `SPARSE_MOTION_TIME_S`); `weighted` and `full`:
 //!    the odometry increment since the last scan;
+//!    a sparse scan without odometry then drops its returns on moving objects
+//!    ([`crate::moving`]: where a scan 0.25–0.5 s earlier saw through);
 //! 3. refinement against the older of the two active submaps ([`crate::matcher`]), with the
 //!    prediction as prior (weights 10 / 40; `full`: 1000 / 1000). If the result fits poorly
 //!    (mean probability < 0.35, as after a large unpredicted motion), a branch-and-bound
@@ -33,6 +35,7 @@
 use crate::correlative::{self, Precomputed, Window};
 use crate::grid::ProbabilityGrid;
 use crate::matcher::{self, MatchWeights};
+use crate::moving::RecentScans;
 use crate::pose_graph::{Constraint, PoseGraph};
 use crate::scan::{Scan, densify, median_bearing_step_rad, voxel_filter};
 use crate::trajectory::{Stamped, Trajectory};
@@ -170,7 +173,8 @@ const VELOCITY_WINDOW: usize = 10;
 /// Heatmap APE with `--odometry none`, seeds 0 / 1 / 2, the plain model → this (cm): hallway
 /// 51 / 28 / 49 → 10 / 5 / 6, office 53 / 50 / 50 → 5 / 2 / 2, flat 12 / 9 / 10 → 6 / 3 / 4,
 /// loop 44 / 65 / 37 → 3 / 17 / 6, lab 56 / 64 / 30 → 24 / 18 / 18 (with
-/// [`RESCUE_WINDOW_SPARSE_M`]): four times better overall, but lab (people walking beside
+/// [`RESCUE_WINDOW_SPARSE_M`]; 14 / 16 / 15 with moving objects left out, [`crate::moving`],
+/// which moved hallway to 12 / 9 / 7 and loop seed 1 to 3): four times better overall, but lab (people walking beside
 /// and towards the robot) stays short of the 8 cm that weighted odometry reaches, and runs
 /// are chaotic — one can swing by a factor of two with any small change. Dense scans keep
 /// the plain model: on raw LiDAR all three made APE worse (hallway 0.73 → 2.2, loop 1.3 →
@@ -271,6 +275,9 @@ pub struct Slam {
     recent_score: f64,
     /// Where the sensor sits on the base (for [`unicycle_prediction`]).
     robot_from_sensor: Pose2,
+    /// The last half second of scans, for the moving-object test (sparse scans without
+    /// odometry).
+    recent_scans: RecentScans,
 }
 
 impl std::fmt::Debug for Slam {
@@ -372,6 +379,7 @@ impl Slam {
             rescue_cache: BTreeMap::new(),
             recent_score: 0.5,
             robot_from_sensor: Pose2::IDENTITY,
+            recent_scans: RecentScans::default(),
         }
     }
 
@@ -440,20 +448,19 @@ impl Slam {
             .collect();
         let sparse_scan = median_bearing_step_rad(&in_range) >= SPARSE_STEP_DEG.to_radians();
         // A node's points, made only for the scans that become nodes.
-        let node_points = || {
+        let node_points = |points: &[DVec2]| {
             if sparse_scan {
                 let joined = densify(
-                    &in_range,
+                    points,
                     DENSIFY_MAX_GAP_M,
                     DENSIFY_MIN_ANGLE_DEG.to_radians(),
                     0.025,
                 );
                 voxel_filter(&joined, 0.025)
             } else {
-                voxel_filter(&in_range, 0.025)
+                voxel_filter(points, 0.025)
             }
         };
-        let sparse = adaptive_filter(&in_range);
         let t = scan.t_s;
         let odom = scan.odometry;
         let uses_odometry = self.config.odometry != OdometryMode::None;
@@ -468,7 +475,10 @@ impl Slam {
                 precomputed: None,
             });
             self.graph.submaps.push(Pose2::IDENTITY);
-            self.insert_node(t, Pose2::IDENTITY, node_points(), sparse_scan);
+            self.insert_node(t, Pose2::IDENTITY, node_points(&in_range), sparse_scan);
+            if self.fits_surfaces(sparse_scan) {
+                self.recent_scans.push(t, Pose2::IDENTITY, &in_range);
+            }
             self.scans.push((t, 0, Pose2::IDENTITY));
             self.recent.push_back((t, Pose2::IDENTITY));
             self.last = Some((t, Pose2::IDENTITY, odom));
@@ -493,6 +503,22 @@ impl Slam {
             }
             _ => last,
         };
+        // A sparse scan without odometry leaves out its returns on moving objects
+        // ([`crate::moving`]), from the match and from the map; all of them are kept to
+        // test the next scans against.
+        let (in_range, all_returns) = if sparse_without_odometry {
+            let moving = self.recent_scans.moving(t, velocity_prediction, &in_range);
+            let kept = in_range
+                .iter()
+                .zip(&moving)
+                .filter(|&(_, &m)| !m)
+                .map(|(&p, _)| p)
+                .collect();
+            (kept, Some(in_range))
+        } else {
+            (in_range, None)
+        };
+        let sparse = adaptive_filter(&in_range);
         let odometry_prediction = match (uses_odometry, odom, self.odometry_anchor) {
             (true, Some(o1), Some((anchor, o0))) if odometry_is_new => {
                 Some(anchor * (o0.inverse() * o1))
@@ -543,6 +569,9 @@ impl Slam {
             self.recent.pop_front();
         }
         self.last = Some((t, pose, odom));
+        if let Some(all_returns) = all_returns {
+            self.recent_scans.push(t, pose, &all_returns);
+        }
         if odometry_is_new {
             self.odometry_anchor = odom.map(|o| (pose, o));
         }
@@ -561,7 +590,7 @@ impl Slam {
             None => true,
         };
         if moved {
-            self.insert_node(t, pose, node_points(), sparse_scan);
+            self.insert_node(t, pose, node_points(&in_range), sparse_scan);
         }
     }
 
