@@ -50,12 +50,16 @@ pub const GRAZING_DEG: f64 = 30.0;
 pub const FAR_EDGE_M: f64 = 0.1;
 /// Least number of consecutive flagged returns that make a moving object.
 pub const MIN_RUN: usize = 3;
+/// Neighbouring returns closer than this lie on one surface (as in the SLAM's joining of a
+/// sparse scan's returns).
+pub const NEIGHBOUR_GAP_M: f64 = 0.3;
 
 /// One earlier scan: its pose and its returns as (bearing, range), by bearing.
 #[derive(Debug)]
 struct Polar {
     t_s: f64,
-    world_from_sensor: Pose2,
+    sensor_from_world: Pose2,
+    origin: DVec2,
     returns: Vec<(f64, f64)>,
 }
 
@@ -77,7 +81,8 @@ impl RecentScans {
         self.farthest_m = returns.iter().fold(self.farthest_m, |m, r| m.max(r.1));
         self.scans.push_back(Polar {
             t_s,
-            world_from_sensor,
+            sensor_from_world: world_from_sensor.inverse(),
+            origin: world_from_sensor.translation(),
             returns,
         });
         while self.scans.front().is_some_and(|s| t_s - s.t_s > MAX_AGE_S) {
@@ -107,11 +112,11 @@ impl RecentScans {
                 let tangent = world_from_sensor.transform_vector(tangent);
                 let q = world_from_sensor.transform_point(points[i]);
                 earlier.iter().any(|s| {
-                    let beam = (q - s.world_from_sensor.translation()).normalize_or_zero();
+                    let beam = (q - s.origin).normalize_or_zero();
                     if tangent.perp_dot(beam).abs() < min_sin {
                         return false;
                     }
-                    let u = s.world_from_sensor.inverse().transform_point(q);
+                    let u = s.sensor_from_world.transform_point(q);
                     let (bearing, range_m) = (u.y.atan2(u.x), u.length());
                     let k = s.returns.partition_point(|r| r.0 < bearing);
                     let left = k.checked_sub(1).map(|j| s.returns[j]);
@@ -141,13 +146,13 @@ impl RecentScans {
 }
 
 /// Direction of the surface through return `i` (unit, sensor frame), from its neighbours
-/// in beam order that are within 0.3 m of it; `None` for an isolated return.
+/// in beam order within [`NEIGHBOUR_GAP_M`] of it; `None` for an isolated return.
 fn surface_direction(points: &[DVec2], i: usize) -> Option<DVec2> {
     let p = points[i];
     let near = |j: Option<usize>| {
         j.and_then(|j| points.get(j))
             .copied()
-            .filter(|q| q.distance(p) <= 0.3)
+            .filter(|q| q.distance(p) <= NEIGHBOUR_GAP_M)
             .unwrap_or(p)
     };
     let d = near(i.checked_add(1)) - near(i.checked_sub(1));

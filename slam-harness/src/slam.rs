@@ -174,9 +174,9 @@ const VELOCITY_WINDOW: usize = 10;
 /// 51 / 28 / 49 → 10 / 5 / 6, office 53 / 50 / 50 → 5 / 2 / 2, flat 12 / 9 / 10 → 6 / 3 / 4,
 /// loop 44 / 65 / 37 → 3 / 17 / 6, lab 56 / 64 / 30 → 24 / 18 / 18 (with
 /// [`RESCUE_WINDOW_SPARSE_M`]; 14 / 16 / 15 with moving objects left out, [`crate::moving`],
-/// which moved hallway to 12 / 9 / 7 and loop seed 1 to 3): four times better overall, but lab (people walking beside
-/// and towards the robot) stays short of the 8 cm that weighted odometry reaches, and runs
-/// are chaotic — one can swing by a factor of two with any small change. Dense scans keep
+/// which moved hallway to 12.4 / 8.5 / 6.5 and loop seed 1 to 3.3): four times better
+/// overall, but lab (people walking beside and towards the robot) stays short of the 8 cm
+/// that weighted odometry reaches, and runs are chaotic — one can swing by a factor of two with any small change. Dense scans keep
 /// the plain model: on raw LiDAR all three made APE worse (hallway 0.73 → 2.2, loop 1.3 →
 /// 2.8 cm), and in `weighted` mode the odometry already does their work (heatmap APE with
 /// the surface fit there: flat 2.7 → 5.5, lab 5.2 → 7.0 cm).
