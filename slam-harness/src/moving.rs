@@ -9,7 +9,7 @@
 //!
 //! Three guards keep static surfaces out (heatmap runs at seed 0: 6 returns flagged in the
 //! whole `loop` run and 19 in `hallway`, against 616 on `loop` without the third and over
-//! 5,000 on `hallway` without the first two):
+//! 5,000 on `hallway` without any, testing scans up to 1 s old):
 //! - the return's surface, from its neighbours in the scan, must face the earlier beam at
 //!   least [`GRAZING_DEG`]: at grazing incidence a heatmap column spans tens of centimetres
 //!   of range along a wall, and its peak wanders within them;
