@@ -176,10 +176,11 @@ const VELOCITY_WINDOW: usize = 10;
 /// [`RESCUE_WINDOW_SPARSE_M`]; 14 / 16 / 15 with moving objects left out, [`crate::moving`],
 /// which moved hallway to 12.4 / 8.5 / 6.5 and loop seed 1 to 3.3): four times better
 /// overall, but lab (people walking beside and towards the robot) stays short of the 8 cm
-/// that weighted odometry reaches, and runs are chaotic — one can swing by a factor of two with any small change. Dense scans keep
-/// the plain model: on raw LiDAR all three made APE worse (hallway 0.73 → 2.2, loop 1.3 →
-/// 2.8 cm), and in `weighted` mode the odometry already does their work (heatmap APE with
-/// the surface fit there: flat 2.7 → 5.5, lab 5.2 → 7.0 cm).
+/// that weighted odometry reaches, and runs are chaotic — one can swing by a factor of two
+/// with any small change. Dense scans keep the plain model: on raw LiDAR all three made APE
+/// worse (hallway 0.73 → 2.2, loop 1.3 → 2.8 cm), and in `weighted` mode the odometry
+/// already does their work (heatmap APE with the surface fit there: flat 2.7 → 5.5, lab 5.2
+/// → 7.0 cm).
 const SPARSE_MOTION_TIME_S: f64 = 0.5;
 /// Returns of one surface closer than this are joined before insertion ([`densify`]), so a
 /// heatmap's one-return-per-column scans mark whole walls (at 5 m and grazing incidence the
