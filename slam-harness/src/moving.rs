@@ -27,7 +27,8 @@
 //! estimate. Heatmap APE with `--odometry none` summed over the five shipped worlds, seeds
 //! 0–5: 263 → 219 cm (lab 115 → 83; office and flat unchanged, hallway 53 → 58, loop 48 →
 //! 31); seeds 6–11: 288 → 242 (lab 123 → 94). On lab seed 0 the person who turns and walks
-//! back had pulled the estimate 0.87 m forward in a second; now 0.02 m.
+//! back had pulled the estimate 0.87 m forward over 1.5 s (0.49 m in its worst half second);
+//! now the forward error is within 0.02 m in each half second.
 
 use glam::DVec2;
 use sim::Pose2;
