@@ -4,7 +4,9 @@
 //! - [`scan`], [`carmen`], [`input`]: scans from raw LiDAR, from any heatmap (per-column
 //!   peaks), from CARMEN logs; ground truth and odometry beside them.
 //! - [`grid`], [`matcher`], [`correlative`], [`pose_graph`], [`slam`]: local SLAM on
-//!   probability-grid submaps, branch-and-bound loop closure, sparse pose-graph optimisation.
+//!   probability-grid submaps, branch-and-bound loop closure, sparse pose-graph optimisation;
+//!   [`moving`], [`scan_to_scan`]: for sparse scans without odometry, returns on moving
+//!   objects and the prediction from the scans before.
 //! - [`ape`], [`occupancy`]: APE/RPE with evo's conventions, occupancy maps and their IoU.
 //! - [`metrics`]: PSNR, correlation-peak distance, Lucas–Kanade, FVMD, rank correlations.
 //! - [`trajectory`]: TUM files.
@@ -22,6 +24,7 @@ pub mod occupancy;
 pub mod pose_graph;
 pub mod run;
 pub mod scan;
+pub mod scan_to_scan;
 pub mod scenario;
 pub mod slam;
 pub mod trajectory;

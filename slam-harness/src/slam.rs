@@ -38,6 +38,7 @@ use crate::matcher::{self, MatchWeights};
 use crate::moving::RecentScans;
 use crate::pose_graph::{Constraint, PoseGraph};
 use crate::scan::{Scan, densify, median_bearing_step_rad, voxel_filter};
+use crate::scan_to_scan::ScanToScan;
 use crate::trajectory::{Stamped, Trajectory};
 use glam::DVec2;
 use serde::{Deserialize, Serialize};
@@ -279,6 +280,9 @@ pub struct Slam {
     /// The last half second of scans, for the moving-object test (sparse scans without
     /// odometry).
     recent_scans: RecentScans,
+    /// The last scans as references for the scan-to-scan prediction (sparse scans without
+    /// odometry).
+    scan_to_scan: ScanToScan,
 }
 
 impl std::fmt::Debug for Slam {
@@ -381,6 +385,7 @@ impl Slam {
             recent_score: 0.5,
             robot_from_sensor: Pose2::IDENTITY,
             recent_scans: RecentScans::default(),
+            scan_to_scan: ScanToScan::default(),
         }
     }
 
@@ -520,6 +525,18 @@ impl Slam {
             (in_range, None)
         };
         let sparse = adaptive_filter(&in_range);
+        // ... and is predicted from the scans before it ([`crate::scan_to_scan`]).
+        let (velocity_prediction, own_grid) = if sparse_without_odometry {
+            let mut grid = ProbabilityGrid::new(self.config.resolution_m, DVec2::ZERO);
+            grid.insert(DVec2::ZERO, &node_points(&in_range));
+            let w = self.velocity_weights(true);
+            let predicted = self
+                .scan_to_scan
+                .predict(velocity_prediction, &sparse, &grid, w);
+            (predicted, Some(grid))
+        } else {
+            (velocity_prediction, None)
+        };
         let odometry_prediction = match (uses_odometry, odom, self.odometry_anchor) {
             (true, Some(o1), Some((anchor, o0))) if odometry_is_new => {
                 Some(anchor * (o0.inverse() * o1))
@@ -572,6 +589,9 @@ impl Slam {
         self.last = Some((t, pose, odom));
         if let Some(all_returns) = all_returns {
             self.recent_scans.push(t, pose, &all_returns);
+        }
+        if let Some(grid) = own_grid {
+            self.scan_to_scan.push(pose, sparse, grid);
         }
         if odometry_is_new {
             self.odometry_anchor = odom.map(|o| (pose, o));
