@@ -13,11 +13,12 @@
 //!
 //! Two things make that motion unbiased enough to predict with:
 //! - the match runs both ways, and the two estimates are averaged: the scan into the
-//!   reference's grid overestimates the motion (heatmap, seed 0, per quarter second, on
-//!   the straights: +1.4 to +2.5 mm of ~125 mm on hallway, loop, office and lab), the
-//!   reference into the scan's grid underestimates it (−2.7 to −10 mm); one way alone, the
-//!   hallway run ran away forwards (APE 12.4 → 38 cm) or the others backwards (loop 3.3 →
-//!   28 cm);
+//!   reference's grid overestimates the motion (heatmap, seed 0, per quarter second on the
+//!   straights, ~125 mm, matched with a faint prior along a run of the constant-velocity
+//!   model: +0.8 to +2.5 mm on hallway, loop, office and lab), the reference into the
+//!   scan's grid underestimates it (−3.9 to −10 mm); one way alone (without the overlap
+//!   test), the hallway run ran away forwards (APE 12.4 → 38 cm) or the others backwards
+//!   (loop 3.3 → 28 cm);
 //! - each way uses only the points that fall [`OVERLAP_MARGIN_M`] inside the other scan's
 //!   view (its range and its bearing span, the farthest and widest seen so far): a point
 //!   near the edge of the other's view fits best pulled inside it.
@@ -72,14 +73,14 @@ impl View {
         }
     }
 
-    /// Whether `q` (sensor frame) lies at least `margin_m` inside the view: that far short
-    /// of its range and that far from the rays along its edges.
+    /// Whether `q` (sensor frame) lies at least `margin_m` (> 0) inside the view: that far
+    /// short of its range and that far from the rays along its edges (outside them the
+    /// sine is negative).
     fn holds(&self, q: DVec2, margin_m: f64) -> bool {
         let range_m = q.length();
         let bearing = q.y.atan2(q.x);
         let from_edge = (bearing - self.min_bearing_rad).min(self.max_bearing_rad - bearing);
         range_m <= self.max_range_m - margin_m
-            && from_edge > 0.0
             && range_m * from_edge.min(std::f64::consts::FRAC_PI_2).sin() >= margin_m
     }
 }
@@ -156,5 +157,86 @@ impl ScanToScan {
         if self.references.len() > REFERENCE_AGE_SCANS {
             self.references.pop_front();
         }
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::slam::tests::{room, scan_of};
+
+    /// A 100° / 5 m view of `walls` from `world_from_sensor`.
+    fn view_of(walls: &[(DVec2, DVec2)], world_from_sensor: Pose2) -> Vec<DVec2> {
+        scan_of(walls, world_from_sensor)
+            .into_iter()
+            .filter(|p| p.length() <= 5.0 && p.y.atan2(p.x).abs() <= 50f64.to_radians())
+            .collect()
+    }
+
+    fn grid_of(points: &[DVec2]) -> ProbabilityGrid {
+        let mut grid = ProbabilityGrid::new(0.05, DVec2::ZERO);
+        grid.insert(DVec2::ZERO, points);
+        grid
+    }
+
+    #[test]
+    fn the_view_holds_only_points_well_inside_it() {
+        let mut view = View::default();
+        let fan: Vec<DVec2> = (0..=100)
+            .map(|k| DVec2::from_angle((-50.0 + k as f64).to_radians()) * 5.0)
+            .collect();
+        view.widen(&fan);
+        let at = |range_m: f64, deg: f64| DVec2::from_angle(deg.to_radians()) * range_m;
+        assert!(view.holds(at(2.0, 0.0), 0.3));
+        assert!(view.holds(at(4.6, 30.0), 0.3));
+        // Too near the range limit, too near an edge ray (2 m · sin 5° = 0.17 m), outside.
+        assert!(!view.holds(at(4.8, 0.0), 0.3));
+        assert!(!view.holds(at(2.0, 45.0), 0.3));
+        assert!(!view.holds(at(2.0, -60.0), 0.3));
+        assert!(view.holds(at(2.0, 35.0), 0.3));
+    }
+
+    #[test]
+    fn a_scan_is_placed_at_its_motion_from_the_scan_ten_before() {
+        let walls = room();
+        let weights = MatchWeights {
+            translation: 1.0,
+            rotation: 1.0,
+            surfaces_only: true,
+            ..Default::default()
+        };
+        let pose_at = |k: usize| Pose2::new(3.0 + 0.0125 * k as f64, 0.0, 0.8 + 0.002 * k as f64);
+        let mut s2s = ScanToScan::default();
+        for k in 0..REFERENCE_AGE_SCANS {
+            let points = view_of(&walls, pose_at(k));
+            let grid = grid_of(&points);
+            let off = Pose2::new(0.5, 0.5, 0.1);
+            // No reference yet: the prediction is returned as it is.
+            assert_eq!(s2s.predict(off, &points, &grid, weights), off);
+            s2s.push(pose_at(k), points, grid);
+        }
+        let truth = pose_at(REFERENCE_AGE_SCANS);
+        let points = view_of(&walls, truth);
+        let grid = grid_of(&points);
+        let predicted = truth * Pose2::new(-0.04, 0.03, 1.5f64.to_radians());
+        // With a faint prior the two matches find the motion itself, to a third of a 5 cm
+        // cell (each way fits a grid of one scan, its walls rasterised).
+        let faint = MatchWeights {
+            translation: 0.01,
+            rotation: 0.01,
+            ..weights
+        };
+        let d = truth.inverse() * s2s.predict(predicted, &points, &grid, faint);
+        assert!(
+            d.translation().length() < 0.02 && d.theta_rad.abs() < 0.4f64.to_radians(),
+            "placed {d:?} from the truth (predicted 5 cm, 1.5° off)"
+        );
+        // With the SLAM's prior the prediction is held, and moved towards the truth in
+        // every component.
+        let d = truth.inverse() * s2s.predict(predicted, &points, &grid, weights);
+        assert!(
+            d.x_m.abs() < 0.03 && d.y_m.abs() < 0.02 && d.theta_rad.abs() < 1f64.to_radians(),
+            "placed {d:?} from the truth"
+        );
     }
 }

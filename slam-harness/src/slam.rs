@@ -8,7 +8,8 @@
 //!    scan, a unicycle arc of the base: see `SPARSE_MOTION_TIME_S`); `weighted` and `full`:
 //!    the odometry increment since the last scan;
 //!    a sparse scan without odometry then drops its returns on moving objects
-//!    ([`crate::moving`]: where a scan 0.25–0.5 s earlier saw through);
+//!    ([`crate::moving`]: where a scan 0.25–0.5 s earlier saw through) and is placed by a
+//!    match against the scan ten before it, both ways ([`crate::scan_to_scan`]);
 //! 3. refinement against the older of the two active submaps ([`crate::matcher`]), with the
 //!    prediction as prior (weights 10 / 40; `full`: 1000 / 1000). If the result fits poorly
 //!    (mean probability < 0.35, as after a large unpredicted motion), a branch-and-bound
@@ -156,7 +157,7 @@ const DEGENERACY_RATIO: f64 = 0.1;
 const VELOCITY_WINDOW: usize = 10;
 /// With no odometry, a sparse scan (a 100° / 5 m heatmap's hundred returns) sees one wall or
 /// a corridor often enough that the prediction alone fixes the pose along it, and is handled
-/// three ways:
+/// four ways:
 /// - the prediction is a unicycle arc of the base ([`unicycle_prediction`]): a wheeled base
 ///   does not slip sideways, so a sideways slide the matcher made along a single wall is not
 ///   fed back into the next prediction, as a free constant-velocity model does;
@@ -169,7 +170,10 @@ const VELOCITY_WINDOW: usize = 10;
 ///   holds the prediction more);
 /// - a scan becomes a node after [`SPARSE_MOTION_TIME_S`] even if it seems not to move, so a
 ///   robot starting down a corridor (where a once-seen wall is barely above unknown) is not
-///   held at the start by a map that never grows.
+///   held at the start by a map that never grows;
+/// - the constant-velocity prediction is replaced by the scan's motion from the scan ten
+///   before, matched both ways ([`crate::scan_to_scan`]), so a bias of the map match is not
+///   fed back through the velocity estimate.
 ///
 /// Heatmap APE with `--odometry none`, seeds 0 / 1 / 2, the plain model → this (cm): hallway
 /// 51 / 28 / 49 → 10 / 5 / 6, office 53 / 50 / 50 → 5 / 2 / 2, flat 12 / 9 / 10 → 6 / 3 / 4,
@@ -178,10 +182,12 @@ const VELOCITY_WINDOW: usize = 10;
 /// which moved hallway to 12.4 / 8.5 / 6.5 and loop seed 1 to 3.3): four times better
 /// overall, but lab (people walking beside and towards the robot) stays short of the 8 cm
 /// that weighted odometry reaches, and runs are chaotic — one can swing by a factor of two
-/// with any small change. Dense scans keep the plain model: on raw LiDAR all three made APE
+/// with any small change. Dense scans keep the plain model: on raw LiDAR the first three made APE
 /// worse (hallway 0.73 → 2.2, loop 1.3 → 2.8 cm), and in `weighted` mode the odometry
 /// already does their work (heatmap APE with the surface fit there: flat 2.7 → 5.5, lab 5.2
-/// → 7.0 cm).
+/// → 7.0 cm). The scan-to-scan prediction, last, made seeds 0 / 1 / 2: hallway 6.1 / 4.7 /
+/// 3.0, office 2.4 / 4.9 / 1.1, flat 4.3 / 5.8 / 7.7, loop 2.9 / 4.1 / 2.8, lab 23.2 / 9.2 /
+/// 18.7 (sums over seeds 0–11 in [`crate::scan_to_scan`]).
 const SPARSE_MOTION_TIME_S: f64 = 0.5;
 /// Returns of one surface closer than this are joined before insertion ([`densify`]), so a
 /// heatmap's one-return-per-column scans mark whole walls (at 5 m and grazing incidence the
@@ -834,12 +840,12 @@ impl Slam {
 }
 
 #[cfg(test)]
-mod tests {
+pub(crate) mod tests {
     use super::*;
     use crate::ape::ape;
 
     /// Walls of an irregular 12 × 8 m room with two pillars: segments, world frame.
-    fn room() -> Vec<(DVec2, DVec2)> {
+    pub(crate) fn room() -> Vec<(DVec2, DVec2)> {
         let ring = |pts: &[(f64, f64)]| -> Vec<(DVec2, DVec2)> {
             (0..pts.len())
                 .map(|k| {
@@ -861,7 +867,7 @@ mod tests {
     }
 
     /// A noiseless 360° scan of `walls` from `world_from_sensor`, one beam per half degree.
-    fn scan_of(walls: &[(DVec2, DVec2)], world_from_sensor: Pose2) -> Vec<DVec2> {
+    pub(crate) fn scan_of(walls: &[(DVec2, DVec2)], world_from_sensor: Pose2) -> Vec<DVec2> {
         let origin = world_from_sensor.translation();
         (0..720)
             .filter_map(|k| {
