@@ -29,9 +29,9 @@
 //! 35.3 → 52.7 (every run ≤ 7.4), lab 176.7 → 168.7; runs at or under 8 cm 39 → 48 of 60,
 //! and 47 of the 48 outside lab. Without the overlap test both ways gave 286.0 (seeds 0–5),
 //! with margins 0.1 / 0.2 m 202.3 / 196.5 (0.2 m, seeds 6–11: 218.4); a reference 4, 15 or
-//! 20 scans back 290.8 / 219.8 / 309.9 (4 and 20 without the overlap test); the prior
-//! weight of the scan-to-scan match 0.1 / 0.3 / 2 (1 here): 481.9 / 415.4 / 424.8 over the
-//! seeds measured.
+//! 20 scans back 290.8 / 219.8 / 309.9 (15 with a 0.1 m margin, 4 and 20 without the
+//! overlap test); the prior weight of the scan-to-scan match (1 here) 0.1 / 0.3 without the
+//! overlap test 481.9 / 415.4, and 2 with it 424.8 over seeds 0–11 (against 388.0).
 
 use crate::grid::ProbabilityGrid;
 use crate::matcher::{self, MatchWeights};
