@@ -182,12 +182,12 @@ const VELOCITY_WINDOW: usize = 10;
 /// which moved hallway to 12.4 / 8.5 / 6.5 and loop seed 1 to 3.3): four times better
 /// overall, but lab (people walking beside and towards the robot) stays short of the 8 cm
 /// that weighted odometry reaches, and runs are chaotic — one can swing by a factor of two
-/// with any small change. Dense scans keep the plain model: on raw LiDAR the first three made APE
-/// worse (hallway 0.73 → 2.2, loop 1.3 → 2.8 cm), and in `weighted` mode the odometry
-/// already does their work (heatmap APE with the surface fit there: flat 2.7 → 5.5, lab 5.2
-/// → 7.0 cm). The scan-to-scan prediction, last, made seeds 0 / 1 / 2: hallway 6.1 / 4.7 /
-/// 3.0, office 2.4 / 4.9 / 1.1, flat 4.3 / 5.8 / 7.7, loop 2.9 / 4.1 / 2.8, lab 23.2 / 9.2 /
-/// 18.7 (sums over seeds 0–11 in [`crate::scan_to_scan`]).
+/// with any small change. Dense scans keep the plain model: on raw LiDAR the first three
+/// made APE worse (hallway 0.73 → 2.2, loop 1.3 → 2.8 cm), and in `weighted` mode the
+/// odometry already does their work (heatmap APE with the surface fit there: flat 2.7 →
+/// 5.5, lab 5.2 → 7.0 cm). The scan-to-scan prediction, last, made seeds 0 / 1 / 2: hallway
+/// 6.1 / 4.7 / 3.0, office 2.4 / 4.9 / 1.1, flat 4.3 / 5.8 / 7.7, loop 2.9 / 4.1 / 2.8, lab
+/// 23.2 / 9.2 / 18.7 (sums over seeds 0–11 in [`crate::scan_to_scan`]).
 const SPARSE_MOTION_TIME_S: f64 = 0.5;
 /// Returns of one surface closer than this are joined before insertion ([`densify`]), so a
 /// heatmap's one-return-per-column scans mark whole walls (at 5 m and grazing incidence the
@@ -531,17 +531,19 @@ impl Slam {
             (in_range, None)
         };
         let sparse = adaptive_filter(&in_range);
-        // ... and is predicted from the scans before it ([`crate::scan_to_scan`]).
-        let (velocity_prediction, own_grid) = if sparse_without_odometry {
+        // ... and is predicted from the scans before it ([`crate::scan_to_scan`]), matched in
+        // a grid of its own joined returns (which, should it become a node, are its points).
+        let (velocity_prediction, own_grid, joined) = if sparse_without_odometry {
+            let joined = node_points(&in_range);
             let mut grid = ProbabilityGrid::new(self.config.resolution_m, DVec2::ZERO);
-            grid.insert(DVec2::ZERO, &node_points(&in_range));
+            grid.insert(DVec2::ZERO, &joined);
             let w = self.velocity_weights(true);
             let predicted = self
                 .scan_to_scan
                 .predict(velocity_prediction, &sparse, &grid, w);
-            (predicted, Some(grid))
+            (predicted, Some(grid), Some(joined))
         } else {
-            (velocity_prediction, None)
+            (velocity_prediction, None, None)
         };
         let odometry_prediction = match (uses_odometry, odom, self.odometry_anchor) {
             (true, Some(o1), Some((anchor, o0))) if odometry_is_new => {
@@ -617,7 +619,8 @@ impl Slam {
             None => true,
         };
         if moved {
-            self.insert_node(t, pose, node_points(&in_range), sparse_scan);
+            let points = joined.unwrap_or_else(|| node_points(&in_range));
+            self.insert_node(t, pose, points, sparse_scan);
         }
     }
 
