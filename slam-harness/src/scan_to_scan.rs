@@ -7,7 +7,7 @@
 //! after the stop for the person crossing, with one wall in view), each scan landed ~1 cm
 //! behind its prediction, the velocity estimate took that in, and within a second the
 //! estimate stood still while the robot drove on (hallway seed 0 lost 0.41 m in its first
-//! 2 s, lab seed 0 0.5 m after its stop). Matching the scan against an earlier scan gives
+//! 2 s, lab seed 0 0.48 m after its stop). Matching the scan against an earlier scan gives
 //! the motion without the map, and so without the map's bias fed back through the
 //! velocity.
 //!
@@ -94,7 +94,7 @@ pub struct ScanToScan {
 
 impl ScanToScan {
     /// The pose of a scan of `points` (sensor frame; `grid` holds them, in that frame), from
-    /// `predicted` (its constant-velocity prediction): the reference's pose times the
+    /// `predicted` (its constant-velocity arc): the reference's pose times the
     /// motion matched both ways from there, with `w` (the prior holds the prediction where
     /// the scans fix nothing). `predicted` itself while there is no reference yet.
     pub fn predict(
@@ -138,12 +138,7 @@ impl ScanToScan {
                 .pose
                 .inverse()
         };
-        let motion = Pose2::new(
-            0.5 * (forward.x_m + backward.x_m),
-            0.5 * (forward.y_m + backward.y_m),
-            forward.theta_rad + 0.5 * sim::pose::wrap_angle(backward.theta_rad - forward.theta_rad),
-        );
-        reference.world_from_sensor * motion
+        reference.world_from_sensor * forward.lerp(&backward, 0.5)
     }
 
     /// Keeps the scan of `points` and `grid` (as given to [`Self::predict`]), matched at
@@ -219,7 +214,7 @@ mod tests {
         let points = view_of(&walls, truth);
         let grid = grid_of(&points);
         let predicted = truth * Pose2::new(-0.04, 0.03, 1.5f64.to_radians());
-        // With a faint prior the two matches find the motion itself, to a third of a 5 cm
+        // With a faint prior the two matches find the motion itself, to under half a 5 cm
         // cell (each way fits a grid of one scan, its walls rasterised).
         let faint = MatchWeights {
             translation: 0.01,
@@ -231,8 +226,8 @@ mod tests {
             d.translation().length() < 0.02 && d.theta_rad.abs() < 0.4f64.to_radians(),
             "placed {d:?} from the truth (predicted 5 cm, 1.5° off)"
         );
-        // With the SLAM's prior the prediction is held, and moved towards the truth in
-        // every component.
+        // With the SLAM's prior the prediction is held, and each component moved towards the
+        // truth (from 4 cm, 3 cm and 1.5° off).
         let d = truth.inverse() * s2s.predict(predicted, &points, &grid, weights);
         assert!(
             d.x_m.abs() < 0.03 && d.y_m.abs() < 0.02 && d.theta_rad.abs() < 1f64.to_radians(),
