@@ -29,6 +29,13 @@
 //! 31); seeds 6–11: 288 → 242 (lab 123 → 94). On lab seed 0 the person who turns and walks
 //! back had pulled the estimate 0.87 m forward over 1.5 s (0.49 m in its worst half second);
 //! now the forward error is within 0.02 m in each half second.
+//!
+//! Tried and not kept: catching a person walking across whole, by flagging every return of
+//! a compact object (≤ 0.8 m, within 2.5 m, farther returns on both sides) whose centroid
+//! moved 0.08–0.6 m since the scans 0.25–0.5 s earlier. On lab it flagged 70 of the 120
+//! returns at the crossing (seed 0, t = 54.7 s), against 6. Lab seeds 0–5 went 95.0 →
+//! 81.7 cm, but seeds 6–11 went 73.7 → 95.5. Without the 2.5 m cap, wall fragments cut off
+//! by the 5 m range "moved" as the robot drove (hallway 27.0 → 48.7).
 
 use glam::DVec2;
 use sim::Pose2;

@@ -79,7 +79,10 @@ impl std::str::FromStr for OdometryMode {
 pub struct SlamConfig {
     /// Submap cell size, metres. (default: 0.05)
     pub resolution_m: f64,
-    /// Nodes per submap. (default: 90)
+    /// Nodes per submap. (default: 90, Cartographer's `num_range_data`; at 120 the heatmap
+    /// without odometry did better on lab, 168.7 → 137.1 cm over seeds 0–11, but flat seed 2
+    /// went 7.7 → 36.0: its first submap finished after the turn that closures against it
+    /// mend.)
     pub nodes_per_submap: usize,
     /// Returns farther than this are dropped, metres. (default: 25)
     pub max_range_m: f64,
@@ -142,7 +145,10 @@ const PRIOR_NONE: f64 = 0.3;
 /// Heatmap APE with `--odometry none` summed over the five shipped worlds and seeds 0–2
 /// (measured before points on unknown ground were left out): 197 cm at 0.3, 173 at 0.6, 116
 /// at 1, 414 at 2 (at 2 the lab run diverges: a person walking towards the robot is
-/// followed).
+/// followed). Tried and not kept: a Kalman-style prior, its information (P + I)⁻¹ with P the
+/// last match's posterior (prior + the fit's JᵀJ)⁻¹, so a direction that stays weakly fixed
+/// (lab's restart after its stop) loosens. Seeds 0–5: lab 95.0 → 70.4 cm, but hallway,
+/// office, flat and loop 105.2 → 175.9: along a corridor the fit is as weak, and biased.
 const PRIOR_NONE_SPARSE: f64 = 1.0;
 /// Prior weight of the odometry prediction in `weighted` mode: odometry leads, scans decide.
 const PRIOR_WEIGHTED: f64 = 1.0;
