@@ -199,9 +199,118 @@ pub fn search(
     })
 }
 
+/// The rotation of `predicted` in ±`window_rad` (steps of `step_rad`) at which `points`
+/// (sensor frame) best fit `grid`'s surfaces ([`ProbabilityGrid::interpolate_surfaces`]),
+/// its translation kept: the angular half of Cartographer's real-time correlative scan
+/// matcher (`use_online_correlative_scan_matching`, recommended there without an IMU); of
+/// the rotations that fit as well as the best (within `ROTATION_TIE`, 0.01), the one nearest
+/// the prediction.
+/// Refinement from a prediction that missed a turn, with its prior there, stops part of the
+/// way (a hundred returns weigh little against the prior), so a turn that starts between two
+/// scans is under-rotated, and the error stays in the map; from the rotation found here, the
+/// prior with it, it does not.
+pub fn best_rotation(
+    grid: &ProbabilityGrid,
+    points: &[DVec2],
+    predicted: Pose2,
+    window_rad: f64,
+    step_rad: f64,
+) -> Pose2 {
+    if points.is_empty() {
+        return predicted;
+    }
+    let steps = (window_rad / step_rad).round() as i64;
+    let scored: Vec<(i64, f64)> = (-steps..=steps)
+        .map(|i| {
+            let candidate = rotated(predicted, i as f64 * step_rad);
+            let sum: f64 = points
+                .iter()
+                .map(|&p| {
+                    grid.interpolate_surfaces(candidate.transform_point(p))
+                        .0
+                        .clamp(0.0, 1.0)
+                })
+                .sum();
+            (i, sum / points.len() as f64)
+        })
+        .collect();
+    let best = scored
+        .iter()
+        .map(|&(_, s)| s)
+        .fold(f64::NEG_INFINITY, f64::max);
+    // Where the surfaces' cells hold the points over a range of rotations, all of them fit
+    // alike: the one nearest the prediction is taken.
+    let nearest = scored
+        .iter()
+        .filter(|&&(_, s)| s >= best - ROTATION_TIE)
+        .min_by_key(|&&(i, _)| i.abs())
+        .map_or(0, |&(i, _)| i);
+    rotated(predicted, nearest as f64 * step_rad)
+}
+
+/// Rotation-search scores within this of the best count as equally good.
+const ROTATION_TIE: f64 = 0.01;
+
+fn rotated(pose: Pose2, dtheta_rad: f64) -> Pose2 {
+    Pose2::new(pose.x_m, pose.y_m, pose.theta_rad + dtheta_rad)
+}
+
 #[cfg(test)]
 mod tests {
     use super::*;
+
+    #[test]
+    fn the_rotation_search_finds_a_turn_that_the_prior_holds_refinement_from() {
+        let (g, pts) = crate::matcher::tests::room();
+        // A sparse scan's weights without odometry (`PRIOR_NONE_SPARSE` = 1).
+        let w = crate::matcher::MatchWeights {
+            translation: 1.0,
+            rotation: 1.0,
+            surfaces_only: true,
+            ..Default::default()
+        };
+        // The sensor is really at the origin; the prediction missed an 8° turn. Refined from
+        // it, with the prior there, the scan stops short of the turn.
+        let predicted = Pose2::new(0.0, 0.0, 8f64.to_radians());
+        let refined = crate::matcher::refine(&g, &pts, predicted, predicted, w);
+        assert!(
+            refined.pose.theta_rad > 0.5f64.to_radians(),
+            "{:?}",
+            refined.pose
+        );
+        // The search lands within the walls' cells (where every rotation fits the surfaces
+        // alike), and refinement from there, the prior with it, reaches the turn.
+        let found = best_rotation(
+            &g,
+            &pts,
+            predicted,
+            10f64.to_radians(),
+            0.25f64.to_radians(),
+        );
+        assert!(found.theta_rad.abs() < 1f64.to_radians(), "{:?}", found);
+        assert_eq!(found.translation(), predicted.translation());
+        let refined = crate::matcher::refine(&g, &pts, found, found, w);
+        assert!(
+            refined.pose.theta_rad.abs() < 0.3f64.to_radians(),
+            "{:?}",
+            refined.pose
+        );
+        // A prediction at the map's optimum is kept.
+        let optimum = crate::matcher::refine(
+            &g,
+            &pts,
+            Pose2::IDENTITY,
+            Pose2::IDENTITY,
+            crate::matcher::MatchWeights {
+                surfaces_only: true,
+                ..crate::matcher::MatchWeights::WITHOUT_PRIOR
+            },
+        )
+        .pose;
+        let kept = best_rotation(&g, &pts, optimum, 10f64.to_radians(), 0.25f64.to_radians());
+        assert_eq!(kept, optimum);
+        assert_eq!(best_rotation(&g, &[], predicted, 0.1, 0.01), predicted);
+    }
 
     #[test]
     fn branch_and_bound_finds_a_large_offset_exhaustive_search_would() {

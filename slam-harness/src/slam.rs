@@ -11,7 +11,8 @@
 //!    ([`crate::moving`]: where a scan 0.25–0.5 s earlier saw through) and is placed by a
 //!    match against the scan ten before it, both ways ([`crate::scan_to_scan`]);
 //! 3. refinement against the older of the two active submaps ([`crate::matcher`]), with the
-//!    prediction as prior (weights 10 / 40; `full`: 1000 / 1000). If the result fits poorly
+//!    prediction as prior (for a sparse scan without odometry, the prediction turned first to
+//!    the rotation within ±5° that fits the submap best, [`correlative::best_rotation`]) (weights 10 / 40; `full`: 1000 / 1000). If the result fits poorly
 //!    (mean probability < 0.35, as after a large unpredicted motion), a branch-and-bound
 //!    search (±0.5 m, ±20°; ±0.15 m for a sparse scan without odometry) seeds a second
 //!    refinement, kept if it fits clearly better (+0.1).
@@ -25,7 +26,8 @@
 //!    two. A sparse scan's returns (≥ 0.5° apart, as a heatmap's) are first joined along each
 //!    surface ([`densify`]) so they mark whole walls.
 //!
-//! Global SLAM: every third node is matched by branch and bound (±2 m, ±25°) against every
+//! Global SLAM: every third node is matched by branch and bound (±2 m, ±25°; ±0.5 m for a
+//! sparse scan without odometry) against every
 //! finished submap within 10 m that it was not inserted into; a match scoring ≥ 0.55 (0.65
 //! for a sparse scan) becomes a loop-closure constraint (Huber-robust) unless, for a sparse
 //! scan, the fit is ambiguous (a pose ≥ 0.25 m away fits within 0.05 as well, as anywhere
@@ -228,6 +230,31 @@ const LOOP_MAX_DISTANCE_M: f64 = 10.0;
 /// 30°; the shipped office, a grid of identical desk clusters, aliases at that width.
 const LOOP_WINDOW_M: f64 = 2.0;
 const LOOP_WINDOW_DEG: f64 = 25.0;
+/// ... and for a sparse scan without odometry. Its 100°/5 m view, mostly one wall along the
+/// way, aliases a metre or more along that wall where an old submap holds only part of what
+/// it sees: on lab, heatmap seed 0, eleven closures 0.8–1.6 m off passed the score and the
+/// uniqueness test (the true pose put its points on the submap's unknown ground), and the
+/// graph bent 0.5 m towards them along t = 27–54 s, where the local estimate was within
+/// 0.18 m. The cost: a drift larger than this is no longer closed (see
+/// [`ROTATION_SEARCH_DEG`] for what the two did together).
+const LOOP_WINDOW_SPARSE_M: f64 = 0.5;
+/// A sparse scan without odometry is first turned to the rotation within this of its
+/// prediction that fits its submap's surfaces best ([`correlative::best_rotation`]), at
+/// [`ROTATION_SEARCH_STEP_DEG`] steps, then refined from there. On flat, heatmap seed 2, the
+/// robot starts a 180° turn within 0.1 s (8° in two scans); the prediction from the poses
+/// before had no turn in it, refinement, held by its prior there, went only 0.5–0.75° past
+/// it per scan, and the scans stayed 7–16° behind through the turn (APE 7.7 cm, held there
+/// only by loop closures 1.2 m off; with the search and [`LOOP_WINDOW_SPARSE_M`] 2.8 cm).
+/// Heatmap APE with `--odometry none`, summed over the five worlds (cm; main → the window
+/// alone → with the search too): seeds 0–5 200.2 → 177.9 → 165.8, seeds 6–11 187.8 → 174.3
+/// → 146.2; lab over the twelve seeds 168.7 → 121.1; runs at or under 8 cm 48 → 52 of 60
+/// (lab 1 → 5 of 12; loop seed 2 went 2.8 → 19.4). Taking the best-scoring rotation outright,
+/// without [`correlative::best_rotation`]'s preference for the prediction among equals:
+/// 159.8 / 134.6, but 49 runs within 8 cm; the search without the window: 188.2 (seeds 0–5);
+/// a translation search of ±0.05 m with it: 501.6 (along a corridor's walls the best cell is
+/// arbitrary, and the prior then holds the scan there).
+const ROTATION_SEARCH_DEG: f64 = 5.0;
+const ROTATION_SEARCH_STEP_DEG: f64 = 0.25;
 const OPTIMIZE_EVERY: usize = 30;
 /// Constraint weights of Cartographer's 2D optimisation problem (`matcher_*` for
 /// intra-submap, `loop_closure_*` for loop closures, Huber scale 1e1).
@@ -580,7 +607,20 @@ impl Slam {
             }
             None => {
                 let w = self.velocity_weights(sparse_scan);
-                let moving = self.match_scan(target, &sparse, velocity_prediction, w);
+                // A sparse scan without odometry first takes the rotation that fits best
+                // (`ROTATION_SEARCH_DEG`).
+                let predicted = if sparse_without_odometry {
+                    correlative::best_rotation(
+                        &self.submaps[target].grid,
+                        &sparse,
+                        velocity_prediction,
+                        ROTATION_SEARCH_DEG.to_radians(),
+                        ROTATION_SEARCH_STEP_DEG.to_radians(),
+                    )
+                } else {
+                    velocity_prediction
+                };
+                let moving = self.match_scan(target, &sparse, predicted, w);
                 if uses_odometry && odom.is_some() {
                     let standing = self.match_scan(target, &sparse, last, w);
                     if standing.score >= moving.score {
@@ -788,7 +828,11 @@ impl Slam {
             // The node's pose guessed in the submap grid's (local) coordinates.
             let guess = s.local * (submap_global.inverse() * node_global);
             let window = Window {
-                linear_m: LOOP_WINDOW_M,
+                linear_m: if self.fits_surfaces(node.sparse) {
+                    LOOP_WINDOW_SPARSE_M
+                } else {
+                    LOOP_WINDOW_M
+                },
                 angular_rad: LOOP_WINDOW_DEG.to_radians(),
             };
             let sparse = adaptive_filter(&node.points);
