@@ -195,7 +195,9 @@ const VELOCITY_WINDOW: usize = 10;
 /// odometry already does their work (heatmap APE with the surface fit there: flat 2.7 →
 /// 5.5, lab 5.2 → 7.0 cm). The scan-to-scan prediction, last, made seeds 0 / 1 / 2: hallway
 /// 6.1 / 4.7 / 3.0, office 2.4 / 4.9 / 1.1, flat 4.3 / 5.8 / 7.7, loop 2.9 / 4.1 / 2.8, lab
-/// 23.2 / 9.2 / 18.7 (sums over seeds 0–11 in [`crate::scan_to_scan`]).
+/// 23.2 / 9.2 / 18.7 (sums over seeds 0–11 in [`crate::scan_to_scan`]); the rotation search
+/// ([`ROTATION_SEARCH_DEG`]) and the closure window after it: hallway 6.1 / 3.0 / 3.2, office
+/// 3.6 / 4.1 / 3.7, flat 2.5 / 2.9 / 2.8, loop 6.8 / 4.5 / 19.4, lab 4.3 / 13.3 / 8.1.
 const SPARSE_MOTION_TIME_S: f64 = 0.5;
 /// Returns of one surface closer than this are joined before insertion ([`densify`]), so a
 /// heatmap's one-return-per-column scans mark whole walls (at 5 m and grazing incidence the
@@ -232,10 +234,11 @@ const LOOP_WINDOW_M: f64 = 2.0;
 const LOOP_WINDOW_DEG: f64 = 25.0;
 /// ... and for a sparse scan without odometry. Its 100°/5 m view, mostly one wall along the
 /// way, aliases a metre or more along that wall where an old submap holds only part of what
-/// it sees: on lab, heatmap seed 0, eleven closures 0.8–1.6 m off passed the score and the
-/// uniqueness test (the true pose put its points on the submap's unknown ground), and the
-/// graph bent 0.5 m towards them along t = 27–54 s, where the local estimate was within
-/// 0.18 m. The cost: a drift larger than this is no longer closed (see
+/// it sees: on lab, heatmap seed 0, 24 of the 127 closures passing the score and the
+/// uniqueness test were 0.7–1.6 m off (against the true pose of the node in its submap's
+/// frame), and the optimised poses were up to 0.74 m off over t = 27–54 s, where the local
+/// estimate was within 0.18 m; on flat seed 2, eleven were 1.2–1.3 m off. The cost: a drift
+/// larger than this is no longer closed (see
 /// [`ROTATION_SEARCH_DEG`] for what the two did together).
 const LOOP_WINDOW_SPARSE_M: f64 = 0.5;
 /// A sparse scan without odometry is first turned to the rotation within this of its
