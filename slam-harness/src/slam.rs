@@ -11,9 +11,10 @@
 //!    ([`crate::moving`]: where a scan 0.25–0.5 s earlier saw through) and is placed by a
 //!    match against the scan ten before it, both ways ([`crate::scan_to_scan`]);
 //! 3. refinement against the older of the two active submaps ([`crate::matcher`]), with the
-//!    prediction as prior (for a sparse scan without odometry, the prediction turned first to
-//!    the rotation within ±5° that fits the submap best, [`correlative::best_rotation`]) (weights 10 / 40; `full`: 1000 / 1000). If the result fits poorly
-//!    (mean probability < 0.35, as after a large unpredicted motion), a branch-and-bound
+//!    prediction as prior (weights 10 / 40; `full`: 1000 / 1000); a sparse scan without
+//!    odometry is first turned to the rotation within ±5° of its prediction that fits the
+//!    submap best ([`correlative::best_rotation`]). If the result fits poorly (mean
+//!    probability < 0.35, as after a large unpredicted motion), a branch-and-bound
 //!    search (±0.5 m, ±20°; ±0.15 m for a sparse scan without odometry) seeds a second
 //!    refinement, kept if it fits clearly better (+0.1).
 //!    In `weighted` mode a sparse scan still fitting poorly (< 0.45, and 0.1 under the
@@ -238,8 +239,8 @@ const LOOP_WINDOW_DEG: f64 = 25.0;
 /// uniqueness test were 0.7–1.6 m off (against the true pose of the node in its submap's
 /// frame), and the optimised poses were up to 0.74 m off over t = 27–54 s, where the local
 /// estimate was within 0.18 m; on flat seed 2, eleven were 1.2–1.3 m off. The cost: a drift
-/// larger than this is no longer closed (see
-/// [`ROTATION_SEARCH_DEG`] for what the two did together).
+/// larger than this is no longer closed (see [`ROTATION_SEARCH_DEG`] for what the two did
+/// together).
 const LOOP_WINDOW_SPARSE_M: f64 = 0.5;
 /// A sparse scan without odometry is first turned to the rotation within this of its
 /// prediction that fits its submap's surfaces best ([`correlative::best_rotation`]), at
@@ -253,7 +254,7 @@ const LOOP_WINDOW_SPARSE_M: f64 = 0.5;
 /// → 146.2; lab over the twelve seeds 168.7 → 121.1; runs at or under 8 cm 48 → 52 of 60
 /// (lab 1 → 5 of 12; loop seed 2 went 2.8 → 19.4). Taking the best-scoring rotation outright,
 /// without [`correlative::best_rotation`]'s preference for the prediction among equals:
-/// 159.8 / 134.6, but 49 runs within 8 cm; the search without the window: 188.2 (seeds 0–5);
+/// 159.8 / 134.6, but 49 runs within 8 cm; that search without the window: 188.2 (seeds 0–5);
 /// a translation search of ±0.05 m with it: 501.6 (along a corridor's walls the best cell is
 /// arbitrary, and the prior then holds the scan there).
 const ROTATION_SEARCH_DEG: f64 = 5.0;
