@@ -313,6 +313,34 @@ mod tests {
     }
 
     #[test]
+    fn of_rotations_that_fit_alike_the_search_keeps_the_prediction() {
+        // A ring of wall around the sensor fits every rotation alike (up to the cells' grain).
+        let ring: Vec<DVec2> = (0..360)
+            .map(|i| DVec2::from_angle((i as f64).to_radians()) * 2.0)
+            .collect();
+        let mut g = ProbabilityGrid::new(0.05, DVec2::ZERO);
+        for _ in 0..30 {
+            g.insert(DVec2::ZERO, &ring);
+        }
+        let scan: Vec<DVec2> = ring.iter().step_by(3).copied().collect();
+        let predicted = Pose2::new(0.0, 0.0, 0.3);
+        let found = best_rotation(
+            &g,
+            &scan,
+            predicted,
+            5f64.to_radians(),
+            0.25f64.to_radians(),
+        );
+        // Within the grain (taking the best score outright picks 2.25° away).
+        assert_eq!(found.translation(), predicted.translation());
+        assert!(
+            (found.theta_rad - predicted.theta_rad).abs() <= 0.6f64.to_radians(),
+            "{:?}",
+            found
+        );
+    }
+
+    #[test]
     fn branch_and_bound_finds_a_large_offset_exhaustive_search_would() {
         let (g, pts) = crate::matcher::tests::room();
         let pre = Precomputed::new(&g, 6);
