@@ -251,8 +251,9 @@ pub fn best_rotation(
 /// Rotation-search scores within this of the best count as equally good.
 const ROTATION_TIE: f64 = 0.01;
 
+/// `pose` turned by `dtheta_rad` about its own origin.
 fn rotated(pose: Pose2, dtheta_rad: f64) -> Pose2 {
-    Pose2::new(pose.x_m, pose.y_m, pose.theta_rad + dtheta_rad)
+    pose * Pose2::new(0.0, 0.0, dtheta_rad)
 }
 
 #[cfg(test)]
