@@ -203,7 +203,7 @@ pub fn search(
 /// (sensor frame) best fit `grid`'s surfaces ([`ProbabilityGrid::interpolate_surfaces`]),
 /// its translation kept: the angular half of Cartographer's real-time correlative scan
 /// matcher (`use_online_correlative_scan_matching`, recommended there without an IMU); of
-/// the rotations that fit as well as the best (within `ROTATION_TIE`, 0.01), the one nearest
+/// the rotations that fit as well as the best (within [`ROTATION_TIE`]), the one nearest
 /// the prediction.
 /// Refinement from a prediction that missed a turn, with its prior there, stops part of the
 /// way (a hundred returns weigh little against the prior), so a turn that starts between two
@@ -216,45 +216,89 @@ pub fn best_rotation(
     window_rad: f64,
     step_rad: f64,
 ) -> Pose2 {
+    let steps = (window_rad / step_rad).round() as i64;
+    let candidates = (-steps..=steps).map(|i| {
+        let turn_rad = i as f64 * step_rad;
+        (turn_rad.abs(), predicted * Pose2::new(0.0, 0.0, turn_rad))
+    });
+    nearest_of_the_best(grid, points, predicted, candidates, ROTATION_TIE)
+}
+
+/// The translation of `predicted` within `radius_m` (a disc, on a grid of `step_m`) at
+/// which `points` (sensor frame) best fit `grid`'s surfaces, its rotation kept: the linear
+/// half of the real-time correlative matcher ([`best_rotation`]; Cartographer searches
+/// 0.1 m and 20° jointly by default); of the offsets that fit as well as the best (within
+/// [`TRANSLATION_TIE`]), the one nearest the prediction.
+/// Refinement reads the surfaces by bicubic interpolation of the cells, so a surface pulls a
+/// return only within about a cell of it, and a sparse scan's returns that land on unknown
+/// ground are left out of it. Where the view holds a long wall and only a few returns on
+/// anything across it, a prediction a few centimetres off along the wall puts those few in
+/// free or unknown space, refinement keeps the prediction, and the constant-velocity model
+/// carries the error on. The search counts those returns wherever they land.
+pub fn best_translation(
+    grid: &ProbabilityGrid,
+    points: &[DVec2],
+    predicted: Pose2,
+    radius_m: f64,
+    step_m: f64,
+) -> Pose2 {
+    let steps = (radius_m / step_m).floor() as i64;
+    let candidates = (-steps..=steps)
+        .flat_map(|i| (-steps..=steps).map(move |j| DVec2::new(i as f64, j as f64) * step_m))
+        .filter(|offset| offset.length() <= radius_m + 1e-9)
+        .map(|offset| {
+            let t = predicted.translation() + offset;
+            (offset.length(), Pose2::new(t.x, t.y, predicted.theta_rad))
+        });
+    nearest_of_the_best(grid, points, predicted, candidates, TRANSLATION_TIE)
+}
+
+/// Of `candidates` (each with its distance from `predicted`), the nearest of those at which
+/// `points` fit `grid`'s surfaces within `tie` of the best: where the surfaces' cells hold
+/// the points over a range of poses (along a wall, within its cells), all of them fit alike,
+/// and taking the best outright would pick among them by the cells' grain. `predicted`
+/// itself when there are no points.
+fn nearest_of_the_best(
+    grid: &ProbabilityGrid,
+    points: &[DVec2],
+    predicted: Pose2,
+    candidates: impl Iterator<Item = (f64, Pose2)>,
+    tie: f64,
+) -> Pose2 {
     if points.is_empty() {
         return predicted;
     }
-    let steps = (window_rad / step_rad).round() as i64;
-    let scored: Vec<(i64, f64)> = (-steps..=steps)
-        .map(|i| {
-            let candidate = rotated(predicted, i as f64 * step_rad);
-            let sum: f64 = points
-                .iter()
-                .map(|&p| {
-                    grid.interpolate_surfaces(candidate.transform_point(p))
-                        .0
-                        .clamp(0.0, 1.0)
-                })
-                .sum();
-            (i, sum / points.len() as f64)
-        })
-        .collect();
+    let fit = |pose: Pose2| {
+        points
+            .iter()
+            .map(|&p| {
+                grid.interpolate_surfaces(pose.transform_point(p))
+                    .0
+                    .clamp(0.0, 1.0)
+            })
+            .sum::<f64>()
+            / points.len() as f64
+    };
+    let scored: Vec<(f64, Pose2, f64)> = candidates.map(|(d, pose)| (d, pose, fit(pose))).collect();
     let best = scored
         .iter()
-        .map(|&(_, s)| s)
+        .map(|&(_, _, s)| s)
         .fold(f64::NEG_INFINITY, f64::max);
-    // Where the surfaces' cells hold the points over a range of rotations, all of them fit
-    // alike: the one nearest the prediction is taken.
-    let nearest = scored
+    scored
         .iter()
-        .filter(|&&(_, s)| s >= best - ROTATION_TIE)
-        .min_by_key(|&&(i, _)| i.abs())
-        .map_or(0, |&(i, _)| i);
-    rotated(predicted, nearest as f64 * step_rad)
+        .filter(|&&(_, _, s)| s >= best - tie)
+        .min_by(|a, b| a.0.total_cmp(&b.0))
+        .map_or(predicted, |&(_, pose, _)| pose)
 }
 
 /// Rotation-search scores within this of the best count as equally good.
 const ROTATION_TIE: f64 = 0.01;
 
-/// `pose` turned by `dtheta_rad` about its own origin.
-fn rotated(pose: Pose2, dtheta_rad: f64) -> Pose2 {
-    pose * Pose2::new(0.0, 0.0, dtheta_rad)
-}
+/// Translation-search scores within this of the best count as equally good. A return moving
+/// on or off a surface changes the score of a scan of n returns by (0.97 − 0.5) / n, so at
+/// n = 100 this is four returns. The heatmap runs with ties of 0.01, 0.015 and 0.025 missed
+/// 8 cm more often (`slam`'s `TRANSLATION_SEARCH_M`).
+const TRANSLATION_TIE: f64 = 0.02;
 
 #[cfg(test)]
 mod tests {
@@ -339,6 +383,83 @@ mod tests {
             "{:?}",
             found
         );
+    }
+
+    #[test]
+    fn the_translation_search_puts_returns_back_on_surfaces_beyond_refinements_reach() {
+        let (g, pts) = crate::matcher::tests::room();
+        let w = crate::matcher::MatchWeights {
+            translation: 1.0,
+            rotation: 1.0,
+            surfaces_only: true,
+            ..Default::default()
+        };
+        // The sensor is really at the origin; the prediction is 15 cm off, three cells, where
+        // no surface pulls the returns: refined from it, with the prior there, the scan stays.
+        let predicted = Pose2::new(0.12, -0.09, 0.0);
+        let refined = crate::matcher::refine(&g, &pts, predicted, predicted, w);
+        assert!(
+            refined.pose.translation().length() > 0.1,
+            "{:?}",
+            refined.pose
+        );
+        // The search lands within a cell of the truth, and refinement from there, the prior
+        // with it, reaches the map's optimum (within half a cell of the truth: the returns
+        // sit at cell centres).
+        let optimum = crate::matcher::refine(
+            &g,
+            &pts,
+            Pose2::IDENTITY,
+            Pose2::IDENTITY,
+            crate::matcher::MatchWeights {
+                surfaces_only: true,
+                ..crate::matcher::MatchWeights::WITHOUT_PRIOR
+            },
+        )
+        .pose;
+        let found = best_translation(&g, &pts, predicted, 0.15, 0.025);
+        assert!(found.translation().length() < 0.03, "{:?}", found);
+        assert_eq!(found.theta_rad, predicted.theta_rad);
+        let refined = crate::matcher::refine(&g, &pts, found, found, w);
+        assert!(
+            (optimum.inverse() * refined.pose).translation().length() < 0.01,
+            "{:?} against {:?}",
+            refined.pose,
+            optimum
+        );
+        // A prediction at the map's optimum is kept; beyond the radius nothing is found.
+        assert_eq!(best_translation(&g, &pts, optimum, 0.15, 0.025), optimum);
+        let far = Pose2::new(0.3, 0.0, 0.0);
+        let found = best_translation(&g, &pts, far, 0.15, 0.025);
+        assert!(found.x_m >= 0.15 - 1e-9, "{:?}", found);
+        assert_eq!(best_translation(&g, &[], predicted, 0.15, 0.025), predicted);
+    }
+
+    #[test]
+    fn along_a_corridor_the_translation_search_keeps_the_prediction() {
+        // Two walls, slightly slanted so that their cells step from row to row: along them
+        // every offset fits alike, up to the cells' grain; across them one offset fits.
+        let wall = |y0: f64| {
+            (0..300).map(move |i| {
+                let x = -6.0 + i as f64 * 0.04;
+                DVec2::new(x, y0 + 0.006 * x)
+            })
+        };
+        let walls: Vec<DVec2> = wall(1.0).chain(wall(-1.0)).collect();
+        let mut g = ProbabilityGrid::new(0.05, DVec2::ZERO);
+        for _ in 0..30 {
+            g.insert(DVec2::ZERO, &walls);
+        }
+        let scan: Vec<DVec2> = walls
+            .iter()
+            .filter(|p| (-2.0..4.0).contains(&p.x))
+            .step_by(3)
+            .copied()
+            .collect();
+        let predicted = Pose2::new(0.1, 0.06, 0.0);
+        let found = best_translation(&g, &scan, predicted, 0.15, 0.025);
+        assert!(found.y_m.abs() <= 0.02, "{:?}", found);
+        assert!((found.x_m - predicted.x_m).abs() <= 0.03, "{:?}", found);
     }
 
     #[test]

@@ -13,7 +13,8 @@
 //! 3. refinement against the older of the two active submaps ([`crate::matcher`]), with the
 //!    prediction as prior (weights 10 / 40; `full`: 1000 / 1000); a sparse scan without
 //!    odometry is first turned to the rotation within ±5° of its prediction that fits the
-//!    submap best ([`correlative::best_rotation`]). If the result fits poorly (mean
+//!    submap best ([`correlative::best_rotation`]), then moved to the translation within
+//!    0.2 m that does ([`correlative::best_translation`]). If the result fits poorly (mean
 //!    probability < 0.35, as after a large unpredicted motion), a branch-and-bound
 //!    search (±0.5 m, ±20°; ±0.15 m for a sparse scan without odometry) seeds a second
 //!    refinement, kept if it fits clearly better (+0.1).
@@ -255,10 +256,29 @@ const LOOP_WINDOW_SPARSE_M: f64 = 0.5;
 /// (lab 1 → 5 of 12; loop seed 2 went 2.8 → 19.4). Taking the best-scoring rotation outright,
 /// without [`correlative::best_rotation`]'s preference for the prediction among equals:
 /// 159.8 / 134.6, but 49 runs within 8 cm; that search without the window: 188.2 (seeds 0–5);
-/// a translation search of ±0.05 m with it: 501.6 (along a corridor's walls the best cell is
-/// arbitrary, and the prior then holds the scan there).
+/// a translation search of ±0.05 m with it, best cell taken outright: 501.6 (along a
+/// corridor's walls the best cell is arbitrary, and the prior then holds the scan there; with
+/// the preference for the prediction, see [`TRANSLATION_SEARCH_M`]).
 const ROTATION_SEARCH_DEG: f64 = 5.0;
 const ROTATION_SEARCH_STEP_DEG: f64 = 0.25;
+/// ... and then moved to the translation within this of the turned prediction that fits
+/// best ([`correlative::best_translation`]), on a grid of [`TRANSLATION_SEARCH_STEP_M`],
+/// then refined from there. On lab, heatmap seed 11, the robot stands for the person
+/// crossing its path (t ≈ 54.7–55.3 s), then drives off west along the north wall; its view
+/// holds the wall, two or three returns on the machine's slanted face and the bench's corner.
+/// Each scan landed 0–2.3 cm past its prediction along the wall, where those few returns lie
+/// off their surfaces (a cell or more) or on unknown ground, the constant-velocity model
+/// carried each kick on, and the estimate went 0.36 m east while the robot went 0.44 m west
+/// (refinement moved no scan more than 2.3 cm from its prediction: it had nothing to pull).
+/// Heatmap APE with `--odometry none` over the five worlds, seeds 0–23 (120 runs, cm; the
+/// rotation search alone → with this): 629.7 → 487.5, runs at or under 8 cm 102 → 114 (lab
+/// 9 → 21 of 24, loop 22 → 24, hallway 23 → 21, flat and office 24 both); lab seed 11 21.9 →
+/// 7.2. Radius 0.15 m: 509.2, 113 within 8 cm; that with a tie of 0.025 instead of 0.02:
+/// 523.9, 110. Radius 0.1 m, seeds 0–11: ties 0.015 / 0.02 / 0.025 gave 55 / 58 / 55 of 60
+/// within 8 cm, and 0.01 made hallway and office worse (seeds 0–5: 50.2 and 43.1 against
+/// 22.5 and 24.5); a 0.05 m step there: 260.3 against 254.1.
+const TRANSLATION_SEARCH_M: f64 = 0.2;
+const TRANSLATION_SEARCH_STEP_M: f64 = 0.025;
 const OPTIMIZE_EVERY: usize = 30;
 /// Constraint weights of Cartographer's 2D optimisation problem (`matcher_*` for
 /// intra-submap, `loop_closure_*` for loop closures, Huber scale 1e1).
@@ -611,15 +631,23 @@ impl Slam {
             }
             None => {
                 let w = self.velocity_weights(sparse_scan);
-                // A sparse scan without odometry first takes the rotation that fits best
-                // (`ROTATION_SEARCH_DEG`).
+                // A sparse scan without odometry first takes the rotation, then the
+                // translation, that fits best (`ROTATION_SEARCH_DEG`, `TRANSLATION_SEARCH_M`).
                 let predicted = if sparse_without_odometry {
-                    correlative::best_rotation(
-                        &self.submaps[target].grid,
+                    let grid = &self.submaps[target].grid;
+                    let turned = correlative::best_rotation(
+                        grid,
                         &sparse,
                         velocity_prediction,
                         ROTATION_SEARCH_DEG.to_radians(),
                         ROTATION_SEARCH_STEP_DEG.to_radians(),
+                    );
+                    correlative::best_translation(
+                        grid,
+                        &sparse,
+                        turned,
+                        TRANSLATION_SEARCH_M,
+                        TRANSLATION_SEARCH_STEP_M,
                     )
                 } else {
                     velocity_prediction
