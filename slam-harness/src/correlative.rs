@@ -203,7 +203,7 @@ pub fn search(
 /// (sensor frame) best fit `grid`'s surfaces ([`ProbabilityGrid::interpolate_surfaces`]),
 /// its translation kept: the angular half of Cartographer's real-time correlative scan
 /// matcher (`use_online_correlative_scan_matching`, recommended there without an IMU); of
-/// the rotations that fit as well as the best (within [`ROTATION_TIE`]), the one nearest
+/// the rotations that fit as well as the best (within `ROTATION_TIE`, 0.01), the one nearest
 /// the prediction.
 /// Refinement from a prediction that missed a turn, with its prior there, stops part of the
 /// way (a hundred returns weigh little against the prior), so a turn that starts between two
@@ -228,7 +228,7 @@ pub fn best_rotation(
 /// which `points` (sensor frame) best fit `grid`'s surfaces, its rotation kept: the linear
 /// half of the real-time correlative matcher ([`best_rotation`]; Cartographer searches
 /// 0.1 m and 20° jointly by default); of the offsets that fit as well as the best (within
-/// [`TRANSLATION_TIE`]), the one nearest the prediction.
+/// `TRANSLATION_TIE`, 0.02), the one nearest the prediction.
 /// Refinement reads the surfaces by bicubic interpolation of the cells, so a surface pulls a
 /// return only within about a cell of it, and a sparse scan's returns that land on unknown
 /// ground are left out of it. Where the view holds a long wall and only a few returns on
