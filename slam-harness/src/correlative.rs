@@ -304,6 +304,15 @@ const TRANSLATION_TIE: f64 = 0.02;
 mod tests {
     use super::*;
 
+    /// Where `points` fit `grid`'s surfaces best near the origin, refined without a prior.
+    fn optimum_of(grid: &ProbabilityGrid, points: &[DVec2]) -> Pose2 {
+        let free = crate::matcher::MatchWeights {
+            surfaces_only: true,
+            ..crate::matcher::MatchWeights::WITHOUT_PRIOR
+        };
+        crate::matcher::refine(grid, points, Pose2::IDENTITY, Pose2::IDENTITY, free).pose
+    }
+
     #[test]
     fn the_rotation_search_finds_a_turn_that_the_prior_holds_refinement_from() {
         let (g, pts) = crate::matcher::tests::room();
@@ -341,17 +350,7 @@ mod tests {
             refined.pose
         );
         // A prediction at the map's optimum is kept.
-        let optimum = crate::matcher::refine(
-            &g,
-            &pts,
-            Pose2::IDENTITY,
-            Pose2::IDENTITY,
-            crate::matcher::MatchWeights {
-                surfaces_only: true,
-                ..crate::matcher::MatchWeights::WITHOUT_PRIOR
-            },
-        )
-        .pose;
+        let optimum = optimum_of(&g, &pts);
         let kept = best_rotation(&g, &pts, optimum, 10f64.to_radians(), 0.25f64.to_radians());
         assert_eq!(kept, optimum);
         assert_eq!(best_rotation(&g, &[], predicted, 0.1, 0.01), predicted);
@@ -406,17 +405,7 @@ mod tests {
         // The search lands within a cell of the truth, and refinement from there, the prior
         // with it, reaches the map's optimum (within half a cell of the truth: the returns
         // sit at cell centres).
-        let optimum = crate::matcher::refine(
-            &g,
-            &pts,
-            Pose2::IDENTITY,
-            Pose2::IDENTITY,
-            crate::matcher::MatchWeights {
-                surfaces_only: true,
-                ..crate::matcher::MatchWeights::WITHOUT_PRIOR
-            },
-        )
-        .pose;
+        let optimum = optimum_of(&g, &pts);
         let found = best_translation(&g, &pts, predicted, 0.15, 0.025);
         assert!(found.translation().length() < 0.03, "{:?}", found);
         assert_eq!(found.theta_rad, predicted.theta_rad);
