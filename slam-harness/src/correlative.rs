@@ -304,6 +304,15 @@ const TRANSLATION_TIE: f64 = 0.02;
 mod tests {
     use super::*;
 
+    /// A sparse scan's weights without odometry (`PRIOR_NONE_SPARSE` = 1).
+    const SPARSE_WITHOUT_ODOMETRY: crate::matcher::MatchWeights = crate::matcher::MatchWeights {
+        occupied: 1.0,
+        translation: 1.0,
+        rotation: 1.0,
+        degeneracy_ratio: 0.0,
+        surfaces_only: true,
+    };
+
     /// Where `points` fit `grid`'s surfaces best near the origin, refined without a prior.
     fn optimum_of(grid: &ProbabilityGrid, points: &[DVec2]) -> Pose2 {
         let free = crate::matcher::MatchWeights {
@@ -316,13 +325,7 @@ mod tests {
     #[test]
     fn the_rotation_search_finds_a_turn_that_the_prior_holds_refinement_from() {
         let (g, pts) = crate::matcher::tests::room();
-        // A sparse scan's weights without odometry (`PRIOR_NONE_SPARSE` = 1).
-        let w = crate::matcher::MatchWeights {
-            translation: 1.0,
-            rotation: 1.0,
-            surfaces_only: true,
-            ..Default::default()
-        };
+        let w = SPARSE_WITHOUT_ODOMETRY;
         // The sensor is really at the origin; the prediction missed an 8° turn. Refined from
         // it, with the prior there, the scan stops short of the turn.
         let predicted = Pose2::new(0.0, 0.0, 8f64.to_radians());
@@ -387,12 +390,7 @@ mod tests {
     #[test]
     fn the_translation_search_puts_returns_back_on_surfaces_beyond_refinements_reach() {
         let (g, pts) = crate::matcher::tests::room();
-        let w = crate::matcher::MatchWeights {
-            translation: 1.0,
-            rotation: 1.0,
-            surfaces_only: true,
-            ..Default::default()
-        };
+        let w = SPARSE_WITHOUT_ODOMETRY;
         // The sensor is really at the origin; the prediction is 15 cm off, three cells, where
         // no surface pulls the returns: refined from it, with the prior there, the scan stays.
         let predicted = Pose2::new(0.12, -0.09, 0.0);
