@@ -839,10 +839,20 @@ impl Slam {
             LOOP_MIN_SCORE
         };
         // Sparse scans without odometry fit surfaces here too, as in local matching.
+        let surfaces_only = self.fits_surfaces(node.sparse);
         let free = MatchWeights {
-            surfaces_only: self.fits_surfaces(node.sparse),
+            surfaces_only,
             ..MatchWeights::WITHOUT_PRIOR
         };
+        let window = Window {
+            linear_m: if surfaces_only {
+                LOOP_WINDOW_SPARSE_M
+            } else {
+                LOOP_WINDOW_M
+            },
+            angular_rad: LOOP_WINDOW_DEG.to_radians(),
+        };
+        let sparse = adaptive_filter(&node.points);
         let mut found = Vec::new();
         for (k, s) in self.submaps.iter().enumerate() {
             let Some(pre) = &s.precomputed else { continue };
@@ -859,15 +869,6 @@ impl Slam {
             }
             // The node's pose guessed in the submap grid's (local) coordinates.
             let guess = s.local * (submap_global.inverse() * node_global);
-            let window = Window {
-                linear_m: if self.fits_surfaces(node.sparse) {
-                    LOOP_WINDOW_SPARSE_M
-                } else {
-                    LOOP_WINDOW_M
-                },
-                angular_rad: LOOP_WINDOW_DEG.to_radians(),
-            };
-            let sparse = adaptive_filter(&node.points);
             let Some(m) = correlative::search(pre, &sparse, guess, window, min_score) else {
                 continue;
             };
