@@ -32,6 +32,14 @@ pub const HEATMAP_THRESHOLD: f32 = 0.35;
 
 /// Points of a heatmap: per azimuth column, the strongest cell if it exceeds `threshold`,
 /// its range refined to a fraction of a bin by the parabola through it and its neighbours.
+/// That parabola reads a lone Gaussian spot (σ 0.6 bins, as the LiDAR heatmap renders a
+/// return) up to an eighth of a bin towards the cell's centre (an offset of 0.3 bins as
+/// 0.18, 5 mm on the default grid); the parabola through the logarithms reads it exactly.
+/// Tried and not kept: heatmap APE with `--odometry none` over the five worlds, seeds 0–23,
+/// went 487.6 → 520.4 cm and runs within 8 cm 114 → 109 of 120 (office 94.6 → 125.0, lab
+/// 137.1 → 121.8). A column does not hold one spot: its peak is the upper envelope of the
+/// spots of the beams in and beside it (0.25° beams, 0.78° columns), at different ranges
+/// along an oblique wall, where neither fit is exact.
 pub fn points_of_heatmap(h: &Heatmap, threshold: f32) -> Vec<DVec2> {
     let g = h.grid;
     let (rows, cols) = (g.range_bins as usize, g.azimuth_bins as usize);

@@ -164,6 +164,12 @@ const PRIOR_WEIGHTED: f64 = 1.0;
 const DEGENERACY_RATIO: f64 = 0.1;
 /// Matched poses the constant-velocity prediction averages over (a quarter second at 40 Hz):
 /// differencing consecutive noisy poses would feed their noise back into the prediction.
+/// Tried for sparse scans without odometry and not kept (heatmap APE with `--odometry none`
+/// over the five worlds, seeds 0–23, 120 runs, summed as printed to 0.1 cm; with this:
+/// 487.6 cm, 114 runs within 8 cm): twenty poses, 510.4 cm and 114 (lab's misses 3 → 0,
+/// office's 0 → 4, hallway's 3 → 2); the unicycle's speed and turn rate fitted by least
+/// squares to all ten poses instead of from the first and the last (which halves the share
+/// of the newest pose's error in the velocity), 511.3 cm and 111.
 const VELOCITY_WINDOW: usize = 10;
 /// With no odometry, a sparse scan (a 100° / 5 m heatmap's hundred returns) sees one wall or
 /// a corridor often enough that the prediction alone fixes the pose along it, and is handled
