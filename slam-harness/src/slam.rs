@@ -169,7 +169,10 @@ const DEGENERACY_RATIO: f64 = 0.1;
 /// 487.6 cm, 114 runs within 8 cm): twenty poses, 510.4 cm and 114 (lab's misses 3 → 0,
 /// office's 0 → 4, hallway's 3 → 2); the unicycle's speed and turn rate fitted by least
 /// squares to all ten poses instead of from the first and the last (which halves the share
-/// of the newest pose's error in the velocity), 511.3 cm and 111.
+/// of the newest pose's error in the velocity), 511.3 cm and 111; the unicycle's speed
+/// limited to change by at most 1 m/s² (a small base; the simulated one is capped at
+/// 0.8), 503.5 cm and 111 (five of this one's six misses within 8 cm, lab seed 21 16.2 →
+/// 4.1, but office 94.6 → 102.5 cm with three misses, hallway 126.2 → 145.8 with three).
 const VELOCITY_WINDOW: usize = 10;
 /// With no odometry, a sparse scan (a 100° / 5 m heatmap's hundred returns) sees one wall or
 /// a corridor often enough that the prediction alone fixes the pose along it, and is handled
@@ -206,6 +209,17 @@ const VELOCITY_WINDOW: usize = 10;
 /// 23.2 / 9.2 / 18.7 (sums over seeds 0–11 in [`crate::scan_to_scan`]); the rotation search
 /// ([`ROTATION_SEARCH_DEG`]) and the closure window after it: hallway 6.1 / 3.0 / 3.2, office
 /// 3.6 / 4.1 / 3.7, flat 2.5 / 2.9 / 2.8, loop 6.8 / 4.5 / 19.4, lab 4.3 / 13.3 / 8.1.
+///
+/// What still limits the hallway: its start. In 16 of 24 drives (seeds 0–23) the estimate
+/// falls 18–61 cm behind along the corridor, most of it by t = 1.5 s, and keeps that offset
+/// (seed 0: it ran back from 25 to 12 cm travelled over t = 0.8–1.4 s while the robot went
+/// from 28 to 56 cm); those drives have APE 3.6–9.5 cm and include all three above 8 cm,
+/// the other eight 2.8–4.7 cm. Only the two doorway edges, seen at grazing incidence 3–4 m
+/// ahead, fix the way there. Tried and not kept, on twenty drives (hallway seeds 0, 19, 20,
+/// 21, 23; office 0, 5, 13, 18, 22; flat 0, 1, 7, 12; lab 0, 1, 6, 16; loop 0, 1): a node
+/// every 0.25 s, hallway 40.3 → 17.9 cm (every drive ≤ 5.3) but lab 22.9 → 53.1; 0.25 s only
+/// for the first ten nodes, hallway 25.5, but lab seeds 1 and 6 6.1 / 6.3 → 16.1 / 17.3 cm
+/// (0.8 m off by t = 4 s, where the person paces beside the start; the cause not traced).
 const SPARSE_MOTION_TIME_S: f64 = 0.5;
 /// Returns of one surface closer than this are joined before insertion ([`densify`]), so a
 /// heatmap's one-return-per-column scans mark whole walls (at 5 m and grazing incidence the
