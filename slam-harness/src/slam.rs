@@ -218,8 +218,9 @@ const VELOCITY_WINDOW: usize = 10;
 /// ahead, fix the way there. Tried and not kept, on twenty drives (hallway seeds 0, 19, 20,
 /// 21, 23; office 0, 5, 13, 18, 22; flat 0, 1, 7, 12; lab 0, 1, 6, 16; loop 0, 1): a node
 /// every 0.25 s, hallway 40.3 → 17.9 cm (every drive ≤ 5.3) but lab 22.9 → 53.1; 0.25 s only
-/// for the first ten nodes, hallway 25.5, but lab seeds 1 and 6 6.1 / 6.3 → 16.1 / 17.3 cm
-/// (0.8 m off by t = 4 s, where the person paces beside the start; the cause not traced).
+/// for the first ten nodes, hallway 25.5, but lab seeds 1 and 6 6.1 / 6.3 → 16.1 / 17.3 cm:
+/// over t = 1.8–2.8 s both estimates ran ~1.4 m while the robot drove 0.5 m, as lab seed 21
+/// does here, following the person who walks the same way beside the start.
 const SPARSE_MOTION_TIME_S: f64 = 0.5;
 /// Returns of one surface closer than this are joined before insertion ([`densify`]), so a
 /// heatmap's one-return-per-column scans mark whole walls (at 5 m and grazing incidence the
