@@ -220,7 +220,8 @@ const VELOCITY_WINDOW: usize = 10;
 /// every 0.25 s, hallway 40.3 → 17.9 cm (every drive ≤ 5.3) but lab 22.9 → 53.1; 0.25 s only
 /// for the first ten nodes, hallway 25.5, but lab seeds 1 and 6 6.1 / 6.3 → 16.1 / 17.3 cm:
 /// over t = 1.8–2.8 s both estimates ran ~1.4 m while the robot drove 0.5 m, as lab seed 21
-/// does here, following the person who walks the same way beside the start.
+/// does here (traced there to following the person who walks the same way beside the
+/// start; not traced for these two).
 const SPARSE_MOTION_TIME_S: f64 = 0.5;
 /// Returns of one surface closer than this are joined before insertion ([`densify`]), so a
 /// heatmap's one-return-per-column scans mark whole walls (at 5 m and grazing incidence the
