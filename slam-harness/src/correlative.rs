@@ -235,21 +235,32 @@ pub fn best_rotation(
 /// anything across it, a prediction a few centimetres off along the wall puts those few in
 /// free or unknown space, refinement keeps the prediction, and the constant-velocity model
 /// carries the error on. The search counts those returns wherever they land.
+/// With `line` (a unit vector, grid frame) it searches only the offsets along it, every
+/// `step_m` within `radius_m`: the direction the scan fixes where it fixes nothing across it
+/// ([`crate::scan::fixed_direction`]), in which the search would otherwise pick among the
+/// offsets along the walls by the cells' grain.
 pub fn best_translation(
     grid: &ProbabilityGrid,
     points: &[DVec2],
     predicted: Pose2,
     radius_m: f64,
     step_m: f64,
+    line: Option<DVec2>,
 ) -> Pose2 {
     let steps = (radius_m / step_m).floor() as i64;
-    let candidates = (-steps..=steps)
-        .flat_map(|i| (-steps..=steps).map(move |j| DVec2::new(i as f64, j as f64) * step_m))
-        .filter(|offset| offset.length() <= radius_m + 1e-9)
-        .map(|offset| {
-            let t = predicted.translation() + offset;
-            (offset.length(), Pose2::new(t.x, t.y, predicted.theta_rad))
-        });
+    let offsets: Vec<DVec2> = match line {
+        Some(direction) => (-steps..=steps)
+            .map(|i| direction * (i as f64 * step_m))
+            .collect(),
+        None => (-steps..=steps)
+            .flat_map(|i| (-steps..=steps).map(move |j| DVec2::new(i as f64, j as f64) * step_m))
+            .filter(|offset| offset.length() <= radius_m + 1e-9)
+            .collect(),
+    };
+    let candidates = offsets.into_iter().map(|offset| {
+        let t = predicted.translation() + offset;
+        (offset.length(), Pose2::new(t.x, t.y, predicted.theta_rad))
+    });
     nearest_of_the_best(grid, points, predicted, candidates, TRANSLATION_TIE)
 }
 
@@ -404,7 +415,7 @@ mod tests {
         // with it, reaches the map's optimum (within half a cell of the truth: the returns
         // sit at cell centres).
         let optimum = optimum_of(&g, &pts);
-        let found = best_translation(&g, &pts, predicted, 0.15, 0.025);
+        let found = best_translation(&g, &pts, predicted, 0.15, 0.025, None);
         assert!(found.translation().length() < 0.03, "{:?}", found);
         assert_eq!(found.theta_rad, predicted.theta_rad);
         let refined = crate::matcher::refine(&g, &pts, found, found, w);
@@ -415,11 +426,17 @@ mod tests {
             optimum
         );
         // A prediction at the map's optimum is kept; beyond the radius nothing is found.
-        assert_eq!(best_translation(&g, &pts, optimum, 0.15, 0.025), optimum);
+        assert_eq!(
+            best_translation(&g, &pts, optimum, 0.15, 0.025, None),
+            optimum
+        );
         let far = Pose2::new(0.3, 0.0, 0.0);
-        let found = best_translation(&g, &pts, far, 0.15, 0.025);
+        let found = best_translation(&g, &pts, far, 0.15, 0.025, None);
         assert!(found.x_m >= 0.15 - 1e-9, "{:?}", found);
-        assert_eq!(best_translation(&g, &[], predicted, 0.15, 0.025), predicted);
+        assert_eq!(
+            best_translation(&g, &[], predicted, 0.15, 0.025, None),
+            predicted
+        );
     }
 
     #[test]
@@ -444,9 +461,42 @@ mod tests {
             .copied()
             .collect();
         let predicted = Pose2::new(0.1, 0.06, 0.0);
-        let found = best_translation(&g, &scan, predicted, 0.15, 0.025);
+        let found = best_translation(&g, &scan, predicted, 0.15, 0.025, None);
         assert!(found.y_m.abs() <= 0.02, "{:?}", found);
         assert!((found.x_m - predicted.x_m).abs() <= 0.03, "{:?}", found);
+    }
+
+    #[test]
+    fn searched_across_a_corridor_the_translation_search_ignores_the_walls_grain() {
+        // A corridor whose walls the map holds as a comb (hit for 0.25 m, unhit for the next
+        // 0.25 m: a young map's grain), and a scan from the origin whose returns lie on
+        // 0.1–0.35 m of every 0.5 m, 40 % of them in the comb's gaps.
+        let walls = |keep: &dyn Fn(f64) -> bool| -> Vec<DVec2> {
+            (0..300)
+                .map(|i| -6.0 + i as f64 * 0.04)
+                .filter(|&x| keep(x.rem_euclid(0.5)))
+                .flat_map(|x| [DVec2::new(x, 1.025), DVec2::new(x, -1.025)])
+                .collect()
+        };
+        let map = walls(&|phase| phase < 0.25);
+        let mut g = ProbabilityGrid::new(0.05, DVec2::ZERO);
+        for _ in 0..30 {
+            g.insert(DVec2::ZERO, &map);
+        }
+        let scan: Vec<DVec2> = walls(&|phase| (0.1..0.35).contains(&phase))
+            .into_iter()
+            .filter(|p| (-2.0..4.0).contains(&p.x))
+            .collect();
+        // The prediction is a cell off across the corridor and right along it. Over the disc
+        // the search moves the scan 0.1 m along the walls, onto the comb's teeth.
+        let predicted = Pose2::new(0.0, 0.05, 0.0);
+        let disc = best_translation(&g, &scan, predicted, 0.15, 0.025, None);
+        assert!(disc.x_m < -0.07, "{disc:?}");
+        // Across the corridor only, it keeps the way along and finds the walls.
+        let across = best_translation(&g, &scan, predicted, 0.15, 0.025, Some(DVec2::Y));
+        assert_eq!(across.x_m, predicted.x_m);
+        assert!(across.y_m.abs() < 0.013, "{across:?}");
+        assert_eq!(across.theta_rad, predicted.theta_rad);
     }
 
     #[test]

@@ -120,6 +120,67 @@ pub fn densify(points: &[DVec2], max_gap_m: f64, min_angle_rad: f64, step_m: f64
     out
 }
 
+/// Returns within this of a return make the surface around it ([`fixed_direction`]): on a
+/// wall at 5 m seen at grazing incidence, a 100° / 128-column heatmap's returns are
+/// ~0.25–0.3 m apart ([`densify`]), so a wall there still has a neighbour or two.
+const SURFACE_RADIUS_M: f64 = 0.4;
+/// A surface is flat when its returns' lesser principal variance is at most this fraction
+/// of the greater (a straight wall's range noise across it against its length along it).
+const FLATNESS: f64 = 0.05;
+
+/// Principal axes of a symmetric 2 × 2 matrix [[xx, xy], [xy, yy]]: its greater and lesser
+/// eigenvalues and the unit eigenvector of the greater.
+fn principal_axes(xx: f64, xy: f64, yy: f64) -> (f64, f64, DVec2) {
+    let mean = 0.5 * (xx + yy);
+    let spread = (0.25 * (xx - yy) * (xx - yy) + xy * xy).sqrt();
+    let major = DVec2::from_angle(0.5 * (2.0 * xy).atan2(xx - yy));
+    (mean + spread, mean - spread, major)
+}
+
+/// The direction (sensor frame, a unit vector) in which `points` fix a translation, when they fix
+/// the direction across it less than `ratio` as well — a corridor's walls fix the robot across the
+/// corridor and nothing along it; `None` when they fix both. Each return fixes the translation
+/// along its surface's normal n (the lesser principal axis of the returns within 0.4 m of it, where
+/// they make a flat surface: the lesser principal variance at most 5 % of the greater), and the
+/// scan by the information Σ n nᵀ (the point-to-line ICP's translational information); a return on
+/// no flat surface (a corner, a post, clutter) fixes both directions alike, ½ I, and one with fewer
+/// than two returns near it nothing. The ends of a wall (a doorway's edges) fix nothing here: seen
+/// at grazing incidence 3–4 m ahead, as the hallway's are at its start, a 100° / 128-column heatmap
+/// places them only to the ~0.2 m between its columns there.
+pub fn fixed_direction(points: &[DVec2], ratio: f64) -> Option<DVec2> {
+    let (mut ixx, mut ixy, mut iyy) = (0.0, 0.0, 0.0);
+    for &p in points {
+        let near: Vec<DVec2> = points
+            .iter()
+            .copied()
+            .filter(|q| q.distance(p) <= SURFACE_RADIUS_M)
+            .collect();
+        if near.len() < 3 {
+            continue;
+        }
+        let mean = near.iter().copied().sum::<DVec2>() / near.len() as f64;
+        let (mut sxx, mut sxy, mut syy) = (0.0, 0.0, 0.0);
+        for q in &near {
+            let d = *q - mean;
+            sxx += d.x * d.x;
+            sxy += d.x * d.y;
+            syy += d.y * d.y;
+        }
+        let (greater, lesser, along) = principal_axes(sxx, sxy, syy);
+        if greater > 0.0 && lesser <= FLATNESS * greater {
+            let n = along.perp();
+            ixx += n.x * n.x;
+            ixy += n.x * n.y;
+            iyy += n.y * n.y;
+        } else {
+            ixx += 0.5;
+            iyy += 0.5;
+        }
+    }
+    let (greater, lesser, fixed) = principal_axes(ixx, ixy, iyy);
+    (greater > 0.0 && lesser < ratio * greater).then_some(fixed)
+}
+
 /// Keeps one point per `cell_m` square cell (the one nearest the cell's centre), in a
 /// deterministic order — Cartographer's voxel filter in 2D.
 pub fn voxel_filter(points: &[DVec2], cell_m: f64) -> Vec<DVec2> {
@@ -184,6 +245,51 @@ mod tests {
             );
         }
         assert_eq!(&out[9..], &pts[1..]);
+    }
+
+    /// Returns 0.05 m apart along the segment from `a` to `b`.
+    fn segment(a: DVec2, b: DVec2) -> impl Iterator<Item = DVec2> {
+        let n = (a.distance(b) / 0.05).round() as usize;
+        (0..=n).map(move |i| a.lerp(b, i as f64 / n as f64))
+    }
+
+    #[test]
+    fn a_corridor_fixes_the_translation_only_across_it() {
+        // Two walls 1 m either side, slanted 30° in the sensor frame, with a doorway in one
+        // and a lone return far down the corridor.
+        let along = DVec2::from_angle(30f64.to_radians());
+        let across = along.perp();
+        let wall = |offset: f64, from: f64, to: f64| {
+            segment(across * offset + along * from, across * offset + along * to)
+        };
+        let mut corridor: Vec<DVec2> = wall(1.0, 0.5, 2.0)
+            .chain(wall(1.0, 3.0, 4.5))
+            .chain(wall(-1.0, 0.5, 4.5))
+            .collect();
+        corridor.push(along * 6.0);
+        let fixed = fixed_direction(&corridor, 0.04).expect("degenerate along the corridor");
+        assert!(fixed.dot(across).abs() > 0.999, "{fixed}");
+        // An end wall across the corridor fixes the way along it too.
+        let mut closed = corridor.clone();
+        closed.extend(segment(
+            along * 4.5 + across * 0.9,
+            along * 4.5 - across * 0.9,
+        ));
+        assert_eq!(fixed_direction(&closed, 0.04), None);
+        // So do a few returns on no flat surface (a post's six: ½ I each); one post against
+        // some 140 wall returns is below 4 %, five are above.
+        let post = |c: DVec2| (0..6).map(move |k| c + DVec2::from_angle(k as f64 * 0.5) * 0.1);
+        let mut with_posts = corridor.clone();
+        with_posts.extend(post(along * 2.5));
+        assert!(fixed_direction(&with_posts, 0.04).is_some());
+        with_posts.extend((0..4).flat_map(|k| post(along * (1.0 + k as f64))));
+        assert_eq!(fixed_direction(&with_posts, 0.04), None);
+        // Returns too far apart to make a surface count for nothing.
+        let sparse: Vec<DVec2> = (0..10)
+            .map(|k| DVec2::new(k as f64, 0.3 * k as f64))
+            .collect();
+        assert_eq!(fixed_direction(&sparse, 0.04), None);
+        assert_eq!(fixed_direction(&[], 0.04), None);
     }
 
     #[test]

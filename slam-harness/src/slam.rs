@@ -42,7 +42,7 @@ use crate::grid::ProbabilityGrid;
 use crate::matcher::{self, MatchWeights};
 use crate::moving::RecentScans;
 use crate::pose_graph::{Constraint, PoseGraph};
-use crate::scan::{Scan, densify, median_bearing_step_rad, voxel_filter};
+use crate::scan::{Scan, densify, fixed_direction, median_bearing_step_rad, voxel_filter};
 use crate::scan_to_scan::ScanToScan;
 use crate::trajectory::{Stamped, Trajectory};
 use glam::DVec2;
@@ -163,16 +163,16 @@ const PRIOR_WEIGHTED: f64 = 1.0;
 /// back on (`none`) it diverges, so it is off there.
 const DEGENERACY_RATIO: f64 = 0.1;
 /// Matched poses the constant-velocity prediction averages over (a quarter second at 40 Hz):
-/// differencing consecutive noisy poses would feed their noise back into the prediction.
-/// Tried for sparse scans without odometry and not kept (heatmap APE with `--odometry none`
-/// over the five worlds, seeds 0–23, 120 runs, summed as printed to 0.1 cm; with this:
-/// 487.6 cm, 114 runs within 8 cm): twenty poses, 510.4 cm and 114 (lab's misses 3 → 0,
-/// office's 0 → 4, hallway's 3 → 2); the unicycle's speed and turn rate fitted by least
-/// squares to all ten poses instead of from the first and the last (which halves the share
-/// of the newest pose's error in the velocity), 511.3 cm and 111; the unicycle's speed
-/// limited to change by at most 1 m/s² (a small base; the simulated one is capped at
-/// 0.8), 503.5 cm and 111 (five of this one's six misses within 8 cm, lab seed 21 16.2 →
-/// 4.1, but office 94.6 → 102.5 cm with three misses, hallway 126.2 → 145.8 with three).
+/// differencing consecutive noisy poses would feed their noise back into the prediction. Tried for
+/// sparse scans without odometry and not kept (heatmap APE with `--odometry none` over the five
+/// worlds, seeds 0–23, 120 runs, summed as printed to 0.1 cm; with this, before
+/// [`LINE_SEARCH_NODES`]: 487.6 cm, 114 runs within 8 cm): twenty poses, 510.4 cm and 114 (lab's
+/// misses 3 → 0, office's 0 → 4, hallway's 3 → 2); the unicycle's speed and turn rate fitted by
+/// least squares to all ten poses instead of from the first and the last (which halves the share of
+/// the newest pose's error in the velocity), 511.3 cm and 111; the unicycle's speed limited to
+/// change by at most 1 m/s² (a small base; the simulated one is capped at 0.8), 503.5 cm and 111
+/// (five of this one's six misses within 8 cm, lab seed 21 16.2 → 4.1, but office 94.6 → 102.5 cm
+/// with three misses, hallway 126.2 → 145.8 with three).
 const VELOCITY_WINDOW: usize = 10;
 /// With no odometry, a sparse scan (a 100° / 5 m heatmap's hundred returns) sees one wall or
 /// a corridor often enough that the prediction alone fixes the pose along it, and is handled
@@ -210,7 +210,8 @@ const VELOCITY_WINDOW: usize = 10;
 /// ([`ROTATION_SEARCH_DEG`]) and the closure window after it: hallway 6.1 / 3.0 / 3.2, office
 /// 3.6 / 4.1 / 3.7, flat 2.5 / 2.9 / 2.8, loop 6.8 / 4.5 / 19.4, lab 4.3 / 13.3 / 8.1.
 ///
-/// What still limits the hallway: its start. In 16 of 24 drives (seeds 0–23) the estimate
+/// What limited the hallway before [`LINE_SEARCH_NODES`]: its start. In 16 of 24 drives
+/// (seeds 0–23) the estimate
 /// falls 18–61 cm behind along the corridor, most of it by t = 1.5 s, and keeps that offset
 /// (seed 0: it ran back from 25 to 12 cm travelled over t = 0.8–1.4 s while the robot went
 /// from 28 to 56 cm); those drives have APE 3.6–9.5 cm and include all three above 8 cm,
@@ -221,7 +222,10 @@ const VELOCITY_WINDOW: usize = 10;
 /// for the first ten nodes, hallway 25.5, but lab seeds 1 and 6 6.1 / 6.3 → 16.1 / 17.3 cm:
 /// over t = 1.8–2.8 s both estimates ran ~1.4 m while the robot drove 0.5 m, as lab seed 21
 /// does here (traced there to following the person who walks the same way beside the
-/// start; not traced for these two).
+/// start; not traced for these two). On all 48 hallway and lab drives, 0.25 s for the first
+/// ten nodes: hallway 126.0 → 111.4 cm (21 of 24 within 8 cm, as before), lab 137.1 → 178.0
+/// (21 → 18). The start's mechanism, and what took most of it away, is at
+/// [`LINE_SEARCH_NODES`].
 const SPARSE_MOTION_TIME_S: f64 = 0.5;
 /// Returns of one surface closer than this are joined before insertion ([`densify`]), so a
 /// heatmap's one-return-per-column scans mark whole walls (at 5 m and grazing incidence the
@@ -301,6 +305,35 @@ const ROTATION_SEARCH_STEP_DEG: f64 = 0.25;
 /// 22.5 and 24.5); a 0.05 m step there: 260.3 against 254.1.
 const TRANSLATION_SEARCH_M: f64 = 0.2;
 const TRANSLATION_SEARCH_STEP_M: f64 = 0.025;
+/// While the map holds fewer nodes than this (its first ~3 s), a sparse scan that fixes one
+/// direction less than [`LINE_SEARCH_RATIO`] as well as the other
+/// ([`crate::scan::fixed_direction`]: a corridor's walls, and no surface across them) is
+/// searched for its translation only along the direction it fixes.
+/// On hallway, heatmap seed 19, the estimate kept pace with the robot to t = 0.8 s (28 cm),
+/// then the disc search moved two scans 0.8 and 5.5 cm back along the corridor: a map of
+/// four scans holds its walls as a comb of hit and missed cells (one hit and one miss put a
+/// cell below a surface, [`crate::grid::P_OCCUPIED`]), and along walls that fix nothing the
+/// search picks an offset by that grain (backwards: the newest part of a wall, at its
+/// frontier, is the most holed). The velocity estimate took the kicks in, and the estimate
+/// stood at 20 cm travelled while the robot drove on to 73 cm at t = 1.8 s; from there the
+/// two doorway edges fix the way (3–4 m ahead, the heatmap places them only to the ~0.2 m
+/// between its columns), and the 0.5 m offset stayed: APE 9.5 cm. With this 5.2 cm, the
+/// estimate within 11 cm of the robot along the corridor throughout the start. The ratio of
+/// that drive's scans is 0.0002–0.045 over its first 1.5 s and 0.043–0.13 over t = 1.6–2 s.
+/// Heatmap APE with `--odometry none`, seeds 0–23, 120 runs (cm, before → with this; sums
+/// of runs to 0.01 cm, 487.6 of runs to 0.1 cm): 487.6 → 474.9, within 8 cm 114 → 115:
+/// hallway 126.0 → 107.8, 21 → 23 of 24 (its one miss seed 21 at 8.7 cm); lab 137.1 →
+/// 142.9, 21 → 20 (misses seeds 9, 13, 18, 21 at 9.6, 8.6, 8.5, 16.2); office, flat and
+/// loop the same to 0.1 cm. Tried and not kept,
+/// hallway and lab only (263.1 cm before, 42 of 48 within 8 cm): the line search at any map
+/// age, ratio 0.04 / 0.02 / 0.01: 293.4 / 267.4 / 271.4 cm, 41 / 41 / 39 within 8 cm (0.04:
+/// hallway 105.7 cm, but lab 187.6, its seed 17 6.4 → 45.3: in lab's aisles the few returns
+/// on benches and machines across the walls fix the way along them, as on lab seed 11 at
+/// [`TRANSLATION_SEARCH_M`], and their faces are too short to count here); returns too
+/// sparse to make a surface counted as fixing both directions (½ I) rather than none, ratio
+/// 0.03, at any age: hallway 159.5 cm (a wall's far half, 3–5 m ahead, counted as clutter).
+const LINE_SEARCH_NODES: usize = 6;
+const LINE_SEARCH_RATIO: f64 = 0.04;
 const OPTIMIZE_EVERY: usize = 30;
 /// Constraint weights of Cartographer's 2D optimisation problem (`matcher_*` for
 /// intra-submap, `loop_closure_*` for loop closures, Huber scale 1e1).
@@ -664,12 +697,17 @@ impl Slam {
                         ROTATION_SEARCH_DEG.to_radians(),
                         ROTATION_SEARCH_STEP_DEG.to_radians(),
                     );
+                    let line = (self.nodes.len() < LINE_SEARCH_NODES)
+                        .then(|| fixed_direction(&sparse, LINE_SEARCH_RATIO))
+                        .flatten()
+                        .map(|d| DVec2::from_angle(turned.theta_rad).rotate(d));
                     correlative::best_translation(
                         grid,
                         &sparse,
                         turned,
                         TRANSLATION_SEARCH_M,
                         TRANSLATION_SEARCH_STEP_M,
+                        line,
                     )
                 } else {
                     velocity_prediction
