@@ -324,14 +324,15 @@ const TRANSLATION_SEARCH_STEP_M: f64 = 0.025;
 /// of runs to 0.01 cm, 487.6 of runs to 0.1 cm): 487.6 → 474.9, within 8 cm 114 → 115:
 /// hallway 126.0 → 107.8, 21 → 23 of 24 (its one miss seed 21 at 8.7 cm); lab 137.1 →
 /// 142.9, 21 → 20 (misses seeds 9, 13, 18, 21 at 9.6, 8.6, 8.5, 16.2); office, flat and
-/// loop the same to 0.1 cm. Tried and not kept,
-/// hallway and lab only (263.1 cm before, 42 of 48 within 8 cm): the line search at any map
-/// age, ratio 0.04 / 0.02 / 0.01: 293.4 / 267.4 / 271.4 cm, 41 / 41 / 39 within 8 cm (0.04:
-/// hallway 105.7 cm, but lab 187.6, its seed 17 6.4 → 45.3: in lab's aisles the few returns
-/// on benches and machines across the walls fix the way along them, as on lab seed 11 at
-/// [`TRANSLATION_SEARCH_M`], and their faces are too short to count here); returns too
-/// sparse to make a surface counted as fixing both directions (½ I) rather than none, ratio
-/// 0.03, at any age: hallway 159.5 cm (a wall's far half, 3–5 m ahead, counted as clutter).
+/// loop the same to 0.1 cm; with ten nodes, all 120 runs the same as with six. Tried and
+/// not kept, hallway and lab only (263.1 cm before, 42 of 48 within 8 cm): the line search
+/// at any map age, ratio 0.04 / 0.02 / 0.01: 293.4 / 267.4 / 271.4 cm, 41 / 41 / 39 within
+/// 8 cm (0.04: hallway 105.7 cm, but lab 187.6, its seed 17 6.4 → 45.3: in lab's aisles the
+/// few returns on benches and machines across the walls fix the way along them, as on lab
+/// seed 11 at [`TRANSLATION_SEARCH_M`], and their faces are too short to count here);
+/// returns too sparse to make a surface counted as fixing both directions (½ I) rather than
+/// none, ratio 0.03, at any age: hallway 159.5 cm (a wall's far half, 3–5 m ahead, counted
+/// as clutter).
 const LINE_SEARCH_NODES: usize = 6;
 const LINE_SEARCH_RATIO: f64 = 0.04;
 const OPTIMIZE_EVERY: usize = 30;
