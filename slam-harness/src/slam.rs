@@ -311,15 +311,16 @@ const TRANSLATION_SEARCH_STEP_M: f64 = 0.025;
 /// searched for its translation only along the direction it fixes.
 /// On hallway, heatmap seed 19, the estimate kept pace with the robot to t = 0.8 s (28 cm),
 /// then the disc search moved two scans 0.8 and 5.5 cm back along the corridor: a map of
-/// four scans holds its walls as a comb of hit and missed cells (one hit and one miss put a
+/// two scans holds its walls as a comb of hit and missed cells (one hit and one miss put a
 /// cell below a surface, [`crate::grid::P_OCCUPIED`]), and along walls that fix nothing the
 /// search picks an offset by that grain (backwards: the newest part of a wall, at its
 /// frontier, is the most holed). The velocity estimate took the kicks in, and the estimate
-/// stood at 20 cm travelled while the robot drove on to 73 cm at t = 1.8 s; from there the
-/// two doorway edges fix the way (3–4 m ahead, the heatmap places them only to the ~0.2 m
-/// between its columns), and the 0.5 m offset stayed: APE 9.5 cm. With this 5.2 cm, the
-/// estimate within 11 cm of the robot along the corridor throughout the start. The ratio of
-/// that drive's scans is 0.0002–0.045 over its first 1.5 s and 0.043–0.13 over t = 1.6–2 s.
+/// stayed at 15–22 cm travelled over t = 0.84–1.7 s while the robot drove from 26 to 68 cm;
+/// from there the two doorway edges fix the way (3–4 m ahead, the heatmap places them only
+/// to the ~0.2 m between its columns), and the 0.5 m offset stayed: APE 9.5 cm. With this
+/// 5.2 cm, the estimate within 11 cm of the robot along the corridor over its first 2 s.
+/// The ratio of that drive's scans is 0.0002–0.045 over its first 1.5 s and 0.043–0.13 over
+/// t = 1.6–2 s.
 /// Heatmap APE with `--odometry none`, seeds 0–23, 120 runs (cm, before → with this; sums
 /// of runs to 0.01 cm, 487.6 of runs to 0.1 cm): 487.6 → 474.9, within 8 cm 114 → 115:
 /// hallway 126.0 → 107.8, 21 → 23 of 24 (its one miss seed 21 at 8.7 cm); lab 137.1 →
