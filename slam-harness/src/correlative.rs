@@ -221,7 +221,7 @@ pub fn best_rotation(
         let turn_rad = i as f64 * step_rad;
         (turn_rad.abs(), predicted * Pose2::new(0.0, 0.0, turn_rad))
     });
-    nearest_of_the_best(grid, points, predicted, candidates, ROTATION_TIE)
+    nearest_of_the_best(grid, points, predicted, candidates, ROTATION_TIE).0
 }
 
 /// The translation of `predicted` within `radius_m` (a disc, on a grid of `step_m`) at
@@ -235,8 +235,9 @@ pub fn best_rotation(
 /// anything across it, a prediction a few centimetres off along the wall puts those few in
 /// free or unknown space, refinement keeps the prediction, and the constant-velocity model
 /// carries the error on. The search counts those returns wherever they land.
-/// With `line` (a unit vector, grid frame) it searches only the offsets along it, every
-/// `step_m` within `radius_m`: the direction the scan fixes where it fixes nothing across it
+/// With a [`Line`] it also searches the offsets along the line's direction alone, every
+/// `step_m` within `radius_m`, and keeps the best of those unless the disc's fits better by
+/// more than the line's margin: the direction the scan fixes where it fixes nothing across it
 /// ([`crate::scan::fixed_direction`]), in which the search would otherwise pick among the
 /// offsets along the walls by the cells' grain.
 pub fn best_translation(
@@ -245,23 +246,51 @@ pub fn best_translation(
     predicted: Pose2,
     radius_m: f64,
     step_m: f64,
-    line: Option<DVec2>,
+    line: Option<Line>,
 ) -> Pose2 {
     let steps = (radius_m / step_m).floor() as i64;
-    let offsets: Vec<DVec2> = match line {
-        Some(direction) => (-steps..=steps)
-            .map(|i| direction * (i as f64 * step_m))
-            .collect(),
-        None => (-steps..=steps)
-            .flat_map(|i| (-steps..=steps).map(move |j| DVec2::new(i as f64, j as f64) * step_m))
-            .filter(|offset| offset.length() <= radius_m + 1e-9)
-            .collect(),
+    let best_of = |offsets: Vec<DVec2>| {
+        let candidates = offsets.into_iter().map(|offset| {
+            let t = predicted.translation() + offset;
+            (offset.length(), Pose2::new(t.x, t.y, predicted.theta_rad))
+        });
+        nearest_of_the_best(grid, points, predicted, candidates, TRANSLATION_TIE)
     };
-    let candidates = offsets.into_iter().map(|offset| {
-        let t = predicted.translation() + offset;
-        (offset.length(), Pose2::new(t.x, t.y, predicted.theta_rad))
-    });
-    nearest_of_the_best(grid, points, predicted, candidates, TRANSLATION_TIE)
+    let disc = || {
+        best_of(
+            (-steps..=steps)
+                .flat_map(|i| {
+                    (-steps..=steps).map(move |j| DVec2::new(i as f64, j as f64) * step_m)
+                })
+                .filter(|offset| offset.length() <= radius_m + 1e-9)
+                .collect(),
+        )
+    };
+    let Some(line) = line else {
+        return disc().0;
+    };
+    let (along, along_fit) = best_of(
+        (-steps..=steps)
+            .map(|i| line.direction * (i as f64 * step_m))
+            .collect(),
+    );
+    if line.margin.is_finite() {
+        let (off, off_fit) = disc();
+        if off_fit > along_fit + line.margin {
+            return off;
+        }
+    }
+    along
+}
+
+/// The one direction a scan's surfaces fix, for [`best_translation`].
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct Line {
+    /// Unit vector, grid frame.
+    pub direction: DVec2,
+    /// How much better (in mean surface fit, 0–1) an offset off the line must fit than the
+    /// best along it to be taken; infinite searches the line alone.
+    pub margin: f64,
 }
 
 /// Of `candidates` (each with its distance from `predicted`), the nearest of those at which
@@ -275,9 +304,9 @@ fn nearest_of_the_best(
     predicted: Pose2,
     candidates: impl Iterator<Item = (f64, Pose2)>,
     tie: f64,
-) -> Pose2 {
+) -> (Pose2, f64) {
     if points.is_empty() {
-        return predicted;
+        return (predicted, 0.0);
     }
     let fit = |pose: Pose2| {
         points
@@ -299,7 +328,7 @@ fn nearest_of_the_best(
         .iter()
         .filter(|&&(_, _, s)| s >= best - tie)
         .min_by(|a, b| a.0.total_cmp(&b.0))
-        .map_or(predicted, |&(_, pose, _)| pose)
+        .map_or((predicted, 0.0), |&(_, pose, fit)| (pose, fit))
 }
 
 /// Rotation-search scores within this of the best count as equally good.
@@ -493,10 +522,48 @@ mod tests {
         let disc = best_translation(&g, &scan, predicted, 0.15, 0.025, None);
         assert!(disc.x_m < -0.07, "{disc:?}");
         // Across the corridor only, it keeps the way along and finds the walls.
-        let across = best_translation(&g, &scan, predicted, 0.15, 0.025, Some(DVec2::Y));
+        let line = Line {
+            direction: DVec2::Y,
+            margin: f64::INFINITY,
+        };
+        let across = best_translation(&g, &scan, predicted, 0.15, 0.025, Some(line));
         assert_eq!(across.x_m, predicted.x_m);
         assert!(across.y_m.abs() < 0.013, "{across:?}");
         assert_eq!(across.theta_rad, predicted.theta_rad);
+    }
+
+    #[test]
+    fn a_short_face_across_a_corridor_takes_the_scan_off_its_line_only_past_the_margin() {
+        // Two walls 2.05 m apart and a 0.6 m face across the corridor 3 m ahead; the scan is
+        // from the origin, and the prediction 0.1 m ahead along the walls, a cell off across.
+        let corridor = |x_range: std::ops::Range<f64>| -> Vec<DVec2> {
+            let walls = (0..300)
+                .map(|i| -6.0 + i as f64 * 0.04)
+                .filter(|x| x_range.contains(x))
+                .flat_map(|x| [DVec2::new(x, 1.025), DVec2::new(x, -1.025)]);
+            let face = (0..15).map(|i| DVec2::new(3.025, -0.3 + i as f64 * 0.04));
+            walls.chain(face).collect()
+        };
+        let mut g = ProbabilityGrid::new(0.05, DVec2::ZERO);
+        for _ in 0..30 {
+            g.insert(DVec2::ZERO, &corridor(-6.0..6.0));
+        }
+        let scan = corridor(-2.0..3.0);
+        let predicted = Pose2::new(0.1, 0.05, 0.0);
+        let line = |margin| Line {
+            direction: DVec2::Y,
+            margin,
+        };
+        // The face's 15 of 265 returns fit 0.1 m back: clearly better than on the line.
+        let found = best_translation(&g, &scan, predicted, 0.15, 0.025, Some(line(0.01)));
+        assert!(found.x_m.abs() <= 0.025, "{found:?}");
+        assert!(found.y_m.abs() <= 0.013, "{found:?}");
+        // A margin above that gain keeps the scan on the line, as the line alone does.
+        for margin in [0.2, f64::INFINITY] {
+            let held = best_translation(&g, &scan, predicted, 0.15, 0.025, Some(line(margin)));
+            assert_eq!(held.x_m, predicted.x_m, "margin {margin}");
+            assert!(held.y_m.abs() <= 0.013, "margin {margin}: {held:?}");
+        }
     }
 
     #[test]

@@ -14,7 +14,10 @@
 //!    prediction as prior (weights 10 / 40; `full`: 1000 / 1000); a sparse scan without
 //!    odometry is first turned to the rotation within ±5° of its prediction that fits the
 //!    submap best ([`correlative::best_rotation`]), then moved to the translation within
-//!    0.2 m that does ([`correlative::best_translation`]). If the result fits poorly (mean
+//!    0.2 m that does ([`correlative::best_translation`]; a scan whose surfaces fix one
+//!    direction only keeps to the line through its prediction along that direction unless
+//!    leaving it fits better by 0.01, and in the map's first six nodes keeps to it always).
+//!    If the result fits poorly (mean
 //!    probability < 0.35, as after a large unpredicted motion), a branch-and-bound
 //!    search (±0.5 m, ±20°; ±0.15 m for a sparse scan without odometry) seeds a second
 //!    refinement, kept if it fits clearly better (+0.1).
@@ -37,7 +40,7 @@
 //! nodes and at the end; every scan's pose is then its submap's global pose times its pose
 //! in that submap.
 
-use crate::correlative::{self, Precomputed, Window};
+use crate::correlative::{self, Line, Precomputed, Window};
 use crate::grid::ProbabilityGrid;
 use crate::matcher::{self, MatchWeights};
 use crate::moving::RecentScans;
@@ -336,6 +339,27 @@ const TRANSLATION_SEARCH_STEP_M: f64 = 0.025;
 /// as clutter).
 const LINE_SEARCH_NODES: usize = 6;
 const LINE_SEARCH_RATIO: f64 = 0.04;
+/// In an older map, a scan that fixes one direction only ([`LINE_SEARCH_RATIO`]) takes a
+/// translation off the line through its prediction along that direction only when it fits
+/// the surfaces better by more than this (mean fit, 0–1) than the best on the line.
+/// On lab, heatmap seed 13, the robot drives off west along the north wall after standing
+/// for the person crossing its path. At t = 56.1 s its view holds the wall at grazing
+/// incidence, three returns on the bench's face across the aisle, parallel to it, and one on
+/// the machine's corner, leaving the view. The disc search moved that scan 10.5 cm ahead
+/// along the wall, for a fit of 0.906 against 0.897 at the best on the line (there, the
+/// prediction itself); the velocity estimate carried the kick on, and the estimate ran 30 cm
+/// ahead of the robot by t = 56.7 s (APE 8.6 cm; 3.7 with this). In lab's aisles, a few
+/// returns on benches across the walls fix the way along them by more than this: the line
+/// search alone at any map age took lab seed 17 from 6.4 to 45.3 cm
+/// ([`LINE_SEARCH_NODES`]).
+/// Heatmap APE with `--odometry none`, summed, before → with this (cm; runs within 8 cm):
+/// seeds 0–23 (120 runs) 474.9 → 451.9 (115 → 117; lab 142.9 → 126.0, 20 → 22 of 24; loop
+/// 74.9 → 73.5; flat 54.7 → 49.8; hallway 107.8 → 108.0; office 94.6 both); seeds 24–47,
+/// not used in choosing it, 509.6 → 491.3 (110 → 115; lab 151.2 → 128.5, 18 → 24 of 24;
+/// loop 72.4 → 78.4, 24 → 23; hallway 126.6 → 125.8, flat 49.2 → 48.4, office 110.2 both).
+/// The margin is not a smooth optimum (seeds 0–23): 0.005 gave 473.7 cm (115), 0.015 499.0
+/// (114: loop seed 14 at 14.7 cm), 0.02 482.0 (115).
+const LINE_MARGIN: f64 = 0.01;
 const OPTIMIZE_EVERY: usize = 30;
 /// Constraint weights of Cartographer's 2D optimisation problem (`matcher_*` for
 /// intra-submap, `loop_closure_*` for loop closures, Huber scale 1e1).
@@ -699,10 +723,15 @@ impl Slam {
                         ROTATION_SEARCH_DEG.to_radians(),
                         ROTATION_SEARCH_STEP_DEG.to_radians(),
                     );
-                    let line = (self.nodes.len() < LINE_SEARCH_NODES)
-                        .then(|| fixed_direction(&sparse, LINE_SEARCH_RATIO))
-                        .flatten()
-                        .map(|d| DVec2::from_angle(turned.theta_rad).rotate(d));
+                    let margin = if self.nodes.len() < LINE_SEARCH_NODES {
+                        f64::INFINITY
+                    } else {
+                        LINE_MARGIN
+                    };
+                    let line = fixed_direction(&sparse, LINE_SEARCH_RATIO).map(|d| Line {
+                        direction: DVec2::from_angle(turned.theta_rad).rotate(d),
+                        margin,
+                    });
                     correlative::best_translation(
                         grid,
                         &sparse,
