@@ -336,7 +336,13 @@ const TRANSLATION_SEARCH_STEP_M: f64 = 0.025;
 /// seed 11 at [`TRANSLATION_SEARCH_M`], and their faces are too short to count here);
 /// returns too sparse to make a surface counted as fixing both directions (½ I) rather than
 /// none, ratio 0.03, at any age: hallway 159.5 cm (a wall's far half, 3–5 m ahead, counted
-/// as clutter).
+/// as clutter). Also not kept: holding the refinement to the line too, in the young map
+/// (its move along the unfixed direction dropped). On hallway seed 45 the estimate stood at
+/// 0.15–0.22 m over t = 0.6–2.4 s while the robot drove from 0.19 to 1.04 m: the scan-to-scan
+/// prediction saw no motion along the walls either, refinement pulled one scan back 2 cm at
+/// t = 0.67 s, and the velocity fell to nothing (APE 13.4 cm; 3.9 with the hold, hallway seed
+/// 21 8.9 → 3.9). But over seeds 0–23 (with [`LINE_MARGIN`]): 451.9 → 454.8 cm, 117 → 115
+/// within 8 cm (hallway seeds 3 and 20 7.1 / 5.3 → 9.0 / 9.6, lab seed 9 4.7 → 9.3).
 const LINE_SEARCH_NODES: usize = 6;
 const LINE_SEARCH_RATIO: f64 = 0.04;
 /// In an older map, a scan that fixes one direction only ([`LINE_SEARCH_RATIO`]) takes a
