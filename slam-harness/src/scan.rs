@@ -150,17 +150,20 @@ fn principal_axes(xx: f64, xy: f64, yy: f64) -> (f64, f64, DVec2) {
 pub fn fixed_direction(points: &[DVec2], ratio: f64) -> Option<DVec2> {
     let (mut ixx, mut ixy, mut iyy) = (0.0, 0.0, 0.0);
     for &p in points {
-        let near: Vec<DVec2> = points
-            .iter()
-            .copied()
-            .filter(|q| q.distance(p) <= SURFACE_RADIUS_M)
-            .collect();
-        if near.len() < 3 {
+        // Two passes over the neighbours (mean, then spread) rather than a list of them: this
+        // runs for every sparse scan without odometry.
+        let near = || {
+            points
+                .iter()
+                .filter(move |q| q.distance(p) <= SURFACE_RADIUS_M)
+        };
+        let (count, sum) = near().fold((0usize, DVec2::ZERO), |(n, s), &q| (n + 1, s + q));
+        if count < 3 {
             continue;
         }
-        let mean = near.iter().copied().sum::<DVec2>() / near.len() as f64;
+        let mean = sum / count as f64;
         let (mut sxx, mut sxy, mut syy) = (0.0, 0.0, 0.0);
-        for q in &near {
+        for q in near() {
             let d = *q - mean;
             sxx += d.x * d.x;
             sxy += d.x * d.y;
