@@ -40,6 +40,21 @@ pub const HEATMAP_THRESHOLD: f32 = 0.35;
 /// 137.1 → 121.8). A column does not hold one spot: its peak is the upper envelope of the
 /// spots of the beams in and beside it (0.25° beams, 0.78° columns), at different ranges
 /// along an oblique wall, where neither fit is exact.
+///
+/// A column without a return yields nothing, not free space. Tried and not kept: inserting
+/// such columns as misses, as Cartographer inserts rays without a return
+/// (`missing_data_ray_length`), so that a doorway seen only as the gap between two walls
+/// (the hallway's at x 4–5 m from its start, whose rays return nothing within 5 m) is free
+/// ground rather than unknown, and one scan placed short along the wall cannot mark the far
+/// wall's start in the gap as a surface at once. It mended the drives it was aimed at (heatmap
+/// with `--odometry none`, the second variant below: hallway seed 45 13.39 → 5.77 cm, seed 24
+/// 8.95 → 3.11, lab seed 21 15.79 → 3.91), but not the five worlds, seeds 0–23 (451.9 cm, 117
+/// of 120 within 8 cm):
+/// - rays to the grid's end less three bins, as misses: 599.1 cm, 106 (lab 126.0 → 238.0);
+/// - rays to 4 m, marking only unknown cells (a ray without a return overrides no hit):
+///   469.0 cm, 113; held-out seeds 24–47 491.3 → 542.0 cm, 115 → 109 (office 110.2 → 129.5);
+/// - the same, with only the cells rays to returns crossed counting as known ground for the
+///   match: 492.1 cm, 109 (office 94.6 → 133.9).
 pub fn points_of_heatmap(h: &Heatmap, threshold: f32) -> Vec<DVec2> {
     let g = h.grid;
     let (rows, cols) = (g.range_bins as usize, g.azimuth_bins as usize);
