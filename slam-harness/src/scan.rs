@@ -51,7 +51,7 @@ pub const HEATMAP_THRESHOLD: f32 = 0.35;
 /// 8.95 → 3.11, lab seed 21 15.79 → 3.91), but not the five worlds, seeds 0–23 (451.9 cm, 117
 /// of 120 within 8 cm):
 /// - rays to the grid's end less three bins, as misses: 599.1 cm, 106 (lab 126.0 → 238.0);
-/// - rays to 4 m, marking only unknown cells (a ray without a return overrides no hit):
+/// - rays to 4 m, marking only unknown cells (a cell already hit or crossed keeps its value):
 ///   469.0 cm, 113; held-out seeds 24–47 491.3 → 542.0 cm, 115 → 109 (office 110.2 → 129.5);
 /// - the same, with only the cells rays to returns crossed counting as known ground for the
 ///   match: 492.1 cm, 109 (office 94.6 → 133.9).

@@ -369,17 +369,16 @@ const LINE_MARGIN: f64 = 0.01;
 const OPTIMIZE_EVERY: usize = 30;
 /// Constraint weights of Cartographer's 2D optimisation problem (`matcher_*` for
 /// intra-submap, `loop_closure_*` for loop closures, Huber scale 1e1).
-///
-/// Tried and not kept: a sparse scan's loop closure weighted less along the direction its
-/// surfaces fix least (the translation weight times √(λ_min / λ_max) of Σ n nᵀ there, see
-/// [`crate::scan::fixed_direction`]), so that a view of one wall could not pull a submap
-/// along it. Heatmap with `--odometry none`, seeds 0–23: 451.9 → 458.8 cm, 117 → 116 of 120
-/// within 8 cm (lab seed 18 8.51 → 8.40). Zero weight along it only where the scan fixes one
-/// direction (ratio under 0.04) moved none of ten drives checked by more than 0.24 cm. The
-/// closures do matter there: without them lab seed 18 is 15.90 cm and loop seed 37 20.55
-/// (8.51, 9.03 with them).
 const INTRA_TRANSLATION_WEIGHT: f64 = 5e2;
 const INTRA_ROTATION_WEIGHT: f64 = 1.6e3;
+/// The loop-closure translation weight. Tried and not kept: a sparse scan's loop closure
+/// weighted less along the direction its surfaces fix least (the translation weight times
+/// √(λ_min / λ_max) of Σ n nᵀ there, see [`crate::scan::fixed_direction`]), so that a view of
+/// one wall could not pull a submap along it. Heatmap with `--odometry none`, seeds 0–23: 451.9
+/// → 458.8 cm, 117 → 116 of 120 within 8 cm (lab seed 18 8.51 → 8.40). Zero weight along it
+/// only where the scan fixes one direction (ratio under 0.04) moved none of ten drives checked
+/// by more than 0.24 cm. The closures do matter there: without them lab seed 18 is 15.90 cm and
+/// loop seed 37 20.55 (8.51, 9.03 with them).
 const LOOP_TRANSLATION_WEIGHT: f64 = 1.1e4;
 const LOOP_ROTATION_WEIGHT: f64 = 1e5;
 const LOOP_HUBER: f64 = 10.0;
