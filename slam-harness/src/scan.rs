@@ -41,6 +41,15 @@ pub const HEATMAP_THRESHOLD: f32 = 0.35;
 /// spots of the beams in and beside it (0.25° beams, 0.78° columns), at different ranges
 /// along an oblique wall, where neither fit is exact.
 ///
+/// The bearing is the column's centre. Tried and not kept: the bearing refined too, by the
+/// parabola through the peak and the cells beside it in its row (a wall's ridge crosses that
+/// row where the wall lies at that range). It mended the drives over 8 cm (heatmap with
+/// `--odometry none`: hallway seed 45 13.39 → 6.35 cm, seed 24 8.95 → 2.60, lab seed 21
+/// 15.79 → 3.25), but over the five worlds, seeds 0–23, 451.9 → 518.0 cm and 117 → 109 of 120
+/// within 8 cm (office 94.6 → 117.9, hallway 108.0 → 135.0; hallway seed 13 1.69 → 16.43, its
+/// heading drifting until the cross-track error was 24 cm at the corridor's end), and held-out
+/// seeds 24–47 491.3 → 545.0 cm, 115 → 110.
+///
 /// A column without a return yields nothing, not free space. Tried and not kept: inserting
 /// such columns as misses, as Cartographer inserts rays without a return
 /// (`missing_data_ray_length`), so that a doorway seen only as the gap between two walls
