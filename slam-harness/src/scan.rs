@@ -48,7 +48,15 @@ pub const HEATMAP_THRESHOLD: f32 = 0.35;
 /// 15.79 → 3.25), but over the five worlds, seeds 0–23, 451.9 → 518.0 cm and 117 → 109 of 120
 /// within 8 cm (office 94.6 → 117.9, hallway 108.0 → 135.0; hallway seed 13 1.69 → 16.43, its
 /// heading drifting until the cross-track error was 24 cm at the corridor's end), and held-out
-/// seeds 24–47 491.3 → 545.0 cm, 115 → 110.
+/// seeds 24–47 491.3 → 545.0 cm, 115 → 110. Nor kept, range and bearing refined together by
+/// a Newton step from the peak along each direction the 3 × 3 cells around it curve down in
+/// (Hessian eigenvalue under −0.5 per bin², as a ridge point is found in an image: across a
+/// wall's ridge only, both ways at a lone spot). It mended all eight drives over 8 cm (hallway
+/// seed 45 → 4.80, 24 → 4.53, 47 → 4.29, 21 8.88 → 7.36; lab seed 21 → 4.22, 18 8.51 → 5.90;
+/// office 39 8.88 → 5.58; loop 37 9.03 → 6.01) and held-out seeds 24–47 went 491.3 → 465.6 cm
+/// (hallway 125.8 → 111.0, every drive within 8 cm), but 115 → 114 within 8 cm (lab seed 42
+/// 19.38), and seeds 0–23 451.9 → 493.4 cm, 117 → 113 (office 94.6 → 121.0; loop seed 4
+/// 19.64): over all 48 seeds 943.2 → 959.0 cm, 232 → 227 of 240.
 ///
 /// A column without a return yields nothing, not free space. Tried and not kept: inserting
 /// such columns as misses, as Cartographer inserts rays without a return
