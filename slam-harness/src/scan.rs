@@ -48,8 +48,8 @@ pub const HEATMAP_THRESHOLD: f32 = 0.35;
 /// 15.79 → 3.25), but over the five worlds, seeds 0–23, 451.9 → 518.0 cm and 117 → 109 of 120
 /// within 8 cm (office 94.6 → 117.9, hallway 108.0 → 135.0; hallway seed 13 1.69 → 16.43, its
 /// heading drifting until the cross-track error was 24 cm at the corridor's end), and held-out
-/// seeds 24–47 491.3 → 545.0 cm, 115 → 110. Nor kept, range and bearing refined together by
-/// a Newton step from the peak along each direction the 3 × 3 cells around it curve down in
+/// seeds 24–47 491.3 → 545.0 cm, 115 → 110. Also not kept: range and bearing refined together
+/// by a Newton step from the peak along each direction the 3 × 3 cells around it curve down in
 /// (Hessian eigenvalue under −0.5 per bin², as a ridge point is found in an image: across a
 /// wall's ridge only, both ways at a lone spot). It mended all eight drives over 8 cm (hallway
 /// seed 45 → 4.80, 24 → 4.53, 47 → 4.29, 21 8.88 → 7.36; lab seed 21 → 4.22, 18 8.51 → 5.90;

@@ -943,11 +943,10 @@ impl Slam {
     /// third older node not in the finished submap; each scan placed by the corrections of
     /// the nodes before and after it, interpolated in time), heatmap with `--odometry none`,
     /// on the eight drives over 8 cm and two controls (cm; main → older nodes → node poses →
-    /// both): hallway seeds 21, 24, 45, 47 unchanged (on hallway seed 45, for one, not a
-    /// closure was found either way), lab seed 21 15.79 → 15.70 /
-    /// 15.87 / 15.79, lab 18 8.51 → 8.66 / 8.42 / 8.52, office 39 8.88 → 8.72 / 8.85 / 8.69,
-    /// loop 37 9.03 → 9.01 / 7.49 / 7.80; the controls lab 9 4.66 → 5.22 / 4.75 / 5.35, lab 13
-    /// 3.74 → 3.46 / 4.08 / 3.97.
+    /// both): hallway seeds 21, 24, 45, 47 unchanged (on seed 45 not one closure was found
+    /// either way), lab seed 21 15.79 → 15.70 / 15.87 / 15.79, lab 18 8.51 → 8.66 / 8.42 /
+    /// 8.52, office 39 8.88 → 8.72 / 8.85 / 8.69, loop 37 9.03 → 9.01 / 7.49 / 7.80; the
+    /// controls lab 9 4.66 → 5.22 / 4.75 / 5.35, lab 13 3.74 → 3.46 / 4.08 / 3.97.
     fn close_loops(&mut self, j: usize) {
         let node_global = self.graph.nodes[j];
         let node = &self.nodes[j];
