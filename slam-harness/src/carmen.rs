@@ -350,11 +350,14 @@ mod tests {
     #[test]
     fn the_real_logs_import() {
         let real = std::path::Path::new(env!("CARGO_MANIFEST_DIR")).join("../../shared/data/real");
-        if !real.exists() {
-            eprintln!(
-                "skipped: {} is absent (a clone outside the workspace)",
+        if !real.is_dir() {
+            // Skipped visibly, and refused where the data must be there (CI sets the switch).
+            assert!(
+                std::env::var_os("BINDSIM_REQUIRE_SHARED").is_none(),
+                "BINDSIM_REQUIRE_SHARED is set but {} is absent",
                 real.display()
             );
+            eprintln!("skipped: {} is absent (a clone on its own)", real.display());
             return;
         }
         for (file, scans, beams) in [

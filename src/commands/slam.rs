@@ -66,7 +66,8 @@ pub fn run(args: &SlamArgs) -> anyhow::Result<ExitCode> {
     if let Some(path) = &args.rerun {
         if cfg!(not(feature = "rerun")) {
             anyhow::bail!(
-                "--rerun: this bindsim was built without the `rerun` cargo feature (rebuild with default features)"
+                "--rerun: this bindsim was built without the `rerun` cargo feature; \
+                 build it with `cargo build --release --features rerun`"
             );
         }
         if path.extension().is_none_or(|e| e != "rrd") {

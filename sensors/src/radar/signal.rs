@@ -8,11 +8,10 @@
 //! path length changed by its rate: TDM-MIMO's motion-induced phase.
 
 use super::RadarConfig;
+use fft::Complex32;
 use rand::RngExt;
 use rand_chacha::ChaCha8Rng;
 use rand_distr::StandardNormal;
-use rustfft::FftPlanner;
-use rustfft::num_complex::Complex32;
 use std::f64::consts::TAU;
 
 /// Speed of light, m/s.
@@ -186,15 +185,15 @@ pub fn range_spectrum(config: &RadarConfig, samples: &[Complex32], n_fft: usize)
     for (b, (s, w)) in buf.iter_mut().zip(samples.iter().zip(&w)) {
         *b = s * *w;
     }
-    FftPlanner::new().plan_fft_forward(n_fft).process(&mut buf);
+    fft::forward_f32(n_fft).process(&mut buf);
     buf
 }
 
 /// The planned FFTs and window of a configuration.
 pub struct Chain {
     window: Vec<f32>,
-    range_fft: std::sync::Arc<dyn rustfft::Fft<f32>>,
-    angle_fft: std::sync::Arc<dyn rustfft::Fft<f32>>,
+    range_fft: std::sync::Arc<dyn fft::Fft<f32>>,
+    angle_fft: std::sync::Arc<dyn fft::Fft<f32>>,
 }
 
 impl std::fmt::Debug for Chain {
@@ -209,11 +208,10 @@ impl std::fmt::Debug for Chain {
 impl Chain {
     /// Plans the FFTs of `config`.
     pub fn new(config: &RadarConfig) -> Self {
-        let mut planner = FftPlanner::<f32>::new();
         Chain {
             window: window(config),
-            range_fft: planner.plan_fft_forward(config.range_fft_size),
-            angle_fft: planner.plan_fft_forward(config.angle_fft_size),
+            range_fft: fft::forward_f32(config.range_fft_size),
+            angle_fft: fft::forward_f32(config.angle_fft_size),
         }
     }
 }

@@ -2,8 +2,8 @@
 
 use super::signal::{self, C_MPS, CHANNELS, Path};
 use super::*;
+use fft::Complex32;
 use rand::SeedableRng;
-use rustfft::num_complex::Complex32;
 use sim::raycast::SegmentScene;
 
 fn quiet(window: Window) -> RadarConfig {
@@ -142,9 +142,7 @@ fn angle_spectrum(config: &RadarConfig, paths: &[Path], k: usize, n: usize) -> V
         );
         *b = spec[k];
     }
-    rustfft::FftPlanner::new()
-        .plan_fft_forward(n)
-        .process(&mut buf);
+    fft::forward_f32(n).process(&mut buf);
     (0..n)
         .map(|j| buf[(n / 2 + n - j) % n].norm_sqr() as f64)
         .collect()

@@ -13,7 +13,7 @@ use super::array::{EMITTER_Z_M, MICROPHONES_YZ_M};
 use super::echoes::Echo;
 use super::psf::{Acoustics, N_FFT, PsfTable, cell_s};
 use crate::grid::Grid;
-use rustfft::num_complex::Complex64;
+use fft::Complex64;
 use std::f64::consts::TAU;
 
 fn dist3(a: (f64, f64, f64), b: (f64, f64, f64)) -> f64 {
@@ -30,7 +30,7 @@ pub fn energyscape(
     let fs = acoustics.sample_rate_hz;
     let c = acoustics.c_mps;
     let df = fs / N_FFT as f64;
-    let ifft = rustfft::FftPlanner::new().plan_fft_inverse(N_FFT);
+    let ifft = fft::inverse_f64(N_FFT);
     // Matched-filter output per microphone, built in the frequency domain.
     let mics: Vec<(f64, f64, f64)> = MICROPHONES_YZ_M.iter().map(|&(y, z)| (0.0, y, z)).collect();
     let signals: Vec<Vec<Complex64>> = mics

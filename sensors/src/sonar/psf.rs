@@ -15,7 +15,7 @@ use super::absorption::Air;
 use super::array::{Call, MICROPHONES_YZ_M};
 use super::echoes::Echo;
 use crate::grid::Grid;
-use rustfft::num_complex::Complex64;
+use fft::Complex64;
 use std::f64::consts::TAU;
 use std::sync::{Arc, Mutex, OnceLock};
 
@@ -54,9 +54,7 @@ impl Acoustics {
             .map(|&s| Complex64::new(s, 0.0))
             .collect();
         buf.resize(N_FFT, Complex64::new(0.0, 0.0));
-        rustfft::FftPlanner::new()
-            .plan_fft_forward(N_FFT)
-            .process(&mut buf);
+        fft::forward_f64(N_FFT).process(&mut buf);
         let df = call.sample_rate_hz / N_FFT as f64;
         let band_power: Vec<(usize, f64)> = (1..N_FFT / 2)
             .filter(|&k| {

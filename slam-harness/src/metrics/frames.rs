@@ -7,8 +7,7 @@
 //! the predicted frame-to-frame motion is from the reference's (the paper's §IV-B).
 
 use super::Image;
-use rustfft::FftPlanner;
-use rustfft::num_complex::Complex32;
+use fft::Complex32;
 
 /// PSNR of `pred` against `reference`, dB (∞ for identical images).
 pub fn psnr(pred: &Image, reference: &Image) -> f64 {
@@ -43,25 +42,23 @@ pub fn correlation_peak(a: &Image, b: &Image) -> (i64, i64) {
     };
     let mut fa = pad(a, mean(a));
     let mut fb = pad(b, mean(b));
-    let mut planner = FftPlanner::new();
-    let (row, col) = (planner.plan_fft_forward(pw), planner.plan_fft_forward(ph));
-    let (irow, icol) = (planner.plan_fft_inverse(pw), planner.plan_fft_inverse(ph));
-    let fft2 =
-        |buf: &mut Vec<Complex32>, row: &dyn rustfft::Fft<f32>, col: &dyn rustfft::Fft<f32>| {
-            for r in buf.chunks_mut(pw) {
-                row.process(r);
+    let (row, col) = (fft::forward_f32(pw), fft::forward_f32(ph));
+    let (irow, icol) = (fft::inverse_f32(pw), fft::inverse_f32(ph));
+    let fft2 = |buf: &mut Vec<Complex32>, row: &dyn fft::Fft<f32>, col: &dyn fft::Fft<f32>| {
+        for r in buf.chunks_mut(pw) {
+            row.process(r);
+        }
+        let mut column = vec![Complex32::new(0.0, 0.0); ph];
+        for x in 0..pw {
+            for y in 0..ph {
+                column[y] = buf[y * pw + x];
             }
-            let mut column = vec![Complex32::new(0.0, 0.0); ph];
-            for x in 0..pw {
-                for y in 0..ph {
-                    column[y] = buf[y * pw + x];
-                }
-                col.process(&mut column);
-                for y in 0..ph {
-                    buf[y * pw + x] = column[y];
-                }
+            col.process(&mut column);
+            for y in 0..ph {
+                buf[y * pw + x] = column[y];
             }
-        };
+        }
+    };
     fft2(&mut fa, row.as_ref(), col.as_ref());
     fft2(&mut fb, row.as_ref(), col.as_ref());
     // corr(d) = Σ a(x) b(x + d)  ⇔  F⁻¹(conj(A) · B).

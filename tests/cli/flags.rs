@@ -1,0 +1,68 @@
+//! Bad flags, for every command: one line, exit code 2.
+
+use crate::support::*;
+
+#[test]
+fn bad_flags_are_one_line_errors_with_exit_code_2() {
+    let dir = tmp();
+    let d = path_str(dir.path());
+    for args in [
+        vec!["generate", "--preset", "nope", "--out", d],
+        vec![
+            "generate", "--preset", "quick", "--out", d, "--shard", "2", "--of", "2",
+        ],
+        vec![
+            "generate",
+            "--preset",
+            "quick",
+            "--out",
+            d,
+            "--threads",
+            "0",
+        ],
+        vec![
+            "generate",
+            "--preset",
+            "quick",
+            "--out",
+            d,
+            "--samples",
+            "0",
+        ],
+        vec!["generate", "--world", "no-such-world", "--out", d],
+        vec!["generate", "--world", "procedural:castle:1", "--out", d],
+        vec!["inspect", d],
+        vec![
+            "worlds",
+            "render",
+            "hallway",
+            "--out",
+            d,
+            "--px-per-m",
+            "-1",
+        ],
+    ] {
+        let out = run(&args);
+        let err = stderr(&out);
+        assert_eq!(out.status.code(), Some(2), "{args:?}: {err}");
+        assert_eq!(err.lines().count(), 1, "{args:?}: {err}");
+        assert!(err.starts_with("error: "), "{args:?}: {err}");
+    }
+    // A config file with a typo names the file and line.
+    let bad_config = dir.path().join("bad.toml");
+    std::fs::write(&bad_config, "[grid]\nazimuth_binz = 96\n").expect("write");
+    let out = run(&[
+        "generate",
+        "--preset",
+        "quick",
+        "--out",
+        d,
+        "--config",
+        path_str(&bad_config),
+    ]);
+    assert_eq!(out.status.code(), Some(2));
+    assert!(stderr(&out).contains("azimuth_binz"), "{}", stderr(&out));
+    assert_eq!(stderr(&out).lines().count(), 1);
+    // clap's own usage errors also exit with 2.
+    assert_eq!(run(&["generate", "--out", d]).status.code(), Some(2));
+}

@@ -1,0 +1,12 @@
+//! End-to-end tests: the `bindsim` binary driven as a user drives it, in temporary folders. One
+//! test binary, a module per command, so every test runs in parallel with every other.
+
+mod flags;
+mod generate;
+mod inspect;
+mod metrics;
+mod model;
+mod readme;
+mod slam;
+mod support;
+mod worlds;

@@ -1,0 +1,79 @@
+//! World files and `bindsim worlds`.
+
+use crate::support::*;
+use std::path::PathBuf;
+
+#[test]
+fn malformed_worlds_give_one_line_naming_file_line_and_field() {
+    let fixtures = PathBuf::from(env!("CARGO_MANIFEST_DIR")).join("tests/fixtures/worlds");
+    let cases = [
+        ("bad_toml.toml", 4, "points"),
+        ("unknown_material.toml", 10, "boxes[0].material"),
+        ("self_intersecting_polygon.toml", 8, "polygons[0].points"),
+        ("robot_in_wall.toml", 8, "robot.start"),
+        ("negative_radius.toml", 9, "circles[0].radius_m"),
+        ("nan.toml", 8, "boxes[0].center"),
+        ("unknown_field.toml", 11, "colour"),
+        ("missing_trajectory.toml", 7, "robot.trajectory"),
+    ];
+    for (file, line, field) in cases {
+        let path = fixtures.join(file);
+        let out_dir = tmp();
+        for args in [
+            vec!["worlds", "show", path_str(&path)],
+            vec![
+                "generate",
+                "--world",
+                path_str(&path),
+                "--out",
+                path_str(out_dir.path()),
+            ],
+        ] {
+            let out = run(&args);
+            let err = stderr(&out);
+            assert_eq!(out.status.code(), Some(2), "{file}: {err}");
+            assert_eq!(err.lines().count(), 1, "{file}: {err}");
+            let want = format!("{file}:{line}: {field}: ");
+            assert!(err.contains(&want), "{file}: expected `{want}` in `{err}`");
+            assert!(!err.contains("panicked"), "{err}");
+        }
+        assert!(
+            std::fs::read_dir(out_dir.path())
+                .expect("dir")
+                .next()
+                .is_none(),
+            "{file}: wrote data"
+        );
+    }
+}
+
+#[test]
+fn worlds_are_listed_shown_and_rendered() {
+    let list = String::from_utf8_lossy(&ok(&["worlds", "list"]).stdout).into_owned();
+    for name in [
+        "hallway",
+        "office",
+        "flat",
+        "loop",
+        "lab",
+        "procedural:office:SEED",
+    ] {
+        assert!(list.contains(name), "{name} missing from {list}");
+    }
+    let show = String::from_utf8_lossy(&ok(&["worlds", "show", "lab"]).stdout).into_owned();
+    assert!(show.contains("actors       3"), "{show}");
+    let toml =
+        String::from_utf8_lossy(&ok(&["worlds", "show", "loop", "--toml"]).stdout).into_owned();
+    assert!(toml.contains("laps = 2"));
+    let dir = tmp();
+    let png = dir.path().join("office.png");
+    ok(&[
+        "worlds",
+        "render",
+        "procedural:office:3",
+        "--out",
+        path_str(&png),
+    ]);
+    let bytes = std::fs::read(&png).expect("png written");
+    assert_eq!(&bytes[..8], b"\x89PNG\r\n\x1a\n");
+}
