@@ -12,9 +12,9 @@
 use anyhow::Context;
 use glam::DVec2;
 use sim::Pose2;
-use slam_harness::input::Input;
-use slam_harness::occupancy;
-use slam_harness::run::Run;
+use slam_harness::eval::occupancy;
+use slam_harness::eval::run::Run;
+use slam_harness::io::input::Input;
 use std::path::Path;
 
 const ESTIMATE: rerun::datatypes::Rgba32 = rerun::datatypes::Rgba32::from_rgb(230, 120, 20);
@@ -132,14 +132,14 @@ pub fn write(path: &Path, input: &Input, run: &Run) -> anyhow::Result<()> {
         // The truth pose recorded at this scan's time (poses are in time order).
         let truth = truth_at.as_mut().and_then(|it| {
             while let Some(next) = it.peek() {
-                if next.t_s < scan.t_s - slam_harness::run::MAX_DT_S {
+                if next.t_s < scan.t_s - slam_harness::eval::run::MAX_DT_S {
                     it.next();
                 } else {
                     break;
                 }
             }
             it.peek()
-                .filter(|s| (s.t_s - scan.t_s).abs() <= slam_harness::run::MAX_DT_S)
+                .filter(|s| (s.t_s - scan.t_s).abs() <= slam_harness::eval::run::MAX_DT_S)
                 .map(|s| s.pose)
         });
         if let Some(truth) = truth {

@@ -11,10 +11,10 @@ use burn::tensor::{Device, Tensor, TensorData};
 use foxglove::messages::RawImage;
 use rand::RngExt;
 use rand_chacha::ChaCha8Rng;
+use sensors::corpus::CorpusReader;
 use sensors::corpus::config::Modality;
 use sensors::grid::Grid;
-use sensors::record::manifest::{Manifest, read_json};
-use sensors::record::reader::{ShardReader, decode};
+use sensors::record::reader::decode;
 use std::collections::BTreeMap;
 use std::path::{Path, PathBuf};
 
@@ -38,15 +38,6 @@ fn invalid(path: &Path, message: impl Into<String>) -> DataError {
     DataError::Invalid {
         path: path.display().to_string(),
         message: message.into(),
-    }
-}
-
-/// The heatmap topic of a modality.
-pub fn heatmap_topic(m: Modality) -> &'static str {
-    match m {
-        Modality::Lidar => sensors::record::TOPIC_LIDAR_HEATMAP,
-        Modality::Radar => sensors::record::TOPIC_RADAR_HEATMAP,
-        Modality::Sonar => sensors::record::TOPIC_SONAR_HEATMAP,
     }
 }
 
@@ -96,30 +87,11 @@ pub fn load(
     modalities: &[Modality],
     max_samples: Option<usize>,
 ) -> Result<Corpus, DataError> {
-    let manifest_path = dir.join("manifest.json");
-    if !manifest_path.exists() {
-        return Err(invalid(dir, "not a corpus (no manifest.json)"));
-    }
-    let manifest: Manifest = read_json(&manifest_path)?;
+    let corpus = CorpusReader::open(dir)?;
     for &m in modalities {
-        let topic = heatmap_topic(m);
-        if !manifest.topics.iter().any(|t| t.topic == topic) {
-            return Err(invalid(
-                dir,
-                format!(
-                    "no {} heatmaps ({topic}); the corpus has {}",
-                    m.name(),
-                    manifest
-                        .topics
-                        .iter()
-                        .filter(|t| t.topic.ends_with("/heatmap"))
-                        .map(|t| t.topic.as_str())
-                        .collect::<Vec<_>>()
-                        .join(", ")
-                ),
-            ));
-        }
+        corpus.require_topic(m.heatmap_topic())?;
     }
+    let manifest = corpus.manifest();
     // The anchor is the slowest modality: every one of its frames becomes a sample.
     let anchor = *modalities
         .iter()
@@ -135,22 +107,20 @@ pub fn load(
     let mut sequences = Vec::new();
     let mut total = 0usize;
     'shards: for shard in &manifest.shards {
-        let path = dir.join(&shard.file);
-        let reader = ShardReader::open(&path)?;
+        let path = corpus.shard_path(shard);
         let mut per_topic: BTreeMap<Modality, Vec<(u64, Vec<u8>)>> = BTreeMap::new();
-        for msg in reader.messages()? {
-            let msg = msg?;
-            let Some(&m) = modalities.iter().find(|&&m| heatmap_topic(m) == msg.topic) else {
-                continue;
+        corpus.for_each_shard_message(shard, |path, msg| {
+            let Some(&m) = modalities.iter().find(|&&m| m.heatmap_topic() == msg.topic) else {
+                return Ok(());
             };
-            let image: RawImage = decode(&path, &msg)?;
+            let image: RawImage = decode(path, &msg)?;
             if image.encoding != "mono8"
                 || image.width != manifest.grid.azimuth_bins
                 || image.height != manifest.grid.range_bins
                 || image.data.len() != cells
             {
                 return Err(invalid(
-                    &path,
+                    path,
                     format!(
                         "{} at {} ns is {}x{} {} ({} bytes); the manifest's grid is {}x{} mono8",
                         msg.topic,
@@ -168,7 +138,8 @@ pub fn load(
                 .entry(m)
                 .or_default()
                 .push((msg.log_time_ns, image.data.to_vec()));
-        }
+            Ok(())
+        })?;
         for frames in per_topic.values_mut() {
             frames.sort_by_key(|(t, _)| *t);
         }

@@ -8,11 +8,9 @@
 //! decoding.
 
 /// Default anomaly threshold: the angle between a modality's embedding and the others' mean
-/// direction beyond which it is dropped, degrees. The paper gives no number. 90° flags only
-/// embeddings pointing away from the others: at quick scale (embeddings ~70–80° from LiDAR's)
-/// the validation split of `quick-paired` fuses to cosine 0.227 (temporal 0.433) with 90°,
-/// 0.219 (0.381) with 60°, and 0.236 (0.436) with no flagging, so a tighter threshold mostly
-/// drops good modalities.
+/// direction beyond which it is dropped, degrees. The paper gives no number; 90° flags only
+/// embeddings pointing away from the others, as a tighter threshold mostly drops good
+/// modalities (history: docs/tuning-history.md#anomaly-threshold).
 pub const DEFAULT_ANOMALY_DEG: f64 = 90.0;
 
 fn norm(v: &[f32]) -> f64 {

@@ -19,6 +19,9 @@
 pub mod corpus;
 pub mod grid;
 pub mod lidar;
+pub mod modality;
 pub mod radar;
 pub mod record;
 pub mod sonar;
+
+pub use modality::Modality;

@@ -31,47 +31,15 @@ pub fn points_of_laser_scan(scan: &LaserScan, min_m: f64, max_m: f64) -> Vec<DVe
 pub const HEATMAP_THRESHOLD: f32 = 0.35;
 
 /// Points of a heatmap: per azimuth column, the strongest cell if it exceeds `threshold`,
-/// its range refined to a fraction of a bin by the parabola through it and its neighbours.
-/// That parabola reads a lone Gaussian spot (σ 0.6 bins, as the LiDAR heatmap renders a
-/// return) up to an eighth of a bin towards the cell's centre (an offset of 0.3 bins as
-/// 0.18, 5 mm on the default grid); the parabola through the logarithms reads it exactly.
-/// Tried and not kept: heatmap APE with `--odometry none` over the five worlds, seeds 0–23,
-/// went 487.6 → 520.4 cm and runs within 8 cm 114 → 109 of 120 (office 94.6 → 125.0, lab
-/// 137.1 → 121.8). A column does not hold one spot: its peak is the upper envelope of the
-/// spots of the beams in and beside it (0.25° beams, 0.78° columns), at different ranges
-/// along an oblique wall, where neither fit is exact.
+/// its range refined to a fraction of a bin by the parabola through it and its neighbours,
+/// its bearing the column's centre. The parabola reads a lone Gaussian spot (σ 0.6 bins, as
+/// the LiDAR heatmap renders a return) up to an eighth of a bin towards the cell's centre;
+/// a column's peak is the upper envelope of the spots of the beams in and beside it, which
+/// no one-spot fit reads exactly.
 ///
-/// The bearing is the column's centre. Tried and not kept: the bearing refined too, by the
-/// parabola through the peak and the cells beside it in its row (a wall's ridge crosses that
-/// row where the wall lies at that range). It mended the drives over 8 cm (heatmap with
-/// `--odometry none`: hallway seed 45 13.39 → 6.35 cm, seed 24 8.95 → 2.60, lab seed 21
-/// 15.79 → 3.25), but over the five worlds, seeds 0–23, 451.9 → 518.0 cm and 117 → 109 of 120
-/// within 8 cm (office 94.6 → 117.9, hallway 108.0 → 135.0; hallway seed 13 1.69 → 16.43, its
-/// heading drifting until the cross-track error was 24 cm at the corridor's end), and held-out
-/// seeds 24–47 491.3 → 545.0 cm, 115 → 110. Also not kept: range and bearing refined together
-/// by a Newton step from the peak along each direction the 3 × 3 cells around it curve down in
-/// (Hessian eigenvalue under −0.5 per bin², as a ridge point is found in an image: across a
-/// wall's ridge only, both ways at a lone spot). It mended all eight drives over 8 cm (hallway
-/// seed 45 → 4.80, 24 → 4.53, 47 → 4.29, 21 8.88 → 7.36; lab seed 21 → 4.22, 18 8.51 → 5.90;
-/// office 39 8.88 → 5.58; loop 37 9.03 → 6.01) and held-out seeds 24–47 went 491.3 → 465.6 cm
-/// (hallway 125.8 → 111.0, every drive within 8 cm), but 115 → 114 within 8 cm (lab seed 42
-/// 19.38), and seeds 0–23 451.9 → 493.4 cm, 117 → 113 (office 94.6 → 121.0; loop seed 4
-/// 19.64): over all 48 seeds 943.2 → 959.0 cm, 232 → 227 of 240.
-///
-/// A column without a return yields nothing, not free space. Tried and not kept: inserting
-/// such columns as misses, as Cartographer inserts rays without a return
-/// (`missing_data_ray_length`), so that a doorway seen only as the gap between two walls
-/// (the hallway's at x 4–5 m from its start, whose rays return nothing within 5 m) is free
-/// ground rather than unknown, and one scan placed short along the wall cannot mark the far
-/// wall's start in the gap as a surface at once. It mended the drives it was aimed at (heatmap
-/// with `--odometry none`, the second variant below: hallway seed 45 13.39 → 5.77 cm, seed 24
-/// 8.95 → 3.11, lab seed 21 15.79 → 3.91), but not the five worlds, seeds 0–23 (451.9 cm, 117
-/// of 120 within 8 cm):
-/// - rays to the grid's end less three bins, as misses: 599.1 cm, 106 (lab 126.0 → 238.0);
-/// - rays to 4 m, marking only unknown cells (a cell already hit or crossed keeps its value):
-///   469.0 cm, 113; held-out seeds 24–47 491.3 → 542.0 cm, 115 → 109 (office 110.2 → 129.5);
-/// - the same, with only the cells rays to returns crossed counting as known ground for the
-///   match: 492.1 cm, 109 (office 94.6 → 133.9).
+/// A column without a return yields nothing, not free space (Cartographer inserts rays
+/// without a return as misses, `missing_data_ray_length`).
+/// History: docs/tuning-history.md#peak-refinement, docs/tuning-history.md#missing-returns.
 pub fn points_of_heatmap(h: &Heatmap, threshold: f32) -> Vec<DVec2> {
     let g = h.grid;
     let (rows, cols) = (g.range_bins as usize, g.azimuth_bins as usize);
@@ -122,14 +90,13 @@ pub fn median_bearing_step_rad(points: &[DVec2]) -> f64 {
 /// surface with points every `step_m` or closer, so that a sparse scan marks the whole
 /// surface when it is inserted into a map.
 ///
-/// A heatmap gives one return per azimuth column: on a wall seen at grazing incidence 4 m
-/// away its returns are ~25 cm apart, so each insertion hits every fifth cell of the wall and
-/// the map's walls become a comb of hit and unhit cells fixed to the sensor's column pattern.
-/// A later scan, sampled by the same columns, then fits best where its samples fall on the
-/// teeth — at no motion — and the scan matcher stalls along corridors. Two returns are joined
-/// when they are at most `max_gap_m` apart and their segment makes at least `min_angle_rad`
-/// with the beam through its midpoint (a segment along the beam is a jump in depth, from an
-/// object's edge to what lies behind it, not a surface).
+/// A heatmap gives one return per azimuth column (~25 cm apart on a wall seen at grazing
+/// incidence 4 m away); inserted as they are, they make the map's walls a comb of hit cells
+/// fixed to the column pattern, at whose teeth a later scan fits best at no motion. Two
+/// returns are joined when they are at most `max_gap_m` apart and their segment makes at
+/// least `min_angle_rad` with the beam through its midpoint (a segment along the beam is a
+/// jump in depth, from an object's edge to what lies behind it, not a surface).
+/// History: docs/tuning-history.md#densify.
 pub fn densify(points: &[DVec2], max_gap_m: f64, min_angle_rad: f64, step_m: f64) -> Vec<DVec2> {
     let mut out = Vec::with_capacity(points.len() * 2);
     for (k, &p) in points.iter().enumerate() {

@@ -139,8 +139,8 @@ pub fn sensors(world: &str, frames: usize) -> anyhow::Result<ExitCode> {
 
 /// Scans per second of the SLAM on the raw LiDAR of one recorded drive, on this thread.
 pub fn slam(world: &str) -> anyhow::Result<ExitCode> {
-    use slam_harness::input::Source;
-    use slam_harness::slam::{Slam, SlamConfig};
+    use slam_harness::io::input::Source;
+    use slam_harness::slam::{Slam, SlamOptions};
     let temp = std::env::temp_dir().join(format!("bindsim-bench-slam-{}", std::process::id()));
     let input = super::slam::load(world, &Source::Lidar, 0, None, 0, &temp);
     let _ = std::fs::remove_dir_all(&temp);
@@ -150,9 +150,9 @@ pub fn slam(world: &str) -> anyhow::Result<ExitCode> {
     let mut report = serde_json::Map::new();
     for (name, loop_closure) in [("local", false), ("with_loop_closure", true)] {
         let start = Instant::now();
-        let mut slam = Slam::new(SlamConfig {
+        let mut slam = Slam::new(SlamOptions {
             loop_closure,
-            ..SlamConfig::default()
+            ..SlamOptions::default()
         });
         for s in &input.scans {
             slam.add_scan(s);

@@ -1,8 +1,8 @@
 //! `bindsim metrics`.
 
 use crate::cli::MetricsArgs;
-use slam_harness::input::load_heatmaps;
-use slam_harness::metrics::{Image, frames, fvmd};
+use slam_harness::eval::metrics::{Image, frames, fvmd};
+use slam_harness::io::input::load_heatmaps;
 use std::process::ExitCode;
 
 /// Frames further apart than this are not paired, nanoseconds.

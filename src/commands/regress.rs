@@ -1,8 +1,8 @@
 //! `bindsim regress`.
 
 use crate::cli::RegressArgs;
-use slam_harness::scenario::{junit_xml, read_scenarios};
-use slam_harness::slam::SlamConfig;
+use slam_harness::eval::scenario::{junit_xml, read_scenarios};
+use slam_harness::slam::SlamOptions;
 use std::process::ExitCode;
 use std::time::Instant;
 
@@ -29,12 +29,12 @@ pub fn run(args: &RegressArgs) -> anyhow::Result<ExitCode> {
             std::fs::remove_dir_all(&out)?;
         }
         let input = super::slam::load(&s.world, &s.source, 0, None, s.seed, &out)?;
-        let config = SlamConfig {
+        let options = SlamOptions {
             odometry: s.odometry,
-            ..SlamConfig::default()
+            ..SlamOptions::default()
         };
-        let run = slam_harness::run::run(&input, config, &s.world, &s.source.name());
-        slam_harness::run::write(&run, &out)?;
+        let run = slam_harness::eval::run::run(&input, options, &s.world, &s.source.name());
+        slam_harness::eval::run::write(&run, &out)?;
         let r = &run.report;
         let ape = r.ape.as_ref().map(|a| a.stats.rmse);
         let mut problems = Vec::new();

@@ -3,8 +3,8 @@
 use crate::cli::SlamArgs;
 use anyhow::Context;
 use sensors::corpus::{self, CorpusConfig, GenerateOptions, Modality};
-use slam_harness::input::{self, Input, Reference, Source};
-use slam_harness::slam::{OdometryMode, SlamConfig};
+use slam_harness::io::input::{self, Input, Reference, Source};
+use slam_harness::slam::{OdometryMode, SlamOptions};
 use std::path::Path;
 use std::process::ExitCode;
 
@@ -90,13 +90,13 @@ pub fn run(args: &SlamArgs) -> anyhow::Result<ExitCode> {
     if odometry != OdometryMode::None && input.odometry.is_none() {
         anyhow::bail!("{}: no odometry recorded; use --odometry none", args.input);
     }
-    let config = SlamConfig {
+    let options = SlamOptions {
         odometry,
         loop_closure: !args.no_loop_closure,
-        ..SlamConfig::default()
+        ..SlamOptions::default()
     };
-    let run = slam_harness::run::run(&input, config, &args.input, &source.name());
-    slam_harness::run::write(&run, &args.out)
+    let run = slam_harness::eval::run::run(&input, options, &args.input, &source.name());
+    slam_harness::eval::run::write(&run, &args.out)
         .with_context(|| format!("writing {}", args.out.display()))?;
     #[cfg(feature = "rerun")]
     if let Some(path) = &args.rerun {

@@ -7,12 +7,7 @@ use sensors::corpus::config::Modality;
 use std::process::ExitCode;
 
 fn modality(name: &str) -> anyhow::Result<Modality> {
-    match name {
-        "lidar" => Ok(Modality::Lidar),
-        "radar" => Ok(Modality::Radar),
-        "sonar" => Ok(Modality::Sonar),
-        other => anyhow::bail!("unknown modality \"{other}\" (known: lidar, radar, sonar)"),
-    }
+    name.parse().map_err(anyhow::Error::msg)
 }
 
 /// The compute device named by `--device`.

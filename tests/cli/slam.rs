@@ -32,6 +32,10 @@ fn slam_on_a_shipped_world_writes_its_files_and_meets_the_lidar_target() {
     );
     let rmse = report["ape"]["rmse_m"].as_f64().expect("rmse");
     assert!(rmse <= 0.03, "APE RMSE {rmse}");
+    // Every setting the SLAM ran with is beside the result, and reads back as the defaults.
+    let options: slam_harness::slam::SlamOptions =
+        serde_json::from_value(report["options"].clone()).expect("options");
+    assert_eq!(options, slam_harness::slam::SlamOptions::default());
     // The TUM files are what evo reads: 8 fields per line.
     let tum = std::fs::read_to_string(out.join("trajectory.tum")).expect("tum");
     assert!(
@@ -247,7 +251,7 @@ fn the_mit_csail_log_with_odometry_beats_its_odometry_and_half_a_metre() {
         serde_json::from_slice(&std::fs::read(out.join("report.json")).expect("report"))
             .expect("json");
     let slam = report["ape"]["rmse_m"].as_f64().expect("ape");
-    let odometry = report["ape_odometry"]["stats"]["rmse"]
+    let odometry = report["ape_odometry"]["rmse_m"]
         .as_f64()
         .expect("odometry ape");
     assert!(

@@ -13,28 +13,7 @@ use serde::{Deserialize, Serialize};
 use sim::SimConfig;
 use sim::procedural::Kind;
 
-/// A sensor modality.
-#[derive(Debug, Clone, Copy, PartialEq, Eq, PartialOrd, Ord, Hash, Serialize, Deserialize)]
-#[serde(rename_all = "lowercase")]
-pub enum Modality {
-    /// Hokuyo UST-20LX, 40 Hz.
-    Lidar,
-    /// TI IWR1443, 30 Hz.
-    Radar,
-    /// eRTIS, 10 Hz.
-    Sonar,
-}
-
-impl Modality {
-    /// The name used in topics and frames.
-    pub fn name(self) -> &'static str {
-        match self {
-            Modality::Lidar => "lidar",
-            Modality::Radar => "radar",
-            Modality::Sonar => "sonar",
-        }
-    }
-}
+pub use crate::modality::Modality;
 
 /// Where the sequences' worlds come from.
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]

@@ -4,12 +4,14 @@ pub mod config;
 pub mod config_file;
 pub mod generate;
 pub mod inspect;
+pub mod reader;
 pub mod sequence;
 pub mod strip;
 
 pub use config::{CorpusConfig, Modality, Recording, WorldSource};
 pub use generate::{GenerateOptions, GenerateReport, generate};
 pub use inspect::{InspectReport, inspect};
+pub use reader::{CorpusReader, SequenceRef, nearest_in_time};
 
 use crate::record::RecordError;
 

@@ -8,15 +8,16 @@
 //! as energy beyond the red line and silent oblique walls as red with nothing under it.
 
 use super::CorpusError;
+use super::reader::{CorpusReader, nearest_in_time};
 use crate::grid::{Grid, Heatmap};
-use crate::record::manifest::{Manifest, SequenceRecord, read_json};
-use crate::record::messages::{Pairing, heatmap_from, pose2};
-use crate::record::reader::{ShardReader, decode};
+use crate::record::manifest::SequenceRecord;
+use crate::record::messages::{Pairing, pose2};
+use crate::record::reader::decode;
 use crate::record::{
     TOPIC_GROUND_TRUTH, TOPIC_LIDAR_HEATMAP, TOPIC_PAIRING, TOPIC_PREDICTED_HEATMAP,
     TOPIC_RADAR_HEATMAP, TOPIC_SONAR_HEATMAP,
 };
-use foxglove::messages::{PoseInFrame, RawImage};
+use foxglove::messages::PoseInFrame;
 use glam::DVec2;
 use sim::{Pose2, RayCaster};
 use std::collections::BTreeMap;
@@ -42,32 +43,26 @@ pub struct Strip {
 
 /// Draws `count` consecutive samples starting at corpus sample `first`.
 pub fn render_strip(dir: &Path, first: u64, count: usize) -> Result<Strip, CorpusError> {
-    let manifest: Manifest = read_json(&dir.join("manifest.json"))?;
-    let grid = manifest.grid;
-    // Find the shard and sequence holding sample `first`.
+    let corpus = CorpusReader::open(dir)?;
+    let grid = *corpus.grid();
+    // Find the sequence holding sample `first`.
     let mut seen = 0;
     let mut found = None;
-    for shard in &manifest.shards {
-        for q in &shard.sequences {
-            if first < seen + q.samples {
-                found = Some((shard.file.clone(), q.clone(), first - seen));
-                break;
-            }
-            seen += q.samples;
-        }
-        if found.is_some() {
+    for q in corpus.sequences() {
+        if first < seen + q.record.samples {
+            found = Some((q, first - seen));
             break;
         }
+        seen += q.record.samples;
     }
-    let (file, sequence, offset) = found.ok_or_else(|| {
+    let (found, offset) = found.ok_or_else(|| {
         CorpusError::Config(format!(
             "{}: sample {first} is past the corpus's {} samples",
             dir.display(),
-            manifest.samples
+            corpus.manifest().samples
         ))
     })?;
-    let path = dir.join(&file);
-    let reader = ShardReader::open(&path)?;
+    let sequence = found.record.clone();
     let topics: BTreeMap<&str, &str> = [
         (TOPIC_LIDAR_HEATMAP, "lidar"),
         (TOPIC_RADAR_HEATMAP, "radar"),
@@ -79,18 +74,12 @@ pub fn render_strip(dir: &Path, first: u64, count: usize) -> Result<Strip, Corpu
     let mut images: BTreeMap<&str, BTreeMap<u64, Heatmap>> = BTreeMap::new();
     let mut poses: BTreeMap<u64, Pose2> = BTreeMap::new();
     let mut pairings: Vec<Pairing> = Vec::new();
-    for msg in reader.messages()? {
-        let msg = msg?;
-        if msg.log_time_ns < sequence.start_ns || msg.log_time_ns > sequence.end_ns {
-            continue;
-        }
+    corpus.for_each_message(found, |path, msg| {
         if let Some(&m) = topics.get(msg.topic.as_str()) {
-            let img: RawImage = decode(&path, &msg)?;
-            let h = heatmap_from(&img, &grid)
-                .map_err(|e| CorpusError::Config(format!("{}: {e}", path.display())))?;
+            let h = corpus.heatmap(path, &msg)?;
             images.entry(m).or_default().insert(msg.log_time_ns, h);
         } else if msg.topic == TOPIC_GROUND_TRUTH {
-            let p: PoseInFrame = decode(&path, &msg)?;
+            let p: PoseInFrame = decode(path, &msg)?;
             if let Some(pose) = &p.pose {
                 poses.insert(msg.log_time_ns, pose2(pose));
             }
@@ -100,7 +89,8 @@ pub fn render_strip(dir: &Path, first: u64, count: usize) -> Result<Strip, Corpu
             })?;
             pairings.push(p);
         }
-    }
+        Ok::<(), CorpusError>(())
+    })?;
     let columns: Vec<&str> = ["lidar", "radar", "sonar", "predicted"]
         .into_iter()
         .filter(|m| images.contains_key(m))
@@ -130,7 +120,7 @@ pub fn render_strip(dir: &Path, first: u64, count: usize) -> Result<Strip, Corpu
             .map(|&t| {
                 columns
                     .iter()
-                    .filter_map(|&m| nearest(images.get(m)?, t).map(|n| (m, n)))
+                    .filter_map(|&m| nearest_in_time(images.get(m)?, t).map(|n| (m, n)))
                     .collect()
             })
             .collect()
@@ -152,9 +142,10 @@ pub fn render_strip(dir: &Path, first: u64, count: usize) -> Result<Strip, Corpu
             let x0 = GAP_PX + c as u32 * (PANEL_PX + GAP_PX);
             let y0 = GAP_PX + r as u32 * (PANEL_PX + GAP_PX);
             canvas.panel(x0, y0, h);
-            if let (Some(sim), Some(pose)) =
-                (&simulator, nearest(&poses, t).and_then(|k| poses.get(&k)))
-            {
+            if let (Some(sim), Some(pose)) = (
+                &simulator,
+                nearest_in_time(&poses, t).and_then(|k| poses.get(&k)),
+            ) {
                 let truth = true_ranges(&sim.scene(), *pose * robot_from_sensor, &grid);
                 canvas.overlay(x0, y0, &grid, &truth);
             }
@@ -167,15 +158,6 @@ pub fn render_strip(dir: &Path, first: u64, count: usize) -> Result<Strip, Corpu
         rows: rows.len(),
         overlay: simulator.is_some(),
     })
-}
-
-fn nearest<V>(map: &BTreeMap<u64, V>, t: u64) -> Option<u64> {
-    let after = map.range(t..).next().map(|(k, _)| *k);
-    let before = map.range(..t).next_back().map(|(k, _)| *k);
-    match (before, after) {
-        (Some(b), Some(a)) => Some(if t - b <= a - t { b } else { a }),
-        (b, a) => b.or(a),
-    }
 }
 
 /// Range of the first true surface along each grid azimuth, if within the grid.

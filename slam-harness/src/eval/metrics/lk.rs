@@ -153,7 +153,7 @@ pub fn track(a: &Image, b: &Image, points: &[(f64, f64)]) -> Vec<(f64, f64)> {
 #[cfg(test)]
 mod tests {
     use super::*;
-    use crate::metrics::frames::tests::blobs;
+    use crate::eval::metrics::frames::tests::blobs;
 
     #[test]
     fn separable_taps_sample_exactly_as_the_image_does() {

@@ -2,39 +2,22 @@
 //! itself matched against the one [`REFERENCE_AGE_SCANS`] before it, both ways.
 //!
 //! Without odometry the constant-velocity prediction is made of matched poses, so a bias
-//! of the map match in a weakly seen direction feeds back: where a 100°/5 m view fixes
-//! little along the path (the hallway's first metres, where only two doorway edges do; lab
-//! after the stop for the person crossing, with one wall in view), each scan landed ~1 cm
-//! behind its prediction, the velocity estimate took that in, and within a second the
-//! estimate stood still while the robot drove on (hallway seed 0 lost 0.41 m in its first
-//! 2 s, lab seed 0 0.48 m after its stop). Matching the scan against an earlier scan gives
-//! the motion without the map, and so without the map's bias fed back through the
-//! velocity.
+//! of the map match in a weakly seen direction (along a corridor, along one wall) feeds
+//! back through the velocity estimate. Matching the scan against an earlier scan gives the
+//! motion without the map, and so without the map's bias.
 //!
 //! Two things make that motion unbiased enough to predict with:
 //! - the match runs both ways, and the two estimates are averaged: the scan into the
-//!   reference's grid overestimates the motion (heatmap, seed 0, per quarter second on the
-//!   straights, ~125 mm, matched with a faint prior along a run of the constant-velocity
-//!   model: +0.8 to +2.5 mm on hallway, loop, office and lab), the reference into the
-//!   scan's grid underestimates it (−3.9 to −10 mm); one way alone (without the overlap
-//!   test), the hallway run ran away forwards (APE 12.4 → 38 cm) or the others backwards
-//!   (loop 3.3 → 28 cm);
+//!   reference's grid overestimates the motion, the reference into the scan's grid
+//!   underestimates it;
 //! - each way uses only the points that fall [`OVERLAP_MARGIN_M`] inside the other scan's
 //!   view (its range and its bearing span, the farthest and widest seen so far): a point
 //!   near the edge of the other's view fits best pulled inside it.
 //!
-//! Heatmap APE with `--odometry none` summed over the five shipped worlds (cm; the plain
-//! constant-velocity model → this): seeds 0–5 219.2 → 200.2, seeds 6–11 242.3 → 187.8;
-//! over the twelve seeds hallway 100.8 → 46.5, flat 80.0 → 68.9, loop 68.7 → 51.2, office
-//! 35.3 → 52.7 (every run ≤ 7.4), lab 176.7 → 168.7; runs at or under 8 cm 39 → 48 of 60,
-//! and 47 of the 48 outside lab. Without the overlap test both ways gave 286.0 (seeds 0–5),
-//! with margins 0.1 / 0.2 m 202.3 / 196.5 (0.2 m, seeds 6–11: 218.4); a reference 4, 15 or
-//! 20 scans back 290.8 / 219.8 / 309.9 (15 with a 0.1 m margin, 4 and 20 without the
-//! overlap test); the prior weight of the scan-to-scan match (1 here) 0.1 / 0.3 without the
-//! overlap test 481.9 / 415.4, and 2 with it 424.8 over seeds 0–11 (against 388.0).
+//! History: docs/tuning-history.md#scan-to-scan.
 
-use crate::grid::ProbabilityGrid;
-use crate::matcher::{self, MatchWeights};
+use crate::slam::probability_grid::ProbabilityGrid;
+use crate::slam::refinement::{self, MatchWeights};
 use glam::DVec2;
 use sim::Pose2;
 use std::collections::VecDeque;
@@ -123,7 +106,7 @@ impl ScanToScan {
         };
         let forward = {
             let seen = inside(points, reference_from_scan);
-            matcher::refine(
+            refinement::refine(
                 &reference.grid,
                 &seen,
                 reference_from_scan,
@@ -134,7 +117,7 @@ impl ScanToScan {
         };
         let backward = {
             let seen = inside(&reference.points, scan_from_reference);
-            matcher::refine(grid, &seen, scan_from_reference, scan_from_reference, w)
+            refinement::refine(grid, &seen, scan_from_reference, scan_from_reference, w)
                 .pose
                 .inverse()
         };

@@ -16,8 +16,8 @@
 //! files print them with `%g`), the scans are re-timed evenly and a note says so. Returns at
 //! or beyond the maximum range (81.91 m in SICK logs) are no-returns.
 
+use crate::io::trajectory::{Stamped, Trajectory};
 use crate::scan::Scan;
-use crate::trajectory::{Stamped, Trajectory};
 use glam::DVec2;
 use sim::Pose2;
 use std::io::Read;

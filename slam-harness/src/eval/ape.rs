@@ -11,12 +11,13 @@
 //!   of path after i, next i = j; error E = (Q_i⁻¹ Q_j)⁻¹ (P_i⁻¹ P_j), its translation norm and
 //!   rotation angle (evo's `RPE --delta d --delta_unit m`).
 
-use crate::trajectory::{Stamped, Trajectory};
-use serde::Serialize;
+use crate::io::trajectory::{Stamped, Trajectory};
+use serde::ser::{Serialize, SerializeMap, Serializer};
 use sim::Pose2;
 
-/// Summary statistics of a set of errors.
-#[derive(Debug, Clone, Copy, PartialEq, Serialize, Default)]
+/// Summary statistics of a set of errors, in the unit of the errors (serialised with it in
+/// every key: see [`Ape`] and [`Rpe`]).
+#[derive(Debug, Clone, Copy, PartialEq, Default)]
 pub struct Stats {
     /// Root mean square.
     pub rmse: f64,
@@ -120,8 +121,40 @@ pub fn umeyama_se2(pairs: &[(Stamped, Stamped)]) -> Pose2 {
     Pose2::new(t.x, t.y, theta)
 }
 
-/// APE of an estimate against a reference.
-#[derive(Debug, Clone, PartialEq, Serialize)]
+impl Stats {
+    /// Writes `rmse_<unit>`, `mean_<unit>`, `median_<unit>`, `std_<unit>`, `min_<unit>` and
+    /// `max_<unit>` into `map`.
+    fn write_with_unit<M: SerializeMap>(&self, map: &mut M, unit: &str) -> Result<(), M::Error> {
+        let values = [
+            ("rmse", self.rmse),
+            ("mean", self.mean),
+            ("median", self.median),
+            ("std", self.std),
+            ("min", self.min),
+            ("max", self.max),
+        ];
+        for (name, value) in values {
+            map.serialize_entry(&format!("{name}_{unit}"), &value)?;
+        }
+        Ok(())
+    }
+}
+
+/// [`Stats`] serialised with `unit` in its keys, and its `count`.
+struct WithUnit<'a>(&'a Stats, &'static str);
+
+impl Serialize for WithUnit<'_> {
+    fn serialize<S: Serializer>(&self, serializer: S) -> Result<S::Ok, S::Error> {
+        let mut map = serializer.serialize_map(Some(7))?;
+        self.0.write_with_unit(&mut map, self.1)?;
+        map.serialize_entry("count", &self.0.count)?;
+        map.end()
+    }
+}
+
+/// APE of an estimate against a reference. Serialised flat, metres in every key:
+/// `{"rmse_m", "mean_m", "median_m", "std_m", "min_m", "max_m", "pairs", "alignment"}`.
+#[derive(Debug, Clone, PartialEq)]
 pub struct Ape {
     /// Translation error statistics after alignment, metres.
     pub stats: Stats,
@@ -154,8 +187,19 @@ pub fn ape(estimate: &Trajectory, reference: &Trajectory, max_dt_s: f64, align: 
     }
 }
 
-/// RPE over `delta_m` of reference path.
-#[derive(Debug, Clone, PartialEq, Serialize)]
+impl Serialize for Ape {
+    fn serialize<S: Serializer>(&self, serializer: S) -> Result<S::Ok, S::Error> {
+        let mut map = serializer.serialize_map(Some(8))?;
+        self.stats.write_with_unit(&mut map, "m")?;
+        map.serialize_entry("pairs", &self.pairs)?;
+        map.serialize_entry("alignment", &self.alignment)?;
+        map.end()
+    }
+}
+
+/// RPE over `delta_m` of reference path. Serialised as `{"delta_m", "translation":
+/// {"rmse_m", …, "count"}, "rotation": {"rmse_deg", …, "count"}}`.
+#[derive(Debug, Clone, PartialEq)]
 pub struct Rpe {
     /// The delta, metres of path.
     pub delta_m: f64,
@@ -163,6 +207,16 @@ pub struct Rpe {
     pub translation: Stats,
     /// Rotation error statistics, degrees.
     pub rotation_deg: Stats,
+}
+
+impl Serialize for Rpe {
+    fn serialize<S: Serializer>(&self, serializer: S) -> Result<S::Ok, S::Error> {
+        let mut map = serializer.serialize_map(Some(3))?;
+        map.serialize_entry("delta_m", &self.delta_m)?;
+        map.serialize_entry("translation", &WithUnit(&self.translation, "m"))?;
+        map.serialize_entry("rotation", &WithUnit(&self.rotation_deg, "deg"))?;
+        map.end()
+    }
 }
 
 /// RPE by distance (module docs).

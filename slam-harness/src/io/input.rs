@@ -1,13 +1,12 @@
 //! What the SLAM runs on: a corpus sequence, a CARMEN log, or a world simulated on the fly.
 
-use crate::carmen::{CarmenError, read_carmen};
+use crate::io::carmen::{CarmenError, read_carmen};
+use crate::io::trajectory::{Stamped, Trajectory, TumError};
 use crate::scan::{HEATMAP_THRESHOLD, Scan, points_of_heatmap, points_of_laser_scan};
-use crate::trajectory::{Stamped, Trajectory, TumError};
-use foxglove::messages::{LaserScan as FgLaserScan, PoseInFrame, RawImage};
-use sensors::corpus::CorpusConfig;
-use sensors::record::manifest::{Manifest, read_json};
-use sensors::record::messages::{heatmap_from, pose2, scan_from};
-use sensors::record::reader::{ShardReader, decode};
+use foxglove::messages::{LaserScan as FgLaserScan, PoseInFrame};
+use sensors::corpus::{CorpusConfig, CorpusReader};
+use sensors::record::messages::{pose2, scan_from};
+use sensors::record::reader::decode;
 use sensors::record::{RecordError, TOPIC_GROUND_TRUTH, TOPIC_ODOMETRY};
 use sim::Pose2;
 use std::collections::BTreeMap;
@@ -105,67 +104,25 @@ pub struct Input {
 
 /// Loads sequence `sequence` of the corpus in `dir` as scans of `source`.
 pub fn load_corpus(dir: &Path, sequence: u64, source: &Source) -> Result<Input, InputError> {
-    let manifest: Manifest = read_json(&dir.join("manifest.json"))?;
+    let corpus = CorpusReader::open(dir)?;
+    let manifest = corpus.manifest();
     let config: CorpusConfig = serde_json::from_value(manifest.config.clone()).map_err(|e| {
         InputError::Other(format!(
             "{}: the manifest's config does not parse: {e}",
             dir.display()
         ))
     })?;
-    let (shard, record) = manifest
-        .shards
-        .iter()
-        .find_map(|s| {
-            s.sequences
-                .iter()
-                .find(|q| q.index == sequence)
-                .map(|q| (s, q.clone()))
-        })
-        .ok_or_else(|| {
-            let known: Vec<String> = manifest
-                .shards
-                .iter()
-                .flat_map(|s| &s.sequences)
-                .map(|q| q.index.to_string())
-                .collect();
-            InputError::Other(format!(
-                "{}: no sequence {sequence} (the corpus has {})",
-                dir.display(),
-                if known.is_empty() {
-                    "none".into()
-                } else {
-                    known.join(", ")
-                }
-            ))
-        })?;
+    let found = corpus.sequence(sequence)?;
     let topic = source.topic();
-    if !manifest.topics.iter().any(|t| t.topic == topic) {
-        return Err(InputError::Other(format!(
-            "{}: no {topic} topic for source {} (topics: {})",
-            dir.display(),
-            source.name(),
-            manifest
-                .topics
-                .iter()
-                .map(|t| t.topic.as_str())
-                .collect::<Vec<_>>()
-                .join(", ")
-        )));
-    }
-    let path: PathBuf = dir.join(&shard.file);
-    let reader = ShardReader::open(&path)?;
+    corpus.require_topic(&topic)?;
     let robot_from_sensor = config.sim.robot.robot_from_sensor;
     let mut truth: BTreeMap<u64, Pose2> = BTreeMap::new();
     let mut odom: BTreeMap<u64, Pose2> = BTreeMap::new();
     let mut scans = Vec::new();
-    for msg in reader.messages()? {
-        let msg = msg?;
-        if msg.log_time_ns < record.start_ns || msg.log_time_ns > record.end_ns {
-            continue;
-        }
+    corpus.for_each_message(found, |path, msg| {
         let t_s = msg.log_time_ns as f64 * 1e-9;
         if msg.topic == TOPIC_GROUND_TRUTH || msg.topic == TOPIC_ODOMETRY {
-            let p: PoseInFrame = decode(&path, &msg)?;
+            let p: PoseInFrame = decode(path, &msg)?;
             if let Some(pose) = &p.pose {
                 let sensor = pose2(pose) * robot_from_sensor;
                 let map = if msg.topic == TOPIC_GROUND_TRUTH {
@@ -177,21 +134,19 @@ pub fn load_corpus(dir: &Path, sequence: u64, source: &Source) -> Result<Input, 
             }
         } else if msg.topic == topic {
             let points = if *source == Source::Lidar {
-                let s: FgLaserScan = decode(&path, &msg)?;
+                let s: FgLaserScan = decode(path, &msg)?;
                 points_of_laser_scan(
                     &scan_from(&s),
                     config.lidar.range_min_m,
                     config.lidar.range_max_m,
                 )
             } else {
-                let img: RawImage = decode(&path, &msg)?;
-                let h = heatmap_from(&img, &manifest.grid)
-                    .map_err(|e| InputError::Other(format!("{}: {topic}: {e}", path.display())))?;
-                points_of_heatmap(&h, HEATMAP_THRESHOLD)
+                points_of_heatmap(&corpus.heatmap(path, &msg)?, HEATMAP_THRESHOLD)
             };
             scans.push((msg.log_time_ns, t_s, points));
         }
-    }
+        Ok::<(), InputError>(())
+    })?;
     let mut gt = Trajectory::default();
     let mut od = Trajectory::default();
     let scans = scans
@@ -221,7 +176,7 @@ pub fn load_corpus(dir: &Path, sequence: u64, source: &Source) -> Result<Input, 
         scans,
         ground_truth: (!gt.is_empty()).then_some(gt),
         odometry: (!od.is_empty()).then_some(od),
-        world: Some(record.world),
+        world: Some(found.record.world.clone()),
         robot_from_sensor: Some(robot_from_sensor),
         notes: Vec::new(),
     })
@@ -282,45 +237,6 @@ pub fn load_heatmaps(
     sequence: u64,
     topic: &str,
 ) -> Result<(Vec<(u64, sensors::grid::Heatmap)>, sensors::grid::Grid), InputError> {
-    let manifest: Manifest = read_json(&dir.join("manifest.json"))?;
-    if !manifest.topics.iter().any(|t| t.topic == topic) {
-        return Err(InputError::Other(format!(
-            "{}: no {topic} topic (topics: {})",
-            dir.display(),
-            manifest
-                .topics
-                .iter()
-                .map(|t| t.topic.as_str())
-                .collect::<Vec<_>>()
-                .join(", ")
-        )));
-    }
-    let (shard, record) = manifest
-        .shards
-        .iter()
-        .find_map(|s| {
-            s.sequences
-                .iter()
-                .find(|q| q.index == sequence)
-                .map(|q| (s, q.clone()))
-        })
-        .ok_or_else(|| InputError::Other(format!("{}: no sequence {sequence}", dir.display())))?;
-    let path = dir.join(&shard.file);
-    let reader = ShardReader::open(&path)?;
-    let mut out = Vec::new();
-    for msg in reader.messages()? {
-        let msg = msg?;
-        if msg.topic != topic
-            || msg.log_time_ns < record.start_ns
-            || msg.log_time_ns > record.end_ns
-        {
-            continue;
-        }
-        let img: RawImage = decode(&path, &msg)?;
-        let h = heatmap_from(&img, &manifest.grid)
-            .map_err(|e| InputError::Other(format!("{}: {topic}: {e}", path.display())))?;
-        out.push((msg.log_time_ns, h));
-    }
-    out.sort_by_key(|(t, _)| *t);
-    Ok((out, manifest.grid))
+    let corpus = CorpusReader::open(dir)?;
+    Ok((corpus.heatmaps(sequence, topic)?, *corpus.grid()))
 }

@@ -7,7 +7,7 @@
 //! Cartographer (N = the scan's point count) N is fixed at [`N_REF`], so a sparse scan (a
 //! heatmap's hundred peaks) leans on the motion prior more than a dense one.
 
-use crate::grid::ProbabilityGrid;
+use crate::slam::probability_grid::ProbabilityGrid;
 use glam::DVec2;
 use sim::Pose2;
 
@@ -73,7 +73,7 @@ pub struct Refined {
 }
 
 /// Mean interpolated probability of `points` (sensor frame) placed at `pose`, unknown cells
-/// counting as [`crate::grid::P_UNKNOWN`].
+/// counting as [`crate::slam::probability_grid::P_UNKNOWN`].
 pub fn score(grid: &ProbabilityGrid, points: &[DVec2], pose: Pose2) -> f64 {
     if points.is_empty() {
         return 0.0;
@@ -81,9 +81,12 @@ pub fn score(grid: &ProbabilityGrid, points: &[DVec2], pose: Pose2) -> f64 {
     points
         .iter()
         .map(|&p| {
-            grid.interpolate_with(pose.transform_point(p), crate::grid::P_UNKNOWN)
-                .0
-                .clamp(0.0, 1.0)
+            grid.interpolate_with(
+                pose.transform_point(p),
+                crate::slam::probability_grid::P_UNKNOWN,
+            )
+            .0
+            .clamp(0.0, 1.0)
         })
         .sum::<f64>()
         / points.len() as f64
@@ -238,8 +241,8 @@ fn levenberg_marquardt(
 /// Known limits: JᵀJ at the optimum of a peaked grid understates the curvature across the
 /// walls, and translation and rotation couple about the origin, so a weakly observed
 /// combination of sideways shift and turn is also held at the prior. On the shipped worlds
-/// and the MIT CSAIL log it helps (see `DEGENERACY_RATIO`); a curvature-based measure is the
-/// better tool.
+/// and the MIT CSAIL log it helps (history: docs/tuning-history.md#degeneracy); a
+/// curvature-based measure is the better tool.
 fn remap_degenerate(
     grid: &ProbabilityGrid,
     points: &[DVec2],

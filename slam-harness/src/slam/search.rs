@@ -8,7 +8,7 @@
 //! point), expanding the best candidates first and pruning any whose bound cannot beat the
 //! best leaf found.
 
-use crate::grid::ProbabilityGrid;
+use crate::slam::probability_grid::ProbabilityGrid;
 use glam::DVec2;
 use sim::Pose2;
 
@@ -58,7 +58,7 @@ impl Precomputed {
 
     fn value(&self, level: usize, x: i64, y: i64) -> f32 {
         if x < 0 || y < 0 || x >= self.width as i64 || y >= self.height as i64 {
-            return crate::grid::P_UNKNOWN;
+            return crate::slam::probability_grid::P_UNKNOWN;
         }
         self.levels[level][y as usize * self.width + x as usize]
     }
@@ -336,40 +336,40 @@ const ROTATION_TIE: f64 = 0.01;
 
 /// Translation-search scores within this of the best count as equally good. A return moving
 /// on or off a surface changes the score of a scan of n returns by (0.97 − 0.5) / n, so at
-/// n = 100 this is four returns. The heatmap runs with ties of 0.01, 0.015 and 0.025 missed
-/// 8 cm more often (`slam`'s `TRANSLATION_SEARCH_M`).
+/// n = 100 this is four returns (history: docs/tuning-history.md#translation-search).
 const TRANSLATION_TIE: f64 = 0.02;
 
 #[cfg(test)]
 mod tests {
     use super::*;
 
-    /// A sparse scan's weights without odometry (`PRIOR_NONE_SPARSE` = 1).
-    const SPARSE_WITHOUT_ODOMETRY: crate::matcher::MatchWeights = crate::matcher::MatchWeights {
-        occupied: 1.0,
-        translation: 1.0,
-        rotation: 1.0,
-        degeneracy_ratio: 0.0,
-        surfaces_only: true,
-    };
+    /// A sparse scan's weights without odometry (`sparse.registration.prior_weight` = 1).
+    const SPARSE_WITHOUT_ODOMETRY: crate::slam::refinement::MatchWeights =
+        crate::slam::refinement::MatchWeights {
+            occupied: 1.0,
+            translation: 1.0,
+            rotation: 1.0,
+            degeneracy_ratio: 0.0,
+            surfaces_only: true,
+        };
 
     /// Where `points` fit `grid`'s surfaces best near the origin, refined without a prior.
     fn optimum_of(grid: &ProbabilityGrid, points: &[DVec2]) -> Pose2 {
-        let free = crate::matcher::MatchWeights {
+        let free = crate::slam::refinement::MatchWeights {
             surfaces_only: true,
-            ..crate::matcher::MatchWeights::WITHOUT_PRIOR
+            ..crate::slam::refinement::MatchWeights::WITHOUT_PRIOR
         };
-        crate::matcher::refine(grid, points, Pose2::IDENTITY, Pose2::IDENTITY, free).pose
+        crate::slam::refinement::refine(grid, points, Pose2::IDENTITY, Pose2::IDENTITY, free).pose
     }
 
     #[test]
     fn the_rotation_search_finds_a_turn_that_the_prior_holds_refinement_from() {
-        let (g, pts) = crate::matcher::tests::room();
+        let (g, pts) = crate::slam::refinement::tests::room();
         let w = SPARSE_WITHOUT_ODOMETRY;
         // The sensor is really at the origin; the prediction missed an 8° turn. Refined from
         // it, with the prior there, the scan stops short of the turn.
         let predicted = Pose2::new(0.0, 0.0, 8f64.to_radians());
-        let refined = crate::matcher::refine(&g, &pts, predicted, predicted, w);
+        let refined = crate::slam::refinement::refine(&g, &pts, predicted, predicted, w);
         assert!(
             refined.pose.theta_rad > 0.5f64.to_radians(),
             "{:?}",
@@ -386,7 +386,7 @@ mod tests {
         );
         assert!(found.theta_rad.abs() < 1f64.to_radians(), "{:?}", found);
         assert_eq!(found.translation(), predicted.translation());
-        let refined = crate::matcher::refine(&g, &pts, found, found, w);
+        let refined = crate::slam::refinement::refine(&g, &pts, found, found, w);
         assert!(
             refined.pose.theta_rad.abs() < 0.3f64.to_radians(),
             "{:?}",
@@ -429,12 +429,12 @@ mod tests {
 
     #[test]
     fn the_translation_search_puts_returns_back_on_surfaces_beyond_refinements_reach() {
-        let (g, pts) = crate::matcher::tests::room();
+        let (g, pts) = crate::slam::refinement::tests::room();
         let w = SPARSE_WITHOUT_ODOMETRY;
         // The sensor is really at the origin; the prediction is 15 cm off, three cells, where
         // no surface pulls the returns: refined from it, with the prior there, the scan stays.
         let predicted = Pose2::new(0.12, -0.09, 0.0);
-        let refined = crate::matcher::refine(&g, &pts, predicted, predicted, w);
+        let refined = crate::slam::refinement::refine(&g, &pts, predicted, predicted, w);
         assert!(
             refined.pose.translation().length() > 0.1,
             "{:?}",
@@ -447,7 +447,7 @@ mod tests {
         let found = best_translation(&g, &pts, predicted, 0.15, 0.025, None);
         assert!(found.translation().length() < 0.03, "{:?}", found);
         assert_eq!(found.theta_rad, predicted.theta_rad);
-        let refined = crate::matcher::refine(&g, &pts, found, found, w);
+        let refined = crate::slam::refinement::refine(&g, &pts, found, found, w);
         assert!(
             (optimum.inverse() * refined.pose).translation().length() < 0.01,
             "{:?} against {:?}",
@@ -568,7 +568,7 @@ mod tests {
 
     #[test]
     fn branch_and_bound_finds_a_large_offset_exhaustive_search_would() {
-        let (g, pts) = crate::matcher::tests::room();
+        let (g, pts) = crate::slam::refinement::tests::room();
         let pre = Precomputed::new(&g, 6);
         // The sensor is really at the origin; we guess 0.6 m and 12° off.
         let guess = Pose2::new(0.45, -0.4, 0.21);

@@ -14,7 +14,7 @@
 //! map_iou_min = 0.5       # optional
 //! ```
 
-use crate::input::Source;
+use crate::io::input::Source;
 use crate::slam::OdometryMode;
 use serde::Deserialize;
 use std::path::{Path, PathBuf};

@@ -208,7 +208,7 @@ mod tests {
     fn fvmd_of_a_sequence_with_itself_is_zero_within_epsilon() {
         let frames: Vec<Image> = (0..61)
             .map(|k| {
-                crate::metrics::frames::tests::blobs(
+                crate::eval::metrics::frames::tests::blobs(
                     64,
                     64,
                     (0.3 * k as f64, 0.1 * (k as f64 * 0.2).sin()),

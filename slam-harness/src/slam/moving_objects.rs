@@ -4,12 +4,9 @@
 //! A return is taken to be on a moving object when, placed at the predicted pose, it lies
 //! at least [`MARGIN_M`] short of what a scan [`MIN_AGE_S`]–[`MAX_AGE_S`] earlier saw on
 //! both sides of its bearing (within [`BEARING_TOLERANCE_DEG`]). The test only looks back,
-//! so the scan can be matched and inserted at once: a test against later scans would hold
-//! each node back, and that delay alone stalled the estimate along corridors.
+//! so the scan can be matched and inserted at once.
 //!
-//! Three guards keep static surfaces out (heatmap runs at seed 0: 6 returns flagged in the
-//! whole `loop` run and 19 in `hallway`, against 616 on `loop` without the third and over
-//! 5,000 on `hallway` without any, testing scans up to 1 s old):
+//! Three guards keep static surfaces out:
 //! - the return's surface, from its neighbours in the scan, must face the earlier beam at
 //!   least [`GRAZING_DEG`]: at grazing incidence a heatmap column spans tens of centimetres
 //!   of range along a wall, and its peak wanders within them;
@@ -23,19 +20,8 @@
 //! next node's beams unless they turn and walk back, hiding it — and then their returns,
 //! now in seen-through space, are flagged, and nothing is left to pull towards the copy.
 //!
-//! Used for sparse scans without odometry (see `slam`), where nothing else holds the
-//! estimate. Heatmap APE with `--odometry none` summed over the five shipped worlds, seeds
-//! 0–5: 263 → 219 cm (lab 115 → 83; office and flat unchanged, hallway 53 → 58, loop 48 →
-//! 31); seeds 6–11: 288 → 242 (lab 123 → 94). On lab seed 0 the person who turns and walks
-//! back had pulled the estimate 0.87 m forward over 1.5 s (0.49 m in its worst half second);
-//! now the forward error is within 0.02 m in each half second.
-//!
-//! Tried and not kept: catching a person walking across whole, by flagging every return of
-//! a compact object (≤ 0.8 m, within 2.5 m, farther returns on both sides) whose centroid
-//! moved 0.08–0.6 m since the scans 0.25–0.5 s earlier. On lab it flagged 70 of the 120
-//! returns at the crossing (seed 0, t = 54.7 s), against 6. Lab seeds 0–5 went 95.0 →
-//! 81.7 cm, but seeds 6–11 went 73.7 → 95.5. Without the 2.5 m cap, wall fragments cut off
-//! by the 5 m range "moved" as the robot drove (hallway 27.0 → 48.7).
+//! Used for sparse scans without odometry (see `slam::surfaces`), where nothing else holds the
+//! estimate (history: docs/tuning-history.md#moving-objects).
 
 use glam::DVec2;
 use sim::Pose2;

@@ -221,16 +221,7 @@ impl ProbabilityGrid {
     /// has already cleared — is pulled along that grain.
     ///
     /// A straight wall still has a grain of its own: where it straddles two rows of cells it
-    /// steps between them, and on the hallway's first metres (heatmap, seed 0, t ≈ 0.8 s)
-    /// its returns read 0.56–1.03 along it, with gradients along the wall up to 12 /m against
-    /// 8–15 /m across. Tried and not kept: reading each return's value averaged over ±1 cell
-    /// along its surface (the line through its two nearest returns), in refinement and the
-    /// searches. Heatmap APE with `--odometry none`, seeds 0–23: hallway 126.2 → 103.8 cm
-    /// (24 of 24 within 8 cm), but office 94.6 → 198.8 (13 of 24), 586.6 cm in all against
-    /// 487.6; office's error grew in its corner turn at (9, 7) (seed 18: 2 → 34 cm within
-    /// 2 s). Applied only where a scan's surfaces are corridor-like, or with unknown samples
-    /// left out, or in refinement alone, it still put one to four of five office drives
-    /// (seeds 0, 5, 13, 18, 22; none with this) above 8 cm.
+    /// steps between them (history: docs/tuning-history.md#along-wall-averaging).
     pub fn interpolate_surfaces(&self, p: DVec2) -> (f64, DVec2) {
         self.interpolate_by(p, |raw| if raw >= P_OCCUPIED { P_MAX } else { P_NEUTRAL })
     }

@@ -5,7 +5,7 @@
 //! translation that maximise the overlap (a search over rotations, and over translations by
 //! counting coincident cells — the cross-correlation of the two occupancy images).
 
-use crate::grid::ProbabilityGrid;
+use crate::slam::probability_grid::ProbabilityGrid;
 use glam::DVec2;
 use sim::{Pose2, RayCaster};
 use std::collections::HashSet;

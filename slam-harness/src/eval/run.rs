@@ -1,10 +1,10 @@
 //! One SLAM run end to end: scans in; trajectory, map, metrics and files out.
 
-use crate::ape::{Ape, Rpe, ape, rpe};
-use crate::input::Input;
-use crate::occupancy::{self, Iou};
-use crate::slam::{Slam, SlamConfig, SlamResult};
-use crate::trajectory::{Stamped, Trajectory};
+use crate::eval::ape::{Ape, Rpe, ape, rpe};
+use crate::eval::occupancy::{self, Iou};
+use crate::io::input::Input;
+use crate::io::trajectory::{Stamped, Trajectory};
+use crate::slam::{Slam, SlamOptions, SlamResult};
 use glam::DVec2;
 use serde::Serialize;
 use sim::Pose2;
@@ -21,8 +21,8 @@ pub struct Report {
     pub input: String,
     /// The scan source.
     pub source: String,
-    /// The SLAM settings.
-    pub config: SlamConfig,
+    /// Every setting the SLAM ran with.
+    pub options: SlamOptions,
     /// Scans processed.
     pub scans: usize,
     /// Scans per second of SLAM processing (one core).
@@ -82,9 +82,9 @@ fn to_base(t: &Trajectory, robot_from_sensor: Option<Pose2>) -> Trajectory {
 }
 
 /// Runs the SLAM on `input` and measures it; `label` names the input in the report.
-pub fn run(input: &Input, config: SlamConfig, label: &str, source: &str) -> Run {
+pub fn run(input: &Input, options: SlamOptions, label: &str, source: &str) -> Run {
     let start = Instant::now();
-    let mut slam = Slam::new(config);
+    let mut slam = Slam::new(options.clone());
     if let Some(robot_from_sensor) = input.robot_from_sensor {
         slam = slam.with_robot_from_sensor(robot_from_sensor);
     }
@@ -123,7 +123,7 @@ pub fn run(input: &Input, config: SlamConfig, label: &str, source: &str) -> Run 
         let static_sim = sim::Simulator::new(w, sim::SimConfig::default(), 0);
         let poses: Vec<Pose2> = gt_sensor.poses.iter().step_by(20).map(|s| s.pose).collect();
         reference_map =
-            occupancy::reference_points(&static_sim.scene(), &poses, config.max_range_m.min(20.0));
+            occupancy::reference_points(&static_sim.scene(), &poses, options.max_range_m.min(20.0));
         let occupied = occupancy::occupied_points(&result.map);
         // The map lives in the SLAM frame of the sensor: the APE alignment (of base poses)
         // carries it into the world up to the lever arm, which the search absorbs.
@@ -131,7 +131,7 @@ pub fn run(input: &Input, config: SlamConfig, label: &str, source: &str) -> Run 
         map_alignment = Some(occupancy::iou(
             &occupied,
             &reference_map,
-            config.resolution_m,
+            options.resolution_m,
             initial,
             2f64.to_radians(),
             0.25,
@@ -140,7 +140,7 @@ pub fn run(input: &Input, config: SlamConfig, label: &str, source: &str) -> Run 
     let report = Report {
         input: label.to_string(),
         source: source.to_string(),
-        config,
+        options,
         scans: input.scans.len(),
         scans_per_s: input.scans.len() as f64 / secs.max(1e-9),
         nodes: result.nodes,
@@ -177,17 +177,7 @@ pub fn write(run: &Run, out: &Path) -> std::io::Result<()> {
         out.join("map.png"),
         map_png(run).map_err(std::io::Error::other)?,
     )?;
-    let mut json = serde_json::to_value(&run.report).map_err(std::io::Error::other)?;
-    // Flat keys for scripts: ape.rmse_m and friends.
-    if let Some(a) = &run.report.ape {
-        json["ape"]["rmse_m"] = a.stats.rmse.into();
-        json["ape"]["mean_m"] = a.stats.mean.into();
-        json["ape"]["median_m"] = a.stats.median.into();
-        json["ape"]["std_m"] = a.stats.std.into();
-        json["ape"]["min_m"] = a.stats.min.into();
-        json["ape"]["max_m"] = a.stats.max.into();
-    }
-    let mut text = serde_json::to_string_pretty(&json).map_err(std::io::Error::other)?;
+    let mut text = serde_json::to_string_pretty(&run.report).map_err(std::io::Error::other)?;
     text.push('\n');
     std::fs::write(out.join("report.json"), text)
 }

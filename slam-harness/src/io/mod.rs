@@ -1,0 +1,5 @@
+//! Where scans come from (corpora, CARMEN logs, simulated worlds) and trajectories go.
+
+pub mod carmen;
+pub mod input;
+pub mod trajectory;

@@ -1,0 +1,99 @@
+//! Loop closure: a node matched by branch and bound against the finished submaps near it
+//! that it was not inserted into; a good match becomes a Huber-robust constraint of the pose
+//! graph. Only new nodes are searched, and the trajectory follows its submaps rigidly
+//! (Cartographer also searches older nodes against a newly finished submap, and reads the
+//! trajectory from optimised node poses).
+
+use super::{Ambiguity, Slam, adaptive_filter};
+use crate::slam::pose_graph::Constraint;
+use crate::slam::probability_grid::ProbabilityGrid;
+use crate::slam::refinement::{self, MatchWeights};
+use crate::slam::search::{self, Window};
+use glam::DVec2;
+use sim::Pose2;
+
+impl Slam {
+    /// Matches node `j` against the finished submaps near it.
+    pub(super) fn close_loops(&mut self, j: usize) {
+        let node_global = self.graph.nodes[j];
+        let node = &self.nodes[j];
+        let profile = self.options.profile(node.sparse);
+        let registration = self.options.registration(node.sparse);
+        let global = &self.options.global;
+        let min_score = profile.loop_min_score;
+        // A scan registered by its surfaces is closed by its surfaces too.
+        let free = MatchWeights {
+            surfaces_only: registration.fit_surfaces,
+            ..MatchWeights::WITHOUT_PRIOR
+        };
+        let window = Window {
+            linear_m: registration.loop_window_m,
+            angular_rad: global.window_deg.to_radians(),
+        };
+        let points = adaptive_filter(&node.points, &self.options.voxel_filter);
+        let mut found = Vec::new();
+        for (k, s) in self.submaps.iter().enumerate() {
+            let Some(pre) = &s.precomputed else { continue };
+            if node.submaps.contains(&k) {
+                continue;
+            }
+            let submap_global = self.graph.submaps[k];
+            if submap_global
+                .translation()
+                .distance(node_global.translation())
+                > global.max_distance_m
+            {
+                continue;
+            }
+            // The node's pose guessed in the submap grid's (local) coordinates.
+            let guess = s.local * (submap_global.inverse() * node_global);
+            let Some(m) = search::search(pre, &points, guess, window, min_score) else {
+                continue;
+            };
+            let refined = refinement::refine(&s.grid, &points, m.pose, m.pose, free);
+            if refined.score < min_score
+                || (profile.reject_ambiguous_closures
+                    && is_ambiguous(&s.grid, &points, refined, free, &self.options.ambiguity))
+            {
+                continue;
+            }
+            found.push(Constraint {
+                submap: k,
+                node: j,
+                relative: s.local.inverse() * refined.pose,
+                translation_weight: global.loop_translation_weight,
+                rotation_weight: global.loop_rotation_weight,
+                huber: Some(global.loop_huber),
+            });
+        }
+        self.loop_closures += found.len();
+        self.graph.constraints.extend(found);
+    }
+}
+
+/// Whether some pose at least [`Ambiguity::min_shift_m`] from `matched` fits `points`
+/// within [`Ambiguity::margin`] of it: a uniqueness test in the manner of a ratio test in
+/// place recognition. Seeds 0.5 and 1 m from the match in eight directions are refined
+/// without a prior; in a room a seed either slides back onto the match or stays in a poor
+/// fit, along a corridor it stays where it was put and fits as well.
+pub(super) fn is_ambiguous(
+    grid: &ProbabilityGrid,
+    points: &[DVec2],
+    matched: refinement::Refined,
+    free: MatchWeights,
+    ambiguity: &Ambiguity,
+) -> bool {
+    let mut seeds = [0.5, 1.0].into_iter().flat_map(|d| {
+        (0..8).map(move |k| DVec2::from_angle(k as f64 * std::f64::consts::FRAC_PI_4) * d)
+    });
+    seeds.any(|offset| {
+        let seed = Pose2::new(
+            matched.pose.x_m + offset.x,
+            matched.pose.y_m + offset.y,
+            matched.pose.theta_rad,
+        );
+        let r = refinement::refine(grid, points, seed, seed, free);
+        let shift_m = r.pose.translation().distance(matched.pose.translation());
+        shift_m >= ambiguity.min_shift_m && r.score >= matched.score - ambiguity.margin
+    })
+}

@@ -1,0 +1,477 @@
+//! The SLAM: local scan-to-submap matching and a global pose graph with loop closure, in
+//! the manner of Cartographer's 2D SLAM (Hess et al., "Real-time loop closure in 2D LIDAR
+//! SLAM", ICRA 2016). Every setting is a field of [`SlamOptions`].
+//!
+//! Local SLAM, per scan ([`Slam::add_scan`]):
+//! 1. **preprocess**: returns beyond the range dropped; the scan is *sparse* (a heatmap's
+//!    per-column peaks) or *dense* (a LiDAR's), and handled by that [`ScanProfile`];
+//! 2. **predict**: from the odometry increment, or at constant velocity
+//!    (`motion.rs`);
+//! 3. **register**: refinement against the older of the two active submaps
+//!    ([`crate::slam::refinement`]) with the prediction as prior, rescued by a branch-and-bound search
+//!    when it fits poorly ([`Rescue`]). A sparse scan without odometry is registered by its
+//!    surfaces instead (`surfaces.rs`);
+//! 4. **update the motion** the next prediction is made from (`motion.rs`);
+//! 5. **maybe insert a node**: when the scan moved or turned enough, or enough time passed
+//!    ([`MotionFilter`]), it is inserted into both active submaps (`submaps.rs`).
+//!
+//! Global SLAM (`loop_closure.rs`): every few nodes are matched by branch and bound against
+//! the finished submaps near them; good matches become loop-closure constraints of the pose
+//! graph ([`crate::slam::pose_graph`]), optimised every few nodes and at the end. Every scan's
+//! pose is then its submap's global pose times its pose in that submap.
+
+pub mod moving_objects;
+pub mod pose_graph;
+pub mod probability_grid;
+pub mod refinement;
+pub mod scan_to_scan;
+pub mod search;
+
+mod loop_closure;
+mod motion;
+mod options;
+mod submaps;
+mod surfaces;
+
+pub use options::{
+    Ambiguity, Densify, GlobalOptions, MotionFilter, OdometryFallback, OdometryMode, PoseSearch,
+    PriorWeights, Registration, Rescue, ScanProfile, SlamOptions, VoxelFilter,
+};
+
+use crate::io::trajectory::{Stamped, Trajectory};
+use crate::scan::{Scan, densify, median_bearing_step_rad, voxel_filter};
+use crate::slam::moving_objects::RecentScans;
+use crate::slam::pose_graph::PoseGraph;
+use crate::slam::probability_grid::ProbabilityGrid;
+use crate::slam::scan_to_scan::ScanToScan;
+use glam::DVec2;
+use motion::{LastScan, Motion, Prediction};
+use refinement::MatchWeights;
+use search::{Precomputed, Window};
+use sim::Pose2;
+use submaps::{Node, Submap};
+
+/// The result of a run.
+#[derive(Debug, Clone)]
+pub struct SlamResult {
+    /// The sensor's trajectory, one pose per scan, in the map frame.
+    pub trajectory: Trajectory,
+    /// The map, every node re-inserted at its optimised pose.
+    pub map: ProbabilityGrid,
+    /// Loop closures found.
+    pub loop_closures: usize,
+    /// Nodes (scans inserted into submaps).
+    pub nodes: usize,
+    /// Submaps made.
+    pub submaps: usize,
+}
+
+/// A scan's pose as the local SLAM found it: in the frame of the submap it was matched
+/// against.
+#[derive(Debug, Clone, Copy)]
+struct ScanPose {
+    t_s: f64,
+    submap: usize,
+    local: Pose2,
+}
+
+/// A registered scan.
+struct Registered {
+    /// The submap it was matched against.
+    submap: usize,
+    pose: Pose2,
+    score: f64,
+    /// The returns it was registered with (sensor frame).
+    points: Vec<DVec2>,
+    /// Its node's points, when registration already made them.
+    node_points: Option<Vec<DVec2>>,
+}
+
+/// The precomputed grids of the submap the last rescue searched, while it has not changed.
+struct RescueGrids {
+    submap: usize,
+    nodes: usize,
+    grids: Precomputed,
+}
+
+/// A running SLAM.
+pub struct Slam {
+    options: SlamOptions,
+    submaps: Vec<Submap>,
+    nodes: Vec<Node>,
+    graph: PoseGraph,
+    scans: Vec<ScanPose>,
+    motion: Motion,
+    last_node: Option<Stamped>,
+    loop_closures: usize,
+    rescue_grids: Option<RescueGrids>,
+    /// Where the sensor sits on the base (for the unicycle prediction).
+    robot_from_sensor: Pose2,
+    /// The last scans, for the moving-object test (registration by surfaces).
+    recent_scans: RecentScans,
+    /// The last scans as references for the scan-to-scan prediction (registration by
+    /// surfaces).
+    scan_to_scan: ScanToScan,
+}
+
+impl std::fmt::Debug for Slam {
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        f.debug_struct("Slam")
+            .field("scans", &self.scans.len())
+            .field("nodes", &self.nodes.len())
+            .field("submaps", &self.submaps.len())
+            .finish_non_exhaustive()
+    }
+}
+
+/// Cartographer's adaptive voxel filter: the coarsest voxel (≤ `max_voxel_m`) keeping at
+/// least `min_points`, found by bisection.
+fn adaptive_filter(points: &[DVec2], filter: &VoxelFilter) -> Vec<DVec2> {
+    let fine = voxel_filter(points, filter.voxel_m);
+    if fine.len() <= filter.min_points {
+        return fine;
+    }
+    let (mut lo, mut hi) = (filter.voxel_m, filter.max_voxel_m);
+    let coarse = voxel_filter(&fine, hi);
+    if coarse.len() >= filter.min_points {
+        return coarse;
+    }
+    let mut best = fine;
+    for _ in 0..8 {
+        let mid = 0.5 * (lo + hi);
+        let f = voxel_filter(&best, mid);
+        if f.len() >= filter.min_points {
+            best = f;
+            lo = mid;
+        } else {
+            hi = mid;
+        }
+    }
+    best
+}
+
+impl Slam {
+    /// A SLAM with `options` (see [`SlamOptions::validate`]).
+    pub fn new(options: SlamOptions) -> Self {
+        Slam {
+            motion: Motion::new(options.velocity_window, options.score_smoothing),
+            options,
+            submaps: Vec::new(),
+            nodes: Vec::new(),
+            graph: PoseGraph::default(),
+            scans: Vec::new(),
+            last_node: None,
+            loop_closures: 0,
+            rescue_grids: None,
+            robot_from_sensor: Pose2::IDENTITY,
+            recent_scans: RecentScans::default(),
+            scan_to_scan: ScanToScan::default(),
+        }
+    }
+
+    /// The sensor's mount on the base, when known (the identity otherwise: the sensor is
+    /// taken to sit at the base's turning centre).
+    pub fn with_robot_from_sensor(mut self, robot_from_sensor: Pose2) -> Self {
+        self.robot_from_sensor = robot_from_sensor;
+        self
+    }
+
+    /// Processes one scan.
+    pub fn add_scan(&mut self, scan: &Scan) {
+        let (points, sparse) = self.preprocess(scan);
+        let Some(last) = self.motion.last() else {
+            self.start(scan, points, sparse);
+            return;
+        };
+        let registered = if self.registers_by_surfaces(sparse) {
+            self.register_by_surfaces(scan.t_s, last, points, sparse)
+        } else {
+            self.register(scan, last, points, sparse)
+        };
+        let pose = registered.pose;
+        self.motion
+            .record(scan.t_s, pose, scan.odometry, registered.score);
+        self.scans.push(ScanPose {
+            t_s: scan.t_s,
+            submap: registered.submap,
+            local: pose,
+        });
+        if self.moved_enough(scan.t_s, pose, sparse) {
+            let points = registered
+                .node_points
+                .unwrap_or_else(|| self.node_points(&registered.points, sparse));
+            self.insert_node(scan.t_s, pose, points, sparse);
+        }
+    }
+
+    /// The scan's returns within range, and whether it is sparse.
+    fn preprocess(&self, scan: &Scan) -> (Vec<DVec2>, bool) {
+        let points: Vec<DVec2> = scan
+            .points
+            .iter()
+            .copied()
+            .filter(|p| p.length() <= self.options.max_range_m)
+            .collect();
+        let sparse = median_bearing_step_rad(&points) >= self.options.sparse_step_deg.to_radians();
+        (points, sparse)
+    }
+
+    /// The first scan defines the local frame.
+    fn start(&mut self, scan: &Scan, points: Vec<DVec2>, sparse: bool) {
+        self.submaps
+            .push(Submap::new(Pose2::IDENTITY, self.options.resolution_m));
+        self.graph.submaps.push(Pose2::IDENTITY);
+        let node_points = self.node_points(&points, sparse);
+        self.insert_node(scan.t_s, Pose2::IDENTITY, node_points, sparse);
+        if self.registers_by_surfaces(sparse) {
+            self.recent_scans.push(scan.t_s, Pose2::IDENTITY, &points);
+        }
+        self.scans.push(ScanPose {
+            t_s: scan.t_s,
+            submap: 0,
+            local: Pose2::IDENTITY,
+        });
+        self.motion.start(scan.t_s, scan.odometry);
+    }
+
+    /// Whether a scan that is `sparse` or not is registered by its surfaces (`surfaces.rs`):
+    /// only without odometry.
+    fn registers_by_surfaces(&self, sparse: bool) -> bool {
+        self.options.odometry == OdometryMode::None
+            && self.options.registration(sparse).fit_surfaces
+    }
+
+    /// Registers a scan from its odometry or constant-velocity prediction.
+    fn register(
+        &mut self,
+        scan: &Scan,
+        last: LastScan,
+        points: Vec<DVec2>,
+        sparse: bool,
+    ) -> Registered {
+        let uses_odometry = self.options.odometry != OdometryMode::None;
+        let prediction = self
+            .motion
+            .predict(scan.t_s, scan.odometry, uses_odometry, last);
+        let filtered = adaptive_filter(&points, &self.options.voxel_filter);
+        let target = self.matching_submap();
+        let best = match prediction {
+            Prediction::Odometry(predicted) => {
+                let w = self.odometry_weights();
+                let matched = self.match_scan(target, &filtered, predicted, w, sparse);
+                self.odometry_fallback(target, &filtered, predicted, w, sparse, matched)
+            }
+            Prediction::ConstantVelocity { moving, standing } => {
+                let w = self.velocity_weights(sparse);
+                let moving = self.match_scan(target, &filtered, moving, w, sparse);
+                match standing {
+                    Some(standing) => {
+                        let standing = self.match_scan(target, &filtered, standing, w, sparse);
+                        if standing.score >= moving.score {
+                            standing
+                        } else {
+                            moving
+                        }
+                    }
+                    None => moving,
+                }
+            }
+        };
+        Registered {
+            submap: target,
+            pose: best.pose,
+            score: best.score,
+            points,
+            node_points: None,
+        }
+    }
+
+    /// The prior of an odometry prediction.
+    fn odometry_weights(&self) -> MatchWeights {
+        let prior = &self.options.prior;
+        match self.options.odometry {
+            OdometryMode::Full => MatchWeights {
+                translation: prior.full,
+                rotation: prior.full,
+                ..Default::default()
+            },
+            OdometryMode::Weighted | OdometryMode::None => MatchWeights {
+                translation: prior.weighted,
+                rotation: prior.weighted,
+                degeneracy_ratio: prior.weighted_degeneracy_ratio,
+                ..Default::default()
+            },
+        }
+    }
+
+    /// The prior of a prediction without odometry, for a scan that is `sparse` or not.
+    fn velocity_weights(&self, sparse: bool) -> MatchWeights {
+        let registration = self.options.registration(sparse);
+        MatchWeights {
+            translation: registration.prior_weight,
+            rotation: registration.prior_weight,
+            surfaces_only: registration.fit_surfaces,
+            ..Default::default()
+        }
+    }
+
+    /// `matched`, or in `weighted` mode, for a profile with [`ScanProfile::odometry_fallback`],
+    /// when it fits poorly and worse than the recent scans, the scan refined again from
+    /// `predicted` with the prior [`OdometryFallback::gain`] times stronger.
+    fn odometry_fallback(
+        &self,
+        target: usize,
+        points: &[DVec2],
+        predicted: Pose2,
+        w: MatchWeights,
+        sparse: bool,
+        matched: refinement::Refined,
+    ) -> refinement::Refined {
+        let fallback = &self.options.odometry_fallback;
+        let applies = self.options.odometry == OdometryMode::Weighted
+            && self.options.profile(sparse).odometry_fallback
+            && matched.score < fallback.score
+            && matched.score < self.motion.recent_score() - fallback.drop;
+        if !applies {
+            return matched;
+        }
+        let held = MatchWeights {
+            translation: w.translation * fallback.gain,
+            rotation: w.rotation * fallback.gain,
+            ..w
+        };
+        refinement::refine(
+            &self.submaps[target].grid,
+            points,
+            predicted,
+            predicted,
+            held,
+        )
+    }
+
+    /// Refines `predicted` against submap `target`, with a branch-and-bound rescue when the
+    /// fit is poor (except in `full` mode, which trusts the prediction).
+    fn match_scan(
+        &mut self,
+        target: usize,
+        points: &[DVec2],
+        predicted: Pose2,
+        w: MatchWeights,
+        sparse: bool,
+    ) -> refinement::Refined {
+        let grid = &self.submaps[target].grid;
+        let mut best = refinement::refine(grid, points, predicted, predicted, w);
+        let rescue = self.options.rescue;
+        let window = Window {
+            linear_m: self.options.registration(sparse).rescue_window_m,
+            angular_rad: rescue.window_deg.to_radians(),
+        };
+        if best.score < rescue.poor_score
+            && self.options.odometry != OdometryMode::Full
+            && let Some(seed) = self.rescue(target, points, predicted, window)
+        {
+            let grid = &self.submaps[target].grid;
+            let again = refinement::refine(grid, points, seed, seed, w);
+            if again.score > best.score + rescue.margin {
+                best = again;
+            }
+        }
+        best
+    }
+
+    /// A branch-and-bound seed within `window` of `predicted` for a poorly fitting scan.
+    fn rescue(
+        &mut self,
+        target: usize,
+        points: &[DVec2],
+        predicted: Pose2,
+        window: Window,
+    ) -> Option<Pose2> {
+        let nodes = self.submaps[target].nodes;
+        let fresh = matches!(&self.rescue_grids, Some(r) if r.submap == target && r.nodes == nodes);
+        if !fresh {
+            self.rescue_grids = Some(RescueGrids {
+                submap: target,
+                nodes,
+                grids: Precomputed::new(&self.submaps[target].grid, self.options.rescue.depth),
+            });
+        }
+        let grids = &self.rescue_grids.as_ref()?.grids;
+        search::search(
+            grids,
+            points,
+            predicted,
+            window,
+            self.options.rescue.min_score,
+        )
+        .map(|m| m.pose)
+    }
+
+    /// Whether a scan at `t_s` matched at `pose` is far enough from the last node to become
+    /// one.
+    fn moved_enough(&self, t_s: f64, pose: Pose2, sparse: bool) -> bool {
+        let Some(last) = self.last_node else {
+            return true;
+        };
+        let filter = &self.options.motion_filter;
+        let d = last.pose.inverse() * pose;
+        d.translation().length() > filter.distance_m
+            || d.theta_rad.abs() > filter.angle_deg.to_radians()
+            || t_s - last.t_s > self.options.registration(sparse).node_every_s
+    }
+
+    /// A node's points from a scan's returns: thinned, and for a profile with
+    /// [`ScanProfile::join_surfaces`] first joined along each surface.
+    fn node_points(&self, points: &[DVec2], sparse: bool) -> Vec<DVec2> {
+        let voxel_m = self.options.voxel_filter.voxel_m;
+        if self.options.profile(sparse).join_surfaces {
+            let densify_options = &self.options.densify;
+            let joined = densify(
+                points,
+                densify_options.max_gap_m,
+                densify_options.min_angle_deg.to_radians(),
+                voxel_m,
+            );
+            voxel_filter(&joined, voxel_m)
+        } else {
+            voxel_filter(points, voxel_m)
+        }
+    }
+
+    /// Optimises once more and returns the trajectory and the map.
+    pub fn finish(mut self) -> SlamResult {
+        if self.options.loop_closure {
+            self.graph.optimize(self.options.global.final_iterations);
+        }
+        let trajectory = Trajectory {
+            poses: self
+                .scans
+                .iter()
+                .map(|s| Stamped {
+                    t_s: s.t_s,
+                    pose: self.graph.submaps[s.submap]
+                        * (self.submaps[s.submap].local.inverse() * s.local),
+                })
+                .collect(),
+        };
+        let mut map = ProbabilityGrid::new(self.options.resolution_m, DVec2::ZERO);
+        for (node, global) in self.nodes.iter().zip(&self.graph.nodes) {
+            let world: Vec<DVec2> = node
+                .points
+                .iter()
+                .map(|&p| global.transform_point(p))
+                .collect();
+            map.insert(global.translation(), &world);
+        }
+        SlamResult {
+            trajectory,
+            map,
+            loop_closures: self.loop_closures,
+            nodes: self.nodes.len(),
+            submaps: self.submaps.len(),
+        }
+    }
+}
+
+#[cfg(test)]
+pub(crate) mod tests;

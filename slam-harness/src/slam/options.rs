@@ -1,0 +1,576 @@
+//! Every setting of the SLAM, in one typed value: the five a user picks ([`SlamOptions`]'s
+//! first fields) and the tuned values of each stage below them, grouped as Cartographer's
+//! `trajectory_builder_2d` and `pose_graph` options are. `report.json` holds the whole value,
+//! so the settings that produced a result are beside it. How each tuned value was chosen,
+//! with the runs that chose it: `docs/tuning-history.md`.
+
+use serde::{Deserialize, Serialize};
+
+/// How much the SLAM relies on odometry.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize)]
+#[serde(rename_all = "lowercase")]
+pub enum OdometryMode {
+    /// Scan matching is the only source of motion (the paper's "no odom").
+    None,
+    /// Odometry predicts each pose; scan matching corrects it.
+    Weighted,
+    /// Odometry dominates; scan matching only nudges.
+    Full,
+}
+
+impl std::str::FromStr for OdometryMode {
+    type Err = String;
+
+    fn from_str(s: &str) -> Result<Self, String> {
+        match s {
+            "none" => Ok(OdometryMode::None),
+            "weighted" => Ok(OdometryMode::Weighted),
+            "full" => Ok(OdometryMode::Full),
+            other => Err(format!(
+                "unknown odometry mode \"{other}\" (none, weighted, full)"
+            )),
+        }
+    }
+}
+
+/// The SLAM's settings. Defaults work on every shipped world and on the MIT CSAIL log.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields, default)]
+pub struct SlamOptions {
+    /// Submap cell size, metres. (default: 0.05)
+    pub resolution_m: f64,
+    /// Nodes per submap; a new submap starts when the newest is half full, so each node
+    /// lands in two. (default: 90, Cartographer's `num_range_data`)
+    pub nodes_per_submap: usize,
+    /// Returns farther than this are dropped, metres. (default: 25)
+    pub max_range_m: f64,
+    /// Odometry reliance. (default: none)
+    pub odometry: OdometryMode,
+    /// Whether loop closure runs. (default: true)
+    pub loop_closure: bool,
+    /// Cartographer's adaptive voxel filter, applied before matching.
+    pub voxel_filter: VoxelFilter,
+    /// When a scan becomes a node.
+    pub motion_filter: MotionFilter,
+    /// The prediction's prior in the refinement, per odometry mode.
+    pub prior: PriorWeights,
+    /// The branch-and-bound search that rescues a poorly fitting scan.
+    pub rescue: Rescue,
+    /// Matched poses the constant-velocity prediction averages over (a quarter second at
+    /// 40 Hz: differencing consecutive noisy poses feeds their noise back). (default: 10)
+    pub velocity_window: usize,
+    /// Weight of the newest score in the running mean of match scores (a ten-scan memory).
+    /// (default: 0.1)
+    pub score_smoothing: f64,
+    /// Scans whose returns are at least this far apart in bearing (median) are sparse, as a
+    /// heatmap's per-column peaks are; a 0.25° LiDAR is dense, degrees. (default: 0.5)
+    pub sparse_step_deg: f64,
+    /// How dense scans are handled.
+    pub dense: ScanProfile,
+    /// How sparse scans are handled.
+    pub sparse: ScanProfile,
+    /// The sparse profile's joining of returns along surfaces ([`ScanProfile::join_surfaces`]).
+    pub densify: Densify,
+    /// The sparse profile's test for ambiguous loop closures
+    /// ([`ScanProfile::reject_ambiguous_closures`]).
+    pub ambiguity: Ambiguity,
+    /// The sparse profile's stronger odometry prior in `weighted` mode
+    /// ([`ScanProfile::odometry_fallback`]).
+    pub odometry_fallback: OdometryFallback,
+    /// The pose search before refinement of a scan registered with
+    /// [`Registration::fit_surfaces`].
+    pub pose_search: PoseSearch,
+    /// Loop closure and the pose graph.
+    pub global: GlobalOptions,
+}
+
+impl Default for SlamOptions {
+    fn default() -> Self {
+        SlamOptions {
+            resolution_m: 0.05,
+            nodes_per_submap: 90,
+            max_range_m: 25.0,
+            odometry: OdometryMode::None,
+            loop_closure: true,
+            voxel_filter: VoxelFilter::default(),
+            motion_filter: MotionFilter::default(),
+            prior: PriorWeights::default(),
+            rescue: Rescue::default(),
+            velocity_window: 10,
+            score_smoothing: 0.1,
+            sparse_step_deg: 0.5,
+            dense: ScanProfile::DENSE,
+            sparse: ScanProfile::SPARSE,
+            densify: Densify::default(),
+            ambiguity: Ambiguity::default(),
+            odometry_fallback: OdometryFallback::default(),
+            pose_search: PoseSearch::default(),
+            global: GlobalOptions::default(),
+        }
+    }
+}
+
+impl SlamOptions {
+    /// The profile of a scan that is `sparse` or not.
+    pub fn profile(&self, sparse: bool) -> &ScanProfile {
+        if sparse { &self.sparse } else { &self.dense }
+    }
+
+    /// How a scan that is `sparse` or not is registered: its profile's way without
+    /// odometry, the dense profile's with it (the odometry then does the sparse way's work).
+    pub fn registration(&self, sparse: bool) -> &Registration {
+        match self.odometry {
+            OdometryMode::None => &self.profile(sparse).registration,
+            OdometryMode::Weighted | OdometryMode::Full => &self.dense.registration,
+        }
+    }
+
+    /// Checks that every value is in its range; the error names the field.
+    pub fn validate(&self) -> Result<(), String> {
+        let positive = [
+            ("resolution_m", self.resolution_m),
+            ("max_range_m", self.max_range_m),
+            ("voxel_filter.voxel_m", self.voxel_filter.voxel_m),
+            ("voxel_filter.max_voxel_m", self.voxel_filter.max_voxel_m),
+            ("sparse_step_deg", self.sparse_step_deg),
+            (
+                "pose_search.rotation_step_deg",
+                self.pose_search.rotation_step_deg,
+            ),
+            (
+                "pose_search.translation_step_m",
+                self.pose_search.translation_step_m,
+            ),
+        ];
+        for (name, value) in positive {
+            if !(value.is_finite() && value > 0.0) {
+                return Err(format!("{name} = {value}: must be a positive number"));
+            }
+        }
+        if self.nodes_per_submap < 2 {
+            return Err(format!(
+                "nodes_per_submap = {}: must be at least 2 (two submaps are active at once)",
+                self.nodes_per_submap
+            ));
+        }
+        if self.velocity_window < 2 {
+            return Err(format!(
+                "velocity_window = {}: must be at least 2",
+                self.velocity_window
+            ));
+        }
+        if !(0.0..=1.0).contains(&self.score_smoothing) {
+            return Err(format!(
+                "score_smoothing = {}: must be in [0, 1]",
+                self.score_smoothing
+            ));
+        }
+        Ok(())
+    }
+}
+
+/// What differs between dense scans (a LiDAR's) and sparse ones (a heatmap's hundred peaks).
+#[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct ScanProfile {
+    /// Join returns along each surface before insertion ([`crate::scan::densify`]), so one
+    /// return per column marks a whole wall. Dense scans already do; joining their
+    /// long-range returns would fill doorways.
+    pub join_surfaces: bool,
+    /// Least score (mean probability, 0–1) of a loop closure: Cartographer's 0.55; sparse
+    /// scans alias at that (identical desk clusters) and need 0.65.
+    pub loop_min_score: f64,
+    /// Drop a loop closure when a pose [`Ambiguity::min_shift_m`] away fits nearly as well
+    /// (along a featureless corridor). Dense scans' 30 m reach rarely aliases.
+    pub reject_ambiguous_closures: bool,
+    /// In `weighted` mode, refine a poorly fitting scan again with a stronger odometry prior
+    /// ([`OdometryFallback`]). Off for dense scans: real odometry stalls and jumps.
+    pub odometry_fallback: bool,
+    /// How scans of this kind are registered without odometry (see
+    /// [`SlamOptions::registration`]).
+    pub registration: Registration,
+}
+
+impl ScanProfile {
+    /// Dense scans: Cartographer's way.
+    pub const DENSE: ScanProfile = ScanProfile {
+        join_surfaces: false,
+        loop_min_score: 0.55,
+        reject_ambiguous_closures: false,
+        odometry_fallback: false,
+        registration: Registration {
+            fit_surfaces: false,
+            prior_weight: 0.3,
+            rescue_window_m: 0.5,
+            node_every_s: 5.0,
+            loop_window_m: 2.0,
+        },
+    };
+
+    /// Sparse scans.
+    pub const SPARSE: ScanProfile = ScanProfile {
+        join_surfaces: true,
+        loop_min_score: 0.65,
+        reject_ambiguous_closures: true,
+        odometry_fallback: true,
+        registration: Registration {
+            fit_surfaces: true,
+            prior_weight: 1.0,
+            rescue_window_m: 0.15,
+            node_every_s: 0.5,
+            loop_window_m: 0.5,
+        },
+    };
+}
+
+/// How a scan is placed in the map when no new odometry reading predicts it.
+#[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct Registration {
+    /// The sparse way: the prediction is a unicycle arc of the base corrected by a
+    /// scan-to-scan match ([`crate::slam::scan_to_scan`]), returns on moving objects are left out
+    /// ([`crate::slam::moving_objects`]), a rotation and a translation search ([`PoseSearch`]) precede the
+    /// refinement, and the refinement (and loop closure) fits the map's surfaces
+    /// ([`crate::slam::refinement::MatchWeights::surfaces_only`]). Otherwise: a constant-velocity
+    /// prediction refined against the probabilities.
+    pub fit_surfaces: bool,
+    /// Prior weight of the prediction, translation and rotation alike: the sparse way's
+    /// hundred returns jump by centimetres where the view changes fast, and the unicycle
+    /// prediction is the steadier of the two.
+    pub prior_weight: f64,
+    /// How far the rescue search reaches from the prediction, metres; a sparse scan running
+    /// into new ground fits poorly at the right pose and a wide search slides it back.
+    pub rescue_window_m: f64,
+    /// A scan becomes a node after this long even if it seems not to move, seconds; a
+    /// sparse one often enough that a robot starting down a corridor is not held at the
+    /// start by a map that never grows.
+    pub node_every_s: f64,
+    /// Half-width of the loop-closure search, metres (Cartographer: 7; the shipped office's
+    /// identical desk clusters alias at that, and a sparse view of one wall at more than
+    /// half a metre).
+    pub loop_window_m: f64,
+}
+
+/// Cartographer's adaptive voxel filter: the coarsest voxel up to `max_voxel_m` that keeps
+/// at least `min_points` points.
+#[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct VoxelFilter {
+    /// The finest voxel, also the voxel of a node's points and the spacing of joined
+    /// returns, metres. (default: 0.025)
+    pub voxel_m: f64,
+    /// Points to keep at least. (default: 200, Cartographer's `min_num_points`)
+    pub min_points: usize,
+    /// The coarsest voxel, metres. (default: 0.5, Cartographer's `max_length`)
+    pub max_voxel_m: f64,
+}
+
+impl Default for VoxelFilter {
+    fn default() -> Self {
+        VoxelFilter {
+            voxel_m: 0.025,
+            min_points: 200,
+            max_voxel_m: 0.5,
+        }
+    }
+}
+
+/// A scan becomes a node when it moved or turned this much since the last node, or
+/// [`Registration::node_every_s`] passed (Cartographer's `motion_filter`).
+#[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct MotionFilter {
+    /// Metres. (default: 0.2, Cartographer's `max_distance_meters`)
+    pub distance_m: f64,
+    /// Degrees. (default: 1, Cartographer's `max_angle_radians`)
+    pub angle_deg: f64,
+}
+
+impl Default for MotionFilter {
+    fn default() -> Self {
+        MotionFilter {
+            distance_m: 0.2,
+            angle_deg: 1.0,
+        }
+    }
+}
+
+/// Prior weights of an odometry prediction, translation and rotation alike (without
+/// odometry: [`Registration::prior_weight`]).
+#[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct PriorWeights {
+    /// `weighted`: odometry leads, scans decide. (default: 1)
+    pub weighted: f64,
+    /// `weighted`: directions the scan constrains less than this fraction of its best keep
+    /// the odometry's value ([`crate::slam::refinement::MatchWeights::degeneracy_ratio`]).
+    /// (default: 0.1)
+    pub weighted_degeneracy_ratio: f64,
+    /// `full`: odometry dominates. (default: 1000)
+    pub full: f64,
+}
+
+impl Default for PriorWeights {
+    fn default() -> Self {
+        PriorWeights {
+            weighted: 1.0,
+            weighted_degeneracy_ratio: 0.1,
+            full: 1000.0,
+        }
+    }
+}
+
+/// A scan that fits poorly after refinement (as after a large unpredicted motion) seeds a
+/// second refinement from a branch-and-bound search around its prediction (radius:
+/// [`Registration::rescue_window_m`]); not in `full` mode, which trusts the prediction.
+#[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct Rescue {
+    /// A fit below this (mean probability) is poor. (default: 0.35)
+    pub poor_score: f64,
+    /// The rescued fit replaces the first only when better by this: in corridors a shifted
+    /// pose fits almost as well. (default: 0.1)
+    pub margin: f64,
+    /// Half-width of the search in rotation, degrees. (default: 20)
+    pub window_deg: f64,
+    /// Least score of the search's answer. (default: 0.3)
+    pub min_score: f64,
+    /// Levels of the search's precomputed grids. (default: 4)
+    pub depth: usize,
+}
+
+impl Default for Rescue {
+    fn default() -> Self {
+        Rescue {
+            poor_score: 0.35,
+            margin: 0.1,
+            window_deg: 20.0,
+            min_score: 0.3,
+            depth: 4,
+        }
+    }
+}
+
+/// The sparse profile's returns are joined along a surface when closer than this, so a
+/// heatmap's one return per column marks the whole wall (at 5 m and grazing incidence a
+/// 128-column, 100° heatmap's returns are ~0.25–0.3 m apart).
+#[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct Densify {
+    /// Metres. (default: 0.3)
+    pub max_gap_m: f64,
+    /// Segments closer to the beam than this are depth jumps, not surfaces, degrees.
+    /// (default: 8)
+    pub min_angle_deg: f64,
+}
+
+impl Default for Densify {
+    fn default() -> Self {
+        Densify {
+            max_gap_m: 0.3,
+            min_angle_deg: 8.0,
+        }
+    }
+}
+
+/// A loop closure is ambiguous when a pose at least `min_shift_m` from the match fits within
+/// `margin` of it: a ratio test, as in place recognition.
+#[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct Ambiguity {
+    /// Metres. (default: 0.25)
+    pub min_shift_m: f64,
+    /// Mean probability, 0–1. (default: 0.05)
+    pub margin: f64,
+}
+
+impl Default for Ambiguity {
+    fn default() -> Self {
+        Ambiguity {
+            min_shift_m: 0.25,
+            margin: 0.05,
+        }
+    }
+}
+
+/// In `weighted` mode a sparse scan that fits poorly and clearly worse than the recent ones
+/// is refined again with the odometry prior `gain` times stronger: its pull is then not to be
+/// trusted, and odometry's short-term increment is good to a few per cent.
+#[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct OdometryFallback {
+    /// Poorly: below this score. (default: 0.45)
+    pub score: f64,
+    /// Clearly worse: this far under the running mean of scores. (default: 0.1)
+    pub drop: f64,
+    /// (default: 10)
+    pub gain: f64,
+}
+
+impl Default for OdometryFallback {
+    fn default() -> Self {
+        OdometryFallback {
+            score: 0.45,
+            drop: 0.1,
+            gain: 10.0,
+        }
+    }
+}
+
+/// For a scan registered with [`Registration::fit_surfaces`]: the rotation within
+/// `rotation_deg` of its prediction that fits the submap's surfaces best
+/// ([`crate::slam::search::best_rotation`]), then the translation within `translation_m` of
+/// that ([`crate::slam::search::best_translation`]), then refinement from there. A scan
+/// whose surfaces fix one direction only (a corridor's walls) keeps to the line through its
+/// prediction along that direction — always while the map is young, and later unless
+/// leaving it fits better by `line_margin`.
+#[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct PoseSearch {
+    /// Degrees. (default: 5)
+    pub rotation_deg: f64,
+    /// Degrees. (default: 0.25)
+    pub rotation_step_deg: f64,
+    /// Metres. (default: 0.2)
+    pub translation_m: f64,
+    /// Metres. (default: 0.025)
+    pub translation_step_m: f64,
+    /// A scan fixes one direction only when its weaker direction is fixed less than this
+    /// fraction as well as the other ([`crate::scan::fixed_direction`]). (default: 0.04)
+    pub line_ratio: f64,
+    /// The map is young while it holds fewer nodes than this (its first ~3 s): a map of a
+    /// few scans holds its walls as a comb of hit and missed cells, and along walls that fix
+    /// nothing the search would pick an offset by that grain. (default: 6)
+    pub line_only_nodes: usize,
+    /// Mean fit, 0–1. (default: 0.01)
+    pub line_margin: f64,
+}
+
+impl Default for PoseSearch {
+    fn default() -> Self {
+        PoseSearch {
+            rotation_deg: 5.0,
+            rotation_step_deg: 0.25,
+            translation_m: 0.2,
+            translation_step_m: 0.025,
+            line_ratio: 0.04,
+            line_only_nodes: 6,
+            line_margin: 0.01,
+        }
+    }
+}
+
+/// Global SLAM: loop closure by branch and bound against finished submaps, and the sparse
+/// pose graph (Cartographer's `pose_graph` options).
+#[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct GlobalOptions {
+    /// Every this many nodes is searched for loop closures. (default: 3)
+    pub closure_every_nodes: usize,
+    /// Finished submaps farther than this from the node are not searched, metres.
+    /// (default: 10)
+    pub max_distance_m: f64,
+    /// Half-width of the search in rotation, degrees (Cartographer: 30). (default: 25)
+    pub window_deg: f64,
+    /// Levels of a finished submap's precomputed grids. (default: 8)
+    pub depth: usize,
+    /// The graph is optimised every this many nodes. (default: 30)
+    pub optimize_every_nodes: usize,
+    /// Gauss–Newton iterations then. (default: 10)
+    pub iterations: usize,
+    /// ... and at the end of the run. (default: 30)
+    pub final_iterations: usize,
+    /// A node's constraint to the submaps it was inserted into (Cartographer's
+    /// `matcher_translation_weight`). (default: 500)
+    pub intra_translation_weight: f64,
+    /// (Cartographer's `matcher_rotation_weight`.) (default: 1600)
+    pub intra_rotation_weight: f64,
+    /// A loop closure's (Cartographer's `loop_closure_translation_weight`).
+    /// (default: 11000)
+    pub loop_translation_weight: f64,
+    /// (Cartographer's `loop_closure_rotation_weight`.) (default: 100000)
+    pub loop_rotation_weight: f64,
+    /// Huber scale of loop-closure residuals. (default: 10, Cartographer's)
+    pub loop_huber: f64,
+}
+
+impl Default for GlobalOptions {
+    fn default() -> Self {
+        GlobalOptions {
+            closure_every_nodes: 3,
+            max_distance_m: 10.0,
+            window_deg: 25.0,
+            depth: 8,
+            optimize_every_nodes: 30,
+            iterations: 10,
+            final_iterations: 30,
+            intra_translation_weight: 5e2,
+            intra_rotation_weight: 1.6e3,
+            loop_translation_weight: 1.1e4,
+            loop_rotation_weight: 1e5,
+            loop_huber: 10.0,
+        }
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn the_defaults_validate_and_survive_json() {
+        let options = SlamOptions::default();
+        options.validate().expect("ok");
+        let json = serde_json::to_string(&options).expect("ok");
+        let back: SlamOptions = serde_json::from_str(&json).expect("ok");
+        assert_eq!(back, options);
+    }
+
+    #[test]
+    fn a_partial_file_takes_defaults_and_an_unknown_field_is_named() {
+        let options: SlamOptions =
+            serde_json::from_str(r#"{"odometry": "weighted", "nodes_per_submap": 60}"#)
+                .expect("ok");
+        assert_eq!(options.odometry, OdometryMode::Weighted);
+        assert_eq!(options.nodes_per_submap, 60);
+        assert_eq!(options.sparse, ScanProfile::SPARSE);
+        let err = serde_json::from_str::<SlamOptions>(r#"{"node_per_submap": 60}"#)
+            .expect_err("an error");
+        assert!(err.to_string().contains("node_per_submap"), "{err}");
+    }
+
+    #[test]
+    fn with_odometry_a_sparse_scan_is_registered_as_a_dense_one() {
+        let mut options = SlamOptions::default();
+        assert!(options.registration(true).fit_surfaces);
+        assert!(!options.registration(false).fit_surfaces);
+        options.odometry = OdometryMode::Weighted;
+        assert_eq!(*options.registration(true), ScanProfile::DENSE.registration);
+        // ... but keeps the rest of its profile.
+        assert_eq!(options.profile(true).loop_min_score, 0.65);
+    }
+
+    #[test]
+    fn validation_names_the_field() {
+        let options = SlamOptions {
+            resolution_m: 0.0,
+            ..SlamOptions::default()
+        };
+        assert!(
+            options
+                .validate()
+                .expect_err("an error")
+                .starts_with("resolution_m")
+        );
+        let options = SlamOptions {
+            nodes_per_submap: 1,
+            ..SlamOptions::default()
+        };
+        assert!(
+            options
+                .validate()
+                .expect_err("an error")
+                .starts_with("nodes_per_submap")
+        );
+    }
+}

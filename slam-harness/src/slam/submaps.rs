@@ -1,0 +1,123 @@
+//! Submaps and nodes: a node is a scan kept for the map, inserted into both active submaps;
+//! a submap takes [`SlamOptions::nodes_per_submap`](super::SlamOptions::nodes_per_submap)
+//! nodes and a new one starts when the newest is half full.
+
+use super::Slam;
+use crate::io::trajectory::Stamped;
+use crate::slam::pose_graph::Constraint;
+use crate::slam::probability_grid::ProbabilityGrid;
+use crate::slam::search::Precomputed;
+use glam::DVec2;
+use sim::Pose2;
+
+/// A probability grid in the local frame, and what loop closure needs of it once finished.
+pub(super) struct Submap {
+    /// Local pose of the submap's origin (its first node).
+    pub local: Pose2,
+    pub grid: ProbabilityGrid,
+    pub nodes: usize,
+    pub finished: bool,
+    /// The branch-and-bound grids, made when it is finished.
+    pub precomputed: Option<Precomputed>,
+}
+
+impl Submap {
+    /// An empty submap whose first node is at `local`.
+    pub fn new(local: Pose2, resolution_m: f64) -> Self {
+        Submap {
+            local,
+            grid: ProbabilityGrid::new(resolution_m, local.translation()),
+            nodes: 0,
+            finished: false,
+            precomputed: None,
+        }
+    }
+}
+
+/// A scan kept for the map.
+pub(super) struct Node {
+    /// Sensor frame.
+    pub points: Vec<DVec2>,
+    /// The submaps it was inserted into.
+    pub submaps: Vec<usize>,
+    /// Made from a sparse scan.
+    pub sparse: bool,
+}
+
+impl Slam {
+    /// The submap scans are matched against: the older active one.
+    pub(super) fn matching_submap(&self) -> usize {
+        self.active()
+            .first()
+            .copied()
+            .unwrap_or(self.submaps.len() - 1)
+    }
+
+    fn active(&self) -> Vec<usize> {
+        self.submaps
+            .iter()
+            .enumerate()
+            .filter(|(_, s)| !s.finished)
+            .map(|(i, _)| i)
+            .collect()
+    }
+
+    /// The global-from-local correction of submap `k`.
+    fn correction(&self, k: usize) -> Pose2 {
+        match self.graph.submaps.get(k) {
+            Some(g) => *g * self.submaps[k].local.inverse(),
+            None => Pose2::IDENTITY,
+        }
+    }
+
+    /// Inserts the scan at `t_s` matched at `pose` (local frame) as a node of `points`
+    /// (sensor frame), then closes loops and optimises when it is time.
+    pub(super) fn insert_node(&mut self, t_s: f64, pose: Pose2, points: Vec<DVec2>, sparse: bool) {
+        let j = self.nodes.len();
+        let world: Vec<DVec2> = points.iter().map(|&p| pose.transform_point(p)).collect();
+        let per_submap = self.options.nodes_per_submap;
+        let global = self.options.global;
+        let newest = self.submaps.len() - 1;
+        if self.submaps[newest].nodes >= per_submap / 2 && self.active().len() < 2 {
+            self.submaps
+                .push(Submap::new(pose, self.options.resolution_m));
+            let correction = self.correction(newest);
+            self.graph.submaps.push(correction * pose);
+        }
+        let correction = self.correction(self.submaps.len() - 1);
+        self.graph.nodes.push(correction * pose);
+        let mut inserted = Vec::new();
+        for k in self.active() {
+            let s = &mut self.submaps[k];
+            s.grid.insert(pose.translation(), &world);
+            s.nodes += 1;
+            inserted.push(k);
+            self.graph.constraints.push(Constraint {
+                submap: k,
+                node: j,
+                relative: s.local.inverse() * pose,
+                translation_weight: global.intra_translation_weight,
+                rotation_weight: global.intra_rotation_weight,
+                huber: None,
+            });
+            if s.nodes >= per_submap {
+                s.finished = true;
+                s.precomputed = Some(Precomputed::new(&s.grid, global.depth));
+            }
+        }
+        self.nodes.push(Node {
+            points,
+            submaps: inserted,
+            sparse,
+        });
+        self.last_node = Some(Stamped { t_s, pose });
+        if self.options.loop_closure {
+            if j.is_multiple_of(global.closure_every_nodes) {
+                self.close_loops(j);
+            }
+            if j > 0 && j.is_multiple_of(global.optimize_every_nodes) {
+                self.graph.optimize(global.iterations);
+            }
+        }
+    }
+}
