@@ -151,7 +151,7 @@ fn adaptive_filter(points: &[DVec2], filter: &VoxelFilter) -> Vec<DVec2> {
 }
 
 impl Slam {
-    /// A SLAM with `options` (see [`SlamOptions::validate`]).
+    /// A SLAM with `options`.
     pub fn new(options: SlamOptions) -> Self {
         Slam {
             motion: Motion::new(options.velocity_window, options.score_smoothing),
@@ -286,7 +286,8 @@ impl Slam {
         }
     }
 
-    /// The prior of an odometry prediction.
+    /// The prior of an odometry prediction (made only in `weighted` and `full` mode: the
+    /// `none` arm is never reached).
     fn odometry_weights(&self) -> MatchWeights {
         let prior = &self.options.prior;
         match self.options.odometry {

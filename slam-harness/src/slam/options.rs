@@ -124,49 +124,6 @@ impl SlamOptions {
             OdometryMode::Weighted | OdometryMode::Full => &self.dense.registration,
         }
     }
-
-    /// Checks that every value is in its range; the error names the field.
-    pub fn validate(&self) -> Result<(), String> {
-        let positive = [
-            ("resolution_m", self.resolution_m),
-            ("max_range_m", self.max_range_m),
-            ("voxel_filter.voxel_m", self.voxel_filter.voxel_m),
-            ("voxel_filter.max_voxel_m", self.voxel_filter.max_voxel_m),
-            ("sparse_step_deg", self.sparse_step_deg),
-            (
-                "pose_search.rotation_step_deg",
-                self.pose_search.rotation_step_deg,
-            ),
-            (
-                "pose_search.translation_step_m",
-                self.pose_search.translation_step_m,
-            ),
-        ];
-        for (name, value) in positive {
-            if !(value.is_finite() && value > 0.0) {
-                return Err(format!("{name} = {value}: must be a positive number"));
-            }
-        }
-        if self.nodes_per_submap < 2 {
-            return Err(format!(
-                "nodes_per_submap = {}: must be at least 2 (two submaps are active at once)",
-                self.nodes_per_submap
-            ));
-        }
-        if self.velocity_window < 2 {
-            return Err(format!(
-                "velocity_window = {}: must be at least 2",
-                self.velocity_window
-            ));
-        }
-        if !(0.0..=1.0).contains(&self.score_smoothing) {
-            return Err(format!(
-                "score_smoothing = {}: must be in [0, 1]",
-                self.score_smoothing
-            ));
-        }
-        Ok(())
-    }
 }
 
 /// What differs between dense scans (a LiDAR's) and sparse ones (a heatmap's hundred peaks).
@@ -518,9 +475,8 @@ mod tests {
     use super::*;
 
     #[test]
-    fn the_defaults_validate_and_survive_json() {
+    fn the_defaults_survive_json() {
         let options = SlamOptions::default();
-        options.validate().expect("ok");
         let json = serde_json::to_string(&options).expect("ok");
         let back: SlamOptions = serde_json::from_str(&json).expect("ok");
         assert_eq!(back, options);
@@ -548,29 +504,5 @@ mod tests {
         assert_eq!(*options.registration(true), ScanProfile::DENSE.registration);
         // ... but keeps the rest of its profile.
         assert_eq!(options.profile(true).loop_min_score, 0.65);
-    }
-
-    #[test]
-    fn validation_names_the_field() {
-        let options = SlamOptions {
-            resolution_m: 0.0,
-            ..SlamOptions::default()
-        };
-        assert!(
-            options
-                .validate()
-                .expect_err("an error")
-                .starts_with("resolution_m")
-        );
-        let options = SlamOptions {
-            nodes_per_submap: 1,
-            ..SlamOptions::default()
-        };
-        assert!(
-            options
-                .validate()
-                .expect_err("an error")
-                .starts_with("nodes_per_submap")
-        );
     }
 }
