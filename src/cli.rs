@@ -139,6 +139,9 @@ pub struct RegressArgs {
     /// Keep each scenario's SLAM outputs under this folder.
     #[arg(long, value_name = "DIR")]
     pub out: Option<PathBuf>,
+    /// Scenarios run at once (default: one per core); the table keeps the scenario order.
+    #[arg(long, value_name = "N")]
+    pub jobs: Option<usize>,
 }
 
 #[derive(Debug, Args)]

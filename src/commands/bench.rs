@@ -142,7 +142,8 @@ pub fn slam(world: &str) -> anyhow::Result<ExitCode> {
     use slam_harness::io::input::Source;
     use slam_harness::slam::{Slam, SlamOptions};
     let temp = std::env::temp_dir().join(format!("bindsim-bench-slam-{}", std::process::id()));
-    let input = super::slam::load(world, &Source::Lidar, 0, None, 0, &temp);
+    let spec = super::slam::input_spec(world, Source::Lidar, 0, None, 0);
+    let input = slam_harness::io::input::open(&spec, &temp, super::threads(None)?);
     let _ = std::fs::remove_dir_all(&temp);
     let input = input?;
     let beams = input.scans.iter().map(|s| s.points.len()).sum::<usize>() as f64

@@ -38,10 +38,15 @@ pub fn run(cli: Cli) -> anyhow::Result<ExitCode> {
     }
 }
 
-/// The thread count to use: the flag, or every core.
+/// The thread count to use: `--threads`, or every core.
 pub fn threads(flag: Option<usize>) -> anyhow::Result<usize> {
+    per_core(flag, "--threads")
+}
+
+/// The count a flag such as `--jobs` gives, or one per core.
+pub fn per_core(flag: Option<usize>, name: &str) -> anyhow::Result<usize> {
     match flag {
-        Some(0) => anyhow::bail!("--threads must be at least 1"),
+        Some(0) => anyhow::bail!("{name} must be at least 1"),
         Some(n) => Ok(n),
         None => Ok(std::thread::available_parallelism()
             .map(|n| n.get())

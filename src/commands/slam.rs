@@ -2,64 +2,29 @@
 
 use crate::cli::SlamArgs;
 use anyhow::Context;
-use sensors::corpus::{self, CorpusConfig, GenerateOptions, Modality};
-use slam_harness::io::input::{self, Input, Reference, Source};
+use slam_harness::io::input::{self, InputSpec, Reference, Source};
 use slam_harness::slam::{OdometryMode, SlamOptions};
-use std::path::Path;
 use std::process::ExitCode;
 
-/// Loads the scans `input` names: a corpus, a CARMEN log, or a world simulated into
-/// `out/corpus`.
-pub fn load(
-    input_spec: &str,
-    source: &Source,
+/// What `--input`, `--source`, `--sequence`, `--reference` and `--seed` name.
+pub fn input_spec(
+    input: &str,
+    source: Source,
     sequence: u64,
     reference: Option<&str>,
     seed: u64,
-    out: &Path,
-) -> anyhow::Result<Input> {
-    let path = Path::new(input_spec);
-    if path.is_dir() {
-        if !path.join("manifest.json").exists() {
-            anyhow::bail!("{input_spec}: a folder without manifest.json is not a bindsim corpus");
-        }
-        return Ok(input::load_corpus(path, sequence, source)?);
-    }
-    if input::is_carmen(path) {
-        if !path.exists() {
-            anyhow::bail!("{input_spec}: no such file");
-        }
-        if *source != Source::Lidar {
-            anyhow::bail!("{input_spec}: a CARMEN log holds laser scans only (--source lidar)");
-        }
-        let reference = match reference {
+) -> InputSpec {
+    InputSpec {
+        input: input.to_string(),
+        source,
+        sequence,
+        reference: match reference {
             None => Reference::None,
             Some("log") => Reference::LogPoses,
             Some(file) => Reference::Tum(file.into()),
-        };
-        return Ok(input::load_carmen(path, &reference)?);
-    }
-    // A world: simulate one drive, every modality the source needs.
-    sim::world_file::load_world(input_spec)?;
-    let mut config = CorpusConfig::world(input_spec, seed);
-    config.modalities = match source {
-        Source::Lidar | Source::LidarHeatmap => vec![Modality::Lidar],
-        Source::Radar => vec![Modality::Lidar, Modality::Radar],
-        Source::Sonar => vec![Modality::Lidar, Modality::Sonar],
-        Source::Topic(_) => vec![Modality::Lidar, Modality::Radar, Modality::Sonar],
-    };
-    let dir = out.join("corpus");
-    let threads = super::threads(None)?;
-    corpus::generate(
-        &config,
-        &dir,
-        &GenerateOptions {
-            threads,
-            shard: None,
         },
-        &|_| {},
-    )?;
-    Ok(input::load_corpus(&dir, 0, source)?)
+        seed,
+    }
 }
 
 pub fn run(args: &SlamArgs) -> anyhow::Result<ExitCode> {
@@ -79,14 +44,14 @@ pub fn run(args: &SlamArgs) -> anyhow::Result<ExitCode> {
     }
     let source: Source = args.source.parse().map_err(anyhow::Error::msg)?;
     let odometry: OdometryMode = args.odometry.parse().map_err(anyhow::Error::msg)?;
-    let input = load(
+    let spec = input_spec(
         &args.input,
-        &source,
+        source.clone(),
         args.sequence,
         args.reference.as_deref(),
         args.seed,
-        &args.out,
-    )?;
+    );
+    let input = input::open(&spec, &args.out, super::threads(None)?)?;
     if odometry != OdometryMode::None && input.odometry.is_none() {
         anyhow::bail!("{}: no odometry recorded; use --odometry none", args.input);
     }

@@ -3,5 +3,6 @@
 pub mod ape;
 pub mod metrics;
 pub mod occupancy;
+pub mod regress;
 pub mod run;
 pub mod scenario;

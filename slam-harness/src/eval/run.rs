@@ -4,6 +4,7 @@ use crate::eval::ape::{Ape, Rpe, ape, rpe};
 use crate::eval::occupancy::{self, Iou};
 use crate::io::input::Input;
 use crate::io::trajectory::{Stamped, Trajectory};
+use crate::slam::probability_grid::ProbabilityGrid;
 use crate::slam::{Slam, SlamOptions, SlamResult};
 use glam::DVec2;
 use serde::Serialize;
@@ -113,30 +114,19 @@ pub fn run(input: &Input, options: SlamOptions, label: &str, source: &str) -> Ru
         .as_ref()
         .map(|g| rpe(&estimate, g, MAX_DT_S, 1.0));
 
-    // Reference map: the world's static surfaces seen from the true sensor poses.
-    let mut reference_map = Vec::new();
-    let mut map_alignment = None;
-    if let (Some(world), Some(gt_sensor), Some(a)) = (&input.world, &input.ground_truth, &ape_est)
-        && let Ok(mut w) = sim::world_file::load_world(world)
-    {
-        w.actors.clear();
-        let static_sim = sim::Simulator::new(w, sim::SimConfig::default(), 0);
-        let poses: Vec<Pose2> = gt_sensor.poses.iter().step_by(20).map(|s| s.pose).collect();
-        reference_map =
-            occupancy::reference_points(&static_sim.scene(), &poses, options.max_range_m.min(20.0));
-        let occupied = occupancy::occupied_points(&result.map);
-        // The map lives in the SLAM frame of the sensor: the APE alignment (of base poses)
-        // carries it into the world up to the lever arm, which the search absorbs.
-        let initial = a.alignment;
-        map_alignment = Some(occupancy::iou(
-            &occupied,
-            &reference_map,
-            options.resolution_m,
-            initial,
-            2f64.to_radians(),
-            0.25,
-        ));
-    }
+    let mut notes = input.notes.clone();
+    let (reference_map, map_alignment) = match (&input.world, &input.ground_truth, &ape_est) {
+        (Some(world), Some(truth), Some(a)) => {
+            match map_quality(world, truth, &result.map, a.alignment, &options) {
+                Ok((points, iou)) => (points, Some(iou)),
+                Err(e) => {
+                    notes.push(format!("no map IoU: {e}"));
+                    (Vec::new(), None)
+                }
+            }
+        }
+        _ => (Vec::new(), None),
+    };
     let report = Report {
         input: label.to_string(),
         source: source.to_string(),
@@ -150,7 +140,7 @@ pub fn run(input: &Input, options: SlamOptions, label: &str, source: &str) -> Ru
         ape_odometry: ape_odom,
         rpe: rpe_est,
         map_iou: map_alignment.map(|m| m.iou),
-        notes: input.notes.clone(),
+        notes,
     };
     Run {
         report,
@@ -160,6 +150,34 @@ pub fn run(input: &Input, options: SlamOptions, label: &str, source: &str) -> Ru
         reference_map,
         map_alignment,
     }
+}
+
+/// The reference map of `world` (its static surfaces seen from the true sensor poses
+/// `truth`), and its IoU with the occupied cells of `map`, searched around `world_from_map`.
+fn map_quality(
+    world: &str,
+    truth: &Trajectory,
+    map: &ProbabilityGrid,
+    world_from_map: Pose2,
+    options: &SlamOptions,
+) -> Result<(Vec<DVec2>, Iou), sim::WorldFileError> {
+    let mut w = sim::world_file::load_world(world)?;
+    w.actors.clear();
+    let static_sim = sim::Simulator::new(w, sim::SimConfig::default(), 0);
+    let poses: Vec<Pose2> = truth.poses.iter().step_by(20).map(|s| s.pose).collect();
+    let reference =
+        occupancy::reference_points(&static_sim.scene(), &poses, options.max_range_m.min(20.0));
+    // The map lives in the SLAM frame of the sensor: the APE alignment (of base poses) carries
+    // it into the world up to the lever arm, which the search absorbs.
+    let iou = occupancy::iou(
+        &occupancy::occupied_points(map),
+        &reference,
+        options.resolution_m,
+        world_from_map,
+        2f64.to_radians(),
+        0.25,
+    );
+    Ok((reference, iou))
 }
 
 /// Writes `trajectory.tum`, `ground_truth.tum`, `map.pgm`, `map.yaml`, `map.png` and

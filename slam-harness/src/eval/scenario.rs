@@ -187,39 +187,6 @@ pub fn read_scenarios(dir: &Path) -> Result<Vec<Scenario>, ScenarioError> {
     Ok(out)
 }
 
-/// JUnit XML for (scenario name, seconds, failure message) results.
-pub fn junit_xml(suite: &str, results: &[(String, f64, Option<String>)]) -> String {
-    let esc = |s: &str| {
-        s.replace('&', "&amp;")
-            .replace('<', "&lt;")
-            .replace('>', "&gt;")
-            .replace('"', "&quot;")
-    };
-    let failures = results.iter().filter(|r| r.2.is_some()).count();
-    let total: f64 = results.iter().map(|r| r.1).sum();
-    let mut xml = format!(
-        "<?xml version=\"1.0\" encoding=\"UTF-8\"?>\n<testsuites>\n  <testsuite name=\"{}\" tests=\"{}\" failures=\"{failures}\" errors=\"0\" time=\"{total:.3}\">\n",
-        esc(suite),
-        results.len()
-    );
-    for (name, secs, failure) in results {
-        xml.push_str(&format!(
-            "    <testcase classname=\"{}\" name=\"{}\" time=\"{secs:.3}\"",
-            esc(suite),
-            esc(name)
-        ));
-        match failure {
-            None => xml.push_str("/>\n"),
-            Some(m) => xml.push_str(&format!(
-                ">\n      <failure message=\"{}\"/>\n    </testcase>\n",
-                esc(m)
-            )),
-        }
-    }
-    xml.push_str("  </testsuite>\n</testsuites>\n");
-    xml
-}
-
 #[cfg(test)]
 mod tests {
     use super::*;
@@ -259,21 +226,5 @@ mod tests {
         let e = parse_scenario(&format!("{GOOD}colour = 1\n"), Path::new("s.toml"))
             .expect_err("unknown");
         assert!(e.message.contains("colour"), "{e}");
-    }
-
-    #[test]
-    fn junit_marks_failures() {
-        let xml = junit_xml(
-            "regress",
-            &[
-                ("a".into(), 1.0, None),
-                ("b<".into(), 2.0, Some("APE 0.1 > 0.03".into())),
-            ],
-        );
-        assert!(xml.contains("tests=\"2\" failures=\"1\""));
-        assert!(
-            xml.contains("name=\"b&lt;\"")
-                && xml.contains("<failure message=\"APE 0.1 &gt; 0.03\"/>")
-        );
     }
 }

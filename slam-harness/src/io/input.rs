@@ -4,7 +4,8 @@ use crate::io::carmen::{CarmenError, read_carmen};
 use crate::io::trajectory::{Stamped, Trajectory, TumError};
 use crate::scan::{HEATMAP_THRESHOLD, Scan, points_of_heatmap, points_of_laser_scan};
 use foxglove::messages::{LaserScan as FgLaserScan, PoseInFrame};
-use sensors::corpus::{CorpusConfig, CorpusReader};
+use sensors::Modality;
+use sensors::corpus::{self, CorpusConfig, CorpusError, CorpusReader, GenerateOptions};
 use sensors::record::messages::{pose2, scan_from};
 use sensors::record::reader::decode;
 use sensors::record::{RecordError, TOPIC_GROUND_TRUTH, TOPIC_ODOMETRY};
@@ -80,9 +81,90 @@ pub enum InputError {
     /// A TUM file.
     #[error(transparent)]
     Tum(#[from] TumError),
+    /// A world that does not load.
+    #[error(transparent)]
+    World(#[from] sim::WorldFileError),
+    /// The drive through a world could not be simulated.
+    #[error(transparent)]
+    Simulate(#[from] CorpusError),
+    /// A folder that is not a corpus.
+    #[error("{}: a folder without manifest.json is not a bindsim corpus", dir.display())]
+    NotACorpus {
+        /// The folder.
+        dir: PathBuf,
+    },
+    /// A CARMEN log that does not exist.
+    #[error("{}: no such file", path.display())]
+    NoSuchLog {
+        /// The log.
+        path: PathBuf,
+    },
+    /// A CARMEN log asked for a source other than its laser.
+    #[error("{}: a CARMEN log holds laser scans only (source lidar, not {asked})", path.display())]
+    LaserOnly {
+        /// The log.
+        path: PathBuf,
+        /// The source asked for.
+        asked: String,
+    },
     /// Anything else, already worded.
     #[error("{0}")]
     Other(String),
+}
+
+/// What to run the SLAM on.
+#[derive(Debug, Clone, PartialEq, Eq)]
+pub struct InputSpec {
+    /// A corpus folder, a CARMEN log (`.clf`, `.log`, optionally `.gz`), or a world (a shipped
+    /// name, `procedural:KIND:SEED`, or a TOML file) to drive through.
+    pub input: String,
+    /// Which measurements become scans.
+    pub source: Source,
+    /// The corpus sequence to read.
+    pub sequence: u64,
+    /// A CARMEN log's reference trajectory.
+    pub reference: Reference,
+    /// Seed of the drive through a world.
+    pub seed: u64,
+}
+
+/// Loads what `spec` names. A world is simulated first, one drive with every modality the
+/// source needs, into the corpus `work_dir/corpus` (on `threads` threads).
+pub fn open(spec: &InputSpec, work_dir: &Path, threads: usize) -> Result<Input, InputError> {
+    let path = Path::new(&spec.input);
+    if path.is_dir() {
+        if !path.join("manifest.json").exists() {
+            return Err(InputError::NotACorpus { dir: path.into() });
+        }
+        return load_corpus(path, spec.sequence, &spec.source);
+    }
+    if is_carmen(path) {
+        if !path.exists() {
+            return Err(InputError::NoSuchLog { path: path.into() });
+        }
+        if spec.source != Source::Lidar {
+            return Err(InputError::LaserOnly {
+                path: path.into(),
+                asked: spec.source.name(),
+            });
+        }
+        return load_carmen(path, &spec.reference);
+    }
+    sim::world_file::load_world(&spec.input)?;
+    let mut config = CorpusConfig::world(&spec.input, spec.seed);
+    config.modalities = match spec.source {
+        Source::Lidar | Source::LidarHeatmap => vec![Modality::Lidar],
+        Source::Radar => vec![Modality::Lidar, Modality::Radar],
+        Source::Sonar => vec![Modality::Lidar, Modality::Sonar],
+        Source::Topic(_) => Modality::ALL.to_vec(),
+    };
+    let dir = work_dir.join("corpus");
+    let options = GenerateOptions {
+        threads,
+        shard: None,
+    };
+    corpus::generate(&config, &dir, &options, &|_| {})?;
+    load_corpus(&dir, 0, &spec.source)
 }
 
 /// Scans with what is known about them.

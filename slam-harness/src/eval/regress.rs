@@ -1,0 +1,328 @@
+//! `bindsim regress`: every scenario of a folder run, and judged against its thresholds.
+
+use crate::eval::run;
+use crate::eval::scenario::Scenario;
+use crate::io::input::{self, InputError, InputSpec, Reference};
+use crate::slam::SlamOptions;
+use std::collections::BTreeMap;
+use std::path::{Path, PathBuf};
+use std::sync::atomic::{AtomicUsize, Ordering};
+use std::sync::{Mutex, MutexGuard};
+use std::time::Instant;
+
+/// Why a scenario could not be run (a scenario that runs and misses its thresholds is an
+/// [`Outcome`] with problems, not an error).
+#[derive(Debug, thiserror::Error)]
+pub enum RegressError {
+    /// Its input could not be loaded or simulated.
+    #[error("scenario {scenario}: {source}")]
+    Input {
+        /// The scenario's name.
+        scenario: String,
+        /// Why.
+        #[source]
+        source: InputError,
+    },
+    /// Its outputs could not be written.
+    #[error("{}: {source}", path.display())]
+    Io {
+        /// The folder.
+        path: PathBuf,
+        /// Why.
+        #[source]
+        source: std::io::Error,
+    },
+}
+
+/// What one scenario's run measured, and whether it met its thresholds.
+#[derive(Debug, Clone)]
+pub struct Outcome {
+    /// The scenario.
+    pub scenario: Scenario,
+    /// APE RMSE of the estimate, metres, if the truth is known.
+    pub ape_rmse_m: Option<f64>,
+    /// Map IoU with the reference map, if the world is known.
+    pub map_iou: Option<f64>,
+    /// SLAM throughput, scans per second.
+    pub scans_per_s: f64,
+    /// Wall time of the scenario (simulation, SLAM, evaluation), seconds.
+    pub seconds: f64,
+    /// Each threshold missed, worded; empty when the scenario passes.
+    pub problems: Vec<String>,
+}
+
+impl Outcome {
+    /// Whether every threshold held.
+    pub fn passed(&self) -> bool {
+        self.problems.is_empty()
+    }
+}
+
+/// The thresholds of `scenario` missed by a run with this APE RMSE (metres) and map IoU,
+/// worded.
+pub fn judge(scenario: &Scenario, ape_rmse_m: Option<f64>, map_iou: Option<f64>) -> Vec<String> {
+    let mut problems = Vec::new();
+    match ape_rmse_m {
+        Some(v) if v <= scenario.ape_rmse_max_m => {}
+        Some(v) => problems.push(format!(
+            "APE RMSE {v:.4} m > {:.4} m",
+            scenario.ape_rmse_max_m
+        )),
+        None => problems.push("no ground truth to compute APE".into()),
+    }
+    if let Some(min) = scenario.map_iou_min {
+        match map_iou {
+            Some(v) if v >= min => {}
+            Some(v) => problems.push(format!("map IoU {v:.3} < {min:.3}")),
+            None => problems.push("no map IoU".into()),
+        }
+    }
+    problems
+}
+
+/// Runs `scenario` with the default SLAM options and its odometry mode, writes the run into
+/// `out` (replacing what was there), and judges it; the drive is simulated on `threads` threads.
+pub fn run_scenario(
+    scenario: &Scenario,
+    out: &Path,
+    threads: usize,
+) -> Result<Outcome, RegressError> {
+    let start = Instant::now();
+    let io = |source| RegressError::Io {
+        path: out.into(),
+        source,
+    };
+    if out.exists() {
+        std::fs::remove_dir_all(out).map_err(io)?;
+    }
+    let spec = InputSpec {
+        input: scenario.world.clone(),
+        source: scenario.source.clone(),
+        sequence: 0,
+        reference: Reference::None,
+        seed: scenario.seed,
+    };
+    let input = input::open(&spec, out, threads).map_err(|source| RegressError::Input {
+        scenario: scenario.name.clone(),
+        source,
+    })?;
+    let options = SlamOptions {
+        odometry: scenario.odometry,
+        ..SlamOptions::default()
+    };
+    let run = run::run(&input, options, &scenario.world, &scenario.source.name());
+    run::write(&run, out).map_err(io)?;
+    let report = &run.report;
+    let ape_rmse_m = report.ape.as_ref().map(|a| a.stats.rmse);
+    Ok(Outcome {
+        scenario: scenario.clone(),
+        ape_rmse_m,
+        map_iou: report.map_iou,
+        scans_per_s: report.scans_per_s,
+        seconds: start.elapsed().as_secs_f64(),
+        problems: judge(scenario, ape_rmse_m, report.map_iou),
+    })
+}
+
+/// Runs every scenario, `jobs` at a time, each into `root/<name>`, and hands each outcome to
+/// `on_outcome` in scenario order as soon as it and those before it are done. Stops taking new
+/// scenarios at the first error and returns it.
+pub fn run_scenarios(
+    scenarios: &[Scenario],
+    root: &Path,
+    jobs: usize,
+    on_outcome: &(dyn Fn(&Outcome) + Sync),
+) -> Result<Vec<Outcome>, RegressError> {
+    let jobs = jobs.clamp(1, scenarios.len().max(1));
+    // The cores left to each job simulate its drive; a drive is the same on any thread count.
+    let cores = std::thread::available_parallelism().map_or(1, |n| n.get());
+    let threads = (cores / jobs).max(1);
+    in_order_on_threads(
+        scenarios.len(),
+        jobs,
+        |i| {
+            let s = &scenarios[i];
+            run_scenario(s, &root.join(&s.name), threads)
+        },
+        on_outcome,
+    )
+}
+
+/// `work(0..n)` on `jobs` threads, each taking the next index; results go to `on_result` in
+/// index order as soon as they and those before them are done. Stops taking new indices at the
+/// first error and returns it.
+fn in_order_on_threads<T: Send, E: Send>(
+    n: usize,
+    jobs: usize,
+    work: impl Fn(usize) -> Result<T, E> + Sync,
+    on_result: &(dyn Fn(&T) + Sync),
+) -> Result<Vec<T>, E> {
+    let next = AtomicUsize::new(0);
+    // Finished results, and how many of them have been handed on.
+    let done: Mutex<(usize, BTreeMap<usize, T>)> = Mutex::new((0, BTreeMap::new()));
+    let first_error: Mutex<Option<E>> = Mutex::new(None);
+    std::thread::scope(|scope| {
+        for _ in 0..jobs {
+            scope.spawn(|| {
+                loop {
+                    if lock(&first_error).is_some() {
+                        break;
+                    }
+                    let i = next.fetch_add(1, Ordering::SeqCst);
+                    if i >= n {
+                        break;
+                    }
+                    match work(i) {
+                        Ok(result) => {
+                            let mut guard = lock(&done);
+                            let (handed_on, results) = &mut *guard;
+                            results.insert(i, result);
+                            while let Some(r) = results.get(handed_on) {
+                                on_result(r);
+                                *handed_on += 1;
+                            }
+                        }
+                        Err(e) => {
+                            lock(&first_error).get_or_insert(e);
+                        }
+                    }
+                }
+            });
+        }
+    });
+    if let Some(e) = first_error.into_inner().unwrap_or_else(|p| p.into_inner()) {
+        return Err(e);
+    }
+    let (_, results) = done.into_inner().unwrap_or_else(|p| p.into_inner());
+    Ok(results.into_values().collect())
+}
+
+/// The mutex's value; a panic on another thread holding it does not hide the results.
+fn lock<T>(m: &Mutex<T>) -> MutexGuard<'_, T> {
+    m.lock().unwrap_or_else(|p| p.into_inner())
+}
+
+/// JUnit XML of the outcomes, one test case per scenario.
+pub fn junit_xml(suite: &str, outcomes: &[Outcome]) -> String {
+    let esc = |s: &str| {
+        s.replace('&', "&amp;")
+            .replace('<', "&lt;")
+            .replace('>', "&gt;")
+            .replace('"', "&quot;")
+    };
+    let failures = outcomes.iter().filter(|o| !o.passed()).count();
+    let total: f64 = outcomes.iter().map(|o| o.seconds).sum();
+    let mut xml = format!(
+        "<?xml version=\"1.0\" encoding=\"UTF-8\"?>\n<testsuites>\n  <testsuite name=\"{}\" tests=\"{}\" failures=\"{failures}\" errors=\"0\" time=\"{total:.3}\">\n",
+        esc(suite),
+        outcomes.len()
+    );
+    for o in outcomes {
+        xml.push_str(&format!(
+            "    <testcase classname=\"{}\" name=\"{}\" time=\"{:.3}\"",
+            esc(suite),
+            esc(&o.scenario.name),
+            o.seconds
+        ));
+        if o.passed() {
+            xml.push_str("/>\n");
+        } else {
+            xml.push_str(&format!(
+                ">\n      <failure message=\"{}\"/>\n    </testcase>\n",
+                esc(&o.problems.join("; "))
+            ));
+        }
+    }
+    xml.push_str("  </testsuite>\n</testsuites>\n");
+    xml
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::eval::scenario::parse_scenario;
+    use std::time::Duration;
+
+    fn scenario(name: &str, map_iou_min: Option<f64>) -> Scenario {
+        let mut text = format!(
+            "name = \"{name}\"\nworld = \"office\"\nsource = \"lidar\"\nodometry = \"none\"\n\n[thresholds]\nape_rmse_max_m = 0.03\n"
+        );
+        if let Some(v) = map_iou_min {
+            text.push_str(&format!("map_iou_min = {v}\n"));
+        }
+        parse_scenario(&text, Path::new("s.toml")).expect("valid")
+    }
+
+    #[test]
+    fn a_run_is_judged_on_every_threshold() {
+        let s = scenario("t", Some(0.5));
+        assert!(judge(&s, Some(0.03), Some(0.5)).is_empty());
+        assert_eq!(
+            judge(&s, Some(0.031), Some(0.49)),
+            ["APE RMSE 0.0310 m > 0.0300 m", "map IoU 0.490 < 0.500"]
+        );
+        assert_eq!(
+            judge(&s, None, None),
+            ["no ground truth to compute APE", "no map IoU"]
+        );
+        assert!(judge(&scenario("u", None), Some(0.01), None).is_empty());
+    }
+
+    #[test]
+    fn results_are_handed_on_in_order_whatever_finishes_first() {
+        let seen = Mutex::new(Vec::new());
+        // Early indices take longest, so later ones finish first on the other threads.
+        let results = in_order_on_threads(
+            6,
+            3,
+            |i| {
+                std::thread::sleep(Duration::from_millis(5 * (6 - i as u64)));
+                Ok::<usize, ()>(i * 10)
+            },
+            &|r| seen.lock().expect("lock").push(*r),
+        )
+        .expect("no errors");
+        assert_eq!(results, [0, 10, 20, 30, 40, 50]);
+        assert_eq!(*seen.lock().expect("lock"), results);
+    }
+
+    #[test]
+    fn the_first_error_stops_the_run() {
+        let started = AtomicUsize::new(0);
+        let result = in_order_on_threads(
+            100,
+            1,
+            |i| {
+                started.fetch_add(1, Ordering::SeqCst);
+                if i == 2 { Err(i) } else { Ok(i) }
+            },
+            &|_| {},
+        );
+        assert_eq!(result, Err(2));
+        assert_eq!(started.load(Ordering::SeqCst), 3);
+    }
+
+    #[test]
+    fn junit_marks_failures() {
+        let mut failed = Outcome {
+            scenario: scenario("b<", None),
+            ape_rmse_m: Some(0.1),
+            map_iou: None,
+            scans_per_s: 100.0,
+            seconds: 2.0,
+            problems: vec!["APE 0.1 > 0.03".into()],
+        };
+        let passed = Outcome {
+            scenario: scenario("a", None),
+            problems: Vec::new(),
+            ..failed.clone()
+        };
+        failed.seconds = 1.5;
+        let xml = junit_xml("bindsim.regress", &[passed, failed]);
+        assert!(xml.contains("tests=\"2\" failures=\"1\" errors=\"0\" time=\"3.500\""));
+        assert!(
+            xml.contains("name=\"b&lt;\"")
+                && xml.contains("<failure message=\"APE 0.1 &gt; 0.03\"/>")
+        );
+    }
+}
