@@ -13,13 +13,18 @@ use crate::nets::{Architecture, Decoder, EarlyFusionEncoder, Encoder, TemporalFu
 use burn::module::Module;
 use burn::store::{ModuleSnapshot, SafetensorsStore};
 use burn::tensor::Device;
+use sensors::Modality;
 use sensors::grid::Grid;
 use serde::{Deserialize, Serialize};
 use std::collections::BTreeMap;
 use std::path::{Path, PathBuf};
 
 /// Format tag of `checkpoint.json`.
-pub const CHECKPOINT_FORMAT: &str = "bindsim-model/1";
+pub const CHECKPOINT_FORMAT: &str = "bindsim-model/2";
+/// The previous format, still read: the same manifest, with the radar and sonar networks'
+/// tensors named `radar.…`, `radar_temporal.…`, `radar_early.…` (now `radar.encoder.…`,
+/// `radar.temporal.…`, `radar.early.…`).
+const CHECKPOINT_FORMAT_1: &str = "bindsim-model/1";
 /// Weights file inside a run folder.
 pub const WEIGHTS_FILE: &str = "model.safetensors";
 /// Manifest file inside a run folder.
@@ -29,18 +34,28 @@ pub const CHECKPOINT_FILE: &str = "checkpoint.json";
 #[derive(Debug, thiserror::Error)]
 pub enum CheckpointError {
     /// Reading or writing failed.
-    #[error("{path}: {message}")]
+    #[error("{}: {source}", path.display())]
     Io {
         /// The file.
-        path: String,
+        path: PathBuf,
         /// What happened.
-        message: String,
+        #[source]
+        source: std::io::Error,
+    },
+    /// A file could not be written in place.
+    #[error(transparent)]
+    Write(#[from] sensors::record::RecordError),
+    /// The folder holds no `checkpoint.json`.
+    #[error("{}: not a bindsim run (no {CHECKPOINT_FILE})", dir.display())]
+    NotARun {
+        /// The folder.
+        dir: PathBuf,
     },
     /// The contents are wrong.
-    #[error("{path}: {message}")]
+    #[error("{}: {message}", path.display())]
     Invalid {
         /// The file.
-        path: String,
+        path: PathBuf,
         /// What is wrong.
         message: String,
     },
@@ -48,30 +63,42 @@ pub enum CheckpointError {
 
 fn invalid(path: &Path, message: impl Into<String>) -> CheckpointError {
     CheckpointError::Invalid {
-        path: path.display().to_string(),
+        path: path.into(),
         message: message.into(),
     }
 }
 
-/// Every network a run can hold. Absent parts have no tensors.
+fn io_error(path: &Path) -> impl FnOnce(std::io::Error) -> CheckpointError + '_ {
+    move |source| CheckpointError::Io {
+        path: path.into(),
+        source,
+    }
+}
+
+/// The networks that translate one modality (radar or sonar) into the LiDAR latent space.
+/// Absent parts have no tensors.
+#[derive(Module, Debug)]
+pub struct ModalityNets {
+    /// Its encoder (stage 2).
+    pub encoder: Option<Encoder>,
+    /// Its temporal fusion module (stage 3).
+    pub temporal: Option<TemporalFusion>,
+    /// Its early-fusion encoder (the stage-3 ablation that replaces encoder and fusion).
+    pub early: Option<EarlyFusionEncoder>,
+}
+
+/// Every network a run can hold; tensors are named by path (`radar.encoder.…`). Absent parts
+/// have no tensors.
 #[derive(Module, Debug)]
 pub struct Bind {
     /// LiDAR encoder (stage 1; frozen afterwards).
     pub lidar: Option<Encoder>,
     /// LiDAR decoder (stage 1; frozen afterwards).
     pub decoder: Option<Decoder>,
-    /// Radar encoder (stage 2).
-    pub radar: Option<Encoder>,
-    /// Sonar encoder (stage 2).
-    pub sonar: Option<Encoder>,
-    /// Radar temporal fusion (stage 3).
-    pub radar_temporal: Option<TemporalFusion>,
-    /// Sonar temporal fusion (stage 3).
-    pub sonar_temporal: Option<TemporalFusion>,
-    /// Radar early-fusion encoder (stage-3 ablation).
-    pub radar_early: Option<EarlyFusionEncoder>,
-    /// Sonar early-fusion encoder (stage-3 ablation).
-    pub sonar_early: Option<EarlyFusionEncoder>,
+    /// Radar networks (stages 2 and 3).
+    pub radar: ModalityNets,
+    /// Sonar networks (stages 2 and 3).
+    pub sonar: ModalityNets,
     /// U-Net baseline translator.
     pub unet: Option<UNet>,
 }
@@ -103,18 +130,34 @@ pub struct Parts {
     pub unet: bool,
 }
 
+impl ModalityNets {
+    /// No networks.
+    pub fn empty() -> Self {
+        ModalityNets {
+            encoder: None,
+            temporal: None,
+            early: None,
+        }
+    }
+
+    /// Part-wise union (`self` wins).
+    fn or(self, other: ModalityNets) -> ModalityNets {
+        ModalityNets {
+            encoder: self.encoder.or(other.encoder),
+            temporal: self.temporal.or(other.temporal),
+            early: self.early.or(other.early),
+        }
+    }
+}
+
 impl Bind {
     /// An empty holder.
     pub fn empty() -> Self {
         Bind {
             lidar: None,
             decoder: None,
-            radar: None,
-            sonar: None,
-            radar_temporal: None,
-            sonar_temporal: None,
-            radar_early: None,
-            sonar_early: None,
+            radar: ModalityNets::empty(),
+            sonar: ModalityNets::empty(),
             unet: None,
         }
     }
@@ -123,19 +166,16 @@ impl Bind {
     pub fn build(parts: &Parts, side: usize, device: &Device) -> Self {
         let arch = parts.architecture.unwrap_or(Architecture::Spatial);
         let enc = |present: bool| present.then(|| Encoder::new(arch, side, device));
+        let nets = |encoder: bool, temporal: Option<usize>, early: Option<usize>| ModalityNets {
+            encoder: enc(encoder),
+            temporal: temporal.map(|n| TemporalFusion::new(n, device)),
+            early: early.map(|n| EarlyFusionEncoder::new(side, n, device)),
+        };
         Bind {
             lidar: enc(parts.lidar),
             decoder: parts.decoder.then(|| Decoder::new(arch, side, device)),
-            radar: enc(parts.radar),
-            sonar: enc(parts.sonar),
-            radar_temporal: parts.radar_temporal.map(|n| TemporalFusion::new(n, device)),
-            sonar_temporal: parts.sonar_temporal.map(|n| TemporalFusion::new(n, device)),
-            radar_early: parts
-                .radar_early
-                .map(|n| EarlyFusionEncoder::new(side, n, device)),
-            sonar_early: parts
-                .sonar_early
-                .map(|n| EarlyFusionEncoder::new(side, n, device)),
+            radar: nets(parts.radar, parts.radar_temporal, parts.radar_early),
+            sonar: nets(parts.sonar, parts.sonar_temporal, parts.sonar_early),
             unet: parts.unet.then(|| UNet::new(side, device)),
         }
     }
@@ -146,13 +186,59 @@ impl Bind {
             architecture: Some(architecture),
             lidar: self.lidar.is_some(),
             decoder: self.decoder.is_some(),
-            radar: self.radar.is_some(),
-            sonar: self.sonar.is_some(),
-            radar_temporal: self.radar_temporal.as_ref().map(TemporalFusion::window),
-            sonar_temporal: self.sonar_temporal.as_ref().map(TemporalFusion::window),
-            radar_early: self.radar_early.as_ref().map(EarlyFusionEncoder::window),
-            sonar_early: self.sonar_early.as_ref().map(EarlyFusionEncoder::window),
+            radar: self.radar.encoder.is_some(),
+            sonar: self.sonar.encoder.is_some(),
+            radar_temporal: self.radar.temporal.as_ref().map(TemporalFusion::window),
+            sonar_temporal: self.sonar.temporal.as_ref().map(TemporalFusion::window),
+            radar_early: self.radar.early.as_ref().map(EarlyFusionEncoder::window),
+            sonar_early: self.sonar.early.as_ref().map(EarlyFusionEncoder::window),
             unet: self.unet.is_some(),
+        }
+    }
+
+    /// The networks of `m` (none for LiDAR, whose encoder is [`Bind::lidar`]).
+    pub fn modality(&self, m: Modality) -> Option<&ModalityNets> {
+        match m {
+            Modality::Lidar => None,
+            Modality::Radar => Some(&self.radar),
+            Modality::Sonar => Some(&self.sonar),
+        }
+    }
+
+    /// The networks of `m`, to change (none for LiDAR).
+    pub fn modality_mut(&mut self, m: Modality) -> Option<&mut ModalityNets> {
+        match m {
+            Modality::Lidar => None,
+            Modality::Radar => Some(&mut self.radar),
+            Modality::Sonar => Some(&mut self.sonar),
+        }
+    }
+
+    /// The encoder of `m`, if the run holds it.
+    pub fn encoder(&self, m: Modality) -> Option<&Encoder> {
+        match self.modality(m) {
+            None => self.lidar.as_ref(),
+            Some(nets) => nets.encoder.as_ref(),
+        }
+    }
+
+    /// The encoder slot of `m`.
+    pub fn encoder_mut(&mut self, m: Modality) -> &mut Option<Encoder> {
+        match m {
+            Modality::Lidar => &mut self.lidar,
+            Modality::Radar => &mut self.radar.encoder,
+            Modality::Sonar => &mut self.sonar.encoder,
+        }
+    }
+
+    /// Part-wise union (`self` wins).
+    pub fn or(self, other: Bind) -> Bind {
+        Bind {
+            lidar: self.lidar.or(other.lidar),
+            decoder: self.decoder.or(other.decoder),
+            radar: self.radar.or(other.radar),
+            sonar: self.sonar.or(other.sonar),
+            unet: self.unet.or(other.unet),
         }
     }
 }
@@ -193,18 +279,12 @@ pub struct Run {
 }
 
 fn write_atomically(path: &Path, bytes: &[u8]) -> Result<(), CheckpointError> {
-    sensors::record::writer::write_atomically(path, bytes).map_err(|e| CheckpointError::Io {
-        path: path.display().to_string(),
-        message: e.to_string(),
-    })
+    Ok(sensors::record::writer::write_atomically(path, bytes)?)
 }
 
 /// Writes the weights, then the manifest, into `dir` (created if needed).
 pub fn save(dir: &Path, model: &Bind, info: &CheckpointInfo) -> Result<(), CheckpointError> {
-    std::fs::create_dir_all(dir).map_err(|e| CheckpointError::Io {
-        path: dir.display().to_string(),
-        message: e.to_string(),
-    })?;
+    std::fs::create_dir_all(dir).map_err(io_error(dir))?;
     let weights = dir.join(WEIGHTS_FILE);
     let mut store = SafetensorsStore::from_bytes(None).metadata("format", CHECKPOINT_FORMAT);
     model
@@ -224,13 +304,12 @@ pub fn save(dir: &Path, model: &Bind, info: &CheckpointInfo) -> Result<(), Check
 /// Reads a run's manifest only.
 pub fn read_info(dir: &Path) -> Result<CheckpointInfo, CheckpointError> {
     let path = dir.join(CHECKPOINT_FILE);
-    let text = std::fs::read_to_string(&path).map_err(|e| CheckpointError::Io {
-        path: path.display().to_string(),
-        message: if e.kind() == std::io::ErrorKind::NotFound {
-            "not a bindsim run (no checkpoint.json)".to_string()
+    let text = std::fs::read_to_string(&path).map_err(|e| {
+        if e.kind() == std::io::ErrorKind::NotFound {
+            CheckpointError::NotARun { dir: dir.into() }
         } else {
-            e.to_string()
-        },
+            io_error(&path)(e)
+        }
     })?;
     let info: CheckpointInfo = serde_json::from_str(&text).map_err(|e| {
         invalid(
@@ -238,11 +317,11 @@ pub fn read_info(dir: &Path) -> Result<CheckpointInfo, CheckpointError> {
             format!("line {} column {}: {e}", e.line(), e.column()),
         )
     })?;
-    if info.format != CHECKPOINT_FORMAT {
+    if info.format != CHECKPOINT_FORMAT && info.format != CHECKPOINT_FORMAT_1 {
         return Err(invalid(
             &path,
             format!(
-                "format \"{}\", this bindsim reads \"{CHECKPOINT_FORMAT}\"",
+                "format \"{}\", this bindsim reads \"{CHECKPOINT_FORMAT}\" and \"{CHECKPOINT_FORMAT_1}\"",
                 info.format
             ),
         ));
@@ -261,12 +340,16 @@ pub fn load(dir: &Path, device: &Device) -> Result<Run, CheckpointError> {
     let info = read_info(dir)?;
     let side = info.grid.range_bins as usize;
     let weights = dir.join(WEIGHTS_FILE);
-    let bytes = std::fs::read(&weights).map_err(|e| CheckpointError::Io {
-        path: weights.display().to_string(),
-        message: e.to_string(),
-    })?;
+    let bytes = std::fs::read(&weights).map_err(io_error(&weights))?;
     let mut model = Bind::build(&info.parts, side, device);
     let mut store = SafetensorsStore::from_bytes(Some(bytes)).validate(true);
+    if info.format == CHECKPOINT_FORMAT_1 {
+        // Applied in order: `radar.X` first, so `radar_temporal.X` is not caught by it.
+        store = store
+            .with_key_remapping(r"^(radar|sonar)\.", "$1.encoder.")
+            .with_key_remapping(r"^(radar|sonar)_temporal\.", "$1.temporal.")
+            .with_key_remapping(r"^(radar|sonar)_early\.", "$1.early.");
+    }
     let result = model
         .load_from(&mut store)
         .map_err(|e| invalid(&weights, format!("unreadable weights: {e}")))?;
@@ -335,8 +418,79 @@ mod tests {
         assert_eq!(run.model.parts(Architecture::Spatial), parts);
         let x = Tensor::<4>::random([2, 1, 64, 64], Distribution::Default, &d);
         let a = model.lidar.as_ref().expect("lidar").forward(x.clone());
+        assert!(run.model.radar.temporal.is_some());
         let b = run.model.lidar.as_ref().expect("lidar").forward(x);
         assert_eq!(a.into_data(), b.into_data());
+    }
+
+    /// `bytes` (a safetensors file) with every tensor renamed by `rename`.
+    fn renamed(bytes: &[u8], rename: impl Fn(&str) -> String) -> Vec<u8> {
+        let n = u64::from_le_bytes(bytes[..8].try_into().expect("header length")) as usize;
+        let header: serde_json::Map<String, serde_json::Value> =
+            serde_json::from_slice(&bytes[8..8 + n]).expect("header");
+        let header: serde_json::Map<String, serde_json::Value> = header
+            .into_iter()
+            .map(|(k, v)| {
+                if k == "__metadata__" {
+                    (k, v)
+                } else {
+                    (rename(&k), v)
+                }
+            })
+            .collect();
+        let text = serde_json::to_vec(&header).expect("json");
+        let mut out = (text.len() as u64).to_le_bytes().to_vec();
+        out.extend(text);
+        out.extend(&bytes[8 + n..]);
+        out
+    }
+
+    #[test]
+    fn a_format_1_run_loads_with_its_old_tensor_names() {
+        let d = Device::flex();
+        let parts = Parts {
+            architecture: Some(Architecture::Spatial),
+            lidar: true,
+            radar: true,
+            radar_temporal: Some(3),
+            sonar_early: Some(3),
+            ..Parts::default()
+        };
+        let model = Bind::build(&parts, 64, &d);
+        let dir = tempfile::tempdir().expect("tempdir");
+        let mut old = info(parts.clone());
+        old.format = CHECKPOINT_FORMAT_1.into();
+        save(dir.path(), &model, &old).expect("save");
+        let weights = dir.path().join(WEIGHTS_FILE);
+        let bytes = std::fs::read(&weights).expect("read");
+        let v1 = renamed(&bytes, |k| {
+            k.replacen("radar.encoder.", "radar.", 1)
+                .replacen("radar.temporal.", "radar_temporal.", 1)
+                .replacen("sonar.early.", "sonar_early.", 1)
+        });
+        assert_ne!(v1, bytes, "the old names differ");
+        std::fs::write(&weights, &v1).expect("write");
+        let run = load(dir.path(), &d).expect("format 1 loads");
+        let x = Tensor::<4>::random([1, 1, 64, 64], Distribution::Default, &d);
+        let encode = |b: &Bind| {
+            b.radar
+                .encoder
+                .as_ref()
+                .expect("radar")
+                .forward(x.clone())
+                .into_data()
+        };
+        assert_eq!(encode(&run.model), encode(&model));
+        // The same file under the current format is refused: its names do not fit.
+        let mut current = old;
+        current.format = CHECKPOINT_FORMAT.into();
+        std::fs::write(
+            dir.path().join(CHECKPOINT_FILE),
+            serde_json::to_string(&current).expect("json"),
+        )
+        .expect("write");
+        let err = load(dir.path(), &d).expect_err("names").to_string();
+        assert!(err.contains(WEIGHTS_FILE), "{err}");
     }
 
     #[test]

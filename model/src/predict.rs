@@ -14,8 +14,9 @@ use crate::checkpoint::{self, Run};
 use crate::config::TemporalMode;
 use crate::data::{self, Corpus, Sequence};
 use crate::fusion;
-use crate::nets::{LATENT_CHANNELS, TOKEN_SIDE, windowing};
-use crate::train::{early_of, encoder_of, temporal_of};
+use crate::nets::{
+    EarlyFusionEncoder, Encoder, LATENT_CHANNELS, TOKEN_SIDE, TemporalFusion, windowing,
+};
 use burn::tensor::activation::sigmoid;
 use burn::tensor::{Device, Tensor, TensorData};
 use foxglove::messages::{PoseInFrame, RawImage};
@@ -104,7 +105,55 @@ pub struct PredictReport {
 /// One source's networks, borrowed from the run that has them.
 struct SourceNets<'a> {
     modality: Modality,
-    run: &'a Run,
+    latents: Latents<'a>,
+}
+
+/// How a source's latents are made.
+enum Latents<'a> {
+    /// Each frame encoded.
+    Frames(&'a Encoder),
+    /// Each frame encoded, and the last `window` latents fused by `module` (averaged without
+    /// one: the windowing variant).
+    Fused {
+        encoder: &'a Encoder,
+        module: Option<&'a TemporalFusion>,
+        window: usize,
+    },
+    /// The last `window` frames through the early-fusion encoder.
+    Early(&'a EarlyFusionEncoder),
+}
+
+/// How `run` makes latents of `m` (with its temporal networks if `temporal`), if it can.
+fn latents_of(run: &Run, m: Modality, temporal: bool) -> Option<Latents<'_>> {
+    let nets = run.model.modality(m);
+    let early = nets.and_then(|n| n.early.as_ref());
+    let encoder = run.model.encoder(m);
+    if !temporal {
+        // An early-fusion run also holds the stage-2 encoder it started from; per-frame
+        // prediction takes it from a run of its own.
+        return encoder.filter(|_| early.is_none()).map(Latents::Frames);
+    }
+    if let Some(early) = early {
+        return Some(Latents::Early(early));
+    }
+    let module = nets.and_then(|n| n.temporal.as_ref());
+    let config = &run.info.config;
+    let windowing = config.modality == Some(m)
+        && config.temporal == TemporalMode::Windowing
+        && config.stage == crate::config::Stage::Temporal;
+    match (encoder, module) {
+        (Some(encoder), Some(module)) => Some(Latents::Fused {
+            encoder,
+            module: Some(module),
+            window: module.window(),
+        }),
+        (Some(encoder), None) if windowing => Some(Latents::Fused {
+            encoder,
+            module: None,
+            window: config.window,
+        }),
+        _ => None,
+    }
 }
 
 fn tensor4(values: Vec<f32>, shape: [usize; 4], device: &Device) -> Tensor<4> {
@@ -144,50 +193,51 @@ const LATENT: usize = LATENT_CHANNELS * TOKEN_SIDE * TOKEN_SIDE;
 fn source_latents(
     src: &SourceNets<'_>,
     seq: &Sequence,
-    temporal: bool,
     shape: [usize; 2],
     device: &Device,
 ) -> Vec<f32> {
-    let model = &src.run.model;
     let m = src.modality;
     let n_samples = seq.len();
-    let config = &src.run.info.config;
-    let early = if temporal { early_of(model, m) } else { None };
+    let cells = shape[0] * shape[1];
     let mut out = Vec::with_capacity(n_samples * LATENT);
-    if let Some(early) = early {
-        let n = early.window();
-        let cells = shape[0] * shape[1];
-        let bytes = &seq.frames[&m];
-        for first in (0..n_samples).step_by(BATCH) {
-            let count = BATCH.min(n_samples - first);
-            let mut values = Vec::with_capacity(count * n * cells);
-            for k in first..first + count {
-                for j in window_indices(k, n) {
-                    values.extend(
-                        bytes[j * cells..(j + 1) * cells]
-                            .iter()
-                            .map(|&b| f32::from(b) / 255.0),
-                    );
+    let (encoder, module, n) = match src.latents {
+        Latents::Early(early) => {
+            let n = early.window();
+            let bytes = &seq.frames[&m];
+            for first in (0..n_samples).step_by(BATCH) {
+                let count = BATCH.min(n_samples - first);
+                let mut values = Vec::with_capacity(count * n * cells);
+                for k in first..first + count {
+                    for j in window_indices(k, n) {
+                        values.extend(
+                            bytes[j * cells..(j + 1) * cells]
+                                .iter()
+                                .map(|&b| f32::from(b) / 255.0),
+                        );
+                    }
                 }
+                let x = tensor4(values, [count, n, shape[0], shape[1]], device);
+                out.extend(to_vec(early.forward(x)));
             }
-            let x = tensor4(values, [count, n, shape[0], shape[1]], device);
-            out.extend(to_vec(early.forward(x)));
+            return out;
         }
-        return out;
-    }
-    let enc = encoder_of(model, m).expect("checked by select_sources");
+        Latents::Frames(encoder) => (encoder, None, None),
+        Latents::Fused {
+            encoder,
+            module,
+            window,
+        } => (encoder, module, Some(window)),
+    };
     let mut single = Vec::with_capacity(n_samples * LATENT);
     for first in (0..n_samples).step_by(BATCH) {
         let count = BATCH.min(n_samples - first);
         single.extend(to_vec(
-            enc.forward(frames(seq, m, first, count, shape, device)),
+            encoder.forward(frames(seq, m, first, count, shape, device)),
         ));
     }
-    if !temporal {
+    let Some(n) = n else {
         return single;
-    }
-    let module = temporal_of(model, m);
-    let n = module.map(|t| t.window()).unwrap_or(config.window);
+    };
     for first in (0..n_samples).step_by(BATCH) {
         let count = BATCH.min(n_samples - first);
         let mut values = Vec::with_capacity(count * n * LATENT);
@@ -217,34 +267,28 @@ fn select_sources<'a>(
 ) -> Result<Vec<SourceNets<'a>>, PredictError> {
     let mut out = Vec::new();
     for &m in sources {
-        let fits = |r: &Run| {
-            let has_encoder = encoder_of(&r.model, m).is_some();
-            if !temporal {
-                return has_encoder && (m == Modality::Lidar || r.model.radar_early.is_none());
-            }
-            temporal_of(&r.model, m).is_some()
-                || early_of(&r.model, m).is_some()
-                || (has_encoder
-                    && r.info.config.modality == Some(m)
-                    && r.info.config.temporal == TemporalMode::Windowing
-                    && r.info.config.stage == crate::config::Stage::Temporal)
-        };
-        let run = runs.iter().find(|r| fits(r)).ok_or_else(|| {
-            PredictError::Config(format!(
-                "no --model run has a {}{} (runs: {})",
-                m.name(),
-                if temporal {
-                    " temporal module (stage 3)"
-                } else {
-                    " encoder"
-                },
-                runs.iter()
-                    .map(|r| format!("{} [{}]", r.dir.display(), r.info.config.stage.name()))
-                    .collect::<Vec<_>>()
-                    .join(", ")
-            ))
-        })?;
-        out.push(SourceNets { modality: m, run });
+        let latents = runs
+            .iter()
+            .find_map(|r| latents_of(r, m, temporal))
+            .ok_or_else(|| {
+                PredictError::Config(format!(
+                    "no --model run has a {}{} (runs: {})",
+                    m.name(),
+                    if temporal {
+                        " temporal module (stage 3)"
+                    } else {
+                        " encoder"
+                    },
+                    runs.iter()
+                        .map(|r| format!("{} [{}]", r.dir.display(), r.info.config.stage.name()))
+                        .collect::<Vec<_>>()
+                        .join(", ")
+                ))
+            })?;
+        out.push(SourceNets {
+            modality: m,
+            latents,
+        });
     }
     Ok(out)
 }
@@ -273,9 +317,9 @@ pub fn predict(options: &PredictOptions) -> Result<PredictReport, PredictError> 
         .iter()
         .map(|dir| checkpoint::load(dir, device))
         .collect::<Result<_, _>>()?;
-    let reference = runs
+    let (reference, lidar_enc, decoder) = runs
         .iter()
-        .find(|r| r.model.lidar.is_some() && r.model.decoder.is_some())
+        .find_map(|r| Some((r, r.model.lidar.as_ref()?, r.model.decoder.as_ref()?)))
         .ok_or_else(|| {
             PredictError::Config(
                 "no --model run holds the LiDAR encoder and decoder (every stage ≥ 1 run does)"
@@ -298,8 +342,6 @@ pub fn predict(options: &PredictOptions) -> Result<PredictReport, PredictError> 
     let corpus: Corpus = data::load(&options.data, &modalities, None)?;
     corpus.check_grid(&grid, &reference.dir)?;
     let shape = corpus.shape();
-    let lidar_enc = reference.model.lidar.as_ref().expect("checked");
-    let decoder = reference.model.decoder.as_ref().expect("checked");
 
     std::fs::create_dir_all(&options.out).map_err(|e| io(&options.out, e))?;
     let emb_path = options.out.join(EMBEDDINGS_FILE);
@@ -342,7 +384,7 @@ pub fn predict(options: &PredictOptions) -> Result<PredictReport, PredictError> 
         }
         let per_source: Vec<Vec<f32>> = nets
             .iter()
-            .map(|s| source_latents(s, seq, options.temporal, shape, device))
+            .map(|s| source_latents(s, seq, shape, device))
             .collect();
         let mut out_latents = Vec::with_capacity(n * LATENT);
         let mut previous: Option<Vec<f32>> = None;

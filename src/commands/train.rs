@@ -3,6 +3,7 @@
 use crate::cli::{PredictArgs, TrainArgs};
 use model::config::{Scale, Stage, TrainConfig, VARIANTS};
 use model::device::{DeviceKind, select};
+use model::train::TrainError;
 use sensors::corpus::config::Modality;
 use std::process::ExitCode;
 
@@ -69,7 +70,7 @@ pub fn run_train(args: &TrainArgs) -> anyhow::Result<ExitCode> {
         device: device(&args.device)?,
         progress: true,
     };
-    let report = model::train::train(&config, &options)?;
+    let report = model::train::train(&config, &options).map_err(flags_of)?;
     let metric = |k: &str| report.metrics.get(k).copied().unwrap_or(f64::NAN);
     if report.steps_run == 0 && report.resumed {
         println!(
@@ -94,6 +95,17 @@ pub fn run_train(args: &TrainArgs) -> anyhow::Result<ExitCode> {
         );
     }
     Ok(ExitCode::SUCCESS)
+}
+
+/// A training error, worded with the flags that fix it.
+fn flags_of(e: TrainError) -> anyhow::Error {
+    match &e {
+        TrainError::NeedsFrom { why } => anyhow::anyhow!("--from RUN is required: {why}"),
+        TrainError::Architecture { run, .. } => {
+            anyhow::anyhow!("{e} (pass --variant {})", run.name())
+        }
+        _ => e.into(),
+    }
 }
 
 pub fn run_predict(args: &PredictArgs) -> anyhow::Result<ExitCode> {

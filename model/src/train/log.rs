@@ -1,0 +1,110 @@
+//! What a run reports while it trains: a progress bar per epoch with the running losses, a row
+//! of `metrics.csv` per epoch, and one line per epoch on stderr.
+
+use super::{METRICS_FILE, TrainError};
+use std::collections::BTreeMap;
+use std::fs::File;
+use std::io::Write;
+use std::path::{Path, PathBuf};
+
+/// Running means of the loss terms over an epoch's steps.
+#[derive(Debug, Default)]
+pub(crate) struct RunningLoss {
+    sums: BTreeMap<&'static str, f64>,
+    count: usize,
+}
+
+impl RunningLoss {
+    /// Adds one step's terms and total (`loss`).
+    pub(crate) fn add(&mut self, terms: &[(&'static str, f64)], total: f64) {
+        for (name, v) in terms {
+            *self.sums.entry(name).or_default() += v;
+        }
+        *self.sums.entry("loss").or_default() += total;
+        self.count += 1;
+    }
+
+    /// `name mean` pairs, for the progress bar.
+    pub(crate) fn summary(&self) -> String {
+        self.sums
+            .iter()
+            .map(|(k, v)| format!("{k} {:.4}", v / self.count as f64))
+            .collect::<Vec<_>>()
+            .join("  ")
+    }
+
+    /// The means as metrics: `train_loss`, `train_<term>`.
+    pub(crate) fn metrics(&self) -> BTreeMap<String, f64> {
+        self.sums
+            .iter()
+            .map(|(k, v)| {
+                let key = if *k == "loss" {
+                    "train_loss".to_string()
+                } else {
+                    format!("train_{k}")
+                };
+                (key, v / self.count.max(1) as f64)
+            })
+            .collect()
+    }
+}
+
+/// The progress bar of one epoch (hidden when `show` is false).
+pub(crate) fn epoch_bar(show: bool, steps: usize, prefix: String) -> indicatif::ProgressBar {
+    let bar = if show {
+        indicatif::ProgressBar::new(steps as u64)
+    } else {
+        indicatif::ProgressBar::hidden()
+    };
+    bar.set_style(
+        indicatif::ProgressStyle::with_template("{prefix} [{bar:30}] {pos}/{len} {per_sec} {msg}")
+            .unwrap_or_else(|_| indicatif::ProgressStyle::default_bar())
+            .progress_chars("=> "),
+    );
+    bar.set_prefix(prefix);
+    bar
+}
+
+/// `RUN/metrics.csv`, appended to: `epoch,step,<metric>...`, the header written once.
+#[derive(Debug)]
+pub(crate) struct MetricsCsv {
+    path: PathBuf,
+    file: File,
+    header_written: bool,
+}
+
+impl MetricsCsv {
+    /// Opens (or creates) the file of the run in `dir`.
+    pub(crate) fn open(dir: &Path) -> Result<Self, TrainError> {
+        let path = dir.join(METRICS_FILE);
+        let file = std::fs::OpenOptions::new()
+            .create(true)
+            .append(true)
+            .open(&path)
+            .map_err(|e| super::io(&path, e))?;
+        let header_written = file.metadata().map(|m| m.len() > 0).unwrap_or(false);
+        Ok(MetricsCsv {
+            path,
+            file,
+            header_written,
+        })
+    }
+
+    /// Appends the row of an epoch (1-based) ending at `step`.
+    pub(crate) fn row(
+        &mut self,
+        epoch: usize,
+        step: usize,
+        metrics: &BTreeMap<String, f64>,
+    ) -> Result<(), TrainError> {
+        if !self.header_written {
+            let names: Vec<&str> = metrics.keys().map(String::as_str).collect();
+            writeln!(self.file, "epoch,step,{}", names.join(","))
+                .map_err(|e| super::io(&self.path, e))?;
+            self.header_written = true;
+        }
+        let values: Vec<String> = metrics.values().map(|v| format!("{v:.6}")).collect();
+        writeln!(self.file, "{epoch},{step},{}", values.join(","))
+            .map_err(|e| super::io(&self.path, e))
+    }
+}
