@@ -35,12 +35,32 @@ fn pose_arrow(pose: Pose2, colour: rerun::datatypes::Rgba32) -> rerun::Arrows2D 
         .with_colors([colour])
 }
 
+/// A recording being written, each failure naming the file and the entity.
+struct Recording<'a> {
+    rec: rerun::RecordingStream,
+    path: &'a Path,
+}
+
+impl Recording<'_> {
+    fn log(&self, entity: &str, what: &impl rerun::AsComponents) -> anyhow::Result<()> {
+        self.rec
+            .log(entity, what)
+            .map_err(|e| anyhow::anyhow!("{}: {entity}: {e}", self.path.display()))
+    }
+
+    fn log_static(&self, entity: &str, what: &impl rerun::AsComponents) -> anyhow::Result<()> {
+        self.rec
+            .log_static(entity, what)
+            .map_err(|e| anyhow::anyhow!("{}: {entity}: {e}", self.path.display()))
+    }
+}
+
 /// Writes `run` (of `input`) to `path`.
 pub fn write(path: &Path, input: &Input, run: &Run) -> anyhow::Result<()> {
-    let fail = |e: &dyn std::fmt::Display| anyhow::anyhow!("{}: {e}", path.display());
     let rec = rerun::RecordingStreamBuilder::new("bindsim_slam")
         .save(path)
-        .map_err(|e| fail(&e))?;
+        .map_err(|e| anyhow::anyhow!("{}: {e}", path.display()))?;
+    let recording = Recording { rec, path };
     // reference_from_map: the APE alignment of base poses, which carries the map frame into
     // the reference frame up to the lever arm.
     let reference_from_map = run
@@ -48,115 +68,112 @@ pub fn write(path: &Path, input: &Input, run: &Run) -> anyhow::Result<()> {
         .ape
         .as_ref()
         .map_or(Pose2::IDENTITY, |a| a.alignment);
-    let to_ref = |p: DVec2| reference_from_map.transform_point(p);
-    let log = |entity: &str, r: Result<(), rerun::RecordingStreamError>| {
-        r.map_err(|e| fail(&format!("{entity}: {e}")))
-    };
-
-    if !run.reference_map.is_empty() {
-        log(
-            "world/reference_map",
-            rec.log_static(
-                "world/reference_map",
-                &rerun::Points2D::new(run.reference_map.iter().map(|&p| xy(p)))
-                    .with_radii([0.02])
-                    .with_colors([REFERENCE]),
-            ),
-        )?;
-    }
-    let half_cell = (0.5 * run.slam.map.resolution_m()) as f32;
-    log(
-        "world/map",
-        rec.log_static(
-            "world/map",
-            &rerun::Points2D::new(
-                occupancy::occupied_points(&run.slam.map)
-                    .into_iter()
-                    .map(|p| xy(to_ref(p))),
-            )
-            .with_radii([half_cell])
-            .with_colors([MAP]),
-        ),
-    )?;
     let estimate: Vec<Pose2> = run
         .estimate
         .poses
         .iter()
         .map(|s| reference_from_map * s.pose)
         .collect();
-    log(
-        "world/estimate/path",
-        rec.log_static(
-            "world/estimate/path",
-            &rerun::LineStrips2D::new([estimate.iter().map(|p| xy(p.translation()))])
-                .with_colors([ESTIMATE]),
-        ),
-    )?;
-    if let Some(truth) = &run.ground_truth {
-        log(
-            "world/truth/path",
-            rec.log_static(
-                "world/truth/path",
-                &rerun::LineStrips2D::new([truth.poses.iter().map(|s| xy(s.pose.translation()))])
-                    .with_colors([TRUTH]),
-            ),
+    write_static(&recording, run, reference_from_map, &estimate)?;
+    write_timeline(&recording, input, run, reference_from_map, &estimate)?;
+    recording
+        .rec
+        .flush_blocking()
+        .with_context(|| format!("{}: flushing the recording", path.display()))?;
+    Ok(())
+}
+
+/// The reference map, the SLAM's map and both whole trajectories.
+fn write_static(
+    recording: &Recording<'_>,
+    run: &Run,
+    reference_from_map: Pose2,
+    estimate: &[Pose2],
+) -> anyhow::Result<()> {
+    if !run.reference_map.is_empty() {
+        recording.log_static(
+            "world/reference_map",
+            &rerun::Points2D::new(run.reference_map.iter().map(|&p| xy(p)))
+                .with_radii([0.02])
+                .with_colors([REFERENCE]),
         )?;
     }
+    let half_cell = (0.5 * run.slam.map.resolution_m()) as f32;
+    recording.log_static(
+        "world/map",
+        &rerun::Points2D::new(
+            occupancy::occupied_points(&run.slam.map)
+                .into_iter()
+                .map(|p| xy(reference_from_map.transform_point(p))),
+        )
+        .with_radii([half_cell])
+        .with_colors([MAP]),
+    )?;
+    recording.log_static(
+        "world/estimate/path",
+        &rerun::LineStrips2D::new([estimate.iter().map(|p| xy(p.translation()))])
+            .with_colors([ESTIMATE]),
+    )?;
+    if let Some(truth) = &run.ground_truth {
+        recording.log_static(
+            "world/truth/path",
+            &rerun::LineStrips2D::new([truth.poses.iter().map(|s| xy(s.pose.translation()))])
+                .with_colors([TRUTH]),
+        )?;
+    }
+    Ok(())
+}
 
+/// Per scan on the `time` timeline: the scan at its optimised pose, the estimated and true
+/// poses, and the aligned position error.
+fn write_timeline(
+    recording: &Recording<'_>,
+    input: &Input,
+    run: &Run,
+    reference_from_map: Pose2,
+    estimate: &[Pose2],
+) -> anyhow::Result<()> {
+    let max_dt_s = slam_harness::eval::run::MAX_DT_S;
     let mut truth_at = run.ground_truth.as_ref().map(|t| t.poses.iter().peekable());
     for ((scan, sensor), base) in input
         .scans
         .iter()
         .zip(&run.slam.trajectory.poses)
-        .zip(&estimate)
+        .zip(estimate)
     {
-        rec.set_duration_secs("time", scan.t_s);
+        recording.rec.set_duration_secs("time", scan.t_s);
         let world_from_sensor = reference_from_map * sensor.pose;
-        log(
+        recording.log(
             "world/scan",
-            rec.log(
-                "world/scan",
-                &rerun::Points2D::new(
-                    scan.points
-                        .iter()
-                        .map(|&p| xy(world_from_sensor.transform_point(p))),
-                )
-                .with_radii([0.02])
-                .with_colors([SCAN]),
-            ),
+            &rerun::Points2D::new(
+                scan.points
+                    .iter()
+                    .map(|&p| xy(world_from_sensor.transform_point(p))),
+            )
+            .with_radii([0.02])
+            .with_colors([SCAN]),
         )?;
-        log(
-            "world/estimate/pose",
-            rec.log("world/estimate/pose", &pose_arrow(*base, ESTIMATE)),
-        )?;
+        recording.log("world/estimate/pose", &pose_arrow(*base, ESTIMATE))?;
         // The truth pose recorded at this scan's time (poses are in time order).
         let truth = truth_at.as_mut().and_then(|it| {
             while let Some(next) = it.peek() {
-                if next.t_s < scan.t_s - slam_harness::eval::run::MAX_DT_S {
+                if next.t_s < scan.t_s - max_dt_s {
                     it.next();
                 } else {
                     break;
                 }
             }
             it.peek()
-                .filter(|s| (s.t_s - scan.t_s).abs() <= slam_harness::eval::run::MAX_DT_S)
+                .filter(|s| (s.t_s - scan.t_s).abs() <= max_dt_s)
                 .map(|s| s.pose)
         });
         if let Some(truth) = truth {
-            log(
-                "world/truth/pose",
-                rec.log("world/truth/pose", &pose_arrow(truth, TRUTH)),
-            )?;
-            log(
+            recording.log("world/truth/pose", &pose_arrow(truth, TRUTH))?;
+            recording.log(
                 "ape/error_m",
-                rec.log(
-                    "ape/error_m",
-                    &rerun::Scalars::new([base.translation().distance(truth.translation())]),
-                ),
+                &rerun::Scalars::new([base.translation().distance(truth.translation())]),
             )?;
         }
     }
-    rec.flush_blocking()
-        .with_context(|| format!("{}: flushing the recording", path.display()))?;
     Ok(())
 }

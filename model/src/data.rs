@@ -14,6 +14,7 @@ use rand_chacha::ChaCha8Rng;
 use sensors::corpus::CorpusReader;
 use sensors::corpus::config::Modality;
 use sensors::grid::Grid;
+use sensors::record::manifest::{SequenceRecord, ShardRecord};
 use sensors::record::reader::decode;
 use std::collections::BTreeMap;
 use std::path::{Path, PathBuf};
@@ -108,81 +109,13 @@ pub fn load(
     let mut total = 0usize;
     'shards: for shard in &manifest.shards {
         let path = corpus.shard_path(shard);
-        let mut per_topic: BTreeMap<Modality, Vec<(u64, Vec<u8>)>> = BTreeMap::new();
-        corpus.for_each_shard_message(shard, |path, msg| {
-            let Some(&m) = modalities.iter().find(|&&m| m.heatmap_topic() == msg.topic) else {
-                return Ok(());
-            };
-            let image: RawImage = decode(path, &msg)?;
-            if image.encoding != "mono8"
-                || image.width != manifest.grid.azimuth_bins
-                || image.height != manifest.grid.range_bins
-                || image.data.len() != cells
-            {
-                return Err(invalid(
-                    path,
-                    format!(
-                        "{} at {} ns is {}x{} {} ({} bytes); the manifest's grid is {}x{} mono8",
-                        msg.topic,
-                        msg.log_time_ns,
-                        image.width,
-                        image.height,
-                        image.encoding,
-                        image.data.len(),
-                        manifest.grid.azimuth_bins,
-                        manifest.grid.range_bins
-                    ),
-                ));
-            }
-            per_topic
-                .entry(m)
-                .or_default()
-                .push((msg.log_time_ns, image.data.to_vec()));
-            Ok(())
-        })?;
-        for frames in per_topic.values_mut() {
-            frames.sort_by_key(|(t, _)| *t);
-        }
+        let per_topic = shard_frames(&corpus, shard, modalities)?;
         for record in &shard.sequences {
-            let within = |m: Modality| -> Vec<&(u64, Vec<u8>)> {
-                per_topic
-                    .get(&m)
-                    .map(|v| {
-                        v.iter()
-                            .filter(|(t, _)| *t >= record.start_ns && *t <= record.end_ns)
-                            .collect()
-                    })
-                    .unwrap_or_default()
-            };
-            let anchors = within(anchor);
-            if anchors.is_empty() {
+            let Some(mut seq) = sequence_of(record, &per_topic, anchor, modalities, cells)
+                .map_err(|message| invalid(&path, message))?
+            else {
                 continue;
-            }
-            let mut seq = Sequence {
-                index: record.index,
-                world: record.world.clone(),
-                split: record.split.clone(),
-                times_ns: anchors.iter().map(|(t, _)| *t).collect(),
-                frames: BTreeMap::new(),
             };
-            for &m in modalities {
-                let own = within(m);
-                if own.is_empty() {
-                    return Err(invalid(
-                        &path,
-                        format!("sequence {} has no {} frames", record.index, m.name()),
-                    ));
-                }
-                let mut bytes = Vec::with_capacity(anchors.len() * cells);
-                let mut k = 0;
-                for (t, _) in &anchors {
-                    while k + 1 < own.len() && own[k + 1].0.abs_diff(*t) <= own[k].0.abs_diff(*t) {
-                        k += 1;
-                    }
-                    bytes.extend_from_slice(&own[k].1);
-                }
-                seq.frames.insert(m, bytes);
-            }
             if let Some(cap) = max_samples {
                 let left = cap - total;
                 if seq.len() > left {
@@ -209,6 +142,107 @@ pub fn load(
         grid: manifest.grid,
         sequences,
     })
+}
+
+/// Timestamped heatmap bytes, in time order.
+type Frames = Vec<(u64, Vec<u8>)>;
+
+/// The heatmaps of `modalities` in one shard, each checked against the manifest's grid.
+fn shard_frames(
+    corpus: &CorpusReader,
+    shard: &ShardRecord,
+    modalities: &[Modality],
+) -> Result<BTreeMap<Modality, Frames>, DataError> {
+    let grid = corpus.manifest().grid;
+    let mut per_topic: BTreeMap<Modality, Frames> = BTreeMap::new();
+    corpus.for_each_shard_message(shard, |path, msg| {
+        let Some(&m) = modalities.iter().find(|&&m| m.heatmap_topic() == msg.topic) else {
+            return Ok(());
+        };
+        let image: RawImage = decode(path, &msg)?;
+        if image.encoding != "mono8"
+            || image.width != grid.azimuth_bins
+            || image.height != grid.range_bins
+            || image.data.len() != grid.len()
+        {
+            return Err(invalid(
+                path,
+                format!(
+                    "{} at {} ns is {}x{} {} ({} bytes); the manifest's grid is {}x{} mono8",
+                    msg.topic,
+                    msg.log_time_ns,
+                    image.width,
+                    image.height,
+                    image.encoding,
+                    image.data.len(),
+                    grid.azimuth_bins,
+                    grid.range_bins
+                ),
+            ));
+        }
+        per_topic
+            .entry(m)
+            .or_default()
+            .push((msg.log_time_ns, image.data.to_vec()));
+        Ok(())
+    })?;
+    for frames in per_topic.values_mut() {
+        frames.sort_by_key(|(t, _)| *t);
+    }
+    Ok(per_topic)
+}
+
+/// The samples of one sequence: one per frame of `anchor` within it, each with the nearest
+/// frame in time of every modality (the later of two equally near). `None` when the anchor
+/// has no frame there; an error when another modality has none.
+fn sequence_of(
+    record: &SequenceRecord,
+    per_topic: &BTreeMap<Modality, Frames>,
+    anchor: Modality,
+    modalities: &[Modality],
+    cells: usize,
+) -> Result<Option<Sequence>, String> {
+    let within = |m: Modality| -> Vec<&(u64, Vec<u8>)> {
+        per_topic
+            .get(&m)
+            .map(|v| {
+                v.iter()
+                    .filter(|(t, _)| *t >= record.start_ns && *t <= record.end_ns)
+                    .collect()
+            })
+            .unwrap_or_default()
+    };
+    let anchors = within(anchor);
+    if anchors.is_empty() {
+        return Ok(None);
+    }
+    let mut seq = Sequence {
+        index: record.index,
+        world: record.world.clone(),
+        split: record.split.clone(),
+        times_ns: anchors.iter().map(|(t, _)| *t).collect(),
+        frames: BTreeMap::new(),
+    };
+    for &m in modalities {
+        let own = within(m);
+        if own.is_empty() {
+            return Err(format!(
+                "sequence {} has no {} frames",
+                record.index,
+                m.name()
+            ));
+        }
+        let mut bytes = Vec::with_capacity(anchors.len() * cells);
+        let mut k = 0;
+        for (t, _) in &anchors {
+            while k + 1 < own.len() && own[k + 1].0.abs_diff(*t) <= own[k].0.abs_diff(*t) {
+                k += 1;
+            }
+            bytes.extend_from_slice(&own[k].1);
+        }
+        seq.frames.insert(m, bytes);
+    }
+    Ok(Some(seq))
 }
 
 /// Where a window starts: sequence position within the corpus, first sample.

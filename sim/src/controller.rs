@@ -13,6 +13,7 @@
 use crate::pose::{Pose2, wrap_angle};
 use crate::raycast::RayCaster;
 use crate::robot::RobotConfig;
+use crate::world::Trajectory;
 use glam::DVec2;
 use rand::RngExt;
 use rand_chacha::ChaCha8Rng;
@@ -234,6 +235,71 @@ impl Explorer {
             .fold(f64::INFINITY, f64::min)
     }
 
+    /// Senses the clearance around `pose` and picks the heading to drive: the clearest,
+    /// least-visited direction near the current heading plus a random wander, or while
+    /// escaping (too little progress in 4 s) simply the clearest.
+    fn decide(
+        &mut self,
+        pose: Pose2,
+        t: f64,
+        robot: &RobotConfig,
+        scene: &dyn RayCaster,
+        rng: &mut ChaCha8Rng,
+    ) {
+        let p = pose.translation();
+        *self.visits.entry(visit_cell(p)).or_insert(0) += 1;
+        for i in 0..EXPLORE_RAYS {
+            let dir = DVec2::from_angle(Self::direction(i));
+            self.clearance_m[i] = scene
+                .cast_ray(p, dir, EXPLORE_RANGE_M)
+                .map(|h| h.range_m)
+                .unwrap_or(EXPLORE_RANGE_M);
+        }
+        // Stuck: too little progress in 4 s.
+        if t - self.progress_anchor.0 > 4.0 {
+            if p.distance(self.progress_anchor.1) < 0.15 {
+                self.escape_until_s = t + 1.5;
+            }
+            self.progress_anchor = (t, p);
+        }
+        let wander: f64 = rng.random_range(-0.15..0.15);
+        self.wander_rad = (self.wander_rad * 0.9 + wander).clamp(-0.6, 0.6);
+        let preferred = pose.theta_rad + self.wander_rad;
+        let escaping = t < self.escape_until_s;
+        let mut best = (f64::NEG_INFINITY, self.target_heading_rad);
+        for i in 0..EXPLORE_RAYS {
+            let h = Self::direction(i);
+            let clear = self.clearance_towards(h);
+            if clear < robot.radius_m + 0.3 {
+                continue;
+            }
+            let ahead = p + DVec2::from_angle(h) * clear.min(1.5);
+            let visits = *self.visits.get(&visit_cell(ahead)).unwrap_or(&0) as f64;
+            let turn = wrap_angle(h - preferred).abs();
+            let score = if escaping {
+                clear - 0.2 * turn
+            } else {
+                clear.min(2.5) - 0.9 * turn + 1.0 / (1.0 + visits)
+            };
+            if score > best.0 {
+                best = (score, h);
+            }
+        }
+        if best.0 == f64::NEG_INFINITY {
+            // Boxed in: face the clearest single reading.
+            let (i, _) =
+                self.clearance_m
+                    .iter()
+                    .enumerate()
+                    .fold(
+                        (0, f64::NEG_INFINITY),
+                        |a, (i, &c)| if c > a.1 { (i, c) } else { a },
+                    );
+            best.1 = Self::direction(i);
+        }
+        self.target_heading_rad = best.1;
+    }
+
     fn command(
         &mut self,
         input: &ControlInput<'_>,
@@ -242,67 +308,14 @@ impl Explorer {
         rng: &mut ChaCha8Rng,
     ) -> Command {
         let pose = input.world_from_robot;
-        let p = pose.translation();
         let t = input.t_s;
         if self.is_done(t) {
             return Command::default();
         }
-        let cell = |q: DVec2| {
-            (
-                (q.x / VISIT_CELL_M).floor() as i64,
-                (q.y / VISIT_CELL_M).floor() as i64,
-            )
-        };
         if t >= self.next_decision_s {
             // Sense and decide at 10 Hz.
             self.next_decision_s = t + 0.1;
-            *self.visits.entry(cell(p)).or_insert(0) += 1;
-            for i in 0..EXPLORE_RAYS {
-                let dir = DVec2::from_angle(Self::direction(i));
-                self.clearance_m[i] = scene
-                    .cast_ray(p, dir, EXPLORE_RANGE_M)
-                    .map(|h| h.range_m)
-                    .unwrap_or(EXPLORE_RANGE_M);
-            }
-            // Stuck: too little progress in 4 s.
-            if t - self.progress_anchor.0 > 4.0 {
-                if p.distance(self.progress_anchor.1) < 0.15 {
-                    self.escape_until_s = t + 1.5;
-                }
-                self.progress_anchor = (t, p);
-            }
-            let wander: f64 = rng.random_range(-0.15..0.15);
-            self.wander_rad = (self.wander_rad * 0.9 + wander).clamp(-0.6, 0.6);
-            let preferred = pose.theta_rad + self.wander_rad;
-            let escaping = t < self.escape_until_s;
-            let mut best = (f64::NEG_INFINITY, self.target_heading_rad);
-            for i in 0..EXPLORE_RAYS {
-                let h = Self::direction(i);
-                let clear = self.clearance_towards(h);
-                if clear < robot.radius_m + 0.3 {
-                    continue;
-                }
-                let ahead = p + DVec2::from_angle(h) * clear.min(1.5);
-                let visits = *self.visits.get(&cell(ahead)).unwrap_or(&0) as f64;
-                let turn = wrap_angle(h - preferred).abs();
-                let score = if escaping {
-                    clear - 0.2 * turn
-                } else {
-                    clear.min(2.5) - 0.9 * turn + 1.0 / (1.0 + visits)
-                };
-                if score > best.0 {
-                    best = (score, h);
-                }
-            }
-            if best.0 == f64::NEG_INFINITY {
-                // Boxed in: face the clearest single reading.
-                let (i, _) = self.clearance_m.iter().enumerate().fold(
-                    (0, f64::NEG_INFINITY),
-                    |a, (i, &c)| if c > a.1 { (i, c) } else { a },
-                );
-                best.1 = Self::direction(i);
-            }
-            self.target_heading_rad = best.1;
+            self.decide(pose, t, robot, scene, rng);
         }
 
         let err = wrap_angle(self.target_heading_rad - pose.theta_rad);
@@ -324,6 +337,14 @@ impl Explorer {
     }
 }
 
+/// The visit-count cell of a point (cells of [`VISIT_CELL_M`]).
+fn visit_cell(q: DVec2) -> (i64, i64) {
+    (
+        (q.x / VISIT_CELL_M).floor() as i64,
+        (q.y / VISIT_CELL_M).floor() as i64,
+    )
+}
+
 /// The robot's controller, chosen by the world's trajectory.
 #[derive(Debug, Clone)]
 pub enum Controller {
@@ -334,6 +355,26 @@ pub enum Controller {
 }
 
 impl Controller {
+    /// The controller that drives `trajectory` from `start`.
+    pub fn of(trajectory: &Trajectory, start: Pose2) -> Self {
+        match trajectory {
+            Trajectory::Waypoints {
+                points,
+                speed_mps,
+                laps,
+            } => Controller::Pursuit(PurePursuit::new(
+                start.translation(),
+                points,
+                *laps,
+                *speed_mps,
+            )),
+            Trajectory::Explore {
+                duration_s,
+                speed_mps,
+            } => Controller::Explore(Box::new(Explorer::new(start, *duration_s, *speed_mps))),
+        }
+    }
+
     /// The command for this control step.
     pub fn command(
         &mut self,

@@ -6,12 +6,12 @@
 //! graze along a wall) move it as the physics decides. Time is an integer count of
 //! nanoseconds advanced by a fixed step.
 
-use crate::controller::{Command, ControlInput, Controller, Explorer, PurePursuit};
+use crate::controller::{Command, ControlInput, Controller};
 use crate::odometry::{OdometryConfig, WheelOdometry};
 use crate::pose::Pose2;
 use crate::raycast::{RapierScene, user_data_of};
 use crate::robot::RobotConfig;
-use crate::world::{Shape, Trajectory, World};
+use crate::world::{Shape, World};
 use glam::DVec2;
 use rand::SeedableRng;
 use rand_chacha::ChaCha8Rng;
@@ -81,42 +81,7 @@ impl Simulator {
         let ground = physics.insert_body(RigidBodyBuilder::fixed());
         for o in &world.obstacles {
             let data = user_data_of(o.material);
-            let builders: Vec<ColliderBuilder> = match &o.shape {
-                Shape::Wall {
-                    points,
-                    thickness_m,
-                } => points
-                    .windows(2)
-                    .map(|w| {
-                        let d = w[1] - w[0];
-                        let mid = (w[0] + w[1]) * 0.5;
-                        // Extend each segment by half the thickness so corners close.
-                        let hx = 0.5 * d.length() + 0.5 * thickness_m;
-                        ColliderBuilder::cuboid(hx as f32, (0.5 * thickness_m) as f32)
-                            .translation(v32(mid))
-                            .rotation(d.y.atan2(d.x) as f32)
-                    })
-                    .collect(),
-                Shape::Box {
-                    center,
-                    size_m,
-                    angle_rad,
-                } => vec![
-                    ColliderBuilder::cuboid((size_m.x * 0.5) as f32, (size_m.y * 0.5) as f32)
-                        .translation(v32(*center))
-                        .rotation(*angle_rad as f32),
-                ],
-                Shape::Circle { center, radius_m } => {
-                    vec![ColliderBuilder::ball(*radius_m as f32).translation(v32(*center))]
-                }
-                Shape::Polygon { points } => {
-                    let vertices: Vec<Vector> = points.iter().map(|&p| v32(p)).collect();
-                    let n = vertices.len() as u32;
-                    let indices = (0..n).map(|i| [i, (i + 1) % n]).collect();
-                    vec![ColliderBuilder::polyline(vertices, Some(indices))]
-                }
-            };
-            for b in builders {
+            for b in colliders_of(&o.shape) {
                 physics.insert_collider(b.user_data(data), Some(ground));
             }
         }
@@ -151,22 +116,7 @@ impl Simulator {
             Some(robot),
         );
 
-        let controller = match &world.robot.trajectory {
-            Trajectory::Waypoints {
-                points,
-                speed_mps,
-                laps,
-            } => Controller::Pursuit(PurePursuit::new(
-                start.translation(),
-                points,
-                *laps,
-                *speed_mps,
-            )),
-            Trajectory::Explore {
-                duration_s,
-                speed_mps,
-            } => Controller::Explore(Box::new(Explorer::new(start, *duration_s, *speed_mps))),
-        };
+        let controller = Controller::of(&world.robot.trajectory, start);
         // Build the broad phase now so ray casts work before the first step.
         physics.detect_collisions(&(), &());
         let mut rng = ChaCha8Rng::seed_from_u64(seed);
@@ -316,12 +266,51 @@ impl Simulator {
     }
 }
 
+/// The static colliders of an obstacle: a wall is a cuboid per segment.
+fn colliders_of(shape: &Shape) -> Vec<ColliderBuilder> {
+    match shape {
+        Shape::Wall {
+            points,
+            thickness_m,
+        } => points
+            .windows(2)
+            .map(|w| {
+                let d = w[1] - w[0];
+                let mid = (w[0] + w[1]) * 0.5;
+                // Extend each segment by half the thickness so corners close.
+                let hx = 0.5 * d.length() + 0.5 * thickness_m;
+                ColliderBuilder::cuboid(hx as f32, (0.5 * thickness_m) as f32)
+                    .translation(v32(mid))
+                    .rotation(d.y.atan2(d.x) as f32)
+            })
+            .collect(),
+        Shape::Box {
+            center,
+            size_m,
+            angle_rad,
+        } => vec![
+            ColliderBuilder::cuboid((size_m.x * 0.5) as f32, (size_m.y * 0.5) as f32)
+                .translation(v32(*center))
+                .rotation(*angle_rad as f32),
+        ],
+        Shape::Circle { center, radius_m } => {
+            vec![ColliderBuilder::ball(*radius_m as f32).translation(v32(*center))]
+        }
+        Shape::Polygon { points } => {
+            let vertices: Vec<Vector> = points.iter().map(|&p| v32(p)).collect();
+            let n = vertices.len() as u32;
+            let indices = (0..n).map(|i| [i, (i + 1) % n]).collect();
+            vec![ColliderBuilder::polyline(vertices, Some(indices))]
+        }
+    }
+}
+
 #[cfg(test)]
 mod tests {
     use super::*;
     use crate::material::MaterialTable;
     use crate::raycast::RayCaster;
-    use crate::world::{Obstacle, RobotTask};
+    use crate::world::{Obstacle, RobotTask, Trajectory};
 
     fn corridor(trajectory: Trajectory) -> World {
         let materials = MaterialTable::builtin();

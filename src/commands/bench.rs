@@ -2,6 +2,8 @@
 
 use super::generate::{config_from, planned_samples, progress_bar, summary};
 use anyhow::Context;
+use model::config::Stage;
+use sensors::Modality;
 use sensors::corpus::{self, GenerateOptions};
 use std::path::Path;
 use std::process::ExitCode;
@@ -132,7 +134,8 @@ pub fn sensors(world: &str, frames: usize) -> anyhow::Result<ExitCode> {
         std::hint::black_box(sonar.heatmap(&f.energy));
         f.rays_cast
     });
-    let json = serde_json::json!({"bench": "sensors", "world": world, "frames": frames, "grid": "128x128", "sensors": report});
+    let grid_name = format!("{}x{}", grid.azimuth_bins, grid.range_bins);
+    let json = serde_json::json!({"bench": "sensors", "world": world, "frames": frames, "grid": grid_name, "sensors": report});
     println!("{}", serde_json::to_string_pretty(&json)?);
     Ok(ExitCode::SUCCESS)
 }
@@ -177,11 +180,53 @@ pub fn slam(world: &str) -> anyhow::Result<ExitCode> {
     Ok(ExitCode::SUCCESS)
 }
 
+/// What `bindsim bench train` times: name, stage, modality, variants.
+#[allow(clippy::type_complexity)]
+const TRAIN_CASES: &[(&str, Stage, Option<Modality>, &[&str])] = &[
+    ("stage 1 L2L spatial", Stage::Lidar, None, &[]),
+    ("stage 1 L2L vit", Stage::Lidar, None, &["vit"]),
+    (
+        "stage 2 R2L spatial",
+        Stage::Cross,
+        Some(Modality::Radar),
+        &[],
+    ),
+    (
+        "stage 2 S2L spatial",
+        Stage::Cross,
+        Some(Modality::Sonar),
+        &[],
+    ),
+    (
+        "stage 2 R2L vit",
+        Stage::Cross,
+        Some(Modality::Radar),
+        &["vit"],
+    ),
+    (
+        "stage 3 R2L-T temporal fusion",
+        Stage::Temporal,
+        Some(Modality::Radar),
+        &[],
+    ),
+    (
+        "stage 3 R2L early fusion",
+        Stage::Temporal,
+        Some(Modality::Radar),
+        &["early-fusion"],
+    ),
+    (
+        "baseline U-Net R2L",
+        Stage::Baseline,
+        Some(Modality::Radar),
+        &[],
+    ),
+];
+
 /// `bindsim bench train`: training samples/s per stage and network on a small generated
 /// quick-paired corpus (64 × 64).
 pub fn train(steps: usize, device_name: &str) -> anyhow::Result<ExitCode> {
-    use model::config::{Scale, Stage, TrainConfig};
-    use sensors::corpus::config::Modality;
+    use model::config::{Scale, TrainConfig};
     if steps == 0 {
         anyhow::bail!("--steps must be at least 1");
     }
@@ -215,47 +260,7 @@ pub fn train(steps: usize, device_name: &str) -> anyhow::Result<ExitCode> {
         "{:<34} {:>6} {:>10} {:>12}",
         "stage / network", "batch", "frames", "samples/s"
     );
-    let cases: Vec<(&str, Stage, Option<Modality>, Vec<&str>)> = vec![
-        ("stage 1 L2L spatial", Stage::Lidar, None, vec![]),
-        ("stage 1 L2L vit", Stage::Lidar, None, vec!["vit"]),
-        (
-            "stage 2 R2L spatial",
-            Stage::Cross,
-            Some(Modality::Radar),
-            vec![],
-        ),
-        (
-            "stage 2 S2L spatial",
-            Stage::Cross,
-            Some(Modality::Sonar),
-            vec![],
-        ),
-        (
-            "stage 2 R2L vit",
-            Stage::Cross,
-            Some(Modality::Radar),
-            vec!["vit"],
-        ),
-        (
-            "stage 3 R2L-T temporal fusion",
-            Stage::Temporal,
-            Some(Modality::Radar),
-            vec![],
-        ),
-        (
-            "stage 3 R2L early fusion",
-            Stage::Temporal,
-            Some(Modality::Radar),
-            vec!["early-fusion"],
-        ),
-        (
-            "baseline U-Net R2L",
-            Stage::Baseline,
-            Some(Modality::Radar),
-            vec![],
-        ),
-    ];
-    for (name, stage, m, variants) in cases {
+    for &(name, stage, m, variants) in TRAIN_CASES {
         let mut c = TrainConfig::new(stage, m, Scale::Quick, 0);
         for v in variants {
             c.apply_variant(v).map_err(|e| anyhow::anyhow!(e))?;

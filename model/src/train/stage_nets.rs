@@ -299,31 +299,43 @@ pub(crate) fn initial_model(
                 "stage 3 fuses the {} encoder of a stage-2 run",
                 m.name()
             ))?;
-            check_parts(
-                run,
-                arch,
-                &[
-                    ("lidar encoder", run.model.lidar.is_some()),
-                    ("decoder", run.model.decoder.is_some()),
-                    (m.name(), run.model.encoder(m).is_some()),
-                ],
-            )?;
-            let mut model = lidar_parts(&run.model);
-            *model.encoder_mut(m) = run.model.encoder(m).cloned();
-            if let Some(nets) = model.modality_mut(m) {
-                match config.temporal {
-                    TemporalMode::Fusion => {
-                        nets.temporal = Some(TemporalFusion::new(config.window, device));
-                    }
-                    TemporalMode::EarlyFusion => {
-                        nets.early = Some(EarlyFusionEncoder::new(side, config.window, device));
-                    }
-                    TemporalMode::Windowing => {}
-                }
-            }
-            Ok(model)
+            temporal_model(config, run, side, device)
         }
     }
+}
+
+/// Stage 3's networks: the stage-2 run's LiDAR encoder, decoder and modality encoder, and a
+/// new fusion module of the configured kind.
+fn temporal_model(
+    config: &TrainConfig,
+    run: &checkpoint::Run,
+    side: usize,
+    device: &Device,
+) -> Result<Bind, TrainError> {
+    let m = source_modality(config);
+    check_parts(
+        run,
+        config.architecture,
+        &[
+            ("lidar encoder", run.model.lidar.is_some()),
+            ("decoder", run.model.decoder.is_some()),
+            (m.name(), run.model.encoder(m).is_some()),
+        ],
+    )?;
+    let mut model = lidar_parts(&run.model);
+    *model.encoder_mut(m) = run.model.encoder(m).cloned();
+    if let Some(nets) = model.modality_mut(m) {
+        match config.temporal {
+            TemporalMode::Fusion => {
+                nets.temporal = Some(TemporalFusion::new(config.window, device));
+            }
+            TemporalMode::EarlyFusion => {
+                nets.early = Some(EarlyFusionEncoder::new(side, config.window, device));
+            }
+            TemporalMode::Windowing => {}
+        }
+    }
+    Ok(model)
 }
 
 /// Every part `config`'s stage touches, freshly initialised (benchmarks: no run to start

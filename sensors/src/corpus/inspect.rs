@@ -1,8 +1,9 @@
 //! What a corpus holds, and whether every shard verifies against the manifest.
 
 use super::CorpusError;
+use crate::grid::Grid;
 use crate::record::RecordError;
-use crate::record::manifest::{Manifest, read_json};
+use crate::record::manifest::{Manifest, ToolRecord, read_json};
 use crate::record::reader::ShardReader;
 use crate::record::writer::sha256_file;
 use crate::record::{
@@ -10,6 +11,7 @@ use crate::record::{
     TOPIC_RADAR_HEATMAP, TOPIC_SONAR_HEATMAP,
 };
 use rayon::prelude::*;
+use serde::Serialize;
 use std::collections::BTreeMap;
 use std::path::Path;
 
@@ -51,6 +53,114 @@ impl InspectReport {
     /// Whether the corpus is complete and every shard verifies.
     pub fn ok(&self) -> bool {
         self.missing.is_empty() && self.shards.iter().all(|s| s.problem.is_none())
+    }
+}
+
+/// One shard in [`InspectSummary`].
+#[derive(Debug, Serialize)]
+pub struct ShardSummary<'a> {
+    /// Shard index.
+    pub index: u64,
+    /// File name.
+    pub file: &'a str,
+    /// Samples the manifest records.
+    pub samples: u64,
+    /// Size on disk, bytes.
+    pub bytes: u64,
+    /// Whether it verifies.
+    pub ok: bool,
+    /// What is wrong, if anything.
+    pub problem: Option<&'a str>,
+}
+
+/// One topic in [`InspectSummary`].
+#[derive(Debug, Serialize)]
+pub struct TopicSummary<'a> {
+    /// Its schema.
+    pub schema: &'a str,
+    /// Messages over the verified shards.
+    pub messages: u64,
+}
+
+/// `bindsim inspect --json`: the report as one object.
+#[derive(Debug, Serialize)]
+pub struct InspectSummary<'a> {
+    /// The corpus folder.
+    pub dir: String,
+    /// Its preset.
+    pub preset: &'a str,
+    /// Its root seed.
+    pub seed: u64,
+    /// The program that wrote it.
+    pub tool: &'a ToolRecord,
+    /// Its heatmap grid.
+    pub grid: &'a Grid,
+    /// Whether every shard was written.
+    pub complete: bool,
+    /// Whether it is complete and every shard verifies.
+    pub ok: bool,
+    /// Samples the manifest records.
+    pub samples: u64,
+    /// Bytes on disk over all shards.
+    pub bytes: u64,
+    /// Shards of the corpus.
+    pub shard_count: u64,
+    /// Shard indices not written.
+    pub missing_shards: &'a [u64],
+    /// Per topic: schema and messages.
+    pub topics: BTreeMap<&'a str, TopicSummary<'a>>,
+    /// Sequences per world kind.
+    pub world_kinds: &'a BTreeMap<String, u64>,
+    /// Samples per split.
+    pub split_samples: &'a BTreeMap<String, u64>,
+    /// Every recorded shard's verdict.
+    pub shards: Vec<ShardSummary<'a>>,
+}
+
+impl InspectReport {
+    /// The report as one serialisable object; `dir` names the corpus.
+    pub fn summary(&self, dir: &Path) -> InspectSummary<'_> {
+        let m = &self.manifest;
+        InspectSummary {
+            dir: dir.display().to_string(),
+            preset: &m.preset,
+            seed: m.seed,
+            tool: &m.tool,
+            grid: &m.grid,
+            complete: m.complete,
+            ok: self.ok(),
+            samples: m.samples,
+            bytes: self.bytes,
+            shard_count: m.shard_count,
+            missing_shards: &self.missing,
+            topics: self
+                .topics
+                .iter()
+                .map(|(t, (schema, n))| {
+                    (
+                        t.as_str(),
+                        TopicSummary {
+                            schema,
+                            messages: *n,
+                        },
+                    )
+                })
+                .collect(),
+            world_kinds: &self.world_kinds,
+            split_samples: &self.splits,
+            shards: self
+                .shards
+                .iter()
+                .map(|s| ShardSummary {
+                    index: s.index,
+                    file: &s.file,
+                    samples: s.samples,
+                    bytes: s.bytes,
+                    ok: s.problem.is_none(),
+                    problem: s.problem.as_deref(),
+                })
+                .collect(),
+        }
     }
 }
 

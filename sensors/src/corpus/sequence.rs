@@ -23,8 +23,8 @@ use crate::sonar::echoes::Disc;
 use glam::DVec2;
 use rand::SeedableRng;
 use rand_chacha::ChaCha8Rng;
-use sim::Simulator;
 use sim::surfaces::Surfaces;
+use sim::{Pose2, Simulator};
 use std::collections::BTreeMap;
 use std::sync::atomic::{AtomicU64, Ordering};
 
@@ -93,7 +93,42 @@ struct Recorder<'a> {
     last: u64,
 }
 
-impl Recorder<'_> {
+impl<'a> Recorder<'a> {
+    /// A recorder at the start of `plan`'s drive, each sensor with its own seeded noise.
+    fn new(
+        config: &'a CorpusConfig,
+        sensors: &'a Sensors,
+        plan: &SequencePlan,
+    ) -> Result<Self, CorpusError> {
+        let world = sequence_world(plan)?;
+        let surfaces = if config.has(Modality::Radar) || config.has(Modality::Sonar) {
+            Surfaces::of(&world)
+        } else {
+            Surfaces::default()
+        };
+        let rng_of = |m: Modality| {
+            ChaCha8Rng::seed_from_u64(
+                plan.sensor_seed ^ super::config::mix(plan.index, slot(m) as u64, b"rng"),
+            )
+        };
+        Ok(Recorder {
+            config,
+            sensors,
+            sim: Simulator::new(world, config.sim, plan.sim_seed),
+            surfaces,
+            rngs: [
+                rng_of(Modality::Lidar),
+                rng_of(Modality::Radar),
+                rng_of(Modality::Sonar),
+            ],
+            index: plan.index,
+            last_pose_t: None,
+            frames: BTreeMap::new(),
+            first: None,
+            last: 0,
+        })
+    }
+
     /// Captures modality `m` at `t_ns` and writes the frame with the poses at that time.
     fn capture(
         &mut self,
@@ -108,21 +143,7 @@ impl Recorder<'_> {
         let world_from_sensor = world_from_robot * robot_from_sensor;
         let t = log_time_ns(self.index, t_ns);
         if self.last_pose_t != Some(t_ns) {
-            writer.write(
-                TOPIC_GROUND_TRUTH,
-                t,
-                &messages::pose_in_frame("world", world_from_robot, t),
-            )?;
-            writer.write(
-                TOPIC_ODOMETRY,
-                t,
-                &messages::pose_in_frame("odom", odom_from_robot, t),
-            )?;
-            writer.write(
-                TOPIC_TF,
-                t,
-                &messages::frame_transform("world", "base_link", world_from_robot, t),
-            )?;
+            write_poses(writer, t, world_from_robot, odom_from_robot)?;
             self.last_pose_t = Some(t_ns);
         }
         let scene = self.sim.scene();
@@ -148,14 +169,11 @@ impl Recorder<'_> {
                 let Some(radar) = &self.sensors.radar else {
                     return Ok(0);
                 };
-                let (v, w) = self.sim.velocity();
-                let arm = world_from_robot.transform_vector(robot_from_sensor.translation());
-                let sensor_velocity = v + DVec2::new(-arm.y, arm.x) * w;
                 let frame = radar.measure(
                     &scene,
                     &self.surfaces,
                     world_from_sensor,
-                    sensor_velocity,
+                    sensor_velocity(&self.sim, world_from_robot, robot_from_sensor),
                     rng,
                 );
                 let heatmap = Radar::heatmap(&frame.map, grid);
@@ -170,18 +188,7 @@ impl Recorder<'_> {
                 let Some(sonar) = &self.sensors.sonar else {
                     return Ok(0);
                 };
-                let materials = &self.sim.world().materials;
-                let discs: Vec<Disc> = self
-                    .sim
-                    .actors()
-                    .iter()
-                    .zip(&self.sim.world().actors)
-                    .map(|(&(center, radius_m), a)| Disc {
-                        center,
-                        radius_m,
-                        reflectance: materials.get(a.material).sonar.reflectance,
-                    })
-                    .collect();
+                let discs = actor_discs(&self.sim);
                 let frame = sonar.measure(&scene, &self.surfaces, &discs, world_from_sensor, rng);
                 let heatmap = sonar.heatmap(&frame.energy);
                 writer.write(
@@ -201,6 +208,52 @@ impl Recorder<'_> {
     }
 }
 
+/// The true and odometry poses of the robot, and its transform, at log time `t`.
+fn write_poses(
+    writer: &mut ShardWriter,
+    t: u64,
+    world_from_robot: Pose2,
+    odom_from_robot: Pose2,
+) -> Result<(), CorpusError> {
+    writer.write(
+        TOPIC_GROUND_TRUTH,
+        t,
+        &messages::pose_in_frame("world", world_from_robot, t),
+    )?;
+    writer.write(
+        TOPIC_ODOMETRY,
+        t,
+        &messages::pose_in_frame("odom", odom_from_robot, t),
+    )?;
+    writer.write(
+        TOPIC_TF,
+        t,
+        &messages::frame_transform("world", "base_link", world_from_robot, t),
+    )?;
+    Ok(())
+}
+
+/// The sensor's velocity in the world frame, m/s: the robot's plus ω × its lever arm.
+fn sensor_velocity(sim: &Simulator, world_from_robot: Pose2, robot_from_sensor: Pose2) -> DVec2 {
+    let (v, w) = sim.velocity();
+    let arm = world_from_robot.transform_vector(robot_from_sensor.translation());
+    v + DVec2::new(-arm.y, arm.x) * w
+}
+
+/// The moving actors as discs with their sonar reflectance (the sonar sees them as bodies).
+fn actor_discs(sim: &Simulator) -> Vec<Disc> {
+    let materials = &sim.world().materials;
+    sim.actors()
+        .iter()
+        .zip(&sim.world().actors)
+        .map(|(&(center, radius_m), a)| Disc {
+            center,
+            radius_m,
+            reflectance: materials.get(a.material).sonar.reflectance,
+        })
+        .collect()
+}
+
 /// Frame time of `m` nearest to `t_ns` on its clock.
 fn nearest_frame(config: &CorpusConfig, plan: &SequencePlan, m: Modality, t_ns: i64) -> i64 {
     let (p, o) = (config.period_ns(m), plan.offsets_ns[slot(m)]);
@@ -217,33 +270,7 @@ pub fn write_sequence(
     progress: &(dyn Fn(u64) + Sync),
     counters: &Counters,
 ) -> Result<SequenceRecord, CorpusError> {
-    let world = sequence_world(plan)?;
-    let surfaces = if config.has(Modality::Radar) || config.has(Modality::Sonar) {
-        Surfaces::of(&world)
-    } else {
-        Surfaces::default()
-    };
-    let rng_of = |m: Modality| {
-        ChaCha8Rng::seed_from_u64(
-            plan.sensor_seed ^ super::config::mix(plan.index, slot(m) as u64, b"rng"),
-        )
-    };
-    let mut rec = Recorder {
-        config,
-        sensors,
-        sim: Simulator::new(world, config.sim, plan.sim_seed),
-        surfaces,
-        rngs: [
-            rng_of(Modality::Lidar),
-            rng_of(Modality::Radar),
-            rng_of(Modality::Sonar),
-        ],
-        index: plan.index,
-        last_pose_t: None,
-        frames: BTreeMap::new(),
-        first: None,
-        last: 0,
-    };
+    let mut rec = Recorder::new(config, sensors, plan)?;
     let t0 = log_time_ns(plan.index, 0);
     for &m in &config.modalities {
         writer.write(
@@ -257,87 +284,26 @@ pub fn write_sequence(
             ),
         )?;
     }
-    let done = |rec: &Recorder<'_>, samples: u64, t_ns: i64| {
-        let enough = match plan.samples {
-            Some(n) => samples >= n,
-            None => samples > 0 && rec.sim.is_done(),
-        };
-        enough || t_ns > MAX_SEQUENCE_NS
+    let mut drive = Drive {
+        config,
+        plan,
+        writer,
+        progress,
+        counters,
+        samples: 0,
     };
-    let mut samples: u64 = 0;
-    let mut max_skew: BTreeMap<String, i64> = BTreeMap::new();
-    match config.recording {
-        Recording::Paired { anchor } => loop {
-            let t_a = FIRST_FRAME_NS
-                + plan.offsets_ns[slot(anchor)]
-                + samples as i64 * config.period_ns(anchor);
-            if done(&rec, samples, t_a) {
-                break;
-            }
-            let mut members: Vec<(i64, Modality)> = config
-                .modalities
-                .iter()
-                .map(|&m| {
-                    (
-                        if m == anchor {
-                            t_a
-                        } else {
-                            nearest_frame(config, plan, m, t_a)
-                        },
-                        m,
-                    )
-                })
-                .collect();
-            members.sort();
-            let mut pairing = Pairing {
-                anchor: anchor.name().to_string(),
-                sample: samples,
-                frames_ns: BTreeMap::new(),
-                skew_ns: BTreeMap::new(),
-            };
-            for (t, m) in members {
-                let logged = rec.capture(m, t, writer, counters)?;
-                pairing.frames_ns.insert(m.name().to_string(), logged);
-                pairing.skew_ns.insert(m.name().to_string(), t - t_a);
-                let e = max_skew.entry(m.name().to_string()).or_insert(0);
-                *e = (*e).max((t - t_a).abs());
-            }
-            if config.modalities.len() > 1 {
-                let t = log_time_ns(plan.index, t_a);
-                writer.write(TOPIC_PAIRING, t, &pairing)?;
-            }
-            samples += 1;
-            progress(1);
-        },
+    let max_skew = match config.recording {
+        Recording::Paired { anchor } => drive.paired(&mut rec, anchor)?,
         Recording::Native => {
-            let mut next: Vec<(i64, Modality)> = config
-                .modalities
-                .iter()
-                .map(|&m| (FIRST_FRAME_NS + plan.offsets_ns[slot(m)], m))
-                .collect();
-            loop {
-                let (i, &(t, m)) = next
-                    .iter()
-                    .enumerate()
-                    .min_by_key(|(_, e)| **e)
-                    .ok_or_else(|| CorpusError::Config("no modalities".into()))?;
-                if done(&rec, samples, t) {
-                    break;
-                }
-                rec.capture(m, t, writer, counters)?;
-                next[i].0 += config.period_ns(m);
-                if m == Modality::Lidar {
-                    samples += 1;
-                    progress(1);
-                }
-            }
+            drive.native(&mut rec)?;
+            BTreeMap::new()
         }
-    }
+    };
     let record = SequenceRecord {
         index: plan.index,
         world: plan.world.clone(),
         split: plan.split.clone(),
-        samples,
+        samples: drive.samples,
         frames: rec.frames.clone(),
         max_skew_ns: if config.modalities.len() > 1 {
             max_skew
@@ -360,4 +326,104 @@ pub fn write_sequence(
     .collect();
     writer.metadata("bindsim.sequence", meta)?;
     Ok(record)
+}
+
+/// One sequence being recorded: where frames go and how many samples are done.
+struct Drive<'a, 'w> {
+    config: &'a CorpusConfig,
+    plan: &'a SequencePlan,
+    writer: &'w mut ShardWriter,
+    progress: &'a (dyn Fn(u64) + Sync),
+    counters: &'a Counters,
+    samples: u64,
+}
+
+impl Drive<'_, '_> {
+    /// Whether the sequence is done at `t_ns`: its planned samples recorded (or, unplanned,
+    /// the route driven), or the time cap reached.
+    fn done(&self, rec: &Recorder<'_>, t_ns: i64) -> bool {
+        let enough = match self.plan.samples {
+            Some(n) => self.samples >= n,
+            None => self.samples > 0 && rec.sim.is_done(),
+        };
+        enough || t_ns > MAX_SEQUENCE_NS
+    }
+
+    /// Paired recording: per sample, the anchor's frame and each other modality's nearest
+    /// frame, in time order, and a pairing message. Returns the largest |skew| per modality.
+    fn paired(
+        &mut self,
+        rec: &mut Recorder<'_>,
+        anchor: Modality,
+    ) -> Result<BTreeMap<String, i64>, CorpusError> {
+        let (config, plan) = (self.config, self.plan);
+        let mut max_skew: BTreeMap<String, i64> = BTreeMap::new();
+        loop {
+            let t_a = FIRST_FRAME_NS
+                + plan.offsets_ns[slot(anchor)]
+                + self.samples as i64 * config.period_ns(anchor);
+            if self.done(rec, t_a) {
+                return Ok(max_skew);
+            }
+            let mut members: Vec<(i64, Modality)> = config
+                .modalities
+                .iter()
+                .map(|&m| {
+                    let t = if m == anchor {
+                        t_a
+                    } else {
+                        nearest_frame(config, plan, m, t_a)
+                    };
+                    (t, m)
+                })
+                .collect();
+            members.sort();
+            let mut pairing = Pairing {
+                anchor: anchor.name().to_string(),
+                sample: self.samples,
+                frames_ns: BTreeMap::new(),
+                skew_ns: BTreeMap::new(),
+            };
+            for (t, m) in members {
+                let logged = rec.capture(m, t, self.writer, self.counters)?;
+                pairing.frames_ns.insert(m.name().to_string(), logged);
+                pairing.skew_ns.insert(m.name().to_string(), t - t_a);
+                let e = max_skew.entry(m.name().to_string()).or_insert(0);
+                *e = (*e).max((t - t_a).abs());
+            }
+            if config.modalities.len() > 1 {
+                let t = log_time_ns(plan.index, t_a);
+                self.writer.write(TOPIC_PAIRING, t, &pairing)?;
+            }
+            self.samples += 1;
+            (self.progress)(1);
+        }
+    }
+
+    /// Native recording: every modality at its own rate, frames in time order; a sample is
+    /// a LiDAR frame.
+    fn native(&mut self, rec: &mut Recorder<'_>) -> Result<(), CorpusError> {
+        let config = self.config;
+        let mut next: Vec<(i64, Modality)> = config
+            .modalities
+            .iter()
+            .map(|&m| (FIRST_FRAME_NS + self.plan.offsets_ns[slot(m)], m))
+            .collect();
+        loop {
+            let (i, &(t, m)) = next
+                .iter()
+                .enumerate()
+                .min_by_key(|(_, e)| **e)
+                .ok_or_else(|| CorpusError::Config("no modalities".into()))?;
+            if self.done(rec, t) {
+                return Ok(());
+            }
+            rec.capture(m, t, self.writer, self.counters)?;
+            next[i].0 += config.period_ns(m);
+            if m == Modality::Lidar {
+                self.samples += 1;
+                (self.progress)(1);
+            }
+        }
+    }
 }

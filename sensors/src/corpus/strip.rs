@@ -8,7 +8,7 @@
 //! as energy beyond the red line and silent oblique walls as red with nothing under it.
 
 use super::CorpusError;
-use super::reader::{CorpusReader, nearest_in_time};
+use super::reader::{CorpusReader, SequenceRef, nearest_in_time};
 use crate::grid::{Grid, Heatmap};
 use crate::record::manifest::SequenceRecord;
 use crate::record::messages::{Pairing, pose2};
@@ -45,17 +45,7 @@ pub struct Strip {
 pub fn render_strip(dir: &Path, first: u64, count: usize) -> Result<Strip, CorpusError> {
     let corpus = CorpusReader::open(dir)?;
     let grid = *corpus.grid();
-    // Find the sequence holding sample `first`.
-    let mut seen = 0;
-    let mut found = None;
-    for q in corpus.sequences() {
-        if first < seen + q.record.samples {
-            found = Some((q, first - seen));
-            break;
-        }
-        seen += q.record.samples;
-    }
-    let (found, offset) = found.ok_or_else(|| {
+    let (found, offset) = locate(&corpus, first).ok_or_else(|| {
         CorpusError::Config(format!(
             "{}: sample {first} is past the corpus's {} samples",
             dir.display(),
@@ -63,68 +53,12 @@ pub fn render_strip(dir: &Path, first: u64, count: usize) -> Result<Strip, Corpu
         ))
     })?;
     let sequence = found.record.clone();
-    let topics: BTreeMap<&str, &str> = [
-        (TOPIC_LIDAR_HEATMAP, "lidar"),
-        (TOPIC_RADAR_HEATMAP, "radar"),
-        (TOPIC_SONAR_HEATMAP, "sonar"),
-        (TOPIC_PREDICTED_HEATMAP, "predicted"),
-    ]
-    .into_iter()
-    .collect();
-    let mut images: BTreeMap<&str, BTreeMap<u64, Heatmap>> = BTreeMap::new();
-    let mut poses: BTreeMap<u64, Pose2> = BTreeMap::new();
-    let mut pairings: Vec<Pairing> = Vec::new();
-    corpus.for_each_message(found, |path, msg| {
-        if let Some(&m) = topics.get(msg.topic.as_str()) {
-            let h = corpus.heatmap(path, &msg)?;
-            images.entry(m).or_default().insert(msg.log_time_ns, h);
-        } else if msg.topic == TOPIC_GROUND_TRUTH {
-            let p: PoseInFrame = decode(path, &msg)?;
-            if let Some(pose) = &p.pose {
-                poses.insert(msg.log_time_ns, pose2(pose));
-            }
-        } else if msg.topic == TOPIC_PAIRING {
-            let p: Pairing = serde_json::from_slice(&msg.data).map_err(|e| {
-                CorpusError::Config(format!("{}: bad /pairing record: {e}", path.display()))
-            })?;
-            pairings.push(p);
-        }
-        Ok::<(), CorpusError>(())
-    })?;
+    let data = StripData::read(&corpus, found)?;
     let columns: Vec<&str> = ["lidar", "radar", "sonar", "predicted"]
         .into_iter()
-        .filter(|m| images.contains_key(m))
+        .filter(|m| data.images.contains_key(m))
         .collect();
-    // Rows: the pairing records, or else each LiDAR frame with the nearest other frames.
-    let rows: Vec<BTreeMap<&str, u64>> = if !pairings.is_empty() {
-        pairings
-            .iter()
-            .skip(offset as usize)
-            .take(count)
-            .map(|p| {
-                columns
-                    .iter()
-                    .filter_map(|&m| p.frames_ns.get(m).map(|&t| (m, t)))
-                    .collect()
-            })
-            .collect()
-    } else {
-        let lidar: Vec<u64> = images
-            .get("lidar")
-            .map(|m| m.keys().copied().collect())
-            .unwrap_or_default();
-        lidar
-            .iter()
-            .skip(offset as usize)
-            .take(count)
-            .map(|&t| {
-                columns
-                    .iter()
-                    .filter_map(|&m| nearest_in_time(images.get(m)?, t).map(|n| (m, n)))
-                    .collect()
-            })
-            .collect()
-    };
+    let rows = data.rows(&columns, offset as usize, count);
     let world = sim::world_file::load_world(&sequence.world).ok();
     let simulator = world.map(|w| sim::Simulator::new(w, sim::SimConfig::default(), 0));
     let robot_from_sensor = sim::SimConfig::default().robot.robot_from_sensor;
@@ -136,15 +70,16 @@ pub fn render_strip(dir: &Path, first: u64, count: usize) -> Result<Strip, Corpu
     for (r, row) in rows.iter().enumerate() {
         for (c, m) in columns.iter().enumerate() {
             let Some(&t) = row.get(m) else { continue };
-            let Some(h) = images.get(m).and_then(|i| i.get(&t)) else {
+            let Some(h) = data.images.get(m).and_then(|i| i.get(&t)) else {
                 continue;
             };
             let x0 = GAP_PX + c as u32 * (PANEL_PX + GAP_PX);
             let y0 = GAP_PX + r as u32 * (PANEL_PX + GAP_PX);
             canvas.panel(x0, y0, h);
+            let poses = &data.poses;
             if let (Some(sim), Some(pose)) = (
                 &simulator,
-                nearest_in_time(&poses, t).and_then(|k| poses.get(&k)),
+                nearest_in_time(poses, t).and_then(|k| poses.get(&k)),
             ) {
                 let truth = true_ranges(&sim.scene(), *pose * robot_from_sensor, &grid);
                 canvas.overlay(x0, y0, &grid, &truth);
@@ -158,6 +93,104 @@ pub fn render_strip(dir: &Path, first: u64, count: usize) -> Result<Strip, Corpu
         rows: rows.len(),
         overlay: simulator.is_some(),
     })
+}
+
+/// The sequence holding corpus sample `first`, and the sample's position in it.
+fn locate(corpus: &CorpusReader, first: u64) -> Option<(SequenceRef<'_>, u64)> {
+    let mut seen = 0;
+    for q in corpus.sequences() {
+        if first < seen + q.record.samples {
+            return Some((q, first - seen));
+        }
+        seen += q.record.samples;
+    }
+    None
+}
+
+/// What a strip is drawn from: one sequence's heatmaps per column, true poses and pairings.
+struct StripData {
+    /// Heatmaps per column name, by log time.
+    images: BTreeMap<&'static str, BTreeMap<u64, Heatmap>>,
+    /// True robot poses by log time.
+    poses: BTreeMap<u64, Pose2>,
+    /// The `/pairing` records, if the corpus is paired.
+    pairings: Vec<Pairing>,
+}
+
+impl StripData {
+    fn read(corpus: &CorpusReader, sequence: SequenceRef<'_>) -> Result<Self, CorpusError> {
+        let topics: BTreeMap<&str, &'static str> = [
+            (TOPIC_LIDAR_HEATMAP, "lidar"),
+            (TOPIC_RADAR_HEATMAP, "radar"),
+            (TOPIC_SONAR_HEATMAP, "sonar"),
+            (TOPIC_PREDICTED_HEATMAP, "predicted"),
+        ]
+        .into_iter()
+        .collect();
+        let mut data = StripData {
+            images: BTreeMap::new(),
+            poses: BTreeMap::new(),
+            pairings: Vec::new(),
+        };
+        corpus.for_each_message(sequence, |path, msg| {
+            if let Some(&m) = topics.get(msg.topic.as_str()) {
+                let h = corpus.heatmap(path, &msg)?;
+                data.images.entry(m).or_default().insert(msg.log_time_ns, h);
+            } else if msg.topic == TOPIC_GROUND_TRUTH {
+                let p: PoseInFrame = decode(path, &msg)?;
+                if let Some(pose) = &p.pose {
+                    data.poses.insert(msg.log_time_ns, pose2(pose));
+                }
+            } else if msg.topic == TOPIC_PAIRING {
+                let p: Pairing = serde_json::from_slice(&msg.data).map_err(|e| {
+                    CorpusError::Config(format!("{}: bad /pairing record: {e}", path.display()))
+                })?;
+                data.pairings.push(p);
+            }
+            Ok::<(), CorpusError>(())
+        })?;
+        Ok(data)
+    }
+
+    /// `count` rows from sample `offset`, each the frame time per column: the pairing
+    /// records, or else each LiDAR frame with the nearest frame of every other column.
+    fn rows<'c>(
+        &self,
+        columns: &[&'c str],
+        offset: usize,
+        count: usize,
+    ) -> Vec<BTreeMap<&'c str, u64>> {
+        if !self.pairings.is_empty() {
+            return self
+                .pairings
+                .iter()
+                .skip(offset)
+                .take(count)
+                .map(|p| {
+                    columns
+                        .iter()
+                        .filter_map(|&m| p.frames_ns.get(m).map(|&t| (m, t)))
+                        .collect()
+                })
+                .collect();
+        }
+        let lidar: Vec<u64> = self
+            .images
+            .get("lidar")
+            .map(|m| m.keys().copied().collect())
+            .unwrap_or_default();
+        lidar
+            .iter()
+            .skip(offset)
+            .take(count)
+            .map(|&t| {
+                columns
+                    .iter()
+                    .filter_map(|&m| nearest_in_time(self.images.get(m)?, t).map(|n| (m, n)))
+                    .collect()
+            })
+            .collect()
+    }
 }
 
 /// Range of the first true surface along each grid azimuth, if within the grid.

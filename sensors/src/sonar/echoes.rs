@@ -97,139 +97,178 @@ pub fn echoes(
     max_range_m: f64,
     rays: &mut u64,
 ) -> Vec<Echo> {
-    let s = world_from_sensor.translation();
-    let sensor_from_world = world_from_sensor.inverse();
-    let local = |p: DVec2| sensor_from_world.transform_point(p);
-    let bearing = |p: DVec2| {
-        let q = local(p);
-        q.y.atan2(q.x)
+    let view = View {
+        scene,
+        surfaces,
+        s: world_from_sensor.translation(),
+        sensor_from_world: world_from_sensor.inverse(),
+        max_range_m,
     };
     let mut out = Vec::new();
+    view.faces(&mut out, rays);
+    view.cylinders(discs, &mut out, rays);
+    view.double_bounces(&mut out, rays);
+    view.edges(&mut out, rays);
+    merge_coincident(out)
+}
 
-    // Faces: the image source, or the nearest point weighted by the lobe.
-    for f in &surfaces.faces {
-        let d = f.side(s);
-        if d <= 0.0 {
-            continue;
-        }
-        let foot = s - f.normal * d;
-        let ab = f.b - f.a;
-        let t = ((foot - f.a).dot(ab) / ab.length_squared()).clamp(0.0, 1.0);
-        let p = f.a + ab * t;
-        let range = s.distance(p);
-        if range > max_range_m || range < 1e-3 {
-            continue;
-        }
-        let m = surfaces.materials.get(f.material).sonar;
-        let cos_i = ((s - p).dot(f.normal) / range).clamp(-1.0, 1.0);
-        let g = lobe(2.0 * cos_i.acos(), m.lobe_width_deg);
-        if g < 1e-6 || !visible(scene, s, p + f.normal * 1e-3, 0.01, rays) {
-            continue;
-        }
-        let b = bearing(p);
-        out.push(Echo {
-            outbound_m: range,
-            point: local(p),
-            amplitude: m.reflectance * g / (2.0 * range) * directivity(b).powi(2),
-        });
+/// The scene as the transceiver at `s` sees it.
+struct View<'a> {
+    scene: &'a dyn RayCaster,
+    surfaces: &'a Surfaces,
+    /// The transceiver, world frame.
+    s: DVec2,
+    sensor_from_world: Pose2,
+    max_range_m: f64,
+}
+
+impl View<'_> {
+    /// A world point in the sensor frame.
+    fn local(&self, p: DVec2) -> DVec2 {
+        self.sensor_from_world.transform_point(p)
     }
 
-    // Posts and people: the normal-incidence point of a convex cylinder.
-    let posts = surfaces.posts.iter().map(|p| {
-        (
-            p.center,
-            p.radius_m,
-            surfaces.materials.get(p.material).sonar.reflectance,
-        )
-    });
-    for (c, a, refl) in posts.chain(discs.iter().map(|d| (d.center, d.radius_m, d.reflectance))) {
-        let dist = s.distance(c);
-        if dist <= a + 1e-3 {
-            continue;
-        }
-        let rho = dist - a;
-        if rho > max_range_m {
-            continue;
-        }
-        let p = c + (s - c) / dist * a;
-        if !visible(scene, s, p, 0.01, rays) {
-            continue;
-        }
-        let q = a * rho / (a + 2.0 * rho);
-        let amp = refl / rho * std::f64::consts::FRAC_1_SQRT_2 * (q / (q + rho)).sqrt();
-        let b = bearing(p);
-        out.push(Echo {
-            outbound_m: rho,
-            point: local(p),
-            amplitude: amp * directivity(b).powi(2),
-        });
+    /// The bearing of a world point from the sensor's axis, radians.
+    fn bearing(&self, p: DVec2) -> f64 {
+        let q = self.local(p);
+        q.y.atan2(q.x)
     }
 
-    // Two bounces: image of the sensor across face 1, then face 2.
-    for (i, f1) in surfaces.faces.iter().enumerate() {
-        if f1.side(s) <= 0.0 {
-            continue;
-        }
-        let s1 = f1.mirror(s);
-        for (j, f2) in surfaces.faces.iter().enumerate() {
-            if i == j {
+    /// Faces: the image source, or the nearest point weighted by the lobe.
+    fn faces(&self, out: &mut Vec<Echo>, rays: &mut u64) {
+        let (s, surfaces) = (self.s, self.surfaces);
+        for f in &surfaces.faces {
+            let d = f.side(s);
+            if d <= 0.0 {
                 continue;
             }
-            let s12 = f2.mirror(s1);
-            // Arriving at the sensor from the last bounce B2 on face 2, which is seen along
-            // the line to S12; B1 on face 1 lies on the line from B2 to S1.
-            let Some(b2) = crossing(f2, s, s12) else {
-                continue;
-            };
-            let Some(b1) = crossing(f1, b2, s1) else {
-                continue;
-            };
-            if f2.side(s) <= 0.0 || f2.side(b1) < -1e-3 {
+            let foot = s - f.normal * d;
+            let ab = f.b - f.a;
+            let t = ((foot - f.a).dot(ab) / ab.length_squared()).clamp(0.0, 1.0);
+            let p = f.a + ab * t;
+            let range = s.distance(p);
+            if range > self.max_range_m || range < 1e-3 {
                 continue;
             }
-            let total = s.distance(s12);
-            if 0.5 * total > max_range_m {
+            let m = surfaces.materials.get(f.material).sonar;
+            let cos_i = ((s - p).dot(f.normal) / range).clamp(-1.0, 1.0);
+            let g = lobe(2.0 * cos_i.acos(), m.lobe_width_deg);
+            if g < 1e-6 || !visible(self.scene, s, p + f.normal * 1e-3, 0.01, rays) {
                 continue;
             }
-            if !visible(scene, s, b1 + f1.normal * 1e-3, 0.01, rays)
-                || !visible(
-                    scene,
-                    b1 + f1.normal * 1e-3,
-                    b2 + f2.normal * 1e-3,
-                    0.01,
-                    rays,
-                )
-                || !visible(scene, s, b2 + f2.normal * 1e-3, 0.01, rays)
-            {
-                continue;
-            }
-            let m1 = surfaces.materials.get(f1.material).sonar;
-            let m2 = surfaces.materials.get(f2.material).sonar;
+            let b = self.bearing(p);
             out.push(Echo {
-                outbound_m: s.distance(b1) + b1.distance(b2),
-                point: local(b2),
-                amplitude: m1.reflectance * m2.reflectance / total
-                    * directivity(bearing(b1))
-                    * directivity(bearing(b2)),
+                outbound_m: range,
+                point: self.local(p),
+                amplitude: m.reflectance * g / (2.0 * range) * directivity(b).powi(2),
             });
         }
     }
 
-    // Edges diffract.
-    let k = 10f64.powf(EDGE_DIFFRACTION_DB / 20.0);
-    for e in &surfaces.edges {
-        let range = s.distance(e.point);
-        if range > max_range_m || range < 1e-3 || !visible(scene, s, e.point, 0.02, rays) {
-            continue;
-        }
-        let m = surfaces.materials.get(e.material).sonar;
-        out.push(Echo {
-            outbound_m: range,
-            point: local(e.point),
-            amplitude: k * m.reflectance / (2.0 * range) * directivity(bearing(e.point)).powi(2),
+    /// Posts and people: the normal-incidence point of a convex cylinder.
+    fn cylinders(&self, discs: &[Disc], out: &mut Vec<Echo>, rays: &mut u64) {
+        let (s, surfaces) = (self.s, self.surfaces);
+        let posts = surfaces.posts.iter().map(|p| {
+            (
+                p.center,
+                p.radius_m,
+                surfaces.materials.get(p.material).sonar.reflectance,
+            )
         });
+        for (c, a, refl) in posts.chain(discs.iter().map(|d| (d.center, d.radius_m, d.reflectance)))
+        {
+            let dist = s.distance(c);
+            if dist <= a + 1e-3 {
+                continue;
+            }
+            let rho = dist - a;
+            if rho > self.max_range_m {
+                continue;
+            }
+            let p = c + (s - c) / dist * a;
+            if !visible(self.scene, s, p, 0.01, rays) {
+                continue;
+            }
+            let q = a * rho / (a + 2.0 * rho);
+            let amp = refl / rho * std::f64::consts::FRAC_1_SQRT_2 * (q / (q + rho)).sqrt();
+            let b = self.bearing(p);
+            out.push(Echo {
+                outbound_m: rho,
+                point: self.local(p),
+                amplitude: amp * directivity(b).powi(2),
+            });
+        }
     }
-    merge_coincident(out)
+
+    /// Two bounces: image of the sensor across face 1, then face 2.
+    fn double_bounces(&self, out: &mut Vec<Echo>, rays: &mut u64) {
+        let (s, surfaces, scene) = (self.s, self.surfaces, self.scene);
+        for (i, f1) in surfaces.faces.iter().enumerate() {
+            if f1.side(s) <= 0.0 {
+                continue;
+            }
+            let s1 = f1.mirror(s);
+            for (j, f2) in surfaces.faces.iter().enumerate() {
+                if i == j {
+                    continue;
+                }
+                let s12 = f2.mirror(s1);
+                // Arriving at the sensor from the last bounce B2 on face 2, which is seen along
+                // the line to S12; B1 on face 1 lies on the line from B2 to S1.
+                let Some(b2) = crossing(f2, s, s12) else {
+                    continue;
+                };
+                let Some(b1) = crossing(f1, b2, s1) else {
+                    continue;
+                };
+                if f2.side(s) <= 0.0 || f2.side(b1) < -1e-3 {
+                    continue;
+                }
+                let total = s.distance(s12);
+                if 0.5 * total > self.max_range_m {
+                    continue;
+                }
+                let (b1_off, b2_off) = (b1 + f1.normal * 1e-3, b2 + f2.normal * 1e-3);
+                if !visible(scene, s, b1_off, 0.01, rays)
+                    || !visible(scene, b1_off, b2_off, 0.01, rays)
+                    || !visible(scene, s, b2_off, 0.01, rays)
+                {
+                    continue;
+                }
+                let m1 = surfaces.materials.get(f1.material).sonar;
+                let m2 = surfaces.materials.get(f2.material).sonar;
+                out.push(Echo {
+                    outbound_m: s.distance(b1) + b1.distance(b2),
+                    point: self.local(b2),
+                    amplitude: m1.reflectance * m2.reflectance / total
+                        * directivity(self.bearing(b1))
+                        * directivity(self.bearing(b2)),
+                });
+            }
+        }
+    }
+
+    /// Edges diffract, [`EDGE_DIFFRACTION_DB`] below a face's echo at the same range.
+    fn edges(&self, out: &mut Vec<Echo>, rays: &mut u64) {
+        let s = self.s;
+        let k = 10f64.powf(EDGE_DIFFRACTION_DB / 20.0);
+        for e in &self.surfaces.edges {
+            let range = s.distance(e.point);
+            if range > self.max_range_m
+                || range < 1e-3
+                || !visible(self.scene, s, e.point, 0.02, rays)
+            {
+                continue;
+            }
+            let m = self.surfaces.materials.get(e.material).sonar;
+            out.push(Echo {
+                outbound_m: range,
+                point: self.local(e.point),
+                amplitude: k * m.reflectance / (2.0 * range)
+                    * directivity(self.bearing(e.point)).powi(2),
+            });
+        }
+    }
 }
 
 /// Where the segment `p`→`q` crosses the face, the face's ends included to within 5 mm: a

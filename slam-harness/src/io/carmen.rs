@@ -121,9 +121,11 @@ pub fn read_carmen(path: &Path) -> Result<CarmenLog, CarmenError> {
 /// Parses log text; `file` names it in errors.
 pub fn parse_carmen(text: &str, file: &str) -> Result<CarmenLog, CarmenError> {
     let mut log = CarmenLog::default();
-    let mut resolution_deg: Option<f64> = None;
-    let mut fov_deg: Option<f64> = None;
-    let mut max_range_m = DEFAULT_MAX_RANGE_M;
+    let mut params = LaserParams {
+        resolution_deg: None,
+        fov_deg: None,
+        max_range_m: DEFAULT_MAX_RANGE_M,
+    };
     let mut scan_odometry: Vec<Stamped> = Vec::new();
     for (i, raw) in text.lines().enumerate() {
         let line = raw.trim();
@@ -137,97 +139,24 @@ pub fn parse_carmen(text: &str, file: &str) -> Result<CarmenLog, CarmenError> {
             line: i + 1,
             file,
         };
-        match f.items[0] {
+        let laser = match f.items[0] {
             "PARAM" => {
-                let (name, value) = (
-                    f.items.get(1).copied(),
-                    f.items.get(2).and_then(|v| v.parse::<f64>().ok()),
-                );
-                match (name, value) {
-                    (Some("laser_front_laser_resolution"), Some(v)) if v > 0.0 => {
-                        resolution_deg = Some(v)
-                    }
-                    (Some("laser_front_laser_fov"), Some(v)) if v > 0.0 => fov_deg = Some(v),
-                    (Some("robot_front_laser_max"), Some(v)) if v > 0.0 => max_range_m = v,
-                    _ => {}
-                }
+                params.set(f.items.get(1).copied(), f.items.get(2).copied());
+                None
             }
-            "FLASER" => {
-                let n = f.count("beam count")?;
-                if n == 0 {
-                    return Err(f.err("FLASER with no beams".into()));
-                }
-                let mut ranges = Vec::with_capacity(n);
-                for k in 0..n {
-                    ranges.push(f.f64(&format!("range {}", k + 1))?);
-                }
-                let pose = Pose2::new(f.f64("x")?, f.f64("y")?, f.f64("theta")?);
-                let odom = Pose2::new(f.f64("odom_x")?, f.f64("odom_y")?, f.f64("odom_theta")?);
-                let t = f.f64("ipc_timestamp")?;
-                let fov = fov_deg.unwrap_or(180.0).to_radians();
-                let step = match resolution_deg {
-                    Some(r) => r.to_radians(),
-                    None if n % 2 == 1 => fov / (n - 1).max(1) as f64,
-                    None => fov / n as f64,
-                };
-                push_scan(
-                    &mut log,
-                    &mut scan_odometry,
-                    t,
-                    -0.5 * fov,
-                    step,
-                    &ranges,
-                    max_range_m,
-                    pose,
-                    odom,
-                );
-            }
-            "ROBOTLASER1" => {
-                f.skip(1);
-                let start = f.f64("start_angle")?;
-                let _fov = f.f64("field_of_view")?;
-                let step = f.f64("angular_resolution")?;
-                let max = f.f64("maximum_range")?;
-                f.skip(2);
-                let n = f.count("num_readings")?;
-                let mut ranges = Vec::with_capacity(n);
-                for k in 0..n {
-                    ranges.push(f.f64(&format!("range {}", k + 1))?);
-                }
-                let m = f.count("num_remissions")?;
-                f.skip(m);
-                let laser = Pose2::new(
-                    f.f64("laser_pose_x")?,
-                    f.f64("laser_pose_y")?,
-                    f.f64("laser_pose_theta")?,
-                );
-                let robot = Pose2::new(
-                    f.f64("robot_pose_x")?,
-                    f.f64("robot_pose_y")?,
-                    f.f64("robot_pose_theta")?,
-                );
-                f.skip(5);
-                let t = f.f64("ipc_timestamp")?;
-                // The laser pose is the log's estimate; its odometry is the robot pose field.
-                push_scan(
-                    &mut log,
-                    &mut scan_odometry,
-                    t,
-                    start,
-                    step,
-                    &ranges,
-                    max,
-                    laser,
-                    robot,
-                );
-            }
+            "FLASER" => Some(flaser(&mut f, &params)?),
+            "ROBOTLASER1" => Some(robotlaser1(&mut f)?),
             "ODOM" => {
                 let pose = Pose2::new(f.f64("x")?, f.f64("y")?, f.f64("theta")?);
                 f.skip(3);
                 let t = f.f64("ipc_timestamp")?;
                 log.odometry.poses.push(Stamped { t_s: t, pose });
+                None
             }
-            _ => {}
+            _ => None,
+        };
+        if let Some(laser) = laser {
+            push_scan(&mut log, &mut scan_odometry, &laser);
         }
     }
     if log.scans.is_empty() {
@@ -239,23 +168,7 @@ pub fn parse_carmen(text: &str, file: &str) -> Result<CarmenLog, CarmenError> {
     }
     let ordered = log.scans.windows(2).all(|w| w[1].t_s > w[0].t_s);
     if !ordered {
-        // Coarse timestamps: keep the order, space the scans evenly over the logged span.
-        let (t0, t1) = (log.scans[0].t_s, log.scans[log.scans.len() - 1].t_s);
-        let dt = ((t1 - t0) / (log.scans.len() - 1).max(1) as f64).max(0.1);
-        for (k, s) in log.scans.iter_mut().enumerate() {
-            s.t_s = t0 + k as f64 * dt;
-        }
-        for (k, s) in log.scan_poses.poses.iter_mut().enumerate() {
-            s.t_s = t0 + k as f64 * dt;
-        }
-        for (k, s) in scan_odometry.iter_mut().enumerate() {
-            s.t_s = t0 + k as f64 * dt;
-        }
-        log.odometry.poses.clear();
-        log.notes.push(format!(
-            "{file}: scan timestamps do not increase (coarse %g times?); scans re-timed {dt:.3} s apart, \
-             odometry taken from the scan lines"
-        ));
+        retime(&mut log, &mut scan_odometry, file);
     }
     if log.odometry.poses.is_empty() || !log.odometry.poses.windows(2).all(|w| w[1].t_s >= w[0].t_s)
     {
@@ -264,31 +177,158 @@ pub fn parse_carmen(text: &str, file: &str) -> Result<CarmenLog, CarmenError> {
     Ok(log)
 }
 
-#[allow(clippy::too_many_arguments)]
-fn push_scan(
-    log: &mut CarmenLog,
-    scan_odometry: &mut Vec<Stamped>,
-    t: f64,
-    start: f64,
-    step: f64,
-    ranges: &[f64],
+/// The `PARAM` lines that describe the front laser of `FLASER` lines.
+struct LaserParams {
+    /// `laser_front_laser_resolution`, degrees per beam.
+    resolution_deg: Option<f64>,
+    /// `laser_front_laser_fov`, degrees.
+    fov_deg: Option<f64>,
+    /// `robot_front_laser_max`, metres.
+    max_range_m: f64,
+}
+
+impl LaserParams {
+    /// Applies one `PARAM name value` line; other names and non-positive values are ignored.
+    fn set(&mut self, name: Option<&str>, value: Option<&str>) {
+        let value = value.and_then(|v| v.parse::<f64>().ok());
+        match (name, value) {
+            (Some("laser_front_laser_resolution"), Some(v)) if v > 0.0 => {
+                self.resolution_deg = Some(v)
+            }
+            (Some("laser_front_laser_fov"), Some(v)) if v > 0.0 => self.fov_deg = Some(v),
+            (Some("robot_front_laser_max"), Some(v)) if v > 0.0 => self.max_range_m = v,
+            _ => {}
+        }
+    }
+}
+
+/// One laser line: its time, beams, the log's pose estimate and the odometry pose.
+struct LaserLine {
+    t_s: f64,
+    start_rad: f64,
+    step_rad: f64,
+    ranges: Vec<f64>,
     max_range_m: f64,
     pose: Pose2,
-    odom: Pose2,
-) {
-    let points = ranges
+    odometry: Pose2,
+}
+
+/// A `FLASER` line (fields in the module doc). The beam spacing is the `PARAM` resolution,
+/// else inferred from the count over the field of view (180° unless a `PARAM` says
+/// otherwise), centred on the heading.
+fn flaser(f: &mut Fields<'_>, params: &LaserParams) -> Result<LaserLine, CarmenError> {
+    let n = f.count("beam count")?;
+    if n == 0 {
+        return Err(f.err("FLASER with no beams".into()));
+    }
+    let mut ranges = Vec::with_capacity(n);
+    for k in 0..n {
+        ranges.push(f.f64(&format!("range {}", k + 1))?);
+    }
+    let pose = Pose2::new(f.f64("x")?, f.f64("y")?, f.f64("theta")?);
+    let odometry = Pose2::new(f.f64("odom_x")?, f.f64("odom_y")?, f.f64("odom_theta")?);
+    let t_s = f.f64("ipc_timestamp")?;
+    let fov = params.fov_deg.unwrap_or(180.0).to_radians();
+    let step_rad = match params.resolution_deg {
+        Some(r) => r.to_radians(),
+        None if n % 2 == 1 => fov / (n - 1).max(1) as f64,
+        None => fov / n as f64,
+    };
+    Ok(LaserLine {
+        t_s,
+        start_rad: -0.5 * fov,
+        step_rad,
+        ranges,
+        max_range_m: params.max_range_m,
+        pose,
+        odometry,
+    })
+}
+
+/// A `ROBOTLASER1` line (fields in the module doc). The laser pose is the log's estimate; its
+/// odometry is the robot pose field.
+fn robotlaser1(f: &mut Fields<'_>) -> Result<LaserLine, CarmenError> {
+    f.skip(1);
+    let start_rad = f.f64("start_angle")?;
+    let _fov = f.f64("field_of_view")?;
+    let step_rad = f.f64("angular_resolution")?;
+    let max_range_m = f.f64("maximum_range")?;
+    f.skip(2);
+    let n = f.count("num_readings")?;
+    let mut ranges = Vec::with_capacity(n);
+    for k in 0..n {
+        ranges.push(f.f64(&format!("range {}", k + 1))?);
+    }
+    let m = f.count("num_remissions")?;
+    f.skip(m);
+    let pose = Pose2::new(
+        f.f64("laser_pose_x")?,
+        f.f64("laser_pose_y")?,
+        f.f64("laser_pose_theta")?,
+    );
+    let odometry = Pose2::new(
+        f.f64("robot_pose_x")?,
+        f.f64("robot_pose_y")?,
+        f.f64("robot_pose_theta")?,
+    );
+    f.skip(5);
+    let t_s = f.f64("ipc_timestamp")?;
+    Ok(LaserLine {
+        t_s,
+        start_rad,
+        step_rad,
+        ranges,
+        max_range_m,
+        pose,
+        odometry,
+    })
+}
+
+/// Coarse timestamps (scan times that do not increase): keeps the order and spaces the scans
+/// evenly over the logged span; the separate odometry lines are dropped for the scans' own.
+fn retime(log: &mut CarmenLog, scan_odometry: &mut [Stamped], file: &str) {
+    let (t0, t1) = (log.scans[0].t_s, log.scans[log.scans.len() - 1].t_s);
+    let dt = ((t1 - t0) / (log.scans.len() - 1).max(1) as f64).max(0.1);
+    for (k, s) in log.scans.iter_mut().enumerate() {
+        s.t_s = t0 + k as f64 * dt;
+    }
+    for (k, s) in log.scan_poses.poses.iter_mut().enumerate() {
+        s.t_s = t0 + k as f64 * dt;
+    }
+    for (k, s) in scan_odometry.iter_mut().enumerate() {
+        s.t_s = t0 + k as f64 * dt;
+    }
+    log.odometry.poses.clear();
+    log.notes.push(format!(
+        "{file}: scan timestamps do not increase (coarse %g times?); scans re-timed {dt:.3} s apart, \
+         odometry taken from the scan lines"
+    ));
+}
+
+/// Adds a laser line's scan (returns between 1 cm and just short of the maximum range), its
+/// pose and its odometry.
+fn push_scan(log: &mut CarmenLog, scan_odometry: &mut Vec<Stamped>, laser: &LaserLine) {
+    let points = laser
+        .ranges
         .iter()
         .enumerate()
-        .filter(|(_, r)| **r > 0.01 && **r < max_range_m * 0.999)
-        .map(|(k, &r)| DVec2::from_angle(start + k as f64 * step) * r)
+        .filter(|(_, r)| **r > 0.01 && **r < laser.max_range_m * 0.999)
+        .map(|(k, &r)| DVec2::from_angle(laser.start_rad + k as f64 * laser.step_rad) * r)
         .collect();
+    let t_s = laser.t_s;
     log.scans.push(Scan {
-        t_s: t,
+        t_s,
         points,
-        odometry: Some(odom),
+        odometry: Some(laser.odometry),
     });
-    log.scan_poses.poses.push(Stamped { t_s: t, pose });
-    scan_odometry.push(Stamped { t_s: t, pose: odom });
+    log.scan_poses.poses.push(Stamped {
+        t_s,
+        pose: laser.pose,
+    });
+    scan_odometry.push(Stamped {
+        t_s,
+        pose: laser.odometry,
+    });
 }
 
 #[cfg(test)]

@@ -141,97 +141,16 @@ impl PoseGraph {
 
     /// Optimises all poses but submap 0's; returns the final cost.
     pub fn optimize(&mut self, iterations: usize) -> f64 {
-        let (ks, kn) = (self.submaps.len(), self.nodes.len());
+        let ks = self.submaps.len();
         if ks < 2 || self.constraints.is_empty() {
             return self.cost(&self.submaps, &self.nodes);
         }
         let mut lambda = 1e-4;
         let mut cost = self.cost(&self.submaps, &self.nodes);
         for _ in 0..iterations {
-            // Normal equations, node blocks kept apart for the Schur complement.
-            let mut hss = vec![0.0f64; 9 * ks * ks];
-            let mut bs = vec![0.0f64; 3 * ks];
-            let mut hnn = vec![[[0.0f64; 3]; 3]; kn];
-            let mut bn = vec![[0.0f64; 3]; kn];
-            let mut hsn: Vec<Vec<(usize, M3)>> = vec![Vec::new(); kn];
-            for c in &self.constraints {
-                let (s, n) = (self.submaps[c.submap], self.nodes[c.node]);
-                let e = residual(c, s, n);
-                let (js, jn) = jacobians(c, s, n);
-                let norm = e.iter().map(|v| v * v).sum::<f64>().sqrt();
-                let w = match c.huber {
-                    Some(k) if norm > k => k / norm,
-                    _ => 1.0,
-                };
-                let mut hss_c = mul_tt(&js, &js);
-                let mut hsn_c = mul_tt(&js, &jn);
-                let mut hnn_c = mul_tt(&jn, &jn);
-                for m in [&mut hss_c, &mut hsn_c, &mut hnn_c] {
-                    for row in m.iter_mut() {
-                        for v in row.iter_mut() {
-                            *v *= w;
-                        }
-                    }
-                }
-                let (k, j) = (c.submap, c.node);
-                for a in 0..3 {
-                    bs[3 * k + a] += w * (0..3).map(|r| js[r][a] * e[r]).sum::<f64>();
-                    bn[j][a] += w * (0..3).map(|r| jn[r][a] * e[r]).sum::<f64>();
-                    for b in 0..3 {
-                        hss[(3 * k + a) * 3 * ks + 3 * k + b] += hss_c[a][b];
-                        hnn[j][a][b] += hnn_c[a][b];
-                    }
-                }
-                match hsn[j].iter_mut().find(|(kk, _)| *kk == k) {
-                    Some((_, m)) => {
-                        for a in 0..3 {
-                            for b in 0..3 {
-                                m[a][b] += hsn_c[a][b];
-                            }
-                        }
-                    }
-                    None => hsn[j].push((k, hsn_c)),
-                }
-            }
-            // Schur complement onto the submaps.
-            let mut s_mat = hss.clone();
-            let mut s_b = bs.clone();
-            let mut hnn_inv = vec![[[0.0f64; 3]; 3]; kn];
-            for j in 0..kn {
-                let mut h = hnn[j];
-                for (a, row) in h.iter_mut().enumerate() {
-                    row[a] += lambda * row[a].max(1e-9) + 1e-12;
-                }
-                let Some(inv) = inv3(&h) else { continue };
-                hnn_inv[j] = inv;
-                for &(k, ref hkj) in &hsn[j] {
-                    let hkj_inv = mul(hkj, &inv);
-                    for a in 0..3 {
-                        s_b[3 * k + a] -= (0..3).map(|b| hkj_inv[a][b] * bn[j][b]).sum::<f64>();
-                    }
-                    for &(l, ref hlj) in &hsn[j] {
-                        for a in 0..3 {
-                            for b in 0..3 {
-                                // H_kj H_jj⁻¹ H_jl, H_jl = H_ljᵀ.
-                                let v: f64 = (0..3).map(|m| hkj_inv[a][m] * hlj[b][m]).sum();
-                                s_mat[(3 * k + a) * 3 * ks + 3 * l + b] -= v;
-                            }
-                        }
-                    }
-                }
-            }
-            // Drop submap 0, damp, solve.
-            let dim = 3 * (ks - 1);
-            let mut a = vec![0.0f64; dim * dim];
-            let mut rhs = vec![0.0f64; dim];
-            for i in 0..dim {
-                rhs[i] = -s_b[i + 3];
-                for j in 0..dim {
-                    a[i * dim + j] = s_mat[(i + 3) * 3 * ks + j + 3];
-                }
-                a[i * dim + i] += lambda * a[i * dim + i].max(1e-9) + 1e-12;
-            }
-            let Some(ds) = cholesky_solve(&mut a, &rhs, dim) else {
+            let normal = self.normal_equations();
+            let schur = normal.schur(lambda);
+            let Some(ds) = schur.solve(lambda) else {
                 lambda *= 10.0;
                 continue;
             };
@@ -245,22 +164,9 @@ impl PoseGraph {
                 );
             }
             let mut nodes = self.nodes.clone();
-            for j in 0..kn {
-                let mut rhs_j = [-bn[j][0], -bn[j][1], -bn[j][2]];
-                for &(k, ref hkj) in &hsn[j] {
-                    if k == 0 {
-                        continue;
-                    }
-                    for a in 0..3 {
-                        // H_jk δs_k, H_jk = H_kjᵀ.
-                        rhs_j[a] -= (0..3).map(|b| hkj[b][a] * ds[3 * k - 3 + b]).sum::<f64>();
-                    }
-                }
-                let dn: Vec<f64> = (0..3)
-                    .map(|a| (0..3).map(|b| hnn_inv[j][a][b] * rhs_j[b]).sum())
-                    .collect();
-                let n = nodes[j];
-                nodes[j] = Pose2::new(n.x_m + dn[0], n.y_m + dn[1], n.theta_rad + dn[2]);
+            for (j, node) in nodes.iter_mut().enumerate() {
+                let dn = normal.node_step(j, &schur.hnn_inv[j], &ds);
+                *node = Pose2::new(node.x_m + dn[0], node.y_m + dn[1], node.theta_rad + dn[2]);
             }
             let new_cost = self.cost(&submaps, &nodes);
             if new_cost < cost {
@@ -280,6 +186,163 @@ impl PoseGraph {
             }
         }
         cost
+    }
+
+    /// The Gauss-Newton normal equations at the current poses (Huber-weighted), with the node
+    /// blocks kept apart for the Schur complement.
+    fn normal_equations(&self) -> NormalEquations {
+        let (ks, kn) = (self.submaps.len(), self.nodes.len());
+        let mut eq = NormalEquations {
+            submaps: ks,
+            hss: vec![0.0f64; 9 * ks * ks],
+            bs: vec![0.0f64; 3 * ks],
+            hnn: vec![[[0.0f64; 3]; 3]; kn],
+            bn: vec![[0.0f64; 3]; kn],
+            hsn: vec![Vec::new(); kn],
+        };
+        for c in &self.constraints {
+            let (s, n) = (self.submaps[c.submap], self.nodes[c.node]);
+            let e = residual(c, s, n);
+            let (js, jn) = jacobians(c, s, n);
+            let norm = e.iter().map(|v| v * v).sum::<f64>().sqrt();
+            let w = match c.huber {
+                Some(k) if norm > k => k / norm,
+                _ => 1.0,
+            };
+            let mut hss_c = mul_tt(&js, &js);
+            let mut hsn_c = mul_tt(&js, &jn);
+            let mut hnn_c = mul_tt(&jn, &jn);
+            for m in [&mut hss_c, &mut hsn_c, &mut hnn_c] {
+                for row in m.iter_mut() {
+                    for v in row.iter_mut() {
+                        *v *= w;
+                    }
+                }
+            }
+            let (k, j) = (c.submap, c.node);
+            for a in 0..3 {
+                eq.bs[3 * k + a] += w * (0..3).map(|r| js[r][a] * e[r]).sum::<f64>();
+                eq.bn[j][a] += w * (0..3).map(|r| jn[r][a] * e[r]).sum::<f64>();
+                for b in 0..3 {
+                    eq.hss[(3 * k + a) * 3 * ks + 3 * k + b] += hss_c[a][b];
+                    eq.hnn[j][a][b] += hnn_c[a][b];
+                }
+            }
+            match eq.hsn[j].iter_mut().find(|(kk, _)| *kk == k) {
+                Some((_, m)) => {
+                    for a in 0..3 {
+                        for b in 0..3 {
+                            m[a][b] += hsn_c[a][b];
+                        }
+                    }
+                }
+                None => eq.hsn[j].push((k, hsn_c)),
+            }
+        }
+        eq
+    }
+}
+
+/// `H δ = −b` over submaps `s` and nodes `n`, as blocks: `H_ss` dense, `H_nn` block-diagonal,
+/// `H_sn` sparse per node.
+struct NormalEquations {
+    /// Submaps.
+    submaps: usize,
+    /// `H_ss`, row-major `3k × 3k`.
+    hss: Vec<f64>,
+    /// `b_s`.
+    bs: Vec<f64>,
+    /// `H_jj` per node.
+    hnn: Vec<M3>,
+    /// `b_j` per node.
+    bn: Vec<[f64; 3]>,
+    /// `H_kj` per node `j`: (submap `k`, block).
+    hsn: Vec<Vec<(usize, M3)>>,
+}
+
+/// The reduced system on the submaps after eliminating the nodes.
+struct Schur {
+    /// Submaps.
+    submaps: usize,
+    /// `H_ss − Σ_j H_sj H_jj⁻¹ H_js`, row-major `3k × 3k`.
+    matrix: Vec<f64>,
+    /// `b_s − Σ_j H_sj H_jj⁻¹ b_j`.
+    rhs: Vec<f64>,
+    /// The damped `H_jj⁻¹` per node (zero where singular).
+    hnn_inv: Vec<M3>,
+}
+
+impl NormalEquations {
+    /// Eliminates the nodes, each `H_jj` damped by `lambda` (Levenberg-Marquardt).
+    fn schur(&self, lambda: f64) -> Schur {
+        let ks = self.submaps;
+        let kn = self.hnn.len();
+        let mut s_mat = self.hss.clone();
+        let mut s_b = self.bs.clone();
+        let mut hnn_inv = vec![[[0.0f64; 3]; 3]; kn];
+        for j in 0..kn {
+            let mut h = self.hnn[j];
+            for (a, row) in h.iter_mut().enumerate() {
+                row[a] += lambda * row[a].max(1e-9) + 1e-12;
+            }
+            let Some(inv) = inv3(&h) else { continue };
+            hnn_inv[j] = inv;
+            for &(k, ref hkj) in &self.hsn[j] {
+                let hkj_inv = mul(hkj, &inv);
+                for a in 0..3 {
+                    s_b[3 * k + a] -= (0..3).map(|b| hkj_inv[a][b] * self.bn[j][b]).sum::<f64>();
+                }
+                for &(l, ref hlj) in &self.hsn[j] {
+                    for a in 0..3 {
+                        for b in 0..3 {
+                            // H_kj H_jj⁻¹ H_jl, H_jl = H_ljᵀ.
+                            let v: f64 = (0..3).map(|m| hkj_inv[a][m] * hlj[b][m]).sum();
+                            s_mat[(3 * k + a) * 3 * ks + 3 * l + b] -= v;
+                        }
+                    }
+                }
+            }
+        }
+        Schur {
+            submaps: ks,
+            matrix: s_mat,
+            rhs: s_b,
+            hnn_inv,
+        }
+    }
+
+    /// Node `j`'s step given the submaps' `ds` (submap 0 fixed): `H_jj⁻¹ (−b_j − Σ_k H_jk δs_k)`.
+    fn node_step(&self, j: usize, hnn_inv: &M3, ds: &[f64]) -> [f64; 3] {
+        let mut rhs_j = [-self.bn[j][0], -self.bn[j][1], -self.bn[j][2]];
+        for &(k, ref hkj) in &self.hsn[j] {
+            if k == 0 {
+                continue;
+            }
+            for a in 0..3 {
+                // H_jk δs_k, H_jk = H_kjᵀ.
+                rhs_j[a] -= (0..3).map(|b| hkj[b][a] * ds[3 * k - 3 + b]).sum::<f64>();
+            }
+        }
+        [0, 1, 2].map(|a| (0..3).map(|b| hnn_inv[a][b] * rhs_j[b]).sum())
+    }
+}
+
+impl Schur {
+    /// The submaps' step with submap 0 fixed (its rows and columns dropped), damped by
+    /// `lambda`; `None` if the system is not positive definite.
+    fn solve(&self, lambda: f64) -> Option<Vec<f64>> {
+        let ks = self.submaps;
+        let dim = 3 * (ks - 1);
+        let mut a = vec![0.0f64; dim * dim];
+        let mut rhs = vec![0.0f64; dim];
+        for i in 0..dim {
+            rhs[i] = -self.rhs[i + 3];
+            for j in 0..dim {
+                a[i * dim + j] = self.matrix[(i + 3) * 3 * ks + j + 3];
+            }
+            a[i * dim + i] += lambda * a[i * dim + i].max(1e-9) + 1e-12;
+        }
+        cholesky_solve(&mut a, &rhs, dim)
     }
 }
 

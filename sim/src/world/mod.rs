@@ -293,7 +293,17 @@ impl World {
     /// Every problem with this world, in file order. Empty means valid.
     pub fn validate(&self) -> Vec<WorldIssue> {
         let mut issues = Vec::new();
+        self.validate_materials(&mut issues);
+        self.validate_obstacles(&mut issues);
+        self.validate_actors(&mut issues);
+        // The start's clearance is measured only in a world whose geometry is valid.
+        self.validate_start(&mut issues);
+        self.validate_trajectory(&mut issues);
+        issues
+    }
 
+    /// Each material's coefficients in range.
+    fn validate_materials(&self, issues: &mut Vec<WorldIssue>) {
         for (id, m) in self.materials.iter() {
             let _ = id;
             let field = format!("materials.{}", m.name);
@@ -305,7 +315,7 @@ impl World {
             ] {
                 if !(0.0..=1.0).contains(&v) {
                     push(
-                        &mut issues,
+                        issues,
                         format!("{field}.{name}"),
                         format!("must be in [0, 1], got {v}"),
                     );
@@ -317,100 +327,111 @@ impl World {
             ] {
                 if !(v > 0.0 && v <= 90.0) {
                     push(
-                        &mut issues,
+                        issues,
                         format!("{field}.{name}"),
                         format!("must be in (0, 90] degrees, got {v}"),
                     );
                 }
             }
         }
+    }
 
+    /// Every obstacle finite and well formed.
+    fn validate_obstacles(&self, issues: &mut Vec<WorldIssue>) {
         for o in &self.obstacles {
             if let Some(bad) = o.shape.numbers().into_iter().find(|v| !v.is_finite()) {
                 push(
-                    &mut issues,
+                    issues,
                     o.label.clone(),
                     format!("every number must be finite, got {bad}"),
                 );
                 continue;
             }
-            match &o.shape {
-                Shape::Wall {
-                    points,
-                    thickness_m,
-                } => {
-                    if points.len() < 2 {
-                        push(
-                            &mut issues,
-                            format!("{}.points", o.label),
-                            "a wall needs at least 2 points".into(),
-                        );
-                    } else if let Some(i) = points.windows(2).position(|w| w[0] == w[1]) {
-                        push(
-                            &mut issues,
-                            format!("{}.points", o.label),
-                            format!("points {i} and {} coincide", i + 1),
-                        );
-                    } else if let Some((i, j)) = polyline_self_intersection(points) {
-                        push(
-                            &mut issues,
-                            format!("{}.points", o.label),
-                            format!("the wall crosses itself (segments {i} and {j})"),
-                        );
-                    }
-                    if *thickness_m <= 0.0 {
-                        push(
-                            &mut issues,
-                            format!("{}.thickness_m", o.label),
-                            format!("must be positive, got {thickness_m}"),
-                        );
-                    }
+            self.validate_shape(o, issues);
+        }
+    }
+
+    /// The problems of one obstacle's shape.
+    fn validate_shape(&self, o: &Obstacle, issues: &mut Vec<WorldIssue>) {
+        match &o.shape {
+            Shape::Wall {
+                points,
+                thickness_m,
+            } => {
+                if points.len() < 2 {
+                    push(
+                        issues,
+                        format!("{}.points", o.label),
+                        "a wall needs at least 2 points".into(),
+                    );
+                } else if let Some(i) = points.windows(2).position(|w| w[0] == w[1]) {
+                    push(
+                        issues,
+                        format!("{}.points", o.label),
+                        format!("points {i} and {} coincide", i + 1),
+                    );
+                } else if let Some((i, j)) = polyline_self_intersection(points) {
+                    push(
+                        issues,
+                        format!("{}.points", o.label),
+                        format!("the wall crosses itself (segments {i} and {j})"),
+                    );
                 }
-                Shape::Box { size_m, .. } => {
-                    if size_m.x <= 0.0 || size_m.y <= 0.0 {
-                        push(
-                            &mut issues,
-                            format!("{}.size_m", o.label),
-                            format!(
-                                "both sides must be positive, got [{}, {}]",
-                                size_m.x, size_m.y
-                            ),
-                        );
-                    }
+                if *thickness_m <= 0.0 {
+                    push(
+                        issues,
+                        format!("{}.thickness_m", o.label),
+                        format!("must be positive, got {thickness_m}"),
+                    );
                 }
-                Shape::Circle { radius_m, .. } => {
-                    if *radius_m <= 0.0 {
-                        push(
-                            &mut issues,
-                            format!("{}.radius_m", o.label),
-                            format!("must be positive, got {radius_m}"),
-                        );
-                    }
+            }
+            Shape::Box { size_m, .. } => {
+                if size_m.x <= 0.0 || size_m.y <= 0.0 {
+                    push(
+                        issues,
+                        format!("{}.size_m", o.label),
+                        format!(
+                            "both sides must be positive, got [{}, {}]",
+                            size_m.x, size_m.y
+                        ),
+                    );
                 }
-                Shape::Polygon { points } => {
-                    if points.len() < 3 {
-                        push(
-                            &mut issues,
-                            format!("{}.points", o.label),
-                            "a polygon needs at least 3 points".into(),
-                        );
-                    } else if let Some((i, j)) = polygon_self_intersection(points) {
-                        push(
-                            &mut issues,
-                            format!("{}.points", o.label),
-                            format!("the polygon is self-intersecting (edges {i} and {j} cross)"),
-                        );
-                    } else if polygon_area(points).abs() < 1e-9 {
-                        push(
-                            &mut issues,
-                            format!("{}.points", o.label),
-                            "the polygon has zero area".into(),
-                        );
-                    }
+            }
+            Shape::Circle { radius_m, .. } => {
+                if *radius_m <= 0.0 {
+                    push(
+                        issues,
+                        format!("{}.radius_m", o.label),
+                        format!("must be positive, got {radius_m}"),
+                    );
+                }
+            }
+            Shape::Polygon { points } => {
+                if points.len() < 3 {
+                    push(
+                        issues,
+                        format!("{}.points", o.label),
+                        "a polygon needs at least 3 points".into(),
+                    );
+                } else if let Some((i, j)) = polygon_self_intersection(points) {
+                    push(
+                        issues,
+                        format!("{}.points", o.label),
+                        format!("the polygon is self-intersecting (edges {i} and {j} cross)"),
+                    );
+                } else if polygon_area(points).abs() < 1e-9 {
+                    push(
+                        issues,
+                        format!("{}.points", o.label),
+                        "the polygon has zero area".into(),
+                    );
                 }
             }
         }
+    }
 
+    /// Every actor finite, with a path, a radius and a walking speed.
+    fn validate_actors(&self, issues: &mut Vec<WorldIssue>) {
         for a in &self.actors {
             let numbers = a.path.iter().flat_map(|p| [p.x, p.y]).chain([
                 a.speed_mps,
@@ -419,7 +440,7 @@ impl World {
             ]);
             if let Some(bad) = numbers.into_iter().find(|v| !v.is_finite()) {
                 push(
-                    &mut issues,
+                    issues,
                     a.label.clone(),
                     format!("every number must be finite, got {bad}"),
                 );
@@ -427,27 +448,30 @@ impl World {
             }
             if a.path.is_empty() {
                 push(
-                    &mut issues,
+                    issues,
                     format!("{}.path", a.label),
                     "needs at least one point".into(),
                 );
             }
             if a.radius_m <= 0.0 {
                 push(
-                    &mut issues,
+                    issues,
                     format!("{}.radius_m", a.label),
                     format!("must be positive, got {}", a.radius_m),
                 );
             }
             if !(0.0..=3.0).contains(&a.speed_mps) {
                 push(
-                    &mut issues,
+                    issues,
                     format!("{}.speed_mps", a.label),
                     format!("must be in [0, 3] m/s, got {}", a.speed_mps),
                 );
             }
         }
+    }
 
+    /// The robot's start finite and clear of every obstacle (checked only when nothing else is wrong).
+    fn validate_start(&self, issues: &mut Vec<WorldIssue>) {
         let start = self.robot.start;
         let robot_radius_m = RobotConfig::default().radius_m;
         if ![start.x_m, start.y_m, start.theta_rad]
@@ -455,7 +479,7 @@ impl World {
             .all(|v| v.is_finite())
         {
             push(
-                &mut issues,
+                issues,
                 "robot.start".into(),
                 "every number must be finite".into(),
             );
@@ -464,7 +488,7 @@ impl World {
             if d < robot_radius_m {
                 let what = idx.map(|i| self.obstacles[i].label.as_str()).unwrap_or("?");
                 push(
-                    &mut issues,
+                    issues,
                     "robot.start".into(),
                     format!(
                         "the robot (radius {robot_radius_m} m) spawns inside or touching {what} \
@@ -473,7 +497,11 @@ impl World {
                 );
             }
         }
+    }
 
+    /// The waypoints reachable and clear, or the exploration finite.
+    fn validate_trajectory(&self, issues: &mut Vec<WorldIssue>) {
+        let robot_radius_m = RobotConfig::default().radius_m;
         match &self.robot.trajectory {
             Trajectory::Waypoints {
                 points,
@@ -483,29 +511,25 @@ impl World {
                 let field = "robot.trajectory";
                 if points.is_empty() {
                     push(
-                        &mut issues,
+                        issues,
                         format!("{field}.waypoints"),
                         "needs at least one waypoint".into(),
                     );
                 }
                 if !(speed_mps.is_finite() && *speed_mps > 0.0 && *speed_mps <= MAX_SPEED_MPS) {
                     push(
-                        &mut issues,
+                        issues,
                         format!("{field}.speed_mps"),
                         format!("must be in (0, {MAX_SPEED_MPS}] m/s, got {speed_mps}"),
                     );
                 }
                 if *laps == 0 {
-                    push(
-                        &mut issues,
-                        format!("{field}.laps"),
-                        "must be at least 1".into(),
-                    );
+                    push(issues, format!("{field}.laps"), "must be at least 1".into());
                 }
                 for (i, p) in points.iter().enumerate() {
                     if !(p.x.is_finite() && p.y.is_finite()) {
                         push(
-                            &mut issues,
+                            issues,
                             format!("{field}.waypoints"),
                             format!("waypoint {i} is not finite"),
                         );
@@ -518,7 +542,7 @@ impl World {
                         if d < robot_radius_m {
                             let what = idx.map(|i| self.obstacles[i].label.as_str()).unwrap_or("?");
                             push(
-                                &mut issues,
+                                issues,
                                 format!("{field}.waypoints"),
                                 format!(
                                     "waypoint {i} ({}, {}) is {d:.3} m from {what}, closer than \
@@ -537,92 +561,22 @@ impl World {
                 let field = "robot.trajectory";
                 if !(duration_s.is_finite() && *duration_s > 0.0) {
                     push(
-                        &mut issues,
+                        issues,
                         format!("{field}.duration_s"),
                         format!("must be positive, got {duration_s}"),
                     );
                 }
                 if !(speed_mps.is_finite() && *speed_mps > 0.0 && *speed_mps <= MAX_SPEED_MPS) {
                     push(
-                        &mut issues,
+                        issues,
                         format!("{field}.speed_mps"),
                         format!("must be in (0, {MAX_SPEED_MPS}] m/s, got {speed_mps}"),
                     );
                 }
             }
         }
-        issues
     }
 }
 
 #[cfg(test)]
-mod tests {
-    use super::*;
-
-    fn wall_world(start: Pose2) -> World {
-        let materials = MaterialTable::builtin();
-        let concrete = materials.id("concrete").expect("builtin");
-        World {
-            name: "t".into(),
-            description: String::new(),
-            materials,
-            obstacles: vec![Obstacle {
-                label: "walls[0]".into(),
-                shape: Shape::Wall {
-                    points: vec![DVec2::new(0.0, 0.0), DVec2::new(4.0, 0.0)],
-                    thickness_m: 0.1,
-                },
-                material: concrete,
-            }],
-            actors: vec![],
-            robot: RobotTask {
-                start,
-                trajectory: Trajectory::Explore {
-                    duration_s: 10.0,
-                    speed_mps: 0.5,
-                },
-            },
-        }
-    }
-
-    #[test]
-    fn robot_spawned_in_a_wall_is_reported() {
-        let issues = wall_world(Pose2::new(2.0, 0.05, 0.0)).validate();
-        assert_eq!(issues.len(), 1, "{issues:?}");
-        assert_eq!(issues[0].field, "robot.start");
-        assert!(issues[0].message.contains("walls[0]"));
-        assert!(wall_world(Pose2::new(2.0, 1.0, 0.0)).validate().is_empty());
-    }
-
-    #[test]
-    fn shape_distances() {
-        let wall = Shape::Wall {
-            points: vec![DVec2::ZERO, DVec2::new(4.0, 0.0)],
-            thickness_m: 0.2,
-        };
-        assert!((wall.distance(DVec2::new(2.0, 1.0)) - 0.9).abs() < 1e-12);
-        let b = Shape::Box {
-            center: DVec2::ZERO,
-            size_m: DVec2::new(2.0, 2.0),
-            angle_rad: 0.0,
-        };
-        assert_eq!(b.distance(DVec2::new(0.5, 0.5)), 0.0);
-        assert!((b.distance(DVec2::new(3.0, 0.0)) - 2.0).abs() < 1e-12);
-    }
-
-    #[test]
-    fn ping_pong_actor_turns_at_the_end() {
-        let a = Actor {
-            label: "actors[0]".into(),
-            path: vec![DVec2::ZERO, DVec2::new(2.0, 0.0)],
-            speed_mps: 1.0,
-            radius_m: 0.2,
-            material: MaterialId(0),
-            motion: ActorMotion::PingPong,
-            start_offset_m: 0.0,
-        };
-        assert!((a.position_at(1.5).x - 1.5).abs() < 1e-12);
-        assert!((a.position_at(3.0).x - 1.0).abs() < 1e-12);
-        assert!((a.position_at(4.0).x).abs() < 1e-12);
-    }
-}
+mod tests;

@@ -1,0 +1,372 @@
+//! Multi-resolution correlative scan matching by branch and bound.
+//!
+//! Olson, "Real-time correlative scan matching", ICRA 2009, and its branch-and-bound form in
+//! Hess et al., "Real-time loop closure in 2D LIDAR SLAM", ICRA 2016, §V-C (Algorithm 3):
+//! precompute grids M_h whose cells hold the maximum of the probability grid over a
+//! 2ʰ × 2ʰ window, so the score of a coarse candidate bounds every finer candidate below it;
+//! search rotations at the step δθ = arccos(1 − r²/2d²) (r the resolution, d the farthest
+//! point), expanding the best candidates first and pruning any whose bound cannot beat the
+//! best leaf found.
+
+use crate::slam::probability_grid::ProbabilityGrid;
+use glam::DVec2;
+use sim::Pose2;
+
+/// Max-pooled copies of a grid for branch and bound.
+#[derive(Debug, Clone)]
+pub struct Precomputed {
+    /// M_h for h = 0 … depth − 1, each `width × height`, `[y][x]`.
+    levels: Vec<Vec<f32>>,
+    width: usize,
+    height: usize,
+    origin: DVec2,
+    resolution_m: f64,
+}
+
+impl Precomputed {
+    /// Precomputes `depth` levels of `grid`.
+    pub fn new(grid: &ProbabilityGrid, depth: usize) -> Self {
+        let (w, h) = grid.size();
+        let base: Vec<f32> = (0..h as i64)
+            .flat_map(|y| (0..w as i64).map(move |x| (x, y)))
+            .map(|(x, y)| grid.probability(x, y))
+            .collect();
+        let mut levels = vec![base];
+        for k in 1..depth.max(1) {
+            let half = 1usize << (k - 1);
+            let prev = &levels[k - 1];
+            let at = |x: usize, y: usize| if x < w && y < h { prev[y * w + x] } else { 0.0 };
+            let mut next = vec![0.0f32; w * h];
+            for y in 0..h {
+                for x in 0..w {
+                    next[y * w + x] = at(x, y)
+                        .max(at(x + half, y))
+                        .max(at(x, y + half))
+                        .max(at(x + half, y + half));
+                }
+            }
+            levels.push(next);
+        }
+        Precomputed {
+            levels,
+            width: w,
+            height: h,
+            origin: grid.origin(),
+            resolution_m: grid.resolution_m(),
+        }
+    }
+
+    fn value(&self, level: usize, x: i64, y: i64) -> f32 {
+        if x < 0 || y < 0 || x >= self.width as i64 || y >= self.height as i64 {
+            return crate::slam::probability_grid::P_UNKNOWN;
+        }
+        self.levels[level][y as usize * self.width + x as usize]
+    }
+
+    /// Depth (number of levels).
+    pub fn depth(&self) -> usize {
+        self.levels.len()
+    }
+}
+
+/// Where to search.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct Window {
+    /// Half-width of the translation window, metres.
+    pub linear_m: f64,
+    /// Half-width of the rotation window, radians.
+    pub angular_rad: f64,
+}
+
+/// The best pose found and its score (mean probability, 0–1).
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct Match {
+    /// `grid_from_sensor`.
+    pub pose: Pose2,
+    /// Mean probability of the points at the pose.
+    pub score: f64,
+}
+
+/// Searches around `initial` for the pose scoring best, above `min_score`.
+pub fn search(
+    pre: &Precomputed,
+    points: &[DVec2],
+    initial: Pose2,
+    window: Window,
+    min_score: f64,
+) -> Option<Match> {
+    if points.is_empty() {
+        return None;
+    }
+    let r = pre.resolution_m;
+    let d = points
+        .iter()
+        .map(|p| p.length())
+        .fold(0.0, f64::max)
+        .max(r * 4.0);
+    let dtheta = (1.0 - r * r / (2.0 * d * d)).acos();
+    let n_angles = (window.angular_rad / dtheta).ceil() as i64;
+    let rotations: Vec<Rotation> = (-n_angles..=n_angles)
+        .map(|k| Rotation::of(pre, points, initial, initial.theta_rad + k as f64 * dtheta))
+        .collect();
+    let n_lin = (window.linear_m / r).ceil() as i64;
+    let best = branch_and_bound(
+        pre,
+        &rotations,
+        n_lin,
+        min_score as f32,
+        points.len() as f32,
+    );
+    best.map(|c| {
+        let t = initial.translation() + DVec2::new(c.dx as f64, c.dy as f64) * r;
+        Match {
+            pose: Pose2::new(t.x, t.y, rotations[c.angle].theta_rad),
+            score: c.score as f64,
+        }
+    })
+}
+
+/// One rotation of the scan: its angle, and its points as cells relative to the initial
+/// translation.
+struct Rotation {
+    theta_rad: f64,
+    cells: Vec<(i64, i64)>,
+}
+
+impl Rotation {
+    fn of(pre: &Precomputed, points: &[DVec2], initial: Pose2, theta_rad: f64) -> Self {
+        let rot = DVec2::from_angle(theta_rad);
+        let cells = points
+            .iter()
+            .map(|&p| {
+                let q = (rot.rotate(p) + initial.translation() - pre.origin) / pre.resolution_m;
+                (q.x.floor() as i64, q.y.floor() as i64)
+            })
+            .collect();
+        Rotation { theta_rad, cells }
+    }
+}
+
+/// A node of the search tree: a rotation, an offset in cells, and the level whose cells of
+/// `2^level` it covers, with its score (an upper bound of its children's).
+#[derive(Clone, Copy)]
+struct Candidate {
+    angle: usize,
+    dx: i64,
+    dy: i64,
+    level: usize,
+    score: f32,
+}
+
+/// The best offset in `±n_lin` cells over every rotation with a score above `min_score`,
+/// depth first from the coarsest level, pruning every subtree whose bound is not above the
+/// best found (Hess et al. 2016, Algorithm 3).
+fn branch_and_bound(
+    pre: &Precomputed,
+    rotations: &[Rotation],
+    n_lin: i64,
+    min_score: f32,
+    n_points: f32,
+) -> Option<Candidate> {
+    let score = |level: usize, cells: &[(i64, i64)], dx: i64, dy: i64| -> f32 {
+        cells
+            .iter()
+            .map(|&(x, y)| pre.value(level, x + dx, y + dy))
+            .sum::<f32>()
+            / n_points
+    };
+    let top = pre.depth() - 1;
+    let step = 1i64 << top;
+    let mut stack: Vec<Candidate> = Vec::new();
+    for (a, rotation) in rotations.iter().enumerate() {
+        let mut dy = -n_lin;
+        while dy <= n_lin {
+            let mut dx = -n_lin;
+            while dx <= n_lin {
+                stack.push(Candidate {
+                    angle: a,
+                    dx,
+                    dy,
+                    level: top,
+                    score: score(top, &rotation.cells, dx, dy),
+                });
+                dx += step;
+            }
+            dy += step;
+        }
+    }
+    // Depth-first, best child last so it is popped first.
+    stack.sort_by(|a, b| a.score.total_cmp(&b.score));
+    let mut best: Option<Candidate> = None;
+    let mut best_score = min_score;
+    while let Some(c) = stack.pop() {
+        if c.score <= best_score {
+            continue;
+        }
+        if c.level == 0 {
+            best_score = c.score;
+            best = Some(c);
+            continue;
+        }
+        let half = 1i64 << (c.level - 1);
+        let cells = &rotations[c.angle].cells;
+        let mut children: Vec<Candidate> = [(0, 0), (half, 0), (0, half), (half, half)]
+            .iter()
+            .map(|&(ox, oy)| (c.dx + ox, c.dy + oy))
+            .filter(|&(dx, dy)| dx <= n_lin && dy <= n_lin)
+            .map(|(dx, dy)| Candidate {
+                angle: c.angle,
+                dx,
+                dy,
+                level: c.level - 1,
+                score: score(c.level - 1, cells, dx, dy),
+            })
+            .collect();
+        children.sort_by(|a, b| a.score.total_cmp(&b.score));
+        stack.extend(children);
+    }
+    best
+}
+
+/// The rotation of `predicted` in ±`window_rad` (steps of `step_rad`) at which `points`
+/// (sensor frame) best fit `grid`'s surfaces ([`ProbabilityGrid::interpolate_surfaces`]),
+/// its translation kept: the angular half of Cartographer's real-time correlative scan
+/// matcher (`use_online_correlative_scan_matching`, recommended there without an IMU); of
+/// the rotations that fit as well as the best (within `ROTATION_TIE`, 0.01), the one nearest
+/// the prediction.
+/// Refinement from a prediction that missed a turn, with its prior there, stops part of the
+/// way (a hundred returns weigh little against the prior), so a turn that starts between two
+/// scans is under-rotated, and the error stays in the map; from the rotation found here, the
+/// prior with it, it does not.
+pub fn best_rotation(
+    grid: &ProbabilityGrid,
+    points: &[DVec2],
+    predicted: Pose2,
+    window_rad: f64,
+    step_rad: f64,
+) -> Pose2 {
+    let steps = (window_rad / step_rad).round() as i64;
+    let candidates = (-steps..=steps).map(|i| {
+        let turn_rad = i as f64 * step_rad;
+        (turn_rad.abs(), predicted * Pose2::new(0.0, 0.0, turn_rad))
+    });
+    nearest_of_the_best(grid, points, predicted, candidates, ROTATION_TIE).0
+}
+
+/// The translation of `predicted` within `radius_m` (a disc, on a grid of `step_m`) at
+/// which `points` (sensor frame) best fit `grid`'s surfaces, its rotation kept: the linear
+/// half of the real-time correlative matcher ([`best_rotation`]; Cartographer searches
+/// 0.1 m and 20° jointly by default); of the offsets that fit as well as the best (within
+/// `TRANSLATION_TIE`, 0.02), the one nearest the prediction.
+/// Refinement reads the surfaces by bicubic interpolation of the cells, so a surface pulls a
+/// return only within about a cell of it, and a sparse scan's returns that land on unknown
+/// ground are left out of it. Where the view holds a long wall and only a few returns on
+/// anything across it, a prediction a few centimetres off along the wall puts those few in
+/// free or unknown space, refinement keeps the prediction, and the constant-velocity model
+/// carries the error on. The search counts those returns wherever they land.
+/// With a [`Line`] it also searches the offsets along the line's direction alone, every
+/// `step_m` within `radius_m`, and keeps the best of those unless the disc's fits better by
+/// more than the line's margin: the direction the scan fixes where it fixes nothing across it
+/// ([`crate::scan::fixed_direction`]), in which the search would otherwise pick among the
+/// offsets along the walls by the cells' grain.
+pub fn best_translation(
+    grid: &ProbabilityGrid,
+    points: &[DVec2],
+    predicted: Pose2,
+    radius_m: f64,
+    step_m: f64,
+    line: Option<Line>,
+) -> Pose2 {
+    let steps = (radius_m / step_m).floor() as i64;
+    let best_of = |offsets: Vec<DVec2>| {
+        let candidates = offsets.into_iter().map(|offset| {
+            let t = predicted.translation() + offset;
+            (offset.length(), Pose2::new(t.x, t.y, predicted.theta_rad))
+        });
+        nearest_of_the_best(grid, points, predicted, candidates, TRANSLATION_TIE)
+    };
+    let disc = || {
+        best_of(
+            (-steps..=steps)
+                .flat_map(|i| {
+                    (-steps..=steps).map(move |j| DVec2::new(i as f64, j as f64) * step_m)
+                })
+                .filter(|offset| offset.length() <= radius_m + 1e-9)
+                .collect(),
+        )
+    };
+    let Some(line) = line else {
+        return disc().0;
+    };
+    let (along, along_fit) = best_of(
+        (-steps..=steps)
+            .map(|i| line.direction * (i as f64 * step_m))
+            .collect(),
+    );
+    if line.margin.is_finite() {
+        let (off, off_fit) = disc();
+        if off_fit > along_fit + line.margin {
+            return off;
+        }
+    }
+    along
+}
+
+/// The one direction a scan's surfaces fix, for [`best_translation`].
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct Line {
+    /// Unit vector, grid frame.
+    pub direction: DVec2,
+    /// How much better (in mean surface fit, 0–1) an offset off the line must fit than the
+    /// best along it to be taken; infinite searches the line alone.
+    pub margin: f64,
+}
+
+/// Of `candidates` (each with its distance from `predicted`), the nearest of those at which
+/// `points` fit `grid`'s surfaces within `tie` of the best: where the surfaces' cells hold
+/// the points over a range of poses (along a wall, within its cells), all of them fit alike,
+/// and taking the best outright would pick among them by the cells' grain. `predicted`
+/// itself when there are no points.
+fn nearest_of_the_best(
+    grid: &ProbabilityGrid,
+    points: &[DVec2],
+    predicted: Pose2,
+    candidates: impl Iterator<Item = (f64, Pose2)>,
+    tie: f64,
+) -> (Pose2, f64) {
+    if points.is_empty() {
+        return (predicted, 0.0);
+    }
+    let fit = |pose: Pose2| {
+        points
+            .iter()
+            .map(|&p| {
+                grid.interpolate_surfaces(pose.transform_point(p))
+                    .0
+                    .clamp(0.0, 1.0)
+            })
+            .sum::<f64>()
+            / points.len() as f64
+    };
+    let scored: Vec<(f64, Pose2, f64)> = candidates.map(|(d, pose)| (d, pose, fit(pose))).collect();
+    let best = scored
+        .iter()
+        .map(|&(_, _, s)| s)
+        .fold(f64::NEG_INFINITY, f64::max);
+    scored
+        .iter()
+        .filter(|&&(_, _, s)| s >= best - tie)
+        .min_by(|a, b| a.0.total_cmp(&b.0))
+        .map_or((predicted, 0.0), |&(_, pose, fit)| (pose, fit))
+}
+
+/// Rotation-search scores within this of the best count as equally good.
+const ROTATION_TIE: f64 = 0.01;
+
+/// Translation-search scores within this of the best count as equally good. A return moving
+/// on or off a surface changes the score of a scan of n returns by (0.97 − 0.5) / n, so at
+/// n = 100 this is four returns (history: docs/tuning-history.md#translation-search).
+const TRANSLATION_TIE: f64 = 0.02;
+
+#[cfg(test)]
+mod tests;
