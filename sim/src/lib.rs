@@ -26,6 +26,7 @@ pub mod procedural;
 pub mod raycast;
 pub mod render;
 pub mod robot;
+pub mod seed;
 pub mod shipped;
 pub mod simulator;
 pub mod surfaces;

@@ -8,7 +8,7 @@ use sensors::record::manifest::{
 };
 use sensors::record::reader::{ShardReader, decode};
 use sensors::record::writer::ShardWriter;
-use sensors::record::{TOPIC_GROUND_TRUTH, TOPIC_LIDAR_HEATMAP, TOPIC_ODOMETRY};
+use sensors::record::{TOPIC_GROUND_TRUTH, TOPIC_LIDAR_HEATMAP, TOPIC_ODOMETRY, topic_info};
 use std::collections::BTreeMap;
 use std::io::Write;
 use std::path::{Path, PathBuf};
@@ -147,11 +147,7 @@ pub(super) fn write_corpus(
         .filter(|t| keep.contains(&t.topic.as_str()))
         .cloned()
         .collect();
-    topics.push(TopicRecord {
-        topic: PREDICTED_TOPIC.to_string(),
-        schema: "foxglove.RawImage".to_string(),
-        description: "LiDAR heatmaps predicted by `bindsim predict`".to_string(),
-    });
+    topics.extend(topic_info(PREDICTED_TOPIC).map(TopicRecord::of));
     let out_manifest = Manifest {
         topics,
         complete: shards.len() == manifest.shards.len(),

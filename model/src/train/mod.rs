@@ -369,11 +369,8 @@ fn epochs(
         let bar = epoch_bar(options.progress, epoch_end - step, prefix);
         let mut running = RunningLoss::default();
         while step < epoch_end {
-            let mut rng = ChaCha8Rng::seed_from_u64(sensors::corpus::config::mix(
-                config.seed,
-                step as u64,
-                b"batch",
-            ));
+            let mut rng =
+                ChaCha8Rng::seed_from_u64(sim::seed::mix(config.seed, step as u64, b"batch"));
             let starts = data::sample_starts(train_pool, config.batch, &mut rng);
             let nets = checked(config, &trainable, folder.frozen, &options.out)?;
             let loss = batch_loss(config, &nets, folder.corpus, &starts, device);

@@ -13,6 +13,9 @@ use serde::{Deserialize, Serialize};
 use sim::SimConfig;
 use sim::procedural::Kind;
 
+/// The seed derivation of every random stream (in `sim`, the lowest crate).
+pub use sim::seed::mix;
+
 pub use crate::modality::Modality;
 
 /// Where the sequences' worlds come from.
@@ -355,23 +358,6 @@ pub struct SequencePlan {
     pub sensor_seed: u64,
     /// Clock phase of LiDAR, radar and sonar, nanoseconds in [0, period).
     pub offsets_ns: [i64; 3],
-}
-
-/// A 64-bit hash of (seed, index, tag): SplitMix64's finaliser (Steele, Lea & Flood,
-/// "Fast splittable pseudorandom number generators", OOPSLA 2014) over the three.
-pub fn mix(seed: u64, index: u64, tag: &[u8]) -> u64 {
-    let mut h = seed ^ 0x6A09_E667_F3BC_C908;
-    for &b in tag {
-        h = splitmix(h ^ b as u64);
-    }
-    splitmix(splitmix(h) ^ index)
-}
-
-fn splitmix(mut z: u64) -> u64 {
-    z = z.wrapping_add(0x9E37_79B9_7F4A_7C15);
-    z = (z ^ (z >> 30)).wrapping_mul(0xBF58_476D_1CE4_E5B9);
-    z = (z ^ (z >> 27)).wrapping_mul(0x94D0_49BB_1331_11EB);
-    z ^ (z >> 31)
 }
 
 #[cfg(test)]

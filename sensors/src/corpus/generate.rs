@@ -11,16 +11,13 @@
 //!   present and says whether the corpus is complete.
 
 use super::CorpusError;
-use super::config::{CorpusConfig, Modality, WorldSource};
+use super::config::{CorpusConfig, WorldSource};
 use super::sequence::{Counters, Sensors, write_sequence};
 use crate::record::manifest::{
     MANIFEST_FORMAT, Manifest, ShardRecord, ToolRecord, TopicRecord, read_json, write_json,
 };
 use crate::record::writer::{ShardWriter, hex, partial_path, sha256_file};
-use crate::record::{
-    TOPIC_GROUND_TRUTH, TOPIC_LIDAR_HEATMAP, TOPIC_LIDAR_SCAN, TOPIC_ODOMETRY, TOPIC_PAIRING,
-    TOPIC_RADAR_HEATMAP, TOPIC_SONAR_HEATMAP, TOPIC_TF,
-};
+use crate::record::{Recorded, TOPICS};
 use rayon::prelude::*;
 use sha2::{Digest, Sha256};
 use std::collections::BTreeMap;
@@ -79,66 +76,20 @@ pub fn config_sha256(config: &CorpusConfig) -> String {
     hex(&Sha256::digest(config.to_json().to_string().as_bytes()))
 }
 
-/// The topics a corpus of `config` holds.
+/// The topics a corpus of `config` holds, in manifest order.
 pub fn topics(config: &CorpusConfig) -> Vec<TopicRecord> {
-    let t = |topic: &str, schema: &str, description: &str| TopicRecord {
-        topic: topic.into(),
-        schema: schema.into(),
-        description: description.into(),
-    };
-    let mut out = vec![
-        t(
-            TOPIC_LIDAR_SCAN,
-            "foxglove.LaserScan",
-            "raw UST-20LX scans (1081 beams, ranges in m, inf = no return)",
-        ),
-        t(
-            TOPIC_LIDAR_HEATMAP,
-            "foxglove.RawImage",
-            "LiDAR range-azimuth heatmap on the shared grid (mono8)",
-        ),
-    ];
-    if config.has(Modality::Radar) {
-        out.push(t(
-            TOPIC_RADAR_HEATMAP,
-            "foxglove.RawImage",
-            "IWR1443 range-azimuth heatmap on the shared grid (mono8, dB above noise)",
-        ));
-    }
-    if config.has(Modality::Sonar) {
-        out.push(t(
-            TOPIC_SONAR_HEATMAP,
-            "foxglove.RawImage",
-            "eRTIS energyscape on the shared grid (mono8, dB above noise)",
-        ));
-    }
-    if config.modalities.len() > 1
-        && matches!(config.recording, super::config::Recording::Paired { .. })
-    {
-        out.push(t(
-            TOPIC_PAIRING,
-            "bindsim.Pairing",
-            "per paired sample: capture time and skew of each member frame (JSON)",
-        ));
-    }
-    out.extend([
-        t(
-            TOPIC_GROUND_TRUTH,
-            "foxglove.PoseInFrame",
-            "ground-truth pose of base_link in world at every capture",
-        ),
-        t(
-            TOPIC_ODOMETRY,
-            "foxglove.PoseInFrame",
-            "wheel-odometry pose of base_link in odom at every capture",
-        ),
-        t(
-            TOPIC_TF,
-            "foxglove.FrameTransform",
-            "world->base_link at every capture, base_link->sensors per sequence",
-        ),
-    ]);
-    out
+    let paired = config.modalities.len() > 1
+        && matches!(config.recording, super::config::Recording::Paired { .. });
+    TOPICS
+        .iter()
+        .filter(|t| match t.recorded {
+            Recorded::Always => true,
+            Recorded::With(m) => config.has(m),
+            Recorded::Paired => paired,
+            Recorded::Predicted => false,
+        })
+        .map(TopicRecord::of)
+        .collect()
 }
 
 /// Generates (or resumes) the corpus of `config` in `out`.

@@ -6,10 +6,7 @@ use crate::record::RecordError;
 use crate::record::manifest::{Manifest, ToolRecord, read_json};
 use crate::record::reader::ShardReader;
 use crate::record::writer::sha256_file;
-use crate::record::{
-    TOPIC_LIDAR_HEATMAP, TOPIC_LIDAR_SCAN, TOPIC_PAIRING, TOPIC_PREDICTED_HEATMAP,
-    TOPIC_RADAR_HEATMAP, TOPIC_SONAR_HEATMAP,
-};
+use crate::record::{TOPIC_PAIRING, TOPICS};
 use rayon::prelude::*;
 use serde::Serialize;
 use std::collections::BTreeMap;
@@ -268,16 +265,12 @@ fn verify_shard(
     let counts = reader.topic_counts().map_err(|e| e.to_string())?;
     let schemas = reader.topic_schemas().map_err(|e| e.to_string())?;
     let frames = |m: &str| record.frames.get(m).copied().unwrap_or(0);
-    let expected = [
-        (TOPIC_LIDAR_SCAN, frames("lidar")),
-        (TOPIC_LIDAR_HEATMAP, frames("lidar")),
-        (TOPIC_RADAR_HEATMAP, frames("radar")),
-        (TOPIC_SONAR_HEATMAP, frames("sonar")),
-        (TOPIC_PREDICTED_HEATMAP, frames("predicted")),
-    ];
+    let expected = TOPICS
+        .iter()
+        .filter_map(|t| Some((t.topic, frames(t.frames?))));
     // Only the topics the corpus declares (a predicted corpus carries no raw scans).
     let declared = |topic: &str| manifest.topics.iter().any(|t| t.topic == topic);
-    for (topic, want) in expected.into_iter().filter(|(t, _)| declared(t)) {
+    for (topic, want) in expected.filter(|(t, _)| declared(t)) {
         let got = counts.get(topic).copied().unwrap_or(0);
         if got != want {
             return Err(format!("{got} messages on {topic}, manifest says {want}"));

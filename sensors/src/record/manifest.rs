@@ -69,6 +69,17 @@ pub struct TopicRecord {
     pub description: String,
 }
 
+impl TopicRecord {
+    /// The manifest entry of a topic of [`TOPICS`](super::TOPICS).
+    pub fn of(info: &super::TopicInfo) -> Self {
+        TopicRecord {
+            topic: info.topic.into(),
+            schema: info.schema.into(),
+            description: info.description.into(),
+        }
+    }
+}
+
 /// The tool that wrote a corpus.
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 #[serde(deny_unknown_fields)]

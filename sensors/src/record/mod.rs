@@ -26,7 +26,10 @@
 //! seconds (Unix time), so sequences never overlap in time and a reader ordering by log time
 //! sees them one after another.
 
+use crate::Modality;
+
 pub mod manifest;
+
 pub mod messages;
 pub mod reader;
 pub mod writer;
@@ -54,6 +57,108 @@ pub const TOPIC_GROUND_TRUTH: &str = "/ground_truth/pose";
 pub const TOPIC_ODOMETRY: &str = "/odometry/pose";
 /// Topic of frame transforms.
 pub const TOPIC_TF: &str = "/tf";
+
+/// When a corpus holds a topic.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub enum Recorded {
+    /// Every generated corpus.
+    Always,
+    /// Corpora that record this modality.
+    With(Modality),
+    /// Paired corpora of more than one modality.
+    Paired,
+    /// Only corpora written by `bindsim predict`.
+    Predicted,
+}
+
+/// A topic: its schema, its manifest description, when a corpus holds it, and for a frame
+/// topic the manifest's frame-count key its message count must equal (also the column name of
+/// a heatmap in `inspect --png`).
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub struct TopicInfo {
+    /// The topic name.
+    pub topic: &'static str,
+    /// Its message schema.
+    pub schema: &'static str,
+    /// What the manifest says it holds.
+    pub description: &'static str,
+    /// When a corpus holds it.
+    pub recorded: Recorded,
+    /// Its frame-count key in the manifest, for frame topics.
+    pub frames: Option<&'static str>,
+}
+
+/// Every topic a corpus can hold, in manifest order.
+pub const TOPICS: &[TopicInfo] = &[
+    TopicInfo {
+        topic: TOPIC_LIDAR_SCAN,
+        schema: "foxglove.LaserScan",
+        description: "raw UST-20LX scans (1081 beams, ranges in m, inf = no return)",
+        recorded: Recorded::Always,
+        frames: Some("lidar"),
+    },
+    TopicInfo {
+        topic: TOPIC_LIDAR_HEATMAP,
+        schema: "foxglove.RawImage",
+        description: "LiDAR range-azimuth heatmap on the shared grid (mono8)",
+        recorded: Recorded::Always,
+        frames: Some("lidar"),
+    },
+    TopicInfo {
+        topic: TOPIC_RADAR_HEATMAP,
+        schema: "foxglove.RawImage",
+        description: "IWR1443 range-azimuth heatmap on the shared grid (mono8, dB above noise)",
+        recorded: Recorded::With(Modality::Radar),
+        frames: Some("radar"),
+    },
+    TopicInfo {
+        topic: TOPIC_SONAR_HEATMAP,
+        schema: "foxglove.RawImage",
+        description: "eRTIS energyscape on the shared grid (mono8, dB above noise)",
+        recorded: Recorded::With(Modality::Sonar),
+        frames: Some("sonar"),
+    },
+    TopicInfo {
+        topic: TOPIC_PREDICTED_HEATMAP,
+        schema: "foxglove.RawImage",
+        description: "LiDAR heatmaps predicted by `bindsim predict`",
+        recorded: Recorded::Predicted,
+        frames: Some("predicted"),
+    },
+    TopicInfo {
+        topic: TOPIC_PAIRING,
+        schema: "bindsim.Pairing",
+        description: "per paired sample: capture time and skew of each member frame (JSON)",
+        recorded: Recorded::Paired,
+        frames: None,
+    },
+    TopicInfo {
+        topic: TOPIC_GROUND_TRUTH,
+        schema: "foxglove.PoseInFrame",
+        description: "ground-truth pose of base_link in world at every capture",
+        recorded: Recorded::Always,
+        frames: None,
+    },
+    TopicInfo {
+        topic: TOPIC_ODOMETRY,
+        schema: "foxglove.PoseInFrame",
+        description: "wheel-odometry pose of base_link in odom at every capture",
+        recorded: Recorded::Always,
+        frames: None,
+    },
+    TopicInfo {
+        topic: TOPIC_TF,
+        schema: "foxglove.FrameTransform",
+        description: "world->base_link at every capture, base_link->sensors per sequence",
+        recorded: Recorded::Always,
+        frames: None,
+    },
+];
+
+/// The entry of `topic` in [`TOPICS`].
+pub fn topic_info(topic: &str) -> Option<&'static TopicInfo> {
+    TOPICS.iter().find(|t| t.topic == topic)
+}
 
 /// Log time of `t_ns` into sequence `sequence`, nanoseconds since the Unix epoch.
 pub fn log_time_ns(sequence: u64, t_ns: i64) -> u64 {

@@ -92,7 +92,7 @@ pub fn generate(kind: Kind, seed: u64) -> Result<World, String> {
     // Each attempt draws a fresh layout; a layout that fails its own checks is redrawn, so
     // the result is a pure function of (kind, seed).
     for attempt in 0..64u64 {
-        let mut rng = ChaCha8Rng::seed_from_u64(seed.wrapping_mul(0x9E37_79B9_7F4A_7C15) ^ attempt);
+        let mut rng = ChaCha8Rng::seed_from_u64(crate::seed::procedural_attempt(seed, attempt));
         let world = match kind {
             Kind::Hallway => hallway::generate(&mut rng),
             Kind::Office => office::generate(&mut rng),
