@@ -2,6 +2,7 @@
 //! the typed configuration of the crate it calls.
 
 use clap::{Args, Parser, Subcommand};
+use sim::field::FieldError;
 use std::path::PathBuf;
 
 /// bindsim: simulation-backed dataset generator and closed-loop SLAM testbed for cross-modal
@@ -309,4 +310,64 @@ pub enum BenchCommand {
         #[arg(long, default_value_t = 0)]
         seed: u64,
     },
+}
+
+/// The flag that sets a library field: the command line's one map from the libraries' field
+/// names to its flags, for error messages.
+fn flag_of(field: &str) -> Option<&'static str> {
+    Some(match field {
+        "samples" => "--samples",
+        "shard" => "--shard/--of",
+        "out" => "--out",
+        "preset" => "--preset",
+        "modality" => "--modality",
+        "batch" => "--batch",
+        "steps" => "--steps",
+        "variant" => "--variant",
+        "device" => "--device",
+        "models" => "--model",
+        "sources" => "--sources",
+        "fusion" => "--fusion",
+        _ => return None,
+    })
+}
+
+/// The library setting an error is about, wherever it sits in the chain.
+fn field_error(e: &anyhow::Error) -> Option<&FieldError> {
+    use model::predict::PredictError;
+    use model::train::TrainError;
+    use sensors::corpus::CorpusError;
+    use slam_harness::io::input::InputError;
+    fn of_corpus(c: &CorpusError) -> Option<&FieldError> {
+        match c {
+            CorpusError::Field(f) => Some(f),
+            _ => None,
+        }
+    }
+    e.chain().find_map(|c| {
+        c.downcast_ref::<FieldError>()
+            .or_else(|| of_corpus(c.downcast_ref::<CorpusError>()?))
+            .or_else(|| match c.downcast_ref::<InputError>()? {
+                InputError::Simulate(corpus) => of_corpus(corpus),
+                _ => None,
+            })
+            .or_else(|| match c.downcast_ref::<TrainError>()? {
+                TrainError::Field(f) => Some(f),
+                _ => None,
+            })
+            .or_else(|| match c.downcast_ref::<PredictError>()? {
+                PredictError::Field(f) => Some(f),
+                _ => None,
+            })
+    })
+}
+
+/// An error as one line for a person: the chain of causes, a library field named by the flag
+/// that sets it.
+pub fn worded(e: &anyhow::Error) -> String {
+    let text = format!("{e:#}");
+    match field_error(e).and_then(|f| Some((f, flag_of(&f.field)?))) {
+        Some((f, flag)) => text.replacen(&f.to_string(), &format!("{flag}: {}", f.message), 1),
+        None => text,
+    }
 }

@@ -48,7 +48,7 @@ fn main() -> ExitCode {
     match commands::run(cli) {
         Ok(code) => code,
         Err(e) => {
-            eprintln!("error: {}", format!("{e:#}").replace('\n', " "));
+            eprintln!("error: {}", cli::worded(&e).replace('\n', " "));
             ExitCode::from(2)
         }
     }

@@ -133,7 +133,7 @@ fn write_timeline(
     reference_from_map: Pose2,
     estimate: &[Pose2],
 ) -> anyhow::Result<()> {
-    let max_dt_s = slam_harness::eval::run::MAX_DT_S;
+    let max_dt_ns = slam_harness::eval::run::MAX_DT_NS;
     let mut truth_at = run.ground_truth.as_ref().map(|t| t.poses.iter().peekable());
     for ((scan, sensor), base) in input
         .scans
@@ -141,7 +141,7 @@ fn write_timeline(
         .zip(&run.slam.trajectory.poses)
         .zip(estimate)
     {
-        recording.rec.set_duration_secs("time", scan.t_s);
+        recording.rec.set_duration_secs("time", scan.t_s());
         let world_from_sensor = reference_from_map * sensor.pose;
         recording.log(
             "world/scan",
@@ -157,14 +157,14 @@ fn write_timeline(
         // The truth pose recorded at this scan's time (poses are in time order).
         let truth = truth_at.as_mut().and_then(|it| {
             while let Some(next) = it.peek() {
-                if next.t_s < scan.t_s - max_dt_s {
+                if next.t_ns < scan.t_ns - max_dt_ns {
                     it.next();
                 } else {
                     break;
                 }
             }
             it.peek()
-                .filter(|s| (s.t_s - scan.t_s).abs() <= max_dt_s)
+                .filter(|s| (s.t_ns - scan.t_ns).abs() <= max_dt_ns)
                 .map(|s| s.pose)
         });
         if let Some(truth) = truth {

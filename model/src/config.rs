@@ -3,6 +3,7 @@
 use crate::nets::Architecture;
 use sensors::corpus::config::Modality;
 use serde::{Deserialize, Serialize};
+use sim::field::FieldError;
 
 /// The training stage (paper, "Integration into the LiDAR-BIND Framework").
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize)]
@@ -205,8 +206,8 @@ impl TrainConfig {
         }
     }
 
-    /// Applies one `--variant` name.
-    pub fn apply_variant(&mut self, name: &str) -> Result<(), String> {
+    /// Applies one variant by name ([`VARIANTS`]).
+    pub fn apply_variant(&mut self, name: &str) -> Result<(), FieldError> {
         match name {
             "spatial" => self.architecture = Architecture::Spatial,
             "vit" => self.architecture = Architecture::Vit,
@@ -223,47 +224,47 @@ impl TrainConfig {
             "window-5" => self.window = 5,
             "window-7" => self.window = 7,
             other => {
-                return Err(format!(
-                    "unknown variant \"{other}\" (known: {})",
-                    VARIANTS
-                        .iter()
-                        .map(|(n, _)| *n)
-                        .collect::<Vec<_>>()
-                        .join(", ")
+                let known: Vec<&str> = VARIANTS.iter().map(|(n, _)| *n).collect();
+                return Err(FieldError::new(
+                    "variant",
+                    format!("unknown variant \"{other}\" (known: {})", known.join(", ")),
                 ));
             }
         }
         Ok(())
     }
 
-    /// Checks the combination; the error names the offending option.
-    pub fn validate(&self) -> Result<(), String> {
+    /// Checks the combination; the error names the offending field.
+    pub fn validate(&self) -> Result<(), FieldError> {
         match (self.stage, self.modality) {
             (Stage::Lidar, Some(m)) if m != Modality::Lidar => {
-                return Err("--modality: stage 1 trains on LiDAR only".into());
+                return Err(FieldError::new("modality", "stage 1 trains on LiDAR only"));
             }
             (Stage::Cross | Stage::Temporal | Stage::Baseline, None | Some(Modality::Lidar)) => {
-                return Err(format!(
-                    "--modality radar|sonar is required for {}",
-                    self.stage.name()
+                return Err(FieldError::new(
+                    "modality",
+                    format!("radar or sonar is required for {}", self.stage.name()),
                 ));
             }
             _ => {}
         }
         if self.batch < 2 {
-            return Err("batch: InfoNCE needs at least 2 samples per batch".into());
+            return Err(FieldError::new(
+                "batch",
+                "InfoNCE needs at least 2 samples per batch",
+            ));
         }
         if self.steps == 0 || self.steps_per_epoch == 0 {
-            return Err("steps: must be positive".into());
+            return Err(FieldError::new("steps", "must be positive"));
         }
         if !(self.learning_rate > 0.0 && self.learning_rate.is_finite()) {
-            return Err("learning rate: must be positive".into());
+            return Err(FieldError::new("learning_rate", "must be positive"));
         }
         if !(self.temperature > 0.0 && self.temperature.is_finite()) {
-            return Err("temperature: must be positive".into());
+            return Err(FieldError::new("temperature", "must be positive"));
         }
         if self.window < 2 {
-            return Err("window: must be at least 2".into());
+            return Err(FieldError::new("window", "must be at least 2"));
         }
         Ok(())
     }
@@ -289,7 +290,10 @@ mod tests {
             c.apply_variant(name).expect("listed variants apply");
         }
         assert_eq!(c.window, 7);
-        let err = c.apply_variant("transformer-xl").expect_err("unknown");
+        let err = c
+            .apply_variant("transformer-xl")
+            .expect_err("unknown")
+            .to_string();
         assert!(
             err.contains("transformer-xl") && err.contains("window-7"),
             "{err}"
@@ -299,11 +303,7 @@ mod tests {
     #[test]
     fn stage_and_modality_must_agree() {
         let c = TrainConfig::new(Stage::Cross, None, Scale::Quick, 1);
-        assert!(
-            c.validate()
-                .expect_err("no modality")
-                .contains("--modality")
-        );
+        assert!(c.validate().expect_err("no modality").field == "modality");
         let c = TrainConfig::new(Stage::Lidar, Some(Modality::Sonar), Scale::Quick, 1);
         assert!(c.validate().is_err());
         let c = TrainConfig::new(Stage::Temporal, Some(Modality::Sonar), Scale::Quick, 1);

@@ -15,21 +15,24 @@ pub enum DeviceKind {
 }
 
 impl std::str::FromStr for DeviceKind {
-    type Err = String;
-    fn from_str(s: &str) -> Result<Self, String> {
+    type Err = sim::field::UnknownName;
+
+    fn from_str(s: &str) -> Result<Self, Self::Err> {
         match s {
             "cpu" => Ok(DeviceKind::Cpu),
             "cuda" => Ok(DeviceKind::Cuda),
             "wgpu" => Ok(DeviceKind::Wgpu),
-            other => Err(format!(
-                "unknown device \"{other}\" (known: cpu, cuda, wgpu)"
-            )),
+            other => Err(sim::field::UnknownName {
+                what: "device",
+                name: other.to_string(),
+                known: "known: cpu, cuda, wgpu",
+            }),
         }
     }
 }
 
 /// The inference device for `kind`, or why this build cannot provide it.
-pub fn select(kind: DeviceKind) -> Result<Device, String> {
+pub fn select(kind: DeviceKind) -> Result<Device, sim::field::FieldError> {
     match kind {
         DeviceKind::Cpu => Ok(Device::flex()),
         #[cfg(feature = "cuda")]
@@ -37,11 +40,14 @@ pub fn select(kind: DeviceKind) -> Result<Device, String> {
         #[cfg(feature = "wgpu")]
         DeviceKind::Wgpu => Ok(Device::wgpu(burn::tensor::DeviceKind::DefaultDevice)),
         #[allow(unreachable_patterns)]
-        other => Err(format!(
-            "--device {}: this binary was built without the `{}` feature (rebuild with `cargo build --release --features {}`)",
-            other.name(),
-            other.name(),
-            other.name()
+        other => Err(sim::field::FieldError::new(
+            "device",
+            format!(
+                "{}: this binary was built without the `{}` feature (rebuild with `cargo build --release --features {}`)",
+                other.name(),
+                other.name(),
+                other.name()
+            ),
         )),
     }
 }

@@ -50,29 +50,29 @@ impl Grid {
     }
 
     /// Checks the grid is usable; the error names the bad field.
-    pub fn validate(&self) -> Result<(), String> {
+    pub fn validate(&self) -> Result<(), sim::field::FieldError> {
         if !(8..=1024).contains(&self.azimuth_bins) {
-            return Err(format!(
-                "grid.azimuth_bins must be in 8..=1024, got {}",
-                self.azimuth_bins
+            return Err(sim::field::FieldError::new(
+                "grid.azimuth_bins",
+                format!("must be in 8..=1024, got {}", self.azimuth_bins),
             ));
         }
         if !(8..=1024).contains(&self.range_bins) {
-            return Err(format!(
-                "grid.range_bins must be in 8..=1024, got {}",
-                self.range_bins
+            return Err(sim::field::FieldError::new(
+                "grid.range_bins",
+                format!("must be in 8..=1024, got {}", self.range_bins),
             ));
         }
         if !(self.fov_deg > 0.0 && self.fov_deg <= 360.0) {
-            return Err(format!(
-                "grid.fov_deg must be in (0, 360], got {}",
-                self.fov_deg
+            return Err(sim::field::FieldError::new(
+                "grid.fov_deg",
+                format!("must be in (0, 360], got {}", self.fov_deg),
             ));
         }
         if !(self.range_max_m > 0.0 && self.range_max_m <= 100.0) {
-            return Err(format!(
-                "grid.range_max_m must be in (0, 100], got {}",
-                self.range_max_m
+            return Err(sim::field::FieldError::new(
+                "grid.range_max_m",
+                format!("must be in (0, 100], got {}", self.range_max_m),
             ));
         }
         Ok(())

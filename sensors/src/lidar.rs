@@ -30,6 +30,7 @@ use rand::RngExt;
 use rand_chacha::ChaCha8Rng;
 use rand_distr::StandardNormal;
 use serde::{Deserialize, Serialize};
+use sim::field::FieldError;
 use sim::{Pose2, RayCaster};
 
 /// UST-20LX parameters. Defaults are the datasheet values cited in the module docs.
@@ -335,37 +336,40 @@ impl Lidar {
 
 impl LidarConfig {
     /// Checks the configuration; the error names the bad field.
-    pub fn validate(&self) -> Result<(), String> {
+    pub fn validate(&self) -> Result<(), FieldError> {
         let checks = [
             (
                 self.fov_deg > 0.0 && self.fov_deg <= 360.0,
-                "lidar.fov_deg must be in (0, 360]",
+                "lidar.fov_deg",
+                "must be in (0, 360]",
             ),
             (
                 self.step_deg >= 0.01 && self.step_deg <= 10.0,
-                "lidar.step_deg must be in [0.01, 10]",
+                "lidar.step_deg",
+                "must be in [0.01, 10]",
             ),
             (
                 self.rate_hz > 0.0 && self.rate_hz <= 1000.0,
-                "lidar.rate_hz must be in (0, 1000]",
+                "lidar.rate_hz",
+                "must be in (0, 1000]",
             ),
             (
                 self.range_min_m >= 0.0 && self.range_min_m < self.range_max_m,
-                "lidar.range_min_m must be in [0, range_max_m)",
+                "lidar.range_min_m",
+                "must be in [0, range_max_m)",
             ),
             (
                 self.range_max_m > 0.0 && self.range_max_m <= 200.0,
-                "lidar.range_max_m must be in (0, 200]",
+                "lidar.range_max_m",
+                "must be in (0, 200]",
             ),
             (
                 self.range_sigma_m >= 0.0 && self.range_sigma_m < 1.0,
-                "lidar.range_sigma_m must be in [0, 1)",
+                "lidar.range_sigma_m",
+                "must be in [0, 1)",
             ),
         ];
-        match checks.iter().find(|(ok, _)| !ok) {
-            Some((_, msg)) => Err((*msg).to_string()),
-            None => Ok(()),
-        }
+        FieldError::first_failed(&checks)
     }
 }
 

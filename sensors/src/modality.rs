@@ -39,13 +39,17 @@ impl Modality {
 }
 
 impl std::str::FromStr for Modality {
-    type Err = String;
+    type Err = sim::field::UnknownName;
 
-    fn from_str(s: &str) -> Result<Self, String> {
+    fn from_str(s: &str) -> Result<Self, Self::Err> {
         Modality::ALL
             .into_iter()
             .find(|m| m.name() == s)
-            .ok_or_else(|| format!("unknown modality \"{s}\" (known: lidar, radar, sonar)"))
+            .ok_or_else(|| sim::field::UnknownName {
+                what: "modality",
+                name: s.to_string(),
+                known: "known: lidar, radar, sonar",
+            })
     }
 }
 
@@ -60,6 +64,7 @@ mod tests {
             assert!(m.heatmap_topic().starts_with(&format!("/{}/", m.name())));
         }
         let err = "lidra".parse::<Modality>().expect_err("an error");
-        assert!(err.contains("lidra"), "{err}");
+        assert_eq!(err.name, "lidra");
+        assert!(err.to_string().contains("lidar, radar, sonar"), "{err}");
     }
 }

@@ -18,6 +18,7 @@
 //! ```
 
 pub mod controller;
+pub mod field;
 pub mod geometry;
 pub mod material;
 pub mod odometry;

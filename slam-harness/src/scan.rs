@@ -9,12 +9,19 @@ use sim::Pose2;
 /// One scan: points in the sensor frame at a time, with the odometry pose then (if any).
 #[derive(Debug, Clone, PartialEq)]
 pub struct Scan {
-    /// Time, seconds.
-    pub t_s: f64,
+    /// Time, nanoseconds (since the Unix epoch for corpora and logs).
+    pub t_ns: i64,
     /// Returns, sensor frame, metres.
     pub points: Vec<DVec2>,
-    /// Wheel odometry of the sensor at `t_s` (`odom_from_sensor`), if recorded.
+    /// Wheel odometry of the sensor at `t_ns` (`odom_from_sensor`), if recorded.
     pub odometry: Option<Pose2>,
+}
+
+impl Scan {
+    /// The time in seconds (what the motion model works in).
+    pub fn t_s(&self) -> f64 {
+        self.t_ns as f64 * 1e-9
+    }
 }
 
 /// Points of a raw scan with finite ranges in [`min_m`, `max_m`].

@@ -232,9 +232,7 @@ pub fn train(steps: usize, device_name: &str) -> anyhow::Result<ExitCode> {
     }
     let device = super::train::device(device_name)?;
     let dir = std::env::temp_dir().join(format!("bindsim-bench-train-{}", std::process::id()));
-    let config = corpus::CorpusConfig::preset("quick-paired", 0)
-        .map_err(|e| anyhow::anyhow!(e))?
-        .with_max_samples(500);
+    let config = corpus::CorpusConfig::preset("quick-paired", 0)?.with_max_samples(500);
     let options = GenerateOptions {
         threads: super::threads(None)?,
         shard: None,
@@ -263,7 +261,7 @@ pub fn train(steps: usize, device_name: &str) -> anyhow::Result<ExitCode> {
     for &(name, stage, m, variants) in TRAIN_CASES {
         let mut c = TrainConfig::new(stage, m, Scale::Quick, 0);
         for v in variants {
-            c.apply_variant(v).map_err(|e| anyhow::anyhow!(e))?;
+            c.apply_variant(v)?;
         }
         let rate = model::train::time_steps(&c, &data, steps, &device)?;
         println!(

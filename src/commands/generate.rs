@@ -15,13 +15,12 @@ pub fn config_from(
     config_file: Option<&std::path::Path>,
 ) -> anyhow::Result<CorpusConfig> {
     let mut config = match (preset, world) {
-        (Some(p), None) => CorpusConfig::preset(p, seed).map_err(anyhow::Error::msg)?,
+        (Some(p), None) => CorpusConfig::preset(p, seed)?,
         (None, Some(w)) => CorpusConfig::world(w, seed),
         _ => anyhow::bail!("give exactly one of --preset and --world"),
     };
     if let Some(path) = config_file {
-        config =
-            corpus::config_file::apply_config_file(config, path).map_err(anyhow::Error::msg)?;
+        config = corpus::config_file::apply_config_file(config, path)?;
     }
     Ok(match samples {
         Some(0) => anyhow::bail!("--samples must be at least 1"),

@@ -15,8 +15,8 @@ fn modality(name: &str) -> anyhow::Result<Modality> {
 pub fn device(name: &str) -> anyhow::Result<model::Device> {
     let kind: DeviceKind = name
         .parse()
-        .map_err(|e: String| anyhow::anyhow!("--device: {e}"))?;
-    select(kind).map_err(|e| anyhow::anyhow!(e))
+        .map_err(|e: sim::field::UnknownName| anyhow::anyhow!("--device: {e}"))?;
+    Ok(select(kind)?)
 }
 
 /// The typed configuration of `bindsim train`'s flags.
@@ -40,9 +40,7 @@ pub fn config(args: &TrainArgs) -> anyhow::Result<TrainConfig> {
     let m = args.modality.as_deref().map(modality).transpose()?;
     let mut config = TrainConfig::new(stage, m, scale, args.seed);
     for v in &args.variant {
-        config
-            .apply_variant(v)
-            .map_err(|e| anyhow::anyhow!("--variant: {e}"))?;
+        config.apply_variant(v)?;
     }
     if let Some(n) = args.steps {
         config.steps = n;
@@ -51,7 +49,7 @@ pub fn config(args: &TrainArgs) -> anyhow::Result<TrainConfig> {
     if let Some(n) = args.batch {
         config.batch = n;
     }
-    config.validate().map_err(|e| anyhow::anyhow!(e))?;
+    config.validate()?;
     Ok(config)
 }
 

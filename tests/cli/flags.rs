@@ -66,3 +66,54 @@ fn bad_flags_are_one_line_errors_with_exit_code_2() {
     // clap's own usage errors also exit with 2.
     assert_eq!(run(&["generate", "--out", d]).status.code(), Some(2));
 }
+
+#[test]
+fn a_bad_setting_is_named_by_the_flag_that_sets_it() {
+    let dir = tmp();
+    let d = path_str(dir.path());
+    let shard = [
+        "generate", "--preset", "quick", "--out", d, "--shard", "2", "--of", "2",
+    ];
+    assert_eq!(
+        stderr(&run(&shard)).trim(),
+        "error: --shard/--of: 2 of 2: need 0 <= K < N"
+    );
+    let sources = [
+        "predict",
+        "--model",
+        d,
+        "--data",
+        d,
+        "--out",
+        d,
+        "--sources",
+        "radar,sonar",
+    ];
+    let err = stderr(&run(&sources));
+    assert!(
+        err.starts_with("error: --fusion: several sources need fusion"),
+        "{err}"
+    );
+    let out = run(&["train", "--stage", "2", "--data", d, "--out", d]);
+    let err = stderr(&out);
+    assert!(
+        err.starts_with("error: --modality: radar or sonar is required"),
+        "{err}"
+    );
+    let out = run(&[
+        "train",
+        "--stage",
+        "1",
+        "--data",
+        d,
+        "--out",
+        d,
+        "--variant",
+        "nope",
+    ]);
+    assert!(
+        stderr(&out).starts_with("error: --variant: unknown variant \"nope\""),
+        "{}",
+        stderr(&out)
+    );
+}

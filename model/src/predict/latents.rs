@@ -12,6 +12,7 @@ use crate::nets::{
 use burn::tensor::activation::sigmoid;
 use burn::tensor::{Device, Tensor, TensorData};
 use sensors::Modality;
+use sim::field::FieldError;
 
 /// One source's networks, borrowed from the run that has them.
 pub(super) struct SourceNets<'a> {
@@ -249,19 +250,21 @@ pub(super) fn select_sources<'a>(
             .iter()
             .find_map(|r| latents_of(r, m, temporal))
             .ok_or_else(|| {
-                PredictError::Config(format!(
-                    "no --model run has a {}{} (runs: {})",
+                let what = if temporal {
+                    " temporal module (stage 3)"
+                } else {
+                    " encoder"
+                };
+                let held: Vec<String> = runs
+                    .iter()
+                    .map(|r| format!("{} [{}]", r.dir.display(), r.info.config.stage.name()))
+                    .collect();
+                let message = format!(
+                    "no run has a {}{what} (runs: {})",
                     m.name(),
-                    if temporal {
-                        " temporal module (stage 3)"
-                    } else {
-                        " encoder"
-                    },
-                    runs.iter()
-                        .map(|r| format!("{} [{}]", r.dir.display(), r.info.config.stage.name()))
-                        .collect::<Vec<_>>()
-                        .join(", ")
-                ))
+                    held.join(", ")
+                );
+                PredictError::Field(FieldError::new("models", message))
             })?;
         out.push(SourceNets {
             modality: m,

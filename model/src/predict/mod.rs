@@ -21,6 +21,7 @@ use burn::tensor::Device;
 use latents::{LATENT, SourceNets, decode_heatmaps, encode_frames, select_sources, source_latents};
 use output::{EmbeddingsCsv, check_out, write_corpus};
 use sensors::Modality;
+use sim::field::FieldError;
 use std::collections::BTreeMap;
 use std::path::{Path, PathBuf};
 
@@ -39,6 +40,9 @@ pub enum PredictError {
     /// Options do not fit the models or the corpus.
     #[error("{0}")]
     Config(String),
+    /// A setting is out of range or does not fit the others.
+    #[error(transparent)]
+    Field(#[from] FieldError),
     /// The corpus cannot be read.
     #[error(transparent)]
     Data(#[from] data::DataError),
@@ -120,10 +124,10 @@ fn reference_of(runs: &[Run]) -> Result<(&Run, &Encoder, &Decoder), PredictError
         .iter()
         .find_map(|r| Some((r, r.model.lidar.as_ref()?, r.model.decoder.as_ref()?)))
         .ok_or_else(|| {
-            PredictError::Config(
-                "no --model run holds the LiDAR encoder and decoder (every stage ≥ 1 run does)"
-                    .into(),
-            )
+            PredictError::Field(FieldError::new(
+                "models",
+                "no run holds the LiDAR encoder and decoder (every stage ≥ 1 run does)",
+            ))
         })?;
     if let Some(r) = runs.iter().find(|r| r.info.grid != reference.info.grid) {
         return Err(PredictError::Config(format!(
@@ -138,12 +142,11 @@ fn reference_of(runs: &[Run]) -> Result<(&Run, &Encoder, &Decoder), PredictError
 /// Runs the prediction.
 pub fn predict(options: &PredictOptions) -> Result<PredictReport, PredictError> {
     if options.sources.is_empty() {
-        return Err(PredictError::Config("--sources: name at least one".into()));
+        return Err(FieldError::new("sources", "name at least one").into());
     }
     if options.sources.len() > 1 && !options.fusion {
-        return Err(PredictError::Config(
-            "several --sources need --fusion (or predict one source at a time)".into(),
-        ));
+        let message = "several sources need fusion (or predict one source at a time)";
+        return Err(FieldError::new("fusion", message).into());
     }
     check_out(&options.data, &options.out)?;
     let device = &options.device;

@@ -9,6 +9,7 @@ use sensors::record::manifest::{
 use sensors::record::reader::{ShardReader, decode};
 use sensors::record::writer::ShardWriter;
 use sensors::record::{TOPIC_GROUND_TRUTH, TOPIC_LIDAR_HEATMAP, TOPIC_ODOMETRY, topic_info};
+use sim::field::FieldError;
 use std::collections::BTreeMap;
 use std::io::Write;
 use std::path::{Path, PathBuf};
@@ -62,10 +63,11 @@ pub(super) fn check_out(data: &Path, out: &Path) -> Result<(), PredictError> {
         _ => false,
     };
     if same {
-        return Err(PredictError::Config(format!(
-            "{}: --out is the input corpus; choose a new folder",
+        let message = format!(
+            "{}: is the input corpus; choose a new folder",
             out.display()
-        )));
+        );
+        return Err(FieldError::new("out", message).into());
     }
     let Ok(mut entries) = std::fs::read_dir(out) else {
         return Ok(()); // absent: created later; unreadable: creating files there reports it
@@ -73,10 +75,11 @@ pub(super) fn check_out(data: &Path, out: &Path) -> Result<(), PredictError> {
     let nonempty = entries.next().is_some();
     // embeddings.csv is the first file a prediction writes, so it marks an interrupted one too.
     if nonempty && !out.join(EMBEDDINGS_FILE).exists() {
-        return Err(PredictError::Config(format!(
-            "{}: holds files that bindsim predict did not write; choose a new --out",
+        let message = format!(
+            "{}: holds files that bindsim predict did not write; choose a new folder",
             out.display()
-        )));
+        );
+        return Err(FieldError::new("out", message).into());
     }
     Ok(())
 }

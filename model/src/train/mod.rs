@@ -51,6 +51,9 @@ pub enum TrainError {
     /// Bad configuration or options.
     #[error("{0}")]
     Config(String),
+    /// A setting is out of range or does not fit the others.
+    #[error(transparent)]
+    Field(#[from] sim::field::FieldError),
     /// The stage starts from an earlier stage's run, and none was given ([`TrainOptions::from`]).
     #[error("a run to start from is required: {why}")]
     NeedsFrom {
@@ -183,12 +186,13 @@ fn existing_run(
     }
     let run = checkpoint::load(&options.out, device)?;
     if &run.info.config != config {
-        return Err(TrainError::Config(format!(
-            "{}: holds a run with another configuration ({} vs {}); choose a new --out",
+        let message = format!(
+            "{}: holds a run with another configuration ({} vs {}); choose a new folder",
             manifest.display(),
             run.info.config.stage.name(),
             config.stage.name()
-        )));
+        );
+        return Err(sim::field::FieldError::new("out", message).into());
     }
     Ok(Some(run))
 }
@@ -252,7 +256,7 @@ impl RunFolder<'_> {
 
 /// Trains (or resumes) the run at `options.out`.
 pub fn train(config: &TrainConfig, options: &TrainOptions) -> Result<TrainReport, TrainError> {
-    config.validate().map_err(TrainError::Config)?;
+    config.validate()?;
     let device = options.device.clone().autodiff();
     let resume = existing_run(config, options, &device)?;
     let corpus = stage_corpus(config, &options.data)?;
@@ -459,7 +463,7 @@ pub fn time_steps(
     steps: usize,
     device: &Device,
 ) -> Result<f64, TrainError> {
-    config.validate().map_err(TrainError::Config)?;
+    config.validate()?;
     let device = device.clone().autodiff();
     device.seed(config.seed);
     let [side, _] = corpus.shape();

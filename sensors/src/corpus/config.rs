@@ -13,6 +13,8 @@ use serde::{Deserialize, Serialize};
 use sim::SimConfig;
 use sim::procedural::Kind;
 
+use sim::field::FieldError;
+
 /// The seed derivation of every random stream (in `sim`, the lowest crate).
 pub use sim::seed::mix;
 
@@ -150,7 +152,7 @@ impl CorpusConfig {
     }
 
     /// The named preset with root `seed`.
-    pub fn preset(name: &str, seed: u64) -> Result<Self, String> {
+    pub fn preset(name: &str, seed: u64) -> Result<Self, FieldError> {
         let base = Self::base(name, seed);
         let paired = |modalities: Vec<Modality>, anchor: Modality| CorpusConfig {
             modalities,
@@ -192,13 +194,16 @@ impl CorpusConfig {
                 sequences_per_shard: 1,
                 ..base
             }),
-            other => Err(format!(
-                "unknown preset \"{other}\" (known: {})",
-                PRESETS
-                    .iter()
-                    .map(|(n, _)| *n)
-                    .collect::<Vec<_>>()
-                    .join(", ")
+            other => Err(FieldError::new(
+                "preset",
+                format!(
+                    "unknown preset \"{other}\" (known: {})",
+                    PRESETS
+                        .iter()
+                        .map(|(n, _)| *n)
+                        .collect::<Vec<_>>()
+                        .join(", ")
+                ),
             )),
         }
     }
@@ -234,36 +239,39 @@ impl CorpusConfig {
     }
 
     /// Checks the configuration; the error names the bad field.
-    pub fn validate(&self) -> Result<(), String> {
+    pub fn validate(&self) -> Result<(), FieldError> {
         self.grid.validate()?;
         self.lidar.validate()?;
         self.radar.validate()?;
         self.sonar.validate()?;
         if !self.has(Modality::Lidar) {
-            return Err("every corpus records LiDAR, the binding modality".into());
+            return Err(FieldError::new(
+                "modalities",
+                "every corpus records LiDAR, the binding modality",
+            ));
         }
         if let Recording::Paired { anchor } = self.recording
             && !self.has(anchor)
         {
-            return Err(format!(
-                "the anchor {} is not among the modalities",
-                anchor.name()
+            return Err(FieldError::new(
+                "recording.anchor",
+                format!("{} is not among the modalities", anchor.name()),
             ));
         }
         if self.sequences == 0 {
-            return Err("the corpus has no sequences".into());
+            return Err(FieldError::new("sequences", "must be at least 1"));
         }
         if self.sequences_per_shard == 0 {
-            return Err("sequences_per_shard must be at least 1".into());
+            return Err(FieldError::new("sequences_per_shard", "must be at least 1"));
         }
         if self.samples_per_sequence == Some(0) || self.max_samples == Some(0) {
-            return Err("--samples must be at least 1".into());
+            return Err(FieldError::new("samples", "must be at least 1"));
         }
         if self.val_every == 0 {
-            return Err("val_every must be at least 1".into());
+            return Err(FieldError::new("val_every", "must be at least 1"));
         }
         if self.sim.step_ns <= 0 {
-            return Err("sim.step_ns must be positive".into());
+            return Err(FieldError::new("sim.step_ns", "must be positive"));
         }
         Ok(())
     }

@@ -14,7 +14,51 @@
 
 use super::config::CorpusConfig;
 use serde::Deserialize;
-use std::path::Path;
+use sim::field::FieldError;
+use std::path::{Path, PathBuf};
+
+/// Why a config file cannot be applied; one line naming the file (and line or section).
+#[derive(Debug, thiserror::Error)]
+pub enum ConfigFileError {
+    /// The file cannot be read.
+    #[error("{}: cannot read: {source}", path.display())]
+    Read {
+        /// The file.
+        path: PathBuf,
+        /// Why.
+        #[source]
+        source: std::io::Error,
+    },
+    /// The TOML does not parse, or names an unknown table.
+    #[error("{file}:{line}: {message}")]
+    Syntax {
+        /// The file.
+        file: String,
+        /// 1-based line (0: unknown).
+        line: usize,
+        /// What is wrong.
+        message: String,
+    },
+    /// A table's keys do not fit its settings.
+    #[error("{file}: [{section}]: {message}")]
+    Section {
+        /// The file.
+        file: String,
+        /// The table (`grid`, `lidar`, `sim`).
+        section: &'static str,
+        /// What is wrong.
+        message: String,
+    },
+    /// The settings it gives are out of range.
+    #[error("{file}: {source}")]
+    Invalid {
+        /// The file.
+        file: String,
+        /// Which setting, and why.
+        #[source]
+        source: FieldError,
+    },
+}
 
 #[derive(Deserialize)]
 #[serde(deny_unknown_fields)]
@@ -25,9 +69,14 @@ struct Overrides {
 }
 
 /// Applies the overrides in `path` to `config`; errors name the file, line and field.
-pub fn apply_config_file(config: CorpusConfig, path: &Path) -> Result<CorpusConfig, String> {
-    let text = std::fs::read_to_string(path)
-        .map_err(|e| format!("{}: cannot read: {e}", path.display()))?;
+pub fn apply_config_file(
+    config: CorpusConfig,
+    path: &Path,
+) -> Result<CorpusConfig, ConfigFileError> {
+    let text = std::fs::read_to_string(path).map_err(|source| ConfigFileError::Read {
+        path: path.into(),
+        source,
+    })?;
     apply_config_text(config, &text, &path.display().to_string())
 }
 
@@ -36,7 +85,7 @@ pub fn apply_config_text(
     mut config: CorpusConfig,
     text: &str,
     file: &str,
-) -> Result<CorpusConfig, String> {
+) -> Result<CorpusConfig, ConfigFileError> {
     let at = |e: &toml::de::Error| {
         let line = e
             .span()
@@ -48,7 +97,11 @@ pub fn apply_config_text(
                     + 1
             })
             .unwrap_or(0);
-        format!("{file}:{line}: {}", e.message().trim().replace('\n', " "))
+        ConfigFileError::Syntax {
+            file: file.to_string(),
+            line,
+            message: e.message().trim().replace('\n', " "),
+        }
     };
     let overrides: Overrides = toml::from_str(text).map_err(|e| at(&e))?;
     // Each table is merged over the preset's values: serialise the preset's section, lay the
@@ -56,25 +109,31 @@ pub fn apply_config_text(
     fn merge<T: serde::Serialize + for<'de> Deserialize<'de>>(
         base: &T,
         over: Option<toml::Value>,
-        section: &str,
+        section: &'static str,
         file: &str,
-    ) -> Result<T, String> {
-        let mut merged =
-            toml::Value::try_from(base).map_err(|e| format!("{file}: [{section}]: {e}"))?;
+    ) -> Result<T, ConfigFileError> {
+        let fail = |message: String| ConfigFileError::Section {
+            file: file.to_string(),
+            section,
+            message,
+        };
+        let mut merged = toml::Value::try_from(base).map_err(|e| fail(e.to_string()))?;
         if let Some(over) = over {
             lay_over(&mut merged, over);
         }
-        merged.try_into().map_err(|e: toml::de::Error| {
-            format!(
-                "{file}: [{section}]: {}",
-                e.message().trim().replace('\n', " ")
-            )
-        })
+        merged
+            .try_into()
+            .map_err(|e: toml::de::Error| fail(e.message().trim().replace('\n', " ")))
     }
     config.grid = merge(&config.grid, overrides.grid, "grid", file)?;
     config.lidar = merge(&config.lidar, overrides.lidar, "lidar", file)?;
     config.sim = merge(&config.sim, overrides.sim, "sim", file)?;
-    config.validate().map_err(|e| format!("{file}: {e}"))?;
+    config
+        .validate()
+        .map_err(|source| ConfigFileError::Invalid {
+            file: file.to_string(),
+            source,
+        })?;
     Ok(config)
 }
 
@@ -117,12 +176,18 @@ mod tests {
     fn unknown_and_invalid_fields_are_named() {
         let base = CorpusConfig::preset("quick", 0).expect("known");
         let e = apply_config_text(base.clone(), "[grid]\nazimuth_binz = 96\n", "c.toml")
-            .expect_err("typo");
+            .expect_err("typo")
+            .to_string();
         assert!(e.contains("azimuth_binz"), "{e}");
         let e = apply_config_text(base.clone(), "[grid]\nazimuth_bins = 2\n", "c.toml")
             .expect_err("too few");
-        assert!(e.contains("grid.azimuth_bins"), "{e}");
-        let e = apply_config_text(base, "[gird]\n", "c.toml").expect_err("section typo");
+        assert!(
+            matches!(&e, ConfigFileError::Invalid { source, .. } if source.field == "grid.azimuth_bins"),
+            "{e}"
+        );
+        let e = apply_config_text(base, "[gird]\n", "c.toml")
+            .expect_err("section typo")
+            .to_string();
         assert!(e.starts_with("c.toml:1:") && e.contains("gird"), "{e}");
     }
 }

@@ -20,6 +20,7 @@ use crate::record::writer::{ShardWriter, hex, partial_path, sha256_file};
 use crate::record::{Recorded, TOPICS};
 use rayon::prelude::*;
 use sha2::{Digest, Sha256};
+use sim::field::FieldError;
 use std::collections::BTreeMap;
 use std::path::{Path, PathBuf};
 use std::sync::atomic::Ordering;
@@ -99,13 +100,11 @@ pub fn generate(
     options: &GenerateOptions,
     progress: &(dyn Fn(u64) + Sync),
 ) -> Result<GenerateReport, CorpusError> {
-    config.validate().map_err(CorpusError::Config)?;
+    config.validate()?;
     if let Some((k, n)) = options.shard
         && (n == 0 || k >= n)
     {
-        return Err(CorpusError::Config(format!(
-            "--shard {k} --of {n}: need 0 <= K < N"
-        )));
+        return Err(FieldError::new("shard", format!("{k} of {n}: need 0 <= K < N")).into());
     }
     match &config.worlds {
         WorldSource::Named { world } => {
@@ -200,10 +199,11 @@ fn verified_record(
         return Ok(None);
     };
     if record.config_sha256 != fingerprint {
-        return Err(CorpusError::Mismatch(format!(
-            "{} was made with other arguments; choose another --out or delete the folder",
+        let message = format!(
+            "{} was made with other arguments; choose another folder or delete it",
             record_path.display()
-        )));
+        );
+        return Err(FieldError::new("out", message).into());
     }
     let (sha, bytes) = sha256_file(&shard_path)?;
     Ok((sha == record.sha256 && bytes == record.bytes).then_some(record))

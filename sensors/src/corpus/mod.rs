@@ -21,6 +21,9 @@ pub enum CorpusError {
     /// The configuration or the command line is invalid.
     #[error("{0}")]
     Config(String),
+    /// A setting is out of range or does not fit the others.
+    #[error(transparent)]
+    Field(#[from] sim::field::FieldError),
     /// A world could not be loaded.
     #[error(transparent)]
     World(sim::WorldFileError),

@@ -36,6 +36,7 @@ use glam::DVec2;
 use rand_chacha::ChaCha8Rng;
 use serde::{Deserialize, Serialize};
 use signal::{CHANNELS, Chain, Path, RangeAngleMap};
+use sim::field::FieldError;
 use sim::surfaces::Surfaces;
 use sim::{Pose2, RayCaster};
 
@@ -163,48 +164,53 @@ impl RadarConfig {
     }
 
     /// Checks the configuration; the error names the field.
-    pub fn validate(&self) -> Result<(), String> {
+    pub fn validate(&self) -> Result<(), FieldError> {
         let checks = [
             (
                 self.adc_samples >= 16 && self.adc_samples <= 4096,
-                "radar.adc_samples must be in 16..=4096",
+                "radar.adc_samples",
+                "must be in 16..=4096",
             ),
             (
                 self.range_fft_size >= self.adc_samples && self.range_fft_size <= 16384,
-                "radar.range_fft_size must be in adc_samples..=16384",
+                "radar.range_fft_size",
+                "must be in adc_samples..=16384",
             ),
             (
                 self.angle_fft_size >= CHANNELS && self.angle_fft_size <= 4096,
-                "radar.angle_fft_size must be in 8..=4096",
+                "radar.angle_fft_size",
+                "must be in 8..=4096",
             ),
             (
                 self.sample_rate_hz > 0.0
                     && self.slope_hz_per_s > 0.0
                     && self.start_frequency_hz > 1e9,
-                "radar chirp parameters must be positive",
+                "radar.chirp",
+                "sample rate and slope must be positive, the start frequency above 1 GHz",
             ),
             (
                 self.frame_rate_hz > 0.0 && self.frame_rate_hz <= 1000.0,
-                "radar.frame_rate_hz must be in (0, 1000]",
+                "radar.frame_rate_hz",
+                "must be in (0, 1000]",
             ),
             (
                 self.rays >= 16 && self.rays <= 100_000,
-                "radar.rays must be in 16..=100000",
+                "radar.rays",
+                "must be in 16..=100000",
             ),
             (
                 self.max_range_m > 0.0
                     && self.max_range_m < self.range_bin_m() * self.range_fft_size as f64,
-                "radar.max_range_m must be inside the unambiguous range",
+                "radar.max_range_m",
+                "must be inside the unambiguous range",
             ),
             (
                 self.leakage_db.is_finite(),
-                "radar.leakage_db must be finite",
+                "radar.leakage_db",
+                "must be finite",
             ),
         ];
-        match checks.iter().find(|(ok, _)| !ok) {
-            Some((_, m)) => Err((*m).to_string()),
-            None => Ok(()),
-        }
+        FieldError::first_failed(&checks)
     }
 }
 

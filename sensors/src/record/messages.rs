@@ -157,29 +157,56 @@ pub fn heatmap_image(frame_id: &str, heatmap: &Heatmap, log_time_ns: u64) -> Raw
     }
 }
 
+/// A heatmap image that does not fit the corpus grid.
+#[derive(Debug, Clone, PartialEq, Eq, thiserror::Error)]
+pub enum HeatmapMismatch {
+    /// Not one byte per cell.
+    #[error("heatmap encoding is \"{0}\", expected mono8")]
+    Encoding(String),
+    /// Another shape.
+    #[error("heatmap is {width}x{height} (step {step}), the grid is {grid_width}x{grid_height}")]
+    Shape {
+        /// Image width, pixels.
+        width: u32,
+        /// Image height, pixels.
+        height: u32,
+        /// Bytes per row.
+        step: u32,
+        /// Grid azimuth bins.
+        grid_width: u32,
+        /// Grid range bins.
+        grid_height: u32,
+    },
+    /// Too few or too many bytes.
+    #[error("heatmap holds {bytes} bytes, the grid has {cells} cells")]
+    Bytes {
+        /// Bytes held.
+        bytes: usize,
+        /// Cells of the grid.
+        cells: usize,
+    },
+}
+
 /// The heatmap in a mono8 image, checked against `grid`.
-pub fn heatmap_from(image: &RawImage, grid: &Grid) -> Result<Heatmap, String> {
+pub fn heatmap_from(image: &RawImage, grid: &Grid) -> Result<Heatmap, HeatmapMismatch> {
     if image.encoding != "mono8" {
-        return Err(format!(
-            "heatmap encoding is \"{}\", expected mono8",
-            image.encoding
-        ));
+        return Err(HeatmapMismatch::Encoding(image.encoding.clone()));
     }
     if image.width != grid.azimuth_bins
         || image.height != grid.range_bins
         || image.step != image.width
     {
-        return Err(format!(
-            "heatmap is {}x{} (step {}), the grid is {}x{}",
-            image.width, image.height, image.step, grid.azimuth_bins, grid.range_bins
-        ));
+        return Err(HeatmapMismatch::Shape {
+            width: image.width,
+            height: image.height,
+            step: image.step,
+            grid_width: grid.azimuth_bins,
+            grid_height: grid.range_bins,
+        });
     }
-    Heatmap::from_u8(*grid, &image.data).ok_or_else(|| {
-        format!(
-            "heatmap holds {} bytes, the grid has {} cells",
-            image.data.len(),
-            grid.len()
-        )
+    Heatmap::from_u8(*grid, &image.data).ok_or(HeatmapMismatch::Bytes {
+        bytes: image.data.len(),
+        cells: grid.len(),
     })
 }
 

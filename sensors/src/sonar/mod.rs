@@ -31,6 +31,7 @@ use psf::{Acoustics, PsfTable};
 use rand_chacha::ChaCha8Rng;
 use rand_distr::StandardNormal;
 use serde::{Deserialize, Serialize};
+use sim::field::FieldError;
 use sim::surfaces::Surfaces;
 use sim::{Pose2, RayCaster};
 use std::sync::Arc;
@@ -73,41 +74,45 @@ impl SonarConfig {
     }
 
     /// Checks the configuration; the error names the field.
-    pub fn validate(&self) -> Result<(), String> {
+    pub fn validate(&self) -> Result<(), FieldError> {
         let checks = [
             (
                 self.frame_rate_hz > 0.0 && self.frame_rate_hz <= 30.0,
-                "sonar.frame_rate_hz must be in (0, 30] (the 33.3 ms record)",
+                "sonar.frame_rate_hz",
+                "must be in (0, 30] (the 33.3 ms record)",
             ),
             (
                 self.speed_of_sound_mps > 300.0 && self.speed_of_sound_mps < 400.0,
-                "sonar.speed_of_sound_mps must be in (300, 400)",
+                "sonar.speed_of_sound_mps",
+                "must be in (300, 400)",
             ),
             (
                 self.max_range_m > 0.0 && self.max_range_m <= 5.7,
-                "sonar.max_range_m must be in (0, 5.7]",
+                "sonar.max_range_m",
+                "must be in (0, 5.7]",
             ),
             (
                 (-40.0..=60.0).contains(&self.air.temperature_c),
-                "sonar.air.temperature_c must be in [-40, 60]",
+                "sonar.air.temperature_c",
+                "must be in [-40, 60]",
             ),
             (
                 (0.0..=100.0).contains(&self.air.humidity_pct),
-                "sonar.air.humidity_pct must be in [0, 100]",
+                "sonar.air.humidity_pct",
+                "must be in [0, 100]",
             ),
             (
                 self.air.pressure_kpa > 50.0 && self.air.pressure_kpa < 120.0,
-                "sonar.air.pressure_kpa must be in (50, 120)",
+                "sonar.air.pressure_kpa",
+                "must be in (50, 120)",
             ),
             (
                 self.reference_snr_db.is_finite(),
-                "sonar.reference_snr_db must be finite",
+                "sonar.reference_snr_db",
+                "must be finite",
             ),
         ];
-        match checks.iter().find(|(ok, _)| !ok) {
-            Some((_, m)) => Err((*m).to_string()),
-            None => Ok(()),
-        }
+        FieldError::first_failed(&checks)
     }
 }
 

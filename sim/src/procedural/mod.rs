@@ -57,38 +57,64 @@ impl fmt::Display for Kind {
     }
 }
 
-impl FromStr for Kind {
-    type Err = String;
+/// A procedural world name that does not name a world, or a seed without a layout.
+#[derive(Debug, Clone, PartialEq, Eq, thiserror::Error)]
+pub enum ProceduralError {
+    /// Not `procedural:KIND:SEED`.
+    #[error("\"{0}\": expected procedural:KIND:SEED, e.g. procedural:office:7")]
+    Form(String),
+    /// An unknown kind.
+    #[error("unknown procedural kind \"{0}\" (hallway, office, residential)")]
+    Kind(String),
+    /// A seed that is not a `u64`.
+    #[error("\"{name}\": the seed \"{seed}\" is not a non-negative integer")]
+    Seed {
+        /// The whole name.
+        name: String,
+        /// The seed part.
+        seed: String,
+    },
+    /// No valid layout in 64 attempts (no tested seed).
+    #[error("procedural:{kind}:{seed}: no valid layout in 64 attempts")]
+    NoLayout {
+        /// The kind.
+        kind: Kind,
+        /// The seed.
+        seed: u64,
+    },
+}
 
-    fn from_str(s: &str) -> Result<Self, String> {
+impl FromStr for Kind {
+    type Err = ProceduralError;
+
+    fn from_str(s: &str) -> Result<Self, ProceduralError> {
         Kind::ALL
             .into_iter()
             .find(|k| k.name() == s)
-            .ok_or_else(|| {
-                format!("unknown procedural kind \"{s}\" (hallway, office, residential)")
-            })
+            .ok_or_else(|| ProceduralError::Kind(s.to_string()))
     }
 }
 
 /// Parses `procedural:KIND:SEED`; `None` if `name` is not of that form.
-pub fn parse_name(name: &str) -> Option<Result<(Kind, u64), String>> {
+pub fn parse_name(name: &str) -> Option<Result<(Kind, u64), ProceduralError>> {
     let rest = name.strip_prefix("procedural:")?;
     let Some((kind, seed)) = rest.split_once(':') else {
-        return Some(Err(format!(
-            "\"{name}\": expected procedural:KIND:SEED, e.g. procedural:office:7"
-        )));
+        return Some(Err(ProceduralError::Form(name.to_string())));
     };
     Some(kind.parse::<Kind>().and_then(|k| {
         seed.parse::<u64>()
             .map(|s| (k, s))
-            .map_err(|_| format!("\"{name}\": the seed \"{seed}\" is not a non-negative integer"))
+            .map_err(|_| ProceduralError::Seed {
+                name: name.to_string(),
+                seed: seed.to_string(),
+            })
     }))
 }
 
 /// Generates the world `procedural:KIND:SEED`.
 ///
 /// Fails only if no valid layout turns up in 64 attempts, which no tested seed does.
-pub fn generate(kind: Kind, seed: u64) -> Result<World, String> {
+pub fn generate(kind: Kind, seed: u64) -> Result<World, ProceduralError> {
     // Each attempt draws a fresh layout; a layout that fails its own checks is redrawn, so
     // the result is a pure function of (kind, seed).
     for attempt in 0..64u64 {
@@ -105,9 +131,7 @@ pub fn generate(kind: Kind, seed: u64) -> Result<World, String> {
             return Ok(world);
         }
     }
-    Err(format!(
-        "procedural:{kind}:{seed}: no valid layout in 64 attempts"
-    ))
+    Err(ProceduralError::NoLayout { kind, seed })
 }
 
 /// Moves the robot's start `fraction` (0–1) of the way along its waypoint route, heading

@@ -96,8 +96,8 @@ pub fn load_world(spec: &str) -> Result<World, WorldFileError> {
         return result;
     }
     if let Some(parsed) = crate::procedural::parse_name(spec) {
-        let (kind, seed) = parsed.map_err(|m| fail("(name)", m))?;
-        return crate::procedural::generate(kind, seed).map_err(|m| fail("(name)", m));
+        let (kind, seed) = parsed.map_err(|e| fail("(name)", e.to_string()))?;
+        return crate::procedural::generate(kind, seed).map_err(|e| fail("(name)", e.to_string()));
     }
     let path = Path::new(spec);
     if !path.exists() {

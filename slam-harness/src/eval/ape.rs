@@ -1,7 +1,7 @@
 //! Absolute and relative pose error, with the evo tool's conventions.
 //!
 //! - Association: each estimated pose is paired with the reference pose nearest in time, if
-//!   within `max_dt_s` (evo's `--t_max_diff`, default 0.01 s); a reference pose is used once.
+//!   within `max_dt_ns` (evo's `--t_max_diff`, default 0.01 s); a reference pose is used once.
 //! - Alignment: the SE(2) case of Umeyama, "Least-squares estimation of transformation
 //!   parameters between two point patterns", IEEE T-PAMI 13(4), 1991 (no scale): the rotation
 //!   angle is atan2 of the cross-covariance's antisymmetric and symmetric parts.
@@ -64,25 +64,23 @@ impl Stats {
     }
 }
 
-/// Pairs of (estimate, reference) poses close in time.
+/// Pairs of (estimate, reference) poses at most `max_dt_ns` apart in time: each estimate pose
+/// with its nearest reference pose, each reference pose used once (by its nearest estimate).
 pub fn associate(
     estimate: &Trajectory,
     reference: &Trajectory,
-    max_dt_s: f64,
+    max_dt_ns: i64,
 ) -> Vec<(Stamped, Stamped)> {
     let refs = &reference.poses;
-    let mut best: Vec<Option<(f64, usize)>> = vec![None; refs.len()];
+    let mut best: Vec<Option<(i64, usize)>> = vec![None; refs.len()];
     for (i, e) in estimate.poses.iter().enumerate() {
-        let k = refs.partition_point(|r| r.t_s < e.t_s);
+        let k = refs.partition_point(|r| r.t_ns < e.t_ns);
         let candidates = [k.checked_sub(1), (k < refs.len()).then_some(k)];
-        let nearest = candidates.into_iter().flatten().min_by(|&a, &b| {
-            (refs[a].t_s - e.t_s)
-                .abs()
-                .total_cmp(&(refs[b].t_s - e.t_s).abs())
-        });
+        let dt = |j: usize| (refs[j].t_ns - e.t_ns).abs();
+        let nearest = candidates.into_iter().flatten().min_by_key(|&j| dt(j));
         if let Some(j) = nearest {
-            let dt = (refs[j].t_s - e.t_s).abs();
-            if dt <= max_dt_s && best[j].is_none_or(|(d, _)| dt < d) {
+            let dt = dt(j);
+            if dt <= max_dt_ns && best[j].is_none_or(|(d, _)| dt < d) {
                 best[j] = Some((dt, i));
             }
         }
@@ -92,7 +90,7 @@ pub fn associate(
         .enumerate()
         .filter_map(|(j, b)| b.map(|(_, i)| (estimate.poses[i], refs[j])))
         .collect();
-    pairs.sort_by(|a, b| a.0.t_s.total_cmp(&b.0.t_s));
+    pairs.sort_by_key(|p| p.0.t_ns);
     pairs
 }
 
@@ -165,8 +163,8 @@ pub struct Ape {
 }
 
 /// APE with (`align`) or without SE(2) alignment.
-pub fn ape(estimate: &Trajectory, reference: &Trajectory, max_dt_s: f64, align: bool) -> Ape {
-    let pairs = associate(estimate, reference, max_dt_s);
+pub fn ape(estimate: &Trajectory, reference: &Trajectory, max_dt_ns: i64, align: bool) -> Ape {
+    let pairs = associate(estimate, reference, max_dt_ns);
     let alignment = if align {
         umeyama_se2(&pairs)
     } else {
@@ -220,8 +218,8 @@ impl Serialize for Rpe {
 }
 
 /// RPE by distance (module docs).
-pub fn rpe(estimate: &Trajectory, reference: &Trajectory, max_dt_s: f64, delta_m: f64) -> Rpe {
-    let pairs = associate(estimate, reference, max_dt_s);
+pub fn rpe(estimate: &Trajectory, reference: &Trajectory, max_dt_ns: i64, delta_m: f64) -> Rpe {
+    let pairs = associate(estimate, reference, max_dt_ns);
     let mut trans = Vec::new();
     let mut rot = Vec::new();
     let mut i = 0;
@@ -257,13 +255,16 @@ pub fn rpe(estimate: &Trajectory, reference: &Trajectory, max_dt_s: f64, delta_m
 mod tests {
     use super::*;
 
+    /// 10 ms, nanoseconds.
+    const MS_10: i64 = 10_000_000;
+
     fn wiggle(n: usize) -> Trajectory {
         Trajectory {
             poses: (0..n)
                 .map(|i| {
                     let s = i as f64 * 0.1;
                     Stamped {
-                        t_s: s,
+                        t_ns: i as i64 * 100_000_000,
                         pose: Pose2::new(s.cos() * 3.0 + s, (2.0 * s).sin(), 0.3 * s),
                     }
                 })
@@ -274,7 +275,7 @@ mod tests {
     #[test]
     fn ape_of_identical_trajectories_is_zero() {
         let t = wiggle(200);
-        let a = ape(&t, &t, 0.01, true);
+        let a = ape(&t, &t, MS_10, true);
         assert_eq!(a.pairs, 200);
         assert!(a.stats.rmse < 1e-12 && a.stats.max < 1e-12);
     }
@@ -288,12 +289,12 @@ mod tests {
                 .poses
                 .iter()
                 .map(|s| Stamped {
-                    t_s: s.t_s + 0.002,
+                    t_ns: s.t_ns + 2_000_000,
                     pose: moved * s.pose,
                 })
                 .collect(),
         };
-        let aligned = ape(&estimate, &reference, 0.01, true);
+        let aligned = ape(&estimate, &reference, MS_10, true);
         assert!(aligned.stats.rmse < 1e-9, "{:?}", aligned.stats);
         let recovered = aligned.alignment * moved;
         assert!(recovered.translation().length() < 1e-9 && recovered.theta_rad.abs() < 1e-12);
@@ -303,12 +304,12 @@ mod tests {
                 .poses
                 .iter()
                 .map(|s| Stamped {
-                    t_s: s.t_s,
+                    t_ns: s.t_ns,
                     pose: Pose2::new(s.pose.x_m + 0.3, s.pose.y_m - 0.4, s.pose.theta_rad),
                 })
                 .collect(),
         };
-        let raw = ape(&shifted, &reference, 0.01, false);
+        let raw = ape(&shifted, &reference, MS_10, false);
         assert!((raw.stats.mean - 0.5).abs() < 1e-12 && (raw.stats.std).abs() < 1e-12);
     }
 
@@ -325,10 +326,10 @@ mod tests {
         let a = wiggle(10);
         let mut b = wiggle(10);
         for p in &mut b.poses {
-            p.t_s += 0.02;
+            p.t_ns += 20_000_000;
         }
-        assert!(associate(&a, &b, 0.01).is_empty());
-        assert_eq!(associate(&a, &b, 0.03).len(), 10);
+        assert!(associate(&a, &b, 10_000_000).is_empty());
+        assert_eq!(associate(&a, &b, 30_000_000).len(), 10);
     }
 
     #[test]
@@ -337,7 +338,7 @@ mod tests {
         let reference = Trajectory {
             poses: (0..101)
                 .map(|i| Stamped {
-                    t_s: i as f64,
+                    t_ns: i * 1_000_000_000,
                     pose: Pose2::new(i as f64 * 0.1, 0.0, 0.0),
                 })
                 .collect(),
@@ -345,12 +346,12 @@ mod tests {
         let estimate = Trajectory {
             poses: (0..101)
                 .map(|i| Stamped {
-                    t_s: i as f64,
+                    t_ns: i * 1_000_000_000,
                     pose: Pose2::new(i as f64 * 0.101, 0.0, 0.0),
                 })
                 .collect(),
         };
-        let r = rpe(&estimate, &reference, 0.01, 1.0);
+        let r = rpe(&estimate, &reference, MS_10, 1.0);
         assert_eq!(r.translation.count, 10);
         assert!(
             (r.translation.mean - 0.01).abs() < 1e-9,

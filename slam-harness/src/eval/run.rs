@@ -12,8 +12,9 @@ use sim::Pose2;
 use std::path::Path;
 use std::time::Instant;
 
-/// Pose pairs further apart in time than this are not associated, seconds (evo's default).
-pub const MAX_DT_S: f64 = 0.01;
+/// Pose pairs further apart in time than this are not associated, nanoseconds (evo's default
+/// of 0.01 s).
+pub const MAX_DT_NS: i64 = 10_000_000;
 
 /// What a run measured.
 #[derive(Debug, Clone, Serialize)]
@@ -73,7 +74,7 @@ fn to_base(t: &Trajectory, robot_from_sensor: Option<Pose2>) -> Trajectory {
                     .poses
                     .iter()
                     .map(|s| Stamped {
-                        t_s: s.t_s,
+                        t_ns: s.t_ns,
                         pose: s.pose * sensor_from_robot,
                     })
                     .collect(),
@@ -105,14 +106,14 @@ pub fn run(input: &Input, options: SlamOptions, label: &str, source: &str) -> Ru
         .map(|o| to_base(o, input.robot_from_sensor));
     let ape_est = ground_truth
         .as_ref()
-        .map(|g| ape(&estimate, g, MAX_DT_S, true));
+        .map(|g| ape(&estimate, g, MAX_DT_NS, true));
     let ape_odom = match (&odometry, &ground_truth) {
-        (Some(o), Some(g)) => Some(ape(o, g, MAX_DT_S, true)),
+        (Some(o), Some(g)) => Some(ape(o, g, MAX_DT_NS, true)),
         _ => None,
     };
     let rpe_est = ground_truth
         .as_ref()
-        .map(|g| rpe(&estimate, g, MAX_DT_S, 1.0));
+        .map(|g| rpe(&estimate, g, MAX_DT_NS, 1.0));
 
     let mut notes = input.notes.clone();
     let (reference_map, map_alignment) = match (&input.world, &input.ground_truth, &ape_est) {

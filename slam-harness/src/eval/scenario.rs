@@ -106,11 +106,11 @@ pub fn parse_scenario(text: &str, path: &Path) -> Result<Scenario, ScenarioError
     let source: Source = spec
         .source
         .parse()
-        .map_err(|m| err(line_of(text, "source"), m))?;
+        .map_err(|e: sim::field::UnknownName| err(line_of(text, "source"), e.to_string()))?;
     let odometry: OdometryMode = spec
         .odometry
         .parse()
-        .map_err(|m| err(line_of(text, "odometry"), m))?;
+        .map_err(|e: sim::field::UnknownName| err(line_of(text, "odometry"), e.to_string()))?;
     let t = &spec.thresholds;
     if !(t.ape_rmse_max_m.is_finite() && t.ape_rmse_max_m > 0.0) {
         return Err(err(

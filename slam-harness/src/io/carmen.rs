@@ -16,7 +16,7 @@
 //! files print them with `%g`), the scans are re-timed evenly and a note says so. Returns at
 //! or beyond the maximum range (81.91 m in SICK logs) are no-returns.
 
-use crate::io::trajectory::{Stamped, Trajectory};
+use crate::io::trajectory::{Stamped, Trajectory, parse_seconds_ns};
 use crate::scan::Scan;
 use glam::DVec2;
 use sim::Pose2;
@@ -84,6 +84,21 @@ impl Fields<'_> {
             })
     }
 
+    /// A time field in seconds, as nanoseconds (exact to the nanosecond).
+    fn time_ns(&mut self, what: &str) -> Result<i64, CarmenError> {
+        let raw = *self
+            .items
+            .get(self.at)
+            .ok_or_else(|| self.err(format!("{} ends before its {what}", self.items[0])))?;
+        self.at += 1;
+        parse_seconds_ns(raw).ok_or_else(|| {
+            self.err(format!(
+                "{} {what} \"{raw}\" is not a finite time in seconds",
+                self.items[0]
+            ))
+        })
+    }
+
     fn count(&mut self, what: &str) -> Result<usize, CarmenError> {
         let v = self.f64(what)?;
         if v < 0.0 || v.fract() != 0.0 || v > 100_000.0 {
@@ -149,8 +164,8 @@ pub fn parse_carmen(text: &str, file: &str) -> Result<CarmenLog, CarmenError> {
             "ODOM" => {
                 let pose = Pose2::new(f.f64("x")?, f.f64("y")?, f.f64("theta")?);
                 f.skip(3);
-                let t = f.f64("ipc_timestamp")?;
-                log.odometry.poses.push(Stamped { t_s: t, pose });
+                let t_ns = f.time_ns("ipc_timestamp")?;
+                log.odometry.poses.push(Stamped { t_ns, pose });
                 None
             }
             _ => None,
@@ -166,11 +181,16 @@ pub fn parse_carmen(text: &str, file: &str) -> Result<CarmenLog, CarmenError> {
             message: "no FLASER or ROBOTLASER1 scans".into(),
         });
     }
-    let ordered = log.scans.windows(2).all(|w| w[1].t_s > w[0].t_s);
+    let ordered = log.scans.windows(2).all(|w| w[1].t_ns > w[0].t_ns);
     if !ordered {
         retime(&mut log, &mut scan_odometry, file);
     }
-    if log.odometry.poses.is_empty() || !log.odometry.poses.windows(2).all(|w| w[1].t_s >= w[0].t_s)
+    if log.odometry.poses.is_empty()
+        || !log
+            .odometry
+            .poses
+            .windows(2)
+            .all(|w| w[1].t_ns >= w[0].t_ns)
     {
         log.odometry.poses = scan_odometry;
     }
@@ -204,7 +224,7 @@ impl LaserParams {
 
 /// One laser line: its time, beams, the log's pose estimate and the odometry pose.
 struct LaserLine {
-    t_s: f64,
+    t_ns: i64,
     start_rad: f64,
     step_rad: f64,
     ranges: Vec<f64>,
@@ -227,7 +247,7 @@ fn flaser(f: &mut Fields<'_>, params: &LaserParams) -> Result<LaserLine, CarmenE
     }
     let pose = Pose2::new(f.f64("x")?, f.f64("y")?, f.f64("theta")?);
     let odometry = Pose2::new(f.f64("odom_x")?, f.f64("odom_y")?, f.f64("odom_theta")?);
-    let t_s = f.f64("ipc_timestamp")?;
+    let t_ns = f.time_ns("ipc_timestamp")?;
     let fov = params.fov_deg.unwrap_or(180.0).to_radians();
     let step_rad = match params.resolution_deg {
         Some(r) => r.to_radians(),
@@ -235,7 +255,7 @@ fn flaser(f: &mut Fields<'_>, params: &LaserParams) -> Result<LaserLine, CarmenE
         None => fov / n as f64,
     };
     Ok(LaserLine {
-        t_s,
+        t_ns,
         start_rad: -0.5 * fov,
         step_rad,
         ranges,
@@ -272,9 +292,9 @@ fn robotlaser1(f: &mut Fields<'_>) -> Result<LaserLine, CarmenError> {
         f.f64("robot_pose_theta")?,
     );
     f.skip(5);
-    let t_s = f.f64("ipc_timestamp")?;
+    let t_ns = f.time_ns("ipc_timestamp")?;
     Ok(LaserLine {
-        t_s,
+        t_ns,
         start_rad,
         step_rad,
         ranges,
@@ -287,16 +307,17 @@ fn robotlaser1(f: &mut Fields<'_>) -> Result<LaserLine, CarmenError> {
 /// Coarse timestamps (scan times that do not increase): keeps the order and spaces the scans
 /// evenly over the logged span; the separate odometry lines are dropped for the scans' own.
 fn retime(log: &mut CarmenLog, scan_odometry: &mut [Stamped], file: &str) {
-    let (t0, t1) = (log.scans[0].t_s, log.scans[log.scans.len() - 1].t_s);
-    let dt = ((t1 - t0) / (log.scans.len() - 1).max(1) as f64).max(0.1);
+    let (t0, t1) = (log.scans[0].t_ns, log.scans[log.scans.len() - 1].t_ns);
+    let dt = ((t1 - t0) as f64 * 1e-9 / (log.scans.len() - 1).max(1) as f64).max(0.1);
+    let at = |k: usize| t0 + (k as f64 * dt * 1e9).round() as i64;
     for (k, s) in log.scans.iter_mut().enumerate() {
-        s.t_s = t0 + k as f64 * dt;
+        s.t_ns = at(k);
     }
     for (k, s) in log.scan_poses.poses.iter_mut().enumerate() {
-        s.t_s = t0 + k as f64 * dt;
+        s.t_ns = at(k);
     }
     for (k, s) in scan_odometry.iter_mut().enumerate() {
-        s.t_s = t0 + k as f64 * dt;
+        s.t_ns = at(k);
     }
     log.odometry.poses.clear();
     log.notes.push(format!(
@@ -315,18 +336,18 @@ fn push_scan(log: &mut CarmenLog, scan_odometry: &mut Vec<Stamped>, laser: &Lase
         .filter(|(_, r)| **r > 0.01 && **r < laser.max_range_m * 0.999)
         .map(|(k, &r)| DVec2::from_angle(laser.start_rad + k as f64 * laser.step_rad) * r)
         .collect();
-    let t_s = laser.t_s;
+    let t_ns = laser.t_ns;
     log.scans.push(Scan {
-        t_s,
+        t_ns,
         points,
         odometry: Some(laser.odometry),
     });
     log.scan_poses.poses.push(Stamped {
-        t_s,
+        t_ns,
         pose: laser.pose,
     });
     scan_odometry.push(Stamped {
-        t_s,
+        t_ns,
         pose: laser.odometry,
     });
 }
@@ -349,7 +370,7 @@ mod tests {
         assert!((s.points[0] - DVec2::new(0.0, -2.0)).length() < 1e-9);
         assert!((s.points[180] - DVec2::new(2.0, 0.0)).length() < 1e-9);
         assert!((s.points[360] - DVec2::new(0.0, 2.0)).length() < 1e-9);
-        assert_eq!(log.scans[0].t_s, 100.25);
+        assert_eq!(log.scans[0].t_ns, 100_250_000_000);
         assert_eq!(log.scan_poses.poses[0].pose, Pose2::new(1.0, 2.0, 0.5));
     }
 
@@ -412,7 +433,7 @@ mod tests {
             let most = log.scans.iter().map(|s| s.points.len()).max().unwrap_or(0);
             assert!(most <= beams && most > beams / 2, "{file}: {most} returns");
             assert!(
-                log.scans.windows(2).all(|w| w[1].t_s > w[0].t_s),
+                log.scans.windows(2).all(|w| w[1].t_ns > w[0].t_ns),
                 "{file}: times"
             );
         }

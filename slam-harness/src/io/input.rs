@@ -29,18 +29,20 @@ pub enum Source {
 }
 
 impl std::str::FromStr for Source {
-    type Err = String;
+    type Err = sim::field::UnknownName;
 
-    fn from_str(s: &str) -> Result<Self, String> {
+    fn from_str(s: &str) -> Result<Self, Self::Err> {
         match s {
             "lidar" => Ok(Source::Lidar),
             "lidar-heatmap" => Ok(Source::LidarHeatmap),
             "radar" => Ok(Source::Radar),
             "sonar" => Ok(Source::Sonar),
             t if t.starts_with('/') => Ok(Source::Topic(t.to_string())),
-            other => Err(format!(
-                "unknown source \"{other}\" (lidar, lidar-heatmap, radar, sonar, or a heatmap topic such as /predicted/heatmap)"
-            )),
+            other => Err(sim::field::UnknownName {
+                what: "source",
+                name: other.to_string(),
+                known: "lidar, lidar-heatmap, radar, sonar, or a heatmap topic such as /predicted/heatmap",
+            }),
         }
     }
 }
@@ -107,9 +109,25 @@ pub enum InputError {
         /// The source asked for.
         asked: String,
     },
-    /// Anything else, already worded.
-    #[error("{0}")]
-    Other(String),
+    /// A corpus whose manifest's configuration does not parse.
+    #[error("{}: the manifest's config does not parse: {source}", dir.display())]
+    ManifestConfig {
+        /// The corpus.
+        dir: PathBuf,
+        /// Why.
+        #[source]
+        source: serde_json::Error,
+    },
+    /// A corpus sequence without a message of the source's topic.
+    #[error("{}: sequence {sequence} has no {topic} messages", dir.display())]
+    NoScans {
+        /// The corpus.
+        dir: PathBuf,
+        /// The sequence.
+        sequence: u64,
+        /// The topic.
+        topic: String,
+    },
 }
 
 /// What to run the SLAM on.
@@ -188,12 +206,13 @@ pub struct Input {
 pub fn load_corpus(dir: &Path, sequence: u64, source: &Source) -> Result<Input, InputError> {
     let corpus = CorpusReader::open(dir)?;
     let manifest = corpus.manifest();
-    let config: CorpusConfig = serde_json::from_value(manifest.config.clone()).map_err(|e| {
-        InputError::Other(format!(
-            "{}: the manifest's config does not parse: {e}",
-            dir.display()
-        ))
-    })?;
+    let config: CorpusConfig =
+        serde_json::from_value(manifest.config.clone()).map_err(|source| {
+            InputError::ManifestConfig {
+                dir: dir.into(),
+                source,
+            }
+        })?;
     let found = corpus.sequence(sequence)?;
     let topic = source.topic();
     corpus.require_topic(&topic)?;
@@ -202,7 +221,6 @@ pub fn load_corpus(dir: &Path, sequence: u64, source: &Source) -> Result<Input, 
     let mut odom: BTreeMap<u64, Pose2> = BTreeMap::new();
     let mut scans = Vec::new();
     corpus.for_each_message(found, |path, msg| {
-        let t_s = msg.log_time_ns as f64 * 1e-9;
         if msg.topic == TOPIC_GROUND_TRUTH || msg.topic == TOPIC_ODOMETRY {
             let p: PoseInFrame = decode(path, &msg)?;
             if let Some(pose) = &p.pose {
@@ -225,7 +243,7 @@ pub fn load_corpus(dir: &Path, sequence: u64, source: &Source) -> Result<Input, 
             } else {
                 points_of_heatmap(&corpus.heatmap(path, &msg)?, HEATMAP_THRESHOLD)
             };
-            scans.push((msg.log_time_ns, t_s, points));
+            scans.push((msg.log_time_ns, points));
         }
         Ok::<(), InputError>(())
     })?;
@@ -233,26 +251,29 @@ pub fn load_corpus(dir: &Path, sequence: u64, source: &Source) -> Result<Input, 
     let mut od = Trajectory::default();
     let scans = scans
         .into_iter()
-        .map(|(ns, t_s, points)| {
+        .map(|(ns, points)| {
+            // Log times are below 2^63 ns (the year 2262).
+            let t_ns = ns as i64;
             if let Some(p) = truth.get(&ns) {
-                gt.poses.push(Stamped { t_s, pose: *p });
+                gt.poses.push(Stamped { t_ns, pose: *p });
             }
             let odometry = odom.get(&ns).copied();
             if let Some(p) = odometry {
-                od.poses.push(Stamped { t_s, pose: p });
+                od.poses.push(Stamped { t_ns, pose: p });
             }
             Scan {
-                t_s,
+                t_ns,
                 points,
                 odometry,
             }
         })
         .collect::<Vec<_>>();
     if scans.is_empty() {
-        return Err(InputError::Other(format!(
-            "{}: sequence {sequence} has no {topic} messages",
-            dir.display()
-        )));
+        return Err(InputError::NoScans {
+            dir: dir.into(),
+            sequence,
+            topic,
+        });
     }
     Ok(Input {
         scans,
@@ -287,7 +308,7 @@ pub fn load_carmen(path: &Path, reference: &Reference) -> Result<Input, InputErr
         poses: log
             .scans
             .iter()
-            .filter_map(|s| s.odometry.map(|pose| Stamped { t_s: s.t_s, pose }))
+            .filter_map(|s| s.odometry.map(|pose| Stamped { t_ns: s.t_ns, pose }))
             .collect(),
     };
     Ok(Input {

@@ -11,10 +11,54 @@ use std::path::Path;
 /// A pose at a time.
 #[derive(Debug, Clone, Copy, PartialEq)]
 pub struct Stamped {
-    /// Time, seconds.
-    pub t_s: f64,
+    /// Time, nanoseconds (since the Unix epoch for corpora and logs).
+    pub t_ns: i64,
     /// The pose.
     pub pose: Pose2,
+}
+
+impl Stamped {
+    /// The time in seconds.
+    pub fn t_s(&self) -> f64 {
+        self.t_ns as f64 * 1e-9
+    }
+}
+
+/// `t_ns` as decimal seconds with all nine digits (the TUM time column).
+pub fn seconds_text(t_ns: i64) -> String {
+    let sign = if t_ns < 0 { "-" } else { "" };
+    let abs = t_ns.unsigned_abs();
+    format!("{sign}{}.{:09}", abs / 1_000_000_000, abs % 1_000_000_000)
+}
+
+/// Decimal seconds (`1305031102.175304`, `-0.5`, `12`) as nanoseconds, exactly to the
+/// nanosecond (further digits rounded); other forms (`1.3e9`) through `f64`. `None` if not a
+/// finite number or out of range.
+pub fn parse_seconds_ns(text: &str) -> Option<i64> {
+    let (negative, digits) = match text.strip_prefix('-') {
+        Some(rest) => (true, rest),
+        None => (false, text.strip_prefix('+').unwrap_or(text)),
+    };
+    let (int, frac) = digits.split_once('.').unwrap_or((digits, ""));
+    let plain = !(int.is_empty() && frac.is_empty())
+        && int.bytes().all(|b| b.is_ascii_digit())
+        && frac.bytes().all(|b| b.is_ascii_digit());
+    if !plain {
+        let s: f64 = text.parse().ok().filter(|x: &f64| x.is_finite())?;
+        let ns = (s * 1e9).round();
+        return (ns.abs() < 9.2e18).then_some(ns as i64);
+    }
+    let whole: i64 = if int.is_empty() { 0 } else { int.parse().ok()? };
+    let mut nanos: i64 = 0;
+    for b in frac.bytes().chain(std::iter::repeat(b'0')).take(9) {
+        nanos = nanos * 10 + i64::from(b - b'0');
+    }
+    // Round on the tenth digit.
+    if frac.as_bytes().get(9).is_some_and(|&b| b >= b'5') {
+        nanos += 1;
+    }
+    let ns = whole.checked_mul(1_000_000_000)?.checked_add(nanos)?;
+    Some(if negative { -ns } else { ns })
 }
 
 /// A trajectory: poses in increasing time.
@@ -62,8 +106,8 @@ impl Trajectory {
             let half = 0.5 * s.pose.theta_rad;
             let _ = writeln!(
                 out,
-                "{:.9} {:.6} {:.6} 0 0 0 {:.9} {:.9}",
-                s.t_s,
+                "{} {:.6} {:.6} 0 0 0 {:.9} {:.9}",
+                seconds_text(s.t_ns),
                 s.pose.x_m,
                 s.pose.y_m,
                 half.sin(),
@@ -96,8 +140,17 @@ impl Trajectory {
                     ),
                 ));
             }
+            let t_ns = parse_seconds_ns(fields[0]).ok_or_else(|| {
+                err(
+                    i + 1,
+                    format!(
+                        "field 1 (\"{}\") is not a finite time in seconds",
+                        fields[0]
+                    ),
+                )
+            })?;
             let mut v = [0.0f64; 8];
-            for (k, f) in fields.iter().enumerate() {
+            for (k, f) in fields.iter().enumerate().skip(1) {
                 v[k] = f
                     .parse::<f64>()
                     .ok()
@@ -109,22 +162,26 @@ impl Trajectory {
                         )
                     })?;
             }
-            let [t, x, y, _z, qx, qy, qz, qw] = v;
+            let [_, x, y, _z, qx, qy, qz, qw] = v;
             let norm = (qx * qx + qy * qy + qz * qz + qw * qw).sqrt();
             if (norm - 1.0).abs() > 1e-3 {
                 return Err(err(i + 1, format!("quaternion norm is {norm:.4}, not 1")));
             }
             if let Some(last) = poses.last()
-                && t < last.t_s
+                && t_ns < last.t_ns
             {
                 return Err(err(
                     i + 1,
-                    format!("time {t} goes backwards (previous {})", last.t_s),
+                    format!(
+                        "time {} goes backwards (previous {})",
+                        fields[0],
+                        seconds_text(last.t_ns)
+                    ),
                 ));
             }
             let yaw = (2.0 * (qw * qz + qx * qy)).atan2(1.0 - 2.0 * (qy * qy + qz * qz));
             poses.push(Stamped {
-                t_s: t,
+                t_ns,
                 pose: Pose2::new(x, y, yaw),
             });
         }
@@ -152,17 +209,39 @@ mod tests {
         let t = Trajectory {
             poses: (0..5)
                 .map(|i| Stamped {
-                    t_s: 1_700_000_000.0 + i as f64 * 0.025,
+                    t_ns: 1_700_000_000_123_456_789 + i * 25_000_001,
                     pose: Pose2::new(i as f64 * 0.1, -0.2, 0.3 * i as f64 - 0.6),
                 })
                 .collect(),
         };
         let back = Trajectory::parse_tum(&t.to_tum(), "t.tum").expect("valid");
         for (a, b) in t.poses.iter().zip(&back.poses) {
-            assert!((a.t_s - b.t_s).abs() < 1e-6);
+            // Times survive to the nanosecond (an f64 of seconds keeps ~0.2 µs at 1.7e9 s).
+            assert_eq!(a.t_ns, b.t_ns);
             assert!((a.pose.x_m - b.pose.x_m).abs() < 1e-6);
             assert!((a.pose.theta_rad - b.pose.theta_rad).abs() < 1e-8);
         }
+    }
+
+    #[test]
+    fn seconds_parse_exactly_to_the_nanosecond() {
+        assert_eq!(
+            parse_seconds_ns("1305031102.175304"),
+            Some(1_305_031_102_175_304_000)
+        );
+        assert_eq!(parse_seconds_ns("12"), Some(12_000_000_000));
+        assert_eq!(parse_seconds_ns("-0.5"), Some(-500_000_000));
+        assert_eq!(parse_seconds_ns(".25"), Some(250_000_000));
+        assert_eq!(parse_seconds_ns("0.0000000015"), Some(2));
+        assert_eq!(parse_seconds_ns("1.5e3"), Some(1_500_000_000_000));
+        assert_eq!(parse_seconds_ns("x"), None);
+        assert_eq!(parse_seconds_ns("."), None);
+        assert_eq!(parse_seconds_ns("inf"), None);
+        assert_eq!(
+            seconds_text(1_305_031_102_000_000_005),
+            "1305031102.000000005"
+        );
+        assert_eq!(seconds_text(-500_000_000), "-0.500000000");
     }
 
     #[test]

@@ -70,7 +70,7 @@ pub struct SlamResult {
 /// against.
 #[derive(Debug, Clone, Copy)]
 struct ScanPose {
-    t_s: f64,
+    t_ns: i64,
     submap: usize,
     local: Pose2,
 }
@@ -102,7 +102,7 @@ pub struct Slam {
     graph: PoseGraph,
     scans: Vec<ScanPose>,
     motion: Motion,
-    last_node: Option<Stamped>,
+    last_node: Option<motion::Timed>,
     loop_closures: usize,
     rescue_grids: Option<RescueGrids>,
     /// Where the sensor sits on the base (for the unicycle prediction).
@@ -184,23 +184,23 @@ impl Slam {
             return;
         };
         let registered = if self.registers_by_surfaces(sparse) {
-            self.register_by_surfaces(scan.t_s, last, points, sparse)
+            self.register_by_surfaces(scan.t_s(), last, points, sparse)
         } else {
             self.register(scan, last, points, sparse)
         };
         let pose = registered.pose;
         self.motion
-            .record(scan.t_s, pose, scan.odometry, registered.score);
+            .record(scan.t_s(), pose, scan.odometry, registered.score);
         self.scans.push(ScanPose {
-            t_s: scan.t_s,
+            t_ns: scan.t_ns,
             submap: registered.submap,
             local: pose,
         });
-        if self.moved_enough(scan.t_s, pose, sparse) {
+        if self.moved_enough(scan.t_s(), pose, sparse) {
             let points = registered
                 .node_points
                 .unwrap_or_else(|| self.node_points(&registered.points, sparse));
-            self.insert_node(scan.t_s, pose, points, sparse);
+            self.insert_node(scan.t_s(), pose, points, sparse);
         }
     }
 
@@ -222,16 +222,16 @@ impl Slam {
             .push(Submap::new(Pose2::IDENTITY, self.options.resolution_m));
         self.graph.submaps.push(Pose2::IDENTITY);
         let node_points = self.node_points(&points, sparse);
-        self.insert_node(scan.t_s, Pose2::IDENTITY, node_points, sparse);
+        self.insert_node(scan.t_s(), Pose2::IDENTITY, node_points, sparse);
         if self.registers_by_surfaces(sparse) {
-            self.recent_scans.push(scan.t_s, Pose2::IDENTITY, &points);
+            self.recent_scans.push(scan.t_s(), Pose2::IDENTITY, &points);
         }
         self.scans.push(ScanPose {
-            t_s: scan.t_s,
+            t_ns: scan.t_ns,
             submap: 0,
             local: Pose2::IDENTITY,
         });
-        self.motion.start(scan.t_s, scan.odometry);
+        self.motion.start(scan.t_s(), scan.odometry);
     }
 
     /// Whether a scan that is `sparse` or not is registered by its surfaces (`surfaces.rs`):
@@ -252,7 +252,7 @@ impl Slam {
         let uses_odometry = self.options.odometry != OdometryMode::None;
         let prediction = self
             .motion
-            .predict(scan.t_s, scan.odometry, uses_odometry, last);
+            .predict(scan.t_s(), scan.odometry, uses_odometry, last);
         let filtered = adaptive_filter(&points, &self.options.voxel_filter);
         let target = self.matching_submap();
         let best = match prediction {
@@ -449,7 +449,7 @@ impl Slam {
                 .scans
                 .iter()
                 .map(|s| Stamped {
-                    t_s: s.t_s,
+                    t_ns: s.t_ns,
                     pose: self.graph.submaps[s.submap]
                         * (self.submaps[s.submap].local.inverse() * s.local),
                 })

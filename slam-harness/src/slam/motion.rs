@@ -1,9 +1,15 @@
 //! What the SLAM remembers of its recent motion, and the predictions made from it.
 
-use crate::io::trajectory::Stamped;
 use glam::DVec2;
 use sim::Pose2;
 use std::collections::VecDeque;
+
+/// A pose at a time in seconds (what the motion model works in).
+#[derive(Debug, Clone, Copy)]
+pub(super) struct Timed {
+    pub t_s: f64,
+    pub pose: Pose2,
+}
 
 /// The last scan: its time, matched pose and odometry reading.
 #[derive(Debug, Clone, Copy)]
@@ -42,7 +48,7 @@ pub(super) struct Motion {
     last: Option<LastScan>,
     anchor: Option<OdometryAnchor>,
     /// Matched poses, oldest first, at most the velocity window.
-    recent: VecDeque<Stamped>,
+    recent: VecDeque<Timed>,
     window: usize,
     /// Running mean of the match scores.
     score: f64,
@@ -73,7 +79,7 @@ impl Motion {
 
     /// The first scan, at the origin of the local frame.
     pub fn start(&mut self, t_s: f64, odometry: Option<Pose2>) {
-        self.recent.push_back(Stamped {
+        self.recent.push_back(Timed {
             t_s,
             pose: Pose2::IDENTITY,
         });
@@ -98,7 +104,7 @@ impl Motion {
     /// [`unicycle_prediction`]); the last pose while there is no velocity yet.
     pub fn velocity_prediction(&self, t_s: f64, unicycle: Option<Pose2>, last: LastScan) -> Pose2 {
         match self.recent.front() {
-            Some(&Stamped { t_s: t0, pose: p0 }) if last.t_s > t0 => {
+            Some(&Timed { t_s: t0, pose: p0 }) if last.t_s > t0 => {
                 let s = (t_s - last.t_s) / (last.t_s - t0);
                 match unicycle {
                     Some(robot_from_sensor) => {
@@ -135,7 +141,7 @@ impl Motion {
     pub fn record(&mut self, t_s: f64, pose: Pose2, odometry: Option<Pose2>, score: f64) {
         let odometry_is_new = self.is_new(odometry);
         self.score += self.smoothing * (score - self.score);
-        self.recent.push_back(Stamped { t_s, pose });
+        self.recent.push_back(Timed { t_s, pose });
         if self.recent.len() > self.window {
             self.recent.pop_front();
         }

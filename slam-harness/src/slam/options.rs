@@ -19,16 +19,18 @@ pub enum OdometryMode {
 }
 
 impl std::str::FromStr for OdometryMode {
-    type Err = String;
+    type Err = sim::field::UnknownName;
 
-    fn from_str(s: &str) -> Result<Self, String> {
+    fn from_str(s: &str) -> Result<Self, Self::Err> {
         match s {
             "none" => Ok(OdometryMode::None),
             "weighted" => Ok(OdometryMode::Weighted),
             "full" => Ok(OdometryMode::Full),
-            other => Err(format!(
-                "unknown odometry mode \"{other}\" (none, weighted, full)"
-            )),
+            other => Err(sim::field::UnknownName {
+                what: "odometry mode",
+                name: other.to_string(),
+                known: "none, weighted, full",
+            }),
         }
     }
 }

@@ -3,7 +3,7 @@
 //! nodes and a new one starts when the newest is half full.
 
 use super::Slam;
-use crate::io::trajectory::Stamped;
+use super::motion::Timed;
 use crate::slam::pose_graph::Constraint;
 use crate::slam::probability_grid::ProbabilityGrid;
 use crate::slam::search::Precomputed;
@@ -110,7 +110,7 @@ impl Slam {
             submaps: inserted,
             sparse,
         });
-        self.last_node = Some(Stamped { t_s, pose });
+        self.last_node = Some(Timed { t_s, pose });
         if self.options.loop_closure {
             if j.is_multiple_of(global.closure_every_nodes) {
                 self.close_loops(j);

@@ -128,7 +128,7 @@ fn a_stalled_odometry_stream_is_not_counted_twice() {
     let mut slam = Slam::new(options);
     for (k, pose) in truth.iter().enumerate() {
         slam.add_scan(&Scan {
-            t_s: 0.1 * k as f64,
+            t_ns: k as i64 * 100_000_000,
             points: scan_of(&walls, *pose),
             odometry: Some(truth[k - k % 6]),
         });
@@ -138,13 +138,13 @@ fn a_stalled_odometry_stream_is_not_counted_twice() {
             .iter()
             .enumerate()
             .map(|(k, &pose)| Stamped {
-                t_s: 0.1 * k as f64,
+                t_ns: k as i64 * 100_000_000,
                 pose,
             })
             .collect(),
     };
     let result = slam.finish();
-    let error = ape(&result.trajectory, &reference, 0.01, true);
+    let error = ape(&result.trajectory, &reference, 10_000_000, true);
     assert_eq!(error.pairs, truth.len());
     assert!(error.stats.max < 0.05, "{:?}", error.stats);
 }
