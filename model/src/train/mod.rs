@@ -12,8 +12,8 @@
 //! named; the checkpoint on disk is then the last good one. A run folder with an unfinished
 //! checkpoint resumes from it (weights and step; Adam's moment estimates restart).
 //!
-//! The parts: [`stage_nets`] (what each stage trains and where it comes from), [`loss`] (the
-//! loss of a batch), [`log`] (progress, `metrics.csv`); this file the loop.
+//! The parts: `stage_nets` (what each stage trains and where it comes from), `loss` (the
+//! loss of a batch), `log` (progress, `metrics.csv`); this file the loop.
 
 mod log;
 mod loss;
