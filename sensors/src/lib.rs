@@ -16,6 +16,7 @@
 //! assert_eq!(scan.ranges_m.len(), 1081);
 //! ```
 
+pub mod bench;
 pub mod corpus;
 pub mod grid;
 pub mod lidar;

@@ -5,6 +5,7 @@ use anyhow::Context;
 use model::config::Stage;
 use sensors::Modality;
 use sensors::corpus::{self, GenerateOptions};
+use std::collections::BTreeMap;
 use std::path::Path;
 use std::process::ExitCode;
 use std::time::Instant;
@@ -15,6 +16,24 @@ fn peak_rss_bytes() -> Option<u64> {
     let line = status.lines().find(|l| l.starts_with("VmHWM:"))?;
     let kb: u64 = line.split_whitespace().nth(1)?.parse().ok()?;
     Some(kb * 1024)
+}
+
+/// What `bindsim bench generate` reports.
+#[derive(serde::Serialize)]
+struct GenerateBench {
+    bench: &'static str,
+    preset: String,
+    threads: usize,
+    samples: u64,
+    wall_s: f64,
+    samples_per_s: f64,
+    rays_per_s: f64,
+    rays_cast: u64,
+    bytes_written: u64,
+    mb_per_s: f64,
+    peak_rss_mib: Option<f64>,
+    frames: BTreeMap<&'static str, u64>,
+    frames_per_s_per_core: BTreeMap<&'static str, f64>,
 }
 
 pub fn generate(
@@ -58,125 +77,49 @@ pub fn generate(
     }
     let report = result?;
     eprintln!("{}", summary(&report, wall_s, &dir));
-    let rss = peak_rss_bytes();
-    let json = serde_json::json!({
-        "bench": "generate",
-        "preset": preset,
-        "threads": threads,
-        "samples": report.samples_written,
-        "wall_s": (wall_s * 1000.0).round() / 1000.0,
-        "samples_per_s": (report.samples_written as f64 / wall_s).round(),
-        "rays_per_s": (report.rays_cast as f64 / wall_s).round(),
-        "rays_cast": report.rays_cast,
-        "bytes_written": report.bytes_written,
-        "mb_per_s": (report.bytes_written as f64 / wall_s / 1e4).round() / 100.0,
-        "peak_rss_mib": rss.map(|b| (b as f64 / 1048576.0 * 10.0).round() / 10.0),
-        "frames": {"lidar": report.frames[0], "radar": report.frames[1], "sonar": report.frames[2]},
-        "frames_per_s_per_core": {
-            "lidar": (report.frames[0] as f64 / wall_s / threads as f64).round(),
-            "radar": (report.frames[1] as f64 / wall_s / threads as f64).round(),
-            "sonar": (report.frames[2] as f64 / wall_s / threads as f64).round(),
-        },
-    });
+    // `report.frames` is in the order of `Modality::ALL`.
+    let frames = || Modality::ALL.iter().map(|m| m.name()).zip(report.frames);
+    let json = GenerateBench {
+        bench: "generate",
+        preset: preset.to_string(),
+        threads,
+        samples: report.samples_written,
+        wall_s: (wall_s * 1000.0).round() / 1000.0,
+        samples_per_s: (report.samples_written as f64 / wall_s).round(),
+        rays_per_s: (report.rays_cast as f64 / wall_s).round(),
+        rays_cast: report.rays_cast,
+        bytes_written: report.bytes_written,
+        mb_per_s: (report.bytes_written as f64 / wall_s / 1e4).round() / 100.0,
+        peak_rss_mib: peak_rss_bytes().map(|b| (b as f64 / 1048576.0 * 10.0).round() / 10.0),
+        frames: frames().collect(),
+        frames_per_s_per_core: frames()
+            .map(|(m, n)| (m, (n as f64 / wall_s / threads as f64).round()))
+            .collect(),
+    };
     println!("{}", serde_json::to_string_pretty(&json)?);
     Ok(ExitCode::SUCCESS)
 }
 
 /// Frames of each sensor along the world's route, each model timed alone on this thread.
 pub fn sensors(world: &str, frames: usize) -> anyhow::Result<ExitCode> {
-    use rand::SeedableRng;
-    use sensors::grid::Grid;
     if frames == 0 {
         anyhow::bail!("--frames must be at least 1");
     }
-    let w = sim::world_file::load_world(world)?;
-    let surfaces = sim::surfaces::Surfaces::of(&w);
-    let mut simulator = sim::Simulator::new(w, sim::SimConfig::default(), 0);
-    let robot_from_sensor = simulator.config().robot.robot_from_sensor;
-    // Poses along the route, 100 ms apart, so every model sees the same views.
-    let mut views = Vec::with_capacity(frames);
-    for k in 0..frames {
-        simulator.advance_to(k as i64 * 100_000_000);
-        views.push(simulator.world_from_robot() * robot_from_sensor);
-    }
-    let scene = simulator.scene();
-    let grid = Grid::default();
-    let mut rng = rand_chacha::ChaCha8Rng::seed_from_u64(0);
-    let lidar = sensors::lidar::Lidar::new(Default::default());
-    let radar = sensors::radar::Radar::new(Default::default());
-    let sonar = sensors::sonar::Sonar::new(Default::default(), grid);
-    let mut report = serde_json::Map::new();
-    let mut time = |name: &str, f: &mut dyn FnMut(sim::Pose2) -> u64| {
-        let start = Instant::now();
-        let rays: u64 = views.iter().map(|&v| f(v)).sum();
-        let s = start.elapsed().as_secs_f64();
-        report.insert(
-            name.to_string(),
-            serde_json::json!({
-                "frames_per_s_per_core": (frames as f64 / s).round(),
-                "ms_per_frame": (s * 1e3 / frames as f64 * 1000.0).round() / 1000.0,
-                "rays_per_s": (rays as f64 / s).round(),
-            }),
-        );
-    };
-    time("lidar", &mut |v| {
-        let scan = lidar.measure(&scene, v, &mut rng);
-        std::hint::black_box(sensors::lidar::Lidar::heatmap(&scan, &grid));
-        scan.rays_cast
-    });
-    time("radar", &mut |v| {
-        let f = radar.measure(&scene, &surfaces, v, glam::DVec2::ZERO, &mut rng);
-        std::hint::black_box(sensors::radar::Radar::heatmap(&f.map, &grid));
-        f.rays_cast
-    });
-    time("sonar", &mut |v| {
-        let f = sonar.measure(&scene, &surfaces, &[], v, &mut rng);
-        std::hint::black_box(sonar.heatmap(&f.energy));
-        f.rays_cast
-    });
-    let grid_name = format!("{}x{}", grid.azimuth_bins, grid.range_bins);
-    let json = serde_json::json!({"bench": "sensors", "world": world, "frames": frames, "grid": grid_name, "sensors": report});
-    println!("{}", serde_json::to_string_pretty(&json)?);
+    let report = sensors::bench::sensors(world, frames)?;
+    println!("{}", serde_json::to_string_pretty(&report)?);
     Ok(ExitCode::SUCCESS)
 }
 
 /// Scans per second of the SLAM on the raw LiDAR of one recorded drive, on this thread.
 pub fn slam(world: &str) -> anyhow::Result<ExitCode> {
     use slam_harness::io::input::Source;
-    use slam_harness::slam::{Slam, SlamOptions};
     let temp = std::env::temp_dir().join(format!("bindsim-bench-slam-{}", std::process::id()));
     let spec = super::slam::input_spec(world, Source::Lidar, 0, None, 0);
     let input = slam_harness::io::input::open(&spec, &temp, super::threads(None)?);
     let _ = std::fs::remove_dir_all(&temp);
-    let input = input?;
-    let beams = input.scans.iter().map(|s| s.points.len()).sum::<usize>() as f64
-        / input.scans.len().max(1) as f64;
-    let mut report = serde_json::Map::new();
-    for (name, loop_closure) in [("local", false), ("with_loop_closure", true)] {
-        let start = Instant::now();
-        let mut slam = Slam::new(SlamOptions {
-            loop_closure,
-            ..SlamOptions::default()
-        });
-        for s in &input.scans {
-            slam.add_scan(s);
-        }
-        let result = slam.finish();
-        let secs = start.elapsed().as_secs_f64();
-        report.insert(
-            name.to_string(),
-            serde_json::json!({
-                "scans_per_s": (input.scans.len() as f64 / secs).round(),
-                "ms_per_scan": (secs * 1e3 / input.scans.len() as f64 * 1000.0).round() / 1000.0,
-                "loop_closures": result.loop_closures,
-            }),
-        );
-    }
-    let json = serde_json::json!({
-        "bench": "slam", "world": world, "scans": input.scans.len(),
-        "returns_per_scan": beams.round(), "beams_per_scan": 1081, "threads": 1, "slam": report,
-    });
-    println!("{}", serde_json::to_string_pretty(&json)?);
+    let beams = sensors::lidar::Lidar::new(Default::default()).beams();
+    let report = slam_harness::eval::bench::slam(&input?, world, beams);
+    println!("{}", serde_json::to_string_pretty(&report)?);
     Ok(ExitCode::SUCCESS)
 }
 

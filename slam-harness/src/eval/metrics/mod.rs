@@ -4,8 +4,10 @@
 //!   a predicted and a reference sequence;
 //! - [`lk`]: pyramidal Lucas–Kanade point tracking;
 //! - [`fvmd`]: the Fréchet Video Motion Distance with LK tracks in place of PIPs++;
-//! - [`correlation`]: Pearson, Spearman and Kendall with p-values.
+//! - [`correlation`]: Pearson, Spearman and Kendall with p-values;
+//! - [`compare`]: all of them for a predicted sequence against its reference.
 
+pub mod compare;
 pub mod correlation;
 pub mod frames;
 pub mod fvmd;
