@@ -157,14 +157,14 @@ fn write_timeline(
         // The truth pose recorded at this scan's time (poses are in time order).
         let truth = truth_at.as_mut().and_then(|it| {
             while let Some(next) = it.peek() {
-                if next.t_ns < scan.t_ns - max_dt_ns {
+                if next.t_ns < scan.t_ns.saturating_sub(max_dt_ns) {
                     it.next();
                 } else {
                     break;
                 }
             }
             it.peek()
-                .filter(|s| (s.t_ns - scan.t_ns).abs() <= max_dt_ns)
+                .filter(|s| s.t_ns.abs_diff(scan.t_ns) <= max_dt_ns.unsigned_abs())
                 .map(|s| s.pose)
         });
         if let Some(truth) = truth {

@@ -34,7 +34,7 @@ pub const CHECKPOINT_FILE: &str = "checkpoint.json";
 #[derive(Debug, thiserror::Error)]
 pub enum CheckpointError {
     /// Reading or writing failed.
-    #[error("{}: {source}", path.display())]
+    #[error("{}", path.display())]
     Io {
         /// The file.
         path: PathBuf,
@@ -344,7 +344,8 @@ pub fn load(dir: &Path, device: &Device) -> Result<Run, CheckpointError> {
     let mut model = Bind::build(&info.parts, side, device);
     let mut store = SafetensorsStore::from_bytes(Some(bytes)).validate(true);
     if info.format == CHECKPOINT_FORMAT_1 {
-        // Applied in order: `radar.X` first, so `radar_temporal.X` is not caught by it.
+        // Applied in this order: the first rule would also rename what the later ones make
+        // (`radar.temporal.…` into `radar.encoder.temporal.…`).
         store = store
             .with_key_remapping(r"^(radar|sonar)\.", "$1.encoder.")
             .with_key_remapping(r"^(radar|sonar)_temporal\.", "$1.temporal.")

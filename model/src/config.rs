@@ -254,8 +254,11 @@ impl TrainConfig {
                 "InfoNCE needs at least 2 samples per batch",
             ));
         }
-        if self.steps == 0 || self.steps_per_epoch == 0 {
+        if self.steps == 0 {
             return Err(FieldError::new("steps", "must be positive"));
+        }
+        if self.steps_per_epoch == 0 {
+            return Err(FieldError::new("steps_per_epoch", "must be positive"));
         }
         if !(self.learning_rate > 0.0 && self.learning_rate.is_finite()) {
             return Err(FieldError::new("learning_rate", "must be positive"));

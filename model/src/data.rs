@@ -11,8 +11,8 @@ use burn::tensor::{Device, Tensor, TensorData};
 use foxglove::messages::RawImage;
 use rand::RngExt;
 use rand_chacha::ChaCha8Rng;
-use sensors::corpus::CorpusReader;
 use sensors::corpus::config::Modality;
+use sensors::corpus::{CorpusReader, nearest_index_from};
 use sensors::grid::Grid;
 use sensors::record::manifest::{SequenceRecord, ShardRecord};
 use sensors::record::reader::decode;
@@ -193,7 +193,8 @@ fn shard_frames(
 }
 
 /// The samples of one sequence: one per frame of `anchor` within it, each with the nearest
-/// frame in time of every modality (the later of two equally near). `None` when the anchor
+/// frame in time of every modality (the later of two equally near, [`nearest_index_from`]).
+/// `None` when the anchor
 /// has no frame there; an error when another modality has none.
 fn sequence_of(
     record: &SequenceRecord,
@@ -235,9 +236,8 @@ fn sequence_of(
         let mut bytes = Vec::with_capacity(anchors.len() * cells);
         let mut k = 0;
         for (t, _) in &anchors {
-            while k + 1 < own.len() && own[k + 1].0.abs_diff(*t) <= own[k].0.abs_diff(*t) {
-                k += 1;
-            }
+            // `own` is not empty (checked above).
+            k = nearest_index_from(|i| own[i].0, own.len(), *t, k).unwrap_or(0);
             bytes.extend_from_slice(&own[k].1);
         }
         seq.frames.insert(m, bytes);

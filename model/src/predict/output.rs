@@ -52,9 +52,6 @@ impl EmbeddingsCsv {
     }
 }
 
-/// Writes the predicted corpus: per input shard holding a predicted sequence, a shard with
-/// the predictions, the reference LiDAR heatmaps, ground truth and odometry; then the
-/// manifest (input config and grid, its own topics and shard records).
 /// Refuses an output folder that would overwrite data: the input corpus itself, or a folder
 /// holding anything but an earlier prediction (which a rerun replaces).
 pub(super) fn check_out(data: &Path, out: &Path) -> Result<(), PredictError> {
@@ -84,6 +81,9 @@ pub(super) fn check_out(data: &Path, out: &Path) -> Result<(), PredictError> {
     Ok(())
 }
 
+/// Writes the predicted corpus: per input shard holding a predicted sequence, a shard with
+/// the predictions, the reference LiDAR heatmaps, ground truth and odometry; then the
+/// manifest (input config and grid, its own topics and shard records).
 pub(super) fn write_corpus(
     input: &Path,
     out: &Path,

@@ -101,7 +101,7 @@ pub enum TrainError {
         kept: String,
     },
     /// Writing metrics failed.
-    #[error("{}: {source}", path.display())]
+    #[error("{}", path.display())]
     Io {
         /// The file.
         path: PathBuf,

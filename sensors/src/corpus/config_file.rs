@@ -21,7 +21,7 @@ use std::path::{Path, PathBuf};
 #[derive(Debug, thiserror::Error)]
 pub enum ConfigFileError {
     /// The file cannot be read.
-    #[error("{}: cannot read: {source}", path.display())]
+    #[error("{}: cannot read", path.display())]
     Read {
         /// The file.
         path: PathBuf,
@@ -50,7 +50,7 @@ pub enum ConfigFileError {
         message: String,
     },
     /// The settings it gives are out of range.
-    #[error("{file}: {source}")]
+    #[error("{file}")]
     Invalid {
         /// The file.
         file: String,

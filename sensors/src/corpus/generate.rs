@@ -172,13 +172,14 @@ fn check_existing(out: &Path, fingerprint: &str) -> Result<(), CorpusError> {
     if manifest_path.exists() {
         let m: Manifest = read_json(&manifest_path)?;
         if m.config_sha256 != fingerprint {
-            return Err(CorpusError::Mismatch(format!(
+            let message = format!(
                 "{} holds a corpus made with other arguments (preset {}, seed {}); \
-                 choose another --out or delete it",
+                 choose another folder or delete it",
                 out.display(),
                 m.preset,
                 m.seed
-            )));
+            );
+            return Err(FieldError::new("out", message).into());
         }
     }
     Ok(())

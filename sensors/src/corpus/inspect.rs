@@ -247,7 +247,7 @@ fn verify_shard(
     if !path.exists() {
         return Err("missing".into());
     }
-    let (sha, bytes) = sha256_file(path).map_err(|e| e.to_string())?;
+    let (sha, bytes) = sha256_file(path).map_err(|e| with_causes(&e))?;
     if bytes != record.bytes {
         return Err(format!(
             "size {bytes} bytes, manifest says {}",
@@ -261,9 +261,9 @@ fn verify_shard(
             &record.sha256[..12.min(record.sha256.len())]
         ));
     }
-    let reader = ShardReader::open(path).map_err(|e: RecordError| e.to_string())?;
-    let counts = reader.topic_counts().map_err(|e| e.to_string())?;
-    let schemas = reader.topic_schemas().map_err(|e| e.to_string())?;
+    let reader = ShardReader::open(path).map_err(|e: RecordError| with_causes(&e))?;
+    let counts = reader.topic_counts().map_err(|e| with_causes(&e))?;
+    let schemas = reader.topic_schemas().map_err(|e| with_causes(&e))?;
     let frames = |m: &str| record.frames.get(m).copied().unwrap_or(0);
     let expected = TOPICS
         .iter()
@@ -305,4 +305,16 @@ fn verify_shard(
         })
         .collect();
     Ok((bytes, topics))
+}
+
+/// An error and its causes as one line (`a: b: c`), for a shard's `problem`.
+fn with_causes(e: &dyn std::error::Error) -> String {
+    let mut text = e.to_string();
+    let mut cause = e.source();
+    while let Some(c) = cause {
+        text.push_str(": ");
+        text.push_str(&c.to_string());
+        cause = c.source();
+    }
+    text
 }

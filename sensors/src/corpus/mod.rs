@@ -11,7 +11,7 @@ pub mod strip;
 pub use config::{CorpusConfig, Modality, Recording, WorldSource};
 pub use generate::{GenerateOptions, GenerateReport, generate};
 pub use inspect::{InspectReport, inspect};
-pub use reader::{CorpusReader, SequenceRef, nearest_in_time};
+pub use reader::{CorpusReader, SequenceRef, nearest_in_time, nearest_index_from};
 
 use crate::record::RecordError;
 
@@ -30,9 +30,6 @@ pub enum CorpusError {
     /// A corpus file could not be read or written.
     #[error(transparent)]
     Record(#[from] RecordError),
-    /// The output folder holds something this run must not overwrite.
-    #[error("{0}")]
-    Mismatch(String),
 }
 
 impl CorpusError {

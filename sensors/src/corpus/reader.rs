@@ -172,14 +172,31 @@ impl CorpusReader {
     }
 }
 
-/// The key of `by_time` nearest to `t_ns` (the earlier one on a tie); `None` when empty.
+/// The key of `by_time` nearest to `t_ns`, the later of two equally near (as
+/// [`nearest_index_from`]); `None` when empty.
 pub fn nearest_in_time<V>(by_time: &BTreeMap<u64, V>, t_ns: u64) -> Option<u64> {
     let after = by_time.range(t_ns..).next().map(|(k, _)| *k);
     let before = by_time.range(..t_ns).next_back().map(|(k, _)| *k);
     match (before, after) {
-        (Some(b), Some(a)) => Some(if t_ns - b <= a - t_ns { b } else { a }),
+        (Some(b), Some(a)) => Some(if t_ns - b < a - t_ns { b } else { a }),
         (b, a) => b.or(a),
     }
+}
+
+/// The index of the time nearest to `t_ns` among `len` times in order (`time(i)`), the later
+/// of two equally near, searching forward from `from`: over anchors in time order, pass each
+/// answer on as the next `from` and the whole sweep is linear. `None` when `len` is 0.
+pub fn nearest_index_from(
+    time: impl Fn(usize) -> u64,
+    len: usize,
+    t_ns: u64,
+    from: usize,
+) -> Option<usize> {
+    let mut k = from.min(len.checked_sub(1)?);
+    while k + 1 < len && time(k + 1).abs_diff(t_ns) <= time(k).abs_diff(t_ns) {
+        k += 1;
+    }
+    Some(k)
 }
 
 #[cfg(test)]
@@ -187,14 +204,26 @@ mod tests {
     use super::*;
 
     #[test]
-    fn nearest_in_time_takes_the_closer_and_the_earlier_on_a_tie() {
+    fn nearest_in_time_takes_the_closer_and_the_later_on_a_tie() {
         let by_time: BTreeMap<u64, ()> = [(10, ()), (20, ()), (40, ())].into_iter().collect();
         assert_eq!(nearest_in_time(&by_time, 0), Some(10));
         assert_eq!(nearest_in_time(&by_time, 14), Some(10));
-        assert_eq!(nearest_in_time(&by_time, 15), Some(10));
+        assert_eq!(nearest_in_time(&by_time, 15), Some(20));
         assert_eq!(nearest_in_time(&by_time, 16), Some(20));
         assert_eq!(nearest_in_time(&by_time, 99), Some(40));
         assert_eq!(nearest_in_time(&BTreeMap::<u64, ()>::new(), 5), None);
+    }
+
+    #[test]
+    fn the_forward_sweep_agrees_with_the_lookup() {
+        let times = [10u64, 20, 40, 41, 70];
+        let by_time: BTreeMap<u64, ()> = times.iter().map(|&t| (t, ())).collect();
+        let mut k = 0;
+        for t in 0..90 {
+            k = nearest_index_from(|i| times[i], times.len(), t, k).expect("not empty");
+            assert_eq!(Some(times[k]), nearest_in_time(&by_time, t), "t = {t}");
+        }
+        assert_eq!(nearest_index_from(|i| times[i], 0, 5, 0), None);
     }
 
     #[test]

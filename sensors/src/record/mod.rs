@@ -176,11 +176,12 @@ pub fn split_log_time(log_time_ns: u64) -> (u64, i64) {
 #[derive(Debug, thiserror::Error)]
 pub enum RecordError {
     /// A file could not be read or written.
-    #[error("{path}: {source}")]
+    #[error("{path}")]
     Io {
         /// The file.
         path: String,
-        /// What the OS said.
+        /// What the OS said (the error's source: printed after it in a chain).
+        #[source]
         source: std::io::Error,
     },
     /// A file is not valid MCAP, or a message does not decode.

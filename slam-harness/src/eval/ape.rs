@@ -72,15 +72,15 @@ pub fn associate(
     max_dt_ns: i64,
 ) -> Vec<(Stamped, Stamped)> {
     let refs = &reference.poses;
-    let mut best: Vec<Option<(i64, usize)>> = vec![None; refs.len()];
+    let mut best: Vec<Option<(u64, usize)>> = vec![None; refs.len()];
     for (i, e) in estimate.poses.iter().enumerate() {
         let k = refs.partition_point(|r| r.t_ns < e.t_ns);
         let candidates = [k.checked_sub(1), (k < refs.len()).then_some(k)];
-        let dt = |j: usize| (refs[j].t_ns - e.t_ns).abs();
+        let dt = |j: usize| refs[j].t_ns.abs_diff(e.t_ns);
         let nearest = candidates.into_iter().flatten().min_by_key(|&j| dt(j));
         if let Some(j) = nearest {
             let dt = dt(j);
-            if dt <= max_dt_ns && best[j].is_none_or(|(d, _)| dt < d) {
+            if dt <= max_dt_ns.unsigned_abs() && best[j].is_none_or(|(d, _)| dt < d) {
                 best[j] = Some((dt, i));
             }
         }

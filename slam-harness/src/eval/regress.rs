@@ -15,7 +15,7 @@ use std::time::Instant;
 #[derive(Debug, thiserror::Error)]
 pub enum RegressError {
     /// Its input could not be loaded or simulated.
-    #[error("scenario {scenario}: {source}")]
+    #[error("scenario {scenario}")]
     Input {
         /// The scenario's name.
         scenario: String,
@@ -24,7 +24,7 @@ pub enum RegressError {
         source: InputError,
     },
     /// Its outputs could not be written.
-    #[error("{}: {source}", path.display())]
+    #[error("{}", path.display())]
     Io {
         /// The folder.
         path: PathBuf,
@@ -150,7 +150,7 @@ pub fn run_scenarios(
 
 /// `work(0..n)` on `jobs` threads, each taking the next index; results go to `on_result` in
 /// index order as soon as they and those before them are done. Stops taking new indices at the
-/// first error and returns it.
+/// first error, and returns the error of the lowest index.
 fn in_order_on_threads<T: Send, E: Send>(
     n: usize,
     jobs: usize,
@@ -160,7 +160,9 @@ fn in_order_on_threads<T: Send, E: Send>(
     let next = AtomicUsize::new(0);
     // Finished results, and how many of them have been handed on.
     let done: Mutex<(usize, BTreeMap<usize, T>)> = Mutex::new((0, BTreeMap::new()));
-    let first_error: Mutex<Option<E>> = Mutex::new(None);
+    // The error of the lowest index: every index below a failing one was taken before it, so
+    // this is the first failing scenario in order, whatever finished first.
+    let first_error: Mutex<Option<(usize, E)>> = Mutex::new(None);
     std::thread::scope(|scope| {
         for _ in 0..jobs {
             scope.spawn(|| {
@@ -183,14 +185,17 @@ fn in_order_on_threads<T: Send, E: Send>(
                             }
                         }
                         Err(e) => {
-                            lock(&first_error).get_or_insert(e);
+                            let mut slot = lock(&first_error);
+                            if slot.as_ref().is_none_or(|(j, _)| i < *j) {
+                                *slot = Some((i, e));
+                            }
                         }
                     }
                 }
             });
         }
     });
-    if let Some(e) = first_error.into_inner().unwrap_or_else(|p| p.into_inner()) {
+    if let Some((_, e)) = first_error.into_inner().unwrap_or_else(|p| p.into_inner()) {
         return Err(e);
     }
     let (_, results) = done.into_inner().unwrap_or_else(|p| p.into_inner());

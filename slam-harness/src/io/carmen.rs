@@ -308,8 +308,8 @@ fn robotlaser1(f: &mut Fields<'_>) -> Result<LaserLine, CarmenError> {
 /// evenly over the logged span; the separate odometry lines are dropped for the scans' own.
 fn retime(log: &mut CarmenLog, scan_odometry: &mut [Stamped], file: &str) {
     let (t0, t1) = (log.scans[0].t_ns, log.scans[log.scans.len() - 1].t_ns);
-    let dt = ((t1 - t0) as f64 * 1e-9 / (log.scans.len() - 1).max(1) as f64).max(0.1);
-    let at = |k: usize| t0 + (k as f64 * dt * 1e9).round() as i64;
+    let dt = (t1.saturating_sub(t0) as f64 * 1e-9 / (log.scans.len() - 1).max(1) as f64).max(0.1);
+    let at = |k: usize| t0.saturating_add((k as f64 * dt * 1e9).round() as i64);
     for (k, s) in log.scans.iter_mut().enumerate() {
         s.t_ns = at(k);
     }

@@ -110,13 +110,21 @@ pub enum InputError {
         asked: String,
     },
     /// A corpus whose manifest's configuration does not parse.
-    #[error("{}: the manifest's config does not parse: {source}", dir.display())]
+    #[error("{}: the manifest's config does not parse", dir.display())]
     ManifestConfig {
         /// The corpus.
         dir: PathBuf,
         /// Why.
         #[source]
         source: serde_json::Error,
+    },
+    /// A log time past 2^63 ns (the year 2262), which the SLAM's signed times cannot hold.
+    #[error("{}: log time {log_time_ns} ns is past the year 2262", dir.display())]
+    TimeOutOfRange {
+        /// The corpus.
+        dir: PathBuf,
+        /// The time.
+        log_time_ns: u64,
     },
     /// A corpus sequence without a message of the source's topic.
     #[error("{}: sequence {sequence} has no {topic} messages", dir.display())]
@@ -247,12 +255,18 @@ pub fn load_corpus(dir: &Path, sequence: u64, source: &Source) -> Result<Input, 
         }
         Ok::<(), InputError>(())
     })?;
+    if let Some(&(ns, _)) = scans.iter().find(|(ns, _)| i64::try_from(*ns).is_err()) {
+        return Err(InputError::TimeOutOfRange {
+            dir: dir.into(),
+            log_time_ns: ns,
+        });
+    }
     let mut gt = Trajectory::default();
     let mut od = Trajectory::default();
     let scans = scans
         .into_iter()
         .map(|(ns, points)| {
-            // Log times are below 2^63 ns (the year 2262).
+            // Checked below 2^63 ns (the year 2262) above.
             let t_ns = ns as i64;
             if let Some(p) = truth.get(&ns) {
                 gt.poses.push(Stamped { t_ns, pose: *p });

@@ -31,9 +31,9 @@ pub fn seconds_text(t_ns: i64) -> String {
     format!("{sign}{}.{:09}", abs / 1_000_000_000, abs % 1_000_000_000)
 }
 
-/// Decimal seconds (`1305031102.175304`, `-0.5`, `12`) as nanoseconds, exactly to the
-/// nanosecond (further digits rounded); other forms (`1.3e9`) through `f64`. `None` if not a
-/// finite number or out of range.
+/// Seconds as nanoseconds: plain decimals (`1305031102.175304`, `-0.5`, `12`) exactly, digits
+/// past the ninth rounded; other forms (`1.3e9`) through `f64`, so to about 0.1 µs at 1e9 s.
+/// `None` if not a finite number, or beyond ±2^63 ns (±292 years).
 pub fn parse_seconds_ns(text: &str) -> Option<i64> {
     let (negative, digits) = match text.strip_prefix('-') {
         Some(rest) => (true, rest),

@@ -2,6 +2,7 @@
 //! reports, and each row of the reproduction tables.
 
 use super::{Image, frames, fvmd};
+use sensors::corpus::nearest_index_from;
 use sensors::grid::Heatmap;
 use serde::Serialize;
 
@@ -38,14 +39,12 @@ pub fn pair_frames(
     let mut pairs: (Vec<Image>, Vec<Image>) = (Vec::new(), Vec::new());
     let mut k = 0;
     for (t, h) in pred {
-        while k + 1 < reference.len()
-            && reference[k + 1].0.abs_diff(*t) <= reference[k].0.abs_diff(*t)
-        {
-            k += 1;
-        }
-        if let Some((tr, r)) = reference.get(k)
-            && tr.abs_diff(*t) <= MAX_SKEW_NS
-        {
+        let Some(nearest) = nearest_index_from(|i| reference[i].0, reference.len(), *t, k) else {
+            break;
+        };
+        k = nearest;
+        let (tr, r) = &reference[k];
+        if tr.abs_diff(*t) <= MAX_SKEW_NS {
             pairs.0.push(Image::from(h));
             pairs.1.push(Image::from(r));
         }
