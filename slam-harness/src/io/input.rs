@@ -4,6 +4,7 @@ use crate::io::carmen::{CarmenError, read_carmen};
 use crate::io::trajectory::{Stamped, Trajectory, TumError};
 use crate::scan::{HEATMAP_THRESHOLD, Scan, points_of_heatmap, points_of_laser_scan};
 use foxglove::messages::{LaserScan as FgLaserScan, PoseInFrame};
+use glam::DVec2;
 use sensors::Modality;
 use sensors::corpus::{self, CorpusConfig, CorpusError, CorpusReader, GenerateOptions};
 use sensors::record::messages::{pose2, scan_from};
@@ -255,33 +256,7 @@ pub fn load_corpus(dir: &Path, sequence: u64, source: &Source) -> Result<Input, 
         }
         Ok::<(), InputError>(())
     })?;
-    if let Some(&(ns, _)) = scans.iter().find(|(ns, _)| i64::try_from(*ns).is_err()) {
-        return Err(InputError::TimeOutOfRange {
-            dir: dir.into(),
-            log_time_ns: ns,
-        });
-    }
-    let mut gt = Trajectory::default();
-    let mut od = Trajectory::default();
-    let scans = scans
-        .into_iter()
-        .map(|(ns, points)| {
-            // Checked below 2^63 ns (the year 2262) above.
-            let t_ns = ns as i64;
-            if let Some(p) = truth.get(&ns) {
-                gt.poses.push(Stamped { t_ns, pose: *p });
-            }
-            let odometry = odom.get(&ns).copied();
-            if let Some(p) = odometry {
-                od.poses.push(Stamped { t_ns, pose: p });
-            }
-            Scan {
-                t_ns,
-                points,
-                odometry,
-            }
-        })
-        .collect::<Vec<_>>();
+    let (scans, gt, od) = stamped(scans, &truth, &odom, dir)?;
     if scans.is_empty() {
         return Err(InputError::NoScans {
             dir: dir.into(),
@@ -297,6 +272,38 @@ pub fn load_corpus(dir: &Path, sequence: u64, source: &Source) -> Result<Input, 
         robot_from_sensor: Some(robot_from_sensor),
         notes: Vec::new(),
     })
+}
+
+/// Scans at their log times (ns), with the true and odometry poses logged at the same times.
+fn stamped(
+    scans: Vec<(u64, Vec<DVec2>)>,
+    truth: &BTreeMap<u64, Pose2>,
+    odom: &BTreeMap<u64, Pose2>,
+    dir: &Path,
+) -> Result<(Vec<Scan>, Trajectory, Trajectory), InputError> {
+    let mut gt = Trajectory::default();
+    let mut od = Trajectory::default();
+    let mut out = Vec::with_capacity(scans.len());
+    for (ns, points) in scans {
+        // The SLAM's times are signed: a log time past 2^63 ns (the year 2262) cannot be one.
+        let t_ns = i64::try_from(ns).map_err(|_| InputError::TimeOutOfRange {
+            dir: dir.into(),
+            log_time_ns: ns,
+        })?;
+        if let Some(p) = truth.get(&ns) {
+            gt.poses.push(Stamped { t_ns, pose: *p });
+        }
+        let odometry = odom.get(&ns).copied();
+        if let Some(p) = odometry {
+            od.poses.push(Stamped { t_ns, pose: p });
+        }
+        out.push(Scan {
+            t_ns,
+            points,
+            odometry,
+        });
+    }
+    Ok((out, gt, od))
 }
 
 /// Where a CARMEN log's reference trajectory comes from.
