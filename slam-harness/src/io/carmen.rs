@@ -58,7 +58,7 @@ struct Fields<'a> {
     file: &'a str,
 }
 
-impl Fields<'_> {
+impl<'a> Fields<'a> {
     fn err(&self, message: String) -> CarmenError {
         CarmenError {
             file: self.file.to_string(),
@@ -67,12 +67,18 @@ impl Fields<'_> {
         }
     }
 
-    fn f64(&mut self, what: &str) -> Result<f64, CarmenError> {
+    /// The next field, named `what` in the error if the line ends before it.
+    fn next(&mut self, what: &str) -> Result<&'a str, CarmenError> {
         let raw = *self
             .items
             .get(self.at)
             .ok_or_else(|| self.err(format!("{} ends before its {what}", self.items[0])))?;
         self.at += 1;
+        Ok(raw)
+    }
+
+    fn f64(&mut self, what: &str) -> Result<f64, CarmenError> {
+        let raw = self.next(what)?;
         raw.parse::<f64>()
             .ok()
             .filter(|v| v.is_finite())
@@ -86,11 +92,7 @@ impl Fields<'_> {
 
     /// A time field in seconds, as nanoseconds (exact to the nanosecond).
     fn time_ns(&mut self, what: &str) -> Result<i64, CarmenError> {
-        let raw = *self
-            .items
-            .get(self.at)
-            .ok_or_else(|| self.err(format!("{} ends before its {what}", self.items[0])))?;
-        self.at += 1;
+        let raw = self.next(what)?;
         parse_seconds_ns(raw).ok_or_else(|| {
             self.err(format!(
                 "{} {what} \"{raw}\" is not a finite time in seconds",
