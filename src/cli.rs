@@ -276,6 +276,13 @@ pub enum BenchCommand {
         /// Compute device.
         #[arg(long, default_value = "cpu")]
         device: String,
+        /// Another `bindsim` binary (an older build) to time side by side: each round runs its
+        /// `bench train`, then this one's.
+        #[arg(long, value_name = "BINARY")]
+        against: Option<PathBuf>,
+        /// Rounds; the table gives each network's median.
+        #[arg(long, default_value_t = 1, value_name = "N")]
+        rounds: usize,
     },
     /// Time the SLAM on one core: local SLAM (scan matching and submaps) and with loop closure.
     Slam {

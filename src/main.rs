@@ -10,7 +10,28 @@ mod recording;
 use clap::Parser;
 use std::process::ExitCode;
 
+/// Keeps freed heap memory in the process. glibc's malloc hands blocks above its mmap
+/// threshold (128 KiB, adaptive up to 32 MiB) back to the kernel on free and trims the heap
+/// top beyond 128 KiB; training allocates and frees tensors of that size in every operation,
+/// so each one faulted in fresh zeroed pages: a fifth of a training step's time went to the
+/// kernel (docs/training-profile.md). With the largest threshold glibc accepts (32 MiB,
+/// `DEFAULT_MMAP_THRESHOLD_MAX` on 64-bit) and no trimming, freed blocks are reused.
+#[cfg(all(target_os = "linux", target_env = "gnu"))]
+#[allow(unsafe_code)]
+fn keep_freed_memory() {
+    // SAFETY: `mallopt` only changes malloc's tuning parameters; it is called before any
+    // other thread exists.
+    unsafe {
+        libc::mallopt(libc::M_MMAP_THRESHOLD, 32 << 20);
+        libc::mallopt(libc::M_TRIM_THRESHOLD, i32::MAX);
+    }
+}
+
+#[cfg(not(all(target_os = "linux", target_env = "gnu")))]
+fn keep_freed_memory() {}
+
 fn main() -> ExitCode {
+    keep_freed_memory();
     std::panic::set_hook(Box::new(|info| {
         let at = info
             .location()

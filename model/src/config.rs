@@ -113,6 +113,11 @@ pub struct TrainConfig {
     pub max_samples: Option<usize>,
     /// Windows per batch.
     pub batch: usize,
+    /// Parts a batch is split into, each computed on its own worker thread on a CPU (the
+    /// loss stays the whole batch's: InfoNCE's negatives span every part). Results depend on
+    /// this number, not on the machine's cores. Runs written before it existed used one.
+    #[serde(default = "one")]
+    pub batch_parts: usize,
     /// Optimiser steps.
     pub steps: usize,
     /// Steps per epoch (progress bar, validation, checkpoint).
@@ -128,6 +133,13 @@ pub struct TrainConfig {
     /// Seed of initialisation and batch sampling.
     pub seed: u64,
 }
+
+fn one() -> usize {
+    1
+}
+
+/// Batch parts of a new run: one per core of the two-core machine the defaults are sized for.
+pub const BATCH_PARTS: usize = 2;
 
 /// Names `--variant` accepts, with what each selects.
 pub const VARIANTS: &[(&str, &str)] = &[
@@ -192,6 +204,7 @@ impl TrainConfig {
             scale,
             max_samples,
             batch,
+            batch_parts: BATCH_PARTS,
             steps,
             steps_per_epoch,
             learning_rate: 1e-3,
@@ -252,6 +265,15 @@ impl TrainConfig {
             return Err(FieldError::new(
                 "batch",
                 "InfoNCE needs at least 2 samples per batch",
+            ));
+        }
+        if self.batch_parts == 0 || self.batch_parts > self.batch {
+            return Err(FieldError::new(
+                "batch_parts",
+                format!(
+                    "must be between 1 and the batch ({}), not {}",
+                    self.batch, self.batch_parts
+                ),
             ));
         }
         if self.steps == 0 {

@@ -85,11 +85,23 @@ pub fn info_nce_modified(
 ///
 /// `bce = −[y log σ(x) + (1 − y) log(1 − σ(x))]`, computed with log-sigmoids for stability.
 pub fn reconstruction(logits: Tensor<4>, target: Tensor<4>, positive_weight: f64) -> Tensor<1> {
+    reconstruction_weighted(logits, target, positive_weight).0
+}
+
+/// [`reconstruction`] and the sum of its pixel weights (the denominator of its weighted mean,
+/// which a batch computed in parts needs to combine the parts' losses).
+pub fn reconstruction_weighted(
+    logits: Tensor<4>,
+    target: Tensor<4>,
+    positive_weight: f64,
+) -> (Tensor<1>, f64) {
     let log_p = log_sigmoid(logits.clone());
     let log_not_p = log_sigmoid(logits.neg());
     let bce = (target.clone() * log_p + target.clone().neg().add_scalar(1.0) * log_not_p).neg();
     let weight = target.greater_elem(0.0).float() * (positive_weight - 1.0) + 1.0;
-    (bce * weight.clone()).sum() / weight.sum()
+    let weight_sum = weight.clone().sum();
+    let total = weight_sum.clone().into_scalar::<f32>() as f64;
+    ((bce * weight).sum() / weight_sum, total)
 }
 
 /// The 2D cross-correlation `C(a, b)[u, v] = Σ_{r,c} a[r + u, c + v] · b[r, c]` of each pair

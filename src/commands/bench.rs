@@ -167,13 +167,84 @@ const TRAIN_CASES: &[(&str, Stage, Option<Modality>, &[&str])] = &[
 ];
 
 /// `bindsim bench train`: training samples/s per stage and network on a small generated
-/// quick-paired corpus (64 × 64).
-pub fn train(steps: usize, device_name: &str) -> anyhow::Result<ExitCode> {
+/// quick-paired corpus (64 × 64); with `against`, another binary's `bench train` in each round
+/// before this one's, and the ratio of the medians.
+pub fn train(
+    steps: usize,
+    device_name: &str,
+    against: Option<&Path>,
+    rounds: usize,
+) -> anyhow::Result<ExitCode> {
     use model::config::{Scale, TrainConfig};
-    if steps == 0 {
-        anyhow::bail!("--steps must be at least 1");
+    if steps == 0 || rounds == 0 {
+        anyhow::bail!("--steps and --rounds must be at least 1");
     }
     let device = super::train::device(device_name)?;
+    let data = bench_corpus()?;
+    println!(
+        "training throughput, {steps} steps each after one warm-up, {} samples of {}x{}, device {device_name}, median of {rounds} round(s)",
+        data.samples(),
+        data.grid.azimuth_bins,
+        data.grid.range_bins
+    );
+    let mut ours: Vec<Vec<f64>> = vec![Vec::new(); TRAIN_CASES.len()];
+    let mut theirs: Vec<Vec<f64>> = vec![Vec::new(); TRAIN_CASES.len()];
+    let mut setup_s = vec![0.0; TRAIN_CASES.len()];
+    let mut configs = Vec::new();
+    for &(_, stage, m, variants) in TRAIN_CASES {
+        let mut c = TrainConfig::new(stage, m, Scale::Quick, 0);
+        for v in variants {
+            c.apply_variant(v)?;
+        }
+        configs.push(c);
+    }
+    for round in 0..rounds {
+        if let Some(binary) = against {
+            let rates = other_binary_rates(binary, steps, device_name)?;
+            for (k, &(name, ..)) in TRAIN_CASES.iter().enumerate() {
+                match rates.iter().find(|(n, _)| n == name) {
+                    Some(&(_, rate)) => theirs[k].push(rate),
+                    None => anyhow::bail!(
+                        "{}: its `bench train` has no line for {name:?}",
+                        binary.display()
+                    ),
+                }
+            }
+        }
+        for (k, c) in configs.iter().enumerate() {
+            let timing = model::train::time_steps(c, &data, steps, &device)?;
+            ours[k].push(timing.samples_per_s);
+            setup_s[k] = timing.setup_s;
+        }
+        eprintln!("round {} of {rounds} done", round + 1);
+    }
+    print!(
+        "{:<34} {:>6} {:>7} {:>8} {:>10}",
+        "stage / network", "batch", "frames", "setup s", "samples/s"
+    );
+    if against.is_some() {
+        print!(" {:>10} {:>7}", "against", "ratio");
+    }
+    println!();
+    for (k, &(name, ..)) in TRAIN_CASES.iter().enumerate() {
+        let rate = median(&mut ours[k]);
+        print!(
+            "{name:<34} {:>6} {:>7} {:>8.2} {rate:>10.1}",
+            configs[k].batch,
+            configs[k].window_frames(),
+            setup_s[k]
+        );
+        if against.is_some() {
+            let old = median(&mut theirs[k]);
+            print!(" {old:>10.1} {:>6.2}x", rate / old);
+        }
+        println!();
+    }
+    Ok(ExitCode::SUCCESS)
+}
+
+/// The 500-sample quick-paired corpus every network is timed on, generated and read back.
+fn bench_corpus() -> anyhow::Result<model::data::Corpus> {
     let dir = std::env::temp_dir().join(format!("bindsim-bench-train-{}", std::process::id()));
     let config = corpus::CorpusConfig::preset("quick-paired", 0)?.with_max_samples(500);
     let options = GenerateOptions {
@@ -190,28 +261,54 @@ pub fn train(steps: usize, device_name: &str) -> anyhow::Result<ExitCode> {
         .map_err(anyhow::Error::from)
     });
     std::fs::remove_dir_all(&dir).with_context(|| format!("removing {}", dir.display()))?;
-    let data = data?;
-    println!(
-        "training throughput, {steps} steps each after one warm-up, {} samples of {}x{}, device {device_name}",
-        data.samples(),
-        data.grid.azimuth_bins,
-        data.grid.range_bins
-    );
-    println!(
-        "{:<34} {:>6} {:>10} {:>12}",
-        "stage / network", "batch", "frames", "samples/s"
-    );
-    for &(name, stage, m, variants) in TRAIN_CASES {
-        let mut c = TrainConfig::new(stage, m, Scale::Quick, 0);
-        for v in variants {
-            c.apply_variant(v)?;
-        }
-        let rate = model::train::time_steps(&c, &data, steps, &device)?;
-        println!(
-            "{name:<34} {:>6} {:>10} {rate:>12.1}",
-            c.batch,
-            c.window_frames()
+    data
+}
+
+/// The median of `values` (not empty).
+fn median(values: &mut [f64]) -> f64 {
+    values.sort_by(f64::total_cmp);
+    let n = values.len();
+    if n % 2 == 1 {
+        values[n / 2]
+    } else {
+        (values[n / 2 - 1] + values[n / 2]) / 2.0
+    }
+}
+
+/// Runs `binary bench train` and reads its table: (network, samples/s) per line, the rate
+/// being a line's last column.
+fn other_binary_rates(
+    binary: &Path,
+    steps: usize,
+    device_name: &str,
+) -> anyhow::Result<Vec<(String, f64)>> {
+    let output = std::process::Command::new(binary)
+        .args(["bench", "train", "--steps", &steps.to_string()])
+        .args(["--device", device_name])
+        .output()
+        .with_context(|| format!("running {}", binary.display()))?;
+    if !output.status.success() {
+        let stderr = String::from_utf8_lossy(&output.stderr);
+        anyhow::bail!(
+            "{}: `bench train` failed: {}",
+            binary.display(),
+            stderr.lines().last().unwrap_or("no message")
         );
     }
-    Ok(ExitCode::SUCCESS)
+    let stdout = String::from_utf8_lossy(&output.stdout);
+    Ok(stdout
+        .lines()
+        .filter_map(|line| {
+            let fields: Vec<&str> = line.split_whitespace().collect();
+            let (&last, rest) = fields.split_last()?;
+            let rate = last.parse::<f64>().ok()?;
+            // The name is what precedes the trailing numeric columns.
+            let numeric = rest
+                .iter()
+                .rev()
+                .take_while(|f| f.parse::<f64>().is_ok())
+                .count();
+            Some((rest[..rest.len() - numeric].join(" "), rate))
+        })
+        .collect())
 }

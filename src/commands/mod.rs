@@ -24,7 +24,12 @@ pub fn run(cli: Cli) -> anyhow::Result<ExitCode> {
         Command::Train(args) => train::run_train(&args),
         Command::Predict(args) => train::run_predict(&args),
         Command::Bench { command } => match command {
-            BenchCommand::Train { steps, device } => bench::train(steps, &device),
+            BenchCommand::Train {
+                steps,
+                device,
+                against,
+                rounds,
+            } => bench::train(steps, &device, against.as_deref(), rounds),
             BenchCommand::Sensors { world, frames } => bench::sensors(&world, frames),
             BenchCommand::Slam { world } => bench::slam(&world),
             BenchCommand::Generate {

@@ -125,7 +125,7 @@ pub(super) fn source_latents(
 }
 
 /// Every frame of modality `m` in `seq` through `encoder`, `samples × LATENT`.
-pub(super) fn encode_frames(
+pub(crate) fn encode_frames(
     encoder: &Encoder,
     seq: &Sequence,
     m: Modality,

@@ -1,7 +1,14 @@
-//! The loss of one batch of windows, per stage (the paper's §III losses, in `crate::losses`).
+//! The loss of a batch of windows, per stage (the paper's §III losses, in `crate::losses`).
+//!
+//! A batch may be computed in parts (one per worker thread, `parallel`): every term but
+//! InfoNCE is a mean over windows (or over pixel weights), so a part reports its mean and
+//! the weight of what it averaged, and the batch's term is the weighted mean of the parts'.
+//! InfoNCE compares every window with every other (in-batch negatives), so a part reports the
+//! embeddings it enters with (`shared`), and [`batch_terms`] computes it on the whole batch's.
 
+use super::frozen::FrozenLatents;
 use super::stage_nets::{CrossLatent, Fusion, StageNets};
-use crate::config::{EmbeddingLoss, Latent, TrainConfig};
+use crate::config::{EmbeddingLoss, Latent, Stage, TrainConfig};
 use crate::data::{Corpus, WindowStart, frame};
 use crate::losses;
 use crate::nets::{embedding, windowing};
@@ -17,20 +24,61 @@ pub(crate) struct StepLoss {
     pub terms: Vec<(&'static str, Tensor<1>)>,
 }
 
-/// One batch: the LiDAR frames of the windows and what the loss functions share.
+/// A term that adds over windows: its mean over a part of the batch, and the weight of that
+/// part (windows, or the sum of the reconstruction's pixel weights).
+pub(crate) struct Term {
+    pub name: &'static str,
+    /// Its weight in the total loss.
+    pub weight: f64,
+    pub mean: Tensor<1>,
+    pub count: f64,
+}
+
+/// The loss of one part of a batch: the terms that add over windows, and the embeddings the
+/// batch-wide terms compare across all parts (in the order [`batch_terms`] takes them).
+pub(crate) struct PartLoss {
+    pub local: Vec<Term>,
+    pub shared: Vec<Tensor<2>>,
+}
+
+/// One batch part: the LiDAR frames of its windows and what the loss functions share.
 struct Batch<'a> {
     config: &'a TrainConfig,
     corpus: &'a Corpus,
     starts: &'a [WindowStart],
     device: &'a Device,
+    /// The frozen encoders' latents, where the run caches them.
+    frozen: &'a FrozenLatents,
     /// `[b, len, r, c]` LiDAR frames of every window.
     lidar: Tensor<4>,
 }
 
 impl Batch<'_> {
-    /// Windows in the batch.
+    /// Windows in the part.
     fn size(&self) -> usize {
         self.starts.len()
+    }
+
+    /// A term averaged over the part's windows.
+    fn per_window(&self, name: &'static str, weight: f64, mean: Tensor<1>) -> Term {
+        Term {
+            name,
+            weight,
+            mean,
+            count: self.size() as f64,
+        }
+    }
+
+    /// The reconstruction loss, weighted per pixel.
+    fn reconstruction(&self, name: &'static str, logits: Tensor<4>, target: Tensor<4>) -> Term {
+        let w = self.config.weights.occupied_pixel;
+        let (mean, count) = losses::reconstruction_weighted(logits, target, w);
+        Term {
+            name,
+            weight: 1.0,
+            mean,
+            count,
+        }
     }
 
     /// `[b, len, r, c]` frames of modality `m`.
@@ -51,19 +99,23 @@ impl Batch<'_> {
     }
 }
 
-/// The loss of the windows starting at `starts` for the stage `nets` was built for.
-pub(crate) fn batch_loss(
+/// The loss of the windows starting at `starts`, a part of a batch, for the stage `nets` was
+/// built for; the frozen encoders' latents come from `frozen` where it has them, else from
+/// the encoders.
+pub(crate) fn part_loss(
     config: &TrainConfig,
     nets: &StageNets<'_>,
+    frozen: &FrozenLatents,
     corpus: &Corpus,
     starts: &[WindowStart],
     device: &Device,
-) -> StepLoss {
+) -> PartLoss {
     let batch = Batch {
         config,
         corpus,
         starts,
         device,
+        frozen,
         lidar: corpus.batch(Modality::Lidar, starts, config.window_frames(), device),
     };
     match nets {
@@ -80,19 +132,105 @@ pub(crate) fn batch_loss(
             fusion,
         } => temporal_loss(&batch, *modality, lidar, decoder, fusion),
         StageNets::Baseline { modality, unet } => {
-            let w = &config.weights;
             let source = batch.frames(*modality);
-            let rec = losses::reconstruction(
+            let rec = batch.reconstruction(
+                "reconstruction",
                 unet.forward(Batch::both(&source)),
                 Batch::both(&batch.lidar),
-                w.occupied_pixel,
             );
-            StepLoss {
-                total: rec.clone(),
-                terms: vec![("reconstruction", rec)],
+            PartLoss {
+                local: vec![rec],
+                shared: Vec::new(),
             }
         }
     }
+}
+
+/// The batch-wide terms (name, weight in the total, value) of `config`'s stage on the whole
+/// batch's shared embeddings, the parts' concatenated in order.
+pub(crate) fn batch_terms(
+    config: &TrainConfig,
+    shared: Vec<Tensor<2>>,
+) -> Vec<(&'static str, f64, Tensor<1>)> {
+    let [queries, keys] = match <[Tensor<2>; 2]>::try_from(shared) {
+        Ok(pair) => pair,
+        Err(_) => return Vec::new(),
+    };
+    let nce = match (config.stage, config.loss) {
+        (Stage::Cross, EmbeddingLoss::InfoNceModified) => {
+            losses::info_nce_modified(queries, keys.clone(), keys.detach(), config.temperature)
+        }
+        _ => losses::info_nce(queries, keys, config.temperature),
+    };
+    vec![("info_nce", 1.0, nce)]
+}
+
+/// The loss of a batch from its parts, all on this thread (one graph, so `total` back-
+/// propagates through every part).
+pub(crate) fn combine(config: &TrainConfig, parts: Vec<PartLoss>, device: &Device) -> StepLoss {
+    let mut shared: Vec<Vec<Tensor<2>>> = Vec::new();
+    let mut locals: Vec<Vec<Term>> = Vec::new();
+    for part in parts {
+        for (k, e) in part.shared.into_iter().enumerate() {
+            if shared.len() <= k {
+                shared.push(Vec::new());
+            }
+            shared[k].push(e);
+        }
+        locals.push(part.local);
+    }
+    let shared: Vec<Tensor<2>> = shared.into_iter().map(|e| Tensor::cat(e, 0)).collect();
+    let mut weighted: Vec<(&'static str, f64, Tensor<1>)> = batch_terms(config, shared);
+    for (name, weight, value) in local_means(locals) {
+        weighted.push((name, weight, value));
+    }
+    let mut total: Option<Tensor<1>> = None;
+    let mut terms = Vec::new();
+    for (name, weight, value) in weighted {
+        let contribution = if weight == 1.0 {
+            value.clone()
+        } else {
+            value.clone() * weight
+        };
+        total = Some(match total {
+            Some(t) => t + contribution,
+            None => contribution,
+        });
+        terms.push((name, value));
+    }
+    StepLoss {
+        total: total.unwrap_or_else(|| Tensor::zeros([1], device)),
+        terms,
+    }
+}
+
+/// Each local term over the whole batch: the parts' means weighted by their counts (a single
+/// part's mean as it is).
+fn local_means(parts: Vec<Vec<Term>>) -> Vec<(&'static str, f64, Tensor<1>)> {
+    let mut parts = parts.into_iter();
+    let Some(first) = parts.next() else {
+        return Vec::new();
+    };
+    let rest: Vec<Vec<Term>> = parts.collect();
+    if rest.is_empty() {
+        return first
+            .into_iter()
+            .map(|t| (t.name, t.weight, t.mean))
+            .collect();
+    }
+    first
+        .into_iter()
+        .enumerate()
+        .map(|(k, t)| {
+            let mut count = t.count;
+            let mut sum = t.mean * t.count;
+            for part in &rest {
+                sum = sum + part[k].mean.clone() * part[k].count;
+                count += part[k].count;
+            }
+            (t.name, t.weight, sum / count)
+        })
+        .collect()
 }
 
 /// Stage 1: L_rec of the LiDAR autoencoder + λ_sim L_sim of consecutive embeddings.
@@ -100,16 +238,16 @@ fn lidar_loss(
     batch: &Batch<'_>,
     encoder: &crate::nets::Encoder,
     decoder: &crate::nets::Decoder,
-) -> StepLoss {
+) -> PartLoss {
     let w = &batch.config.weights;
     let x = Batch::both(&batch.lidar);
     let z = encoder.forward(x.clone());
-    let rec = losses::reconstruction(decoder.forward(z.clone()), x, w.occupied_pixel);
+    let rec = batch.reconstruction("reconstruction", decoder.forward(z.clone()), x);
     let (prev, now) = batch.halves(embedding(z));
     let sim = losses::temporal_similarity(now, prev);
-    StepLoss {
-        total: rec.clone() + sim.clone() * w.similarity,
-        terms: vec![("reconstruction", rec), ("similarity", sim)],
+    PartLoss {
+        local: vec![rec, batch.per_window("similarity", w.similarity, sim)],
+        shared: Vec::new(),
     }
 }
 
@@ -120,56 +258,54 @@ fn cross_loss(
     m: Modality,
     encoder: &crate::nets::Encoder,
     latent: &CrossLatent<'_>,
-) -> StepLoss {
+) -> PartLoss {
     let config = batch.config;
     let w = &config.weights;
     let source = batch.frames(m);
     let z = encoder.forward(Batch::both(&source));
     let (prev, now) = batch.halves(embedding(z.clone()));
     let x_l = Batch::both(&batch.lidar);
-    let mut terms = Vec::new();
-    let mut total = Tensor::<1>::zeros([1], batch.device);
+    let mut local = Vec::new();
+    let mut shared = Vec::new();
     match latent {
         CrossLatent::LidarDefined { lidar } | CrossLatent::Combined { lidar, .. } => {
-            let z_l = lidar.forward(x_l.clone());
-            let z_l = if config.latent == Latent::LidarDefined {
-                z_l.detach()
-            } else {
-                z_l
+            let cached = match latent {
+                CrossLatent::LidarDefined { .. } => {
+                    batch.frozen.lidar(batch.starts, 1, batch.device)
+                }
+                _ => None,
             };
-            let (_, l_now) = batch.halves(embedding(z_l.clone()));
-            let nce = match config.loss {
-                EmbeddingLoss::InfoNceModified => losses::info_nce_modified(
-                    now.clone(),
-                    l_now.clone(),
-                    l_now.clone().detach(),
-                    config.temperature,
-                ),
-                _ => losses::info_nce(now.clone(), l_now, config.temperature),
+            let (l_now, z_l) = match cached {
+                Some(z_now) => (embedding(z_now), None),
+                None => {
+                    let z_l = lidar.forward(x_l.clone());
+                    let z_l = if config.latent == Latent::LidarDefined {
+                        z_l.detach()
+                    } else {
+                        z_l
+                    };
+                    (batch.halves(embedding(z_l.clone())).1, Some(z_l))
+                }
             };
-            total = total + nce.clone();
-            terms.push(("info_nce", nce));
-            if let CrossLatent::Combined { decoder, .. } = latent {
-                let rec_l =
-                    losses::reconstruction(decoder.forward(z_l), x_l.clone(), w.occupied_pixel);
-                let rec_m = losses::reconstruction(decoder.forward(z), x_l, w.occupied_pixel);
-                total = total + rec_l.clone() + rec_m.clone();
-                terms.push(("reconstruction_lidar", rec_l));
-                terms.push(("reconstruction", rec_m));
+            shared = vec![now.clone(), l_now];
+            if let (CrossLatent::Combined { decoder, .. }, Some(z_l)) = (latent, z_l) {
+                local.push(batch.reconstruction(
+                    "reconstruction_lidar",
+                    decoder.forward(z_l),
+                    x_l.clone(),
+                ));
+                local.push(batch.reconstruction("reconstruction", decoder.forward(z), x_l));
             }
         }
         CrossLatent::ModalityDefined { decoder } => {
-            let rec = losses::reconstruction(decoder.forward(z), x_l, w.occupied_pixel);
-            total = total + rec.clone();
-            terms.push(("reconstruction", rec));
+            local.push(batch.reconstruction("reconstruction", decoder.forward(z), x_l));
         }
     }
     if config.loss == EmbeddingLoss::InfoNceSim {
         let sim = losses::temporal_similarity(now, prev);
-        total = total + sim.clone() * w.similarity;
-        terms.push(("similarity", sim));
+        local.push(batch.per_window("similarity", w.similarity, sim));
     }
-    StepLoss { total, terms }
+    PartLoss { local, shared }
 }
 
 /// Stage 3: the fused latents of the windows ending at t−1 and t, aligned to LiDAR
@@ -181,25 +317,32 @@ fn temporal_loss(
     lidar: &crate::nets::Encoder,
     decoder: &crate::nets::Decoder,
     fusion: &Fusion<'_>,
-) -> StepLoss {
+) -> PartLoss {
     let config = batch.config;
     let w = &config.weights;
     let n = config.window;
     let b = batch.size();
     let len = config.window_frames();
     let [rows, cols] = batch.corpus.shape();
-    let source = batch.frames(m);
     // Fused latents of the windows ending at t−1 (frames 0..n) and t (frames 1..=n).
     let (fused_prev, fused_now) = match fusion {
-        Fusion::Early(early) => (
-            early.forward(source.clone().narrow(1, 0, n)),
-            early.forward(source.narrow(1, 1, n)),
-        ),
+        Fusion::Early(early) => {
+            let source = batch.frames(m);
+            (
+                early.forward(source.clone().narrow(1, 0, n)),
+                early.forward(source.narrow(1, 1, n)),
+            )
+        }
         Fusion::Module { encoder, .. } | Fusion::Windowing { encoder } => {
-            let flat = source.reshape([b * len, 1, rows, cols]);
-            let z = encoder.forward(flat).detach();
-            let [_, c, h, wd] = z.dims();
-            let z = z.reshape([b, len, c, h, wd]);
+            let z = batch
+                .frozen
+                .source(batch.starts, len, batch.device)
+                .unwrap_or_else(|| {
+                    let flat = batch.frames(m).reshape([b * len, 1, rows, cols]);
+                    let z = encoder.forward(flat).detach();
+                    let [_, c, h, wd] = z.dims();
+                    z.reshape([b, len, c, h, wd])
+                });
             let fuse = |x: Tensor<5>| match fusion {
                 Fusion::Module { module, .. } => module.forward(x),
                 _ => windowing(x),
@@ -209,19 +352,21 @@ fn temporal_loss(
     };
     let l_prev = frame(&batch.lidar, n - 1);
     let l_now = frame(&batch.lidar, n);
-    let e_l = embedding(lidar.forward(l_now.clone())).detach();
+    let z_l = batch
+        .frozen
+        .lidar(batch.starts, n, batch.device)
+        .unwrap_or_else(|| lidar.forward(l_now.clone()));
+    let e_l = embedding(z_l).detach();
     let e_now = embedding(fused_now.clone());
-    let nce = losses::info_nce(e_now.clone(), e_l, config.temperature);
-    let sim = losses::temporal_similarity(e_now, embedding(fused_prev.clone()));
+    let sim = losses::temporal_similarity(e_now.clone(), embedding(fused_prev.clone()));
     let p_now = sigmoid(decoder.forward(fused_now));
     let p_prev = sigmoid(decoder.forward(fused_prev));
     let lt = losses::transformation_consistency(p_now, p_prev, l_now, l_prev, config.max_shift_px);
-    StepLoss {
-        total: nce.clone() + sim.clone() * w.similarity + lt.clone() * w.transformation,
-        terms: vec![
-            ("info_nce", nce),
-            ("similarity", sim),
-            ("transformation", lt),
+    PartLoss {
+        local: vec![
+            batch.per_window("similarity", w.similarity, sim),
+            batch.per_window("transformation", w.transformation, lt),
         ],
+        shared: vec![e_now, e_l],
     }
 }

@@ -15,9 +15,11 @@
 //! The parts: `stage_nets` (what each stage trains and where it comes from), `loss` (the
 //! loss of a batch), `log` (progress, `metrics.csv`); this file the loop.
 
+mod frozen;
 mod log;
 mod loss;
 mod stage_nets;
+mod step;
 #[cfg(test)]
 mod tests;
 
@@ -28,10 +30,11 @@ use crate::config::{Stage, TrainConfig};
 use crate::data::{self, Corpus, WindowStart};
 use crate::nets::Architecture;
 use burn::module::Module;
-use burn::optim::{AdamConfig, GradientsParams};
+use burn::optim::AdamConfig;
 use burn::tensor::{Device, Tensor};
+use frozen::FrozenLatents;
 use log::{MetricsCsv, RunningLoss, epoch_bar};
-use loss::batch_loss;
+use loss::{combine, part_loss};
 use rand::SeedableRng;
 use rand_chacha::ChaCha8Rng;
 use sensors::Modality;
@@ -39,6 +42,7 @@ use stage_nets::{StageNets, checked, fresh_model, initial_model, split};
 use std::collections::BTreeMap;
 use std::path::{Path, PathBuf};
 use std::time::Instant;
+use step::Stepper;
 
 /// Metrics file inside a run folder.
 pub const METRICS_FILE: &str = "metrics.csv";
@@ -216,6 +220,8 @@ struct RunFolder<'a> {
     options: &'a TrainOptions,
     corpus: &'a Corpus,
     frozen: &'a Bind,
+    /// The frozen encoders' latents of every corpus frame.
+    frozen_latents: &'a FrozenLatents,
     architecture: Architecture,
 }
 
@@ -292,7 +298,8 @@ pub fn train(config: &TrainConfig, options: &TrainOptions) -> Result<TrainReport
     };
     let (trainable, frozen) = split(config, model);
     // Every part the stage needs, checked before the first step.
-    checked(config, &trainable, &frozen, &options.out)?;
+    let nets = checked(config, &trainable, &frozen, &options.out)?;
+    let frozen_latents = FrozenLatents::new(&nets, &corpus, &device);
 
     let len = config.window_frames();
     let train_pool = corpus.windows(Some("train"), len);
@@ -313,6 +320,7 @@ pub fn train(config: &TrainConfig, options: &TrainOptions) -> Result<TrainReport
         options,
         corpus: &corpus,
         frozen: &frozen,
+        frozen_latents: &frozen_latents,
         architecture: config.architecture,
     };
     std::fs::create_dir_all(&options.out).map_err(|e| io(&options.out, e))?;
@@ -362,6 +370,13 @@ fn epochs(
     device: &Device,
 ) -> Result<(usize, usize, BTreeMap<String, f64>), TrainError> {
     let (config, options) = (folder.config, folder.options);
+    let stepper = Stepper::new(
+        config,
+        folder.frozen,
+        folder.frozen_latents,
+        folder.corpus,
+        device,
+    );
     let mut optim = AdamConfig::new().init();
     let mut metrics = BTreeMap::new();
     let started = Instant::now();
@@ -376,14 +391,10 @@ fn epochs(
             let mut rng =
                 ChaCha8Rng::seed_from_u64(sim::seed::mix(config.seed, step as u64, b"batch"));
             let starts = data::sample_starts(train_pool, config.batch, &mut rng);
-            let nets = checked(config, &trainable, folder.frozen, &options.out)?;
-            let loss = batch_loss(config, &nets, folder.corpus, &starts, device);
-            let terms: Vec<(&'static str, f64)> = loss
-                .terms
-                .iter()
-                .map(|(name, t)| (*name, scalar(t)))
-                .collect();
-            let total = scalar(&loss.total);
+            let outcome = stepper
+                .step(&trainable, &starts)
+                .map_err(|e| TrainError::Config(format!("{}: {e}", options.out.display())))?;
+            let (terms, total) = (outcome.terms, outcome.total);
             let bad = terms
                 .iter()
                 .copied()
@@ -399,8 +410,7 @@ fn epochs(
                 });
             }
             running.add(&terms, total);
-            let grads = GradientsParams::from_grads(loss.total.backward(), &trainable);
-            trainable = optim.step(config.learning_rate, trainable, grads);
+            trainable = optim.step(config.learning_rate, trainable, outcome.grads);
             step += 1;
             samples += config.batch * config.window_frames();
             bar.inc(1);
@@ -444,7 +454,15 @@ fn validation_loss(
         if chunk.len() < 2 {
             continue;
         }
-        let loss = batch_loss(config, &nets, folder.corpus, chunk, device);
+        let part = part_loss(
+            config,
+            &nets,
+            folder.frozen_latents,
+            folder.corpus,
+            chunk,
+            device,
+        );
+        let loss = combine(config, vec![part], device);
         sum += scalar(&loss.total.detach());
         batches += 1;
     }
@@ -455,14 +473,23 @@ fn validation_loss(
     })
 }
 
-/// Times `steps` optimiser steps of `config`'s stage on `corpus` after one warm-up step;
-/// returns training samples (frames through the trainable network) per second.
+/// What [`time_steps`] measures.
+#[derive(Debug, Clone, Copy)]
+pub struct StepTiming {
+    /// Training samples (frames through the trainable network) per second of the timed steps.
+    pub samples_per_s: f64,
+    /// Seconds spent once per run before the first step: encoding the corpus through the
+    /// frozen encoders.
+    pub setup_s: f64,
+}
+
+/// Times `steps` optimiser steps of `config`'s stage on `corpus` after one warm-up step.
 pub fn time_steps(
     config: &TrainConfig,
     corpus: &Corpus,
     steps: usize,
     device: &Device,
-) -> Result<f64, TrainError> {
+) -> Result<StepTiming, TrainError> {
     config.validate()?;
     let device = device.clone().autodiff();
     device.seed(config.seed);
@@ -473,6 +500,16 @@ pub fn time_steps(
     if pool.is_empty() {
         return Err(TrainError::Config("no window fits the corpus".into()));
     }
+    let lacks =
+        |e: MissingPart| TrainError::Config(format!("{e}: the benchmark's fresh model lacks it"));
+    let setup = Instant::now();
+    let frozen_latents = FrozenLatents::new(
+        &StageNets::of(config, &trainable, &frozen).map_err(lacks)?,
+        corpus,
+        &device,
+    );
+    let setup_s = setup.elapsed().as_secs_f64();
+    let stepper = Stepper::new(config, &frozen, &frozen_latents, corpus, &device);
     let mut optim = AdamConfig::new().init();
     let mut rng = ChaCha8Rng::seed_from_u64(config.seed);
     let mut started = Instant::now();
@@ -481,13 +518,12 @@ pub fn time_steps(
             started = Instant::now();
         }
         let starts = data::sample_starts(&pool, config.batch, &mut rng);
-        let nets = StageNets::of(config, &trainable, &frozen).map_err(|e| {
-            TrainError::Config(format!("{e}: the benchmark's fresh model lacks it"))
-        })?;
-        let loss = batch_loss(config, &nets, corpus, &starts, &device);
-        let grads = GradientsParams::from_grads(loss.total.backward(), &trainable);
-        trainable = optim.step(config.learning_rate, trainable, grads);
+        let outcome = stepper.step(&trainable, &starts).map_err(lacks)?;
+        trainable = optim.step(config.learning_rate, trainable, outcome.grads);
     }
     let elapsed = started.elapsed().as_secs_f64();
-    Ok((steps * config.batch * len) as f64 / elapsed.max(1e-9))
+    Ok(StepTiming {
+        samples_per_s: (steps * config.batch * len) as f64 / elapsed.max(1e-9),
+        setup_s,
+    })
 }

@@ -1,6 +1,7 @@
 use super::*;
 use crate::checkpoint::ModalityNets;
 use crate::config::Scale;
+use crate::data::WindowStart;
 use burn::store::{ModuleSnapshot, SafetensorsStore};
 use burn::tensor::Tensor;
 use sensors::corpus::{CorpusConfig, GenerateOptions, generate};
@@ -263,4 +264,184 @@ fn a_run_folder_lacking_a_part_its_stage_needs_is_an_error_naming_its_manifest()
     )
     .expect_err("stage 1 run");
     assert!(err.to_string().contains("has no radar"), "{err}");
+}
+
+#[test]
+fn cached_frozen_latents_give_the_losses_of_encoding_every_step() {
+    let root = tempfile::tempdir().expect("tempdir");
+    let data = root.path().join("data");
+    corpus(&data, 60);
+    let device = Device::flex().autodiff();
+    device.seed(11);
+    let corpus = data::load(
+        &data,
+        &[Modality::Lidar, Modality::Radar, Modality::Sonar],
+        None,
+    )
+    .expect("load");
+    let variants: [(Stage, &[&str]); 4] = [
+        (Stage::Cross, &[]),
+        (Stage::Cross, &["info-nce-modified"]),
+        (Stage::Temporal, &[]),
+        (Stage::Temporal, &["windowing"]),
+    ];
+    for (stage, variant) in variants {
+        let mut config = tiny(stage, Some(Modality::Radar), 1);
+        for v in variant {
+            config.apply_variant(v).expect("variant");
+        }
+        let (trainable, frozen) = split(&config, fresh_model(&config, 64, &device));
+        let nets = StageNets::of(&config, &trainable, &frozen).expect("nets");
+        let cached = FrozenLatents::new(&nets, &corpus, &device);
+        let none = FrozenLatents::none();
+        let pool = corpus.windows(None, config.window_frames());
+        let starts = [pool[0], pool[pool.len() / 2], pool[pool.len() - 1]];
+        let loss_of = |frozen: &FrozenLatents| {
+            let part = part_loss(&config, &nets, frozen, &corpus, &starts, &device);
+            combine(&config, vec![part], &device)
+        };
+        let (with, without) = (loss_of(&cached), loss_of(&none));
+        for ((name, a), (_, b)) in with.terms.iter().zip(&without.terms) {
+            let (a, b) = (scalar(a), scalar(b));
+            assert!(
+                (a - b).abs() <= 1e-5 * b.abs().max(1.0),
+                "{stage:?} {variant:?} {name}: cached {a} vs per step {b}"
+            );
+        }
+        assert!(cached.holds_any(), "{stage:?} {variant:?}: nothing cached");
+    }
+}
+
+/// Every float parameter's gradient, in visiting order.
+struct GradValues<'a> {
+    grads: &'a burn::optim::GradientsParams,
+    out: Vec<Vec<f32>>,
+}
+
+impl burn::module::ModuleVisitor for GradValues<'_> {
+    fn visit_float<const D: usize>(&mut self, param: &burn::module::Param<Tensor<D>>) {
+        if let Some(g) = self.grads.get::<D>(param.id) {
+            self.out
+                .push(g.into_data().try_to_vec::<f32>().expect("f32 gradient"));
+        }
+    }
+}
+
+#[test]
+fn a_batch_in_parts_on_worker_threads_gives_the_whole_batchs_loss_and_gradients() {
+    let root = tempfile::tempdir().expect("tempdir");
+    let data = root.path().join("data");
+    corpus(&data, 60);
+    let device = Device::flex().autodiff();
+    device.seed(3);
+    let corpus = data::load(
+        &data,
+        &[Modality::Lidar, Modality::Radar, Modality::Sonar],
+        None,
+    )
+    .expect("load");
+    let cases: [(Stage, Option<Modality>, &[&str]); 5] = [
+        (Stage::Lidar, None, &[]),
+        (Stage::Cross, Some(Modality::Radar), &[]),
+        (Stage::Cross, Some(Modality::Sonar), &["latent-combined"]),
+        (Stage::Temporal, Some(Modality::Radar), &[]),
+        (Stage::Baseline, Some(Modality::Radar), &[]),
+    ];
+    for (stage, modality, variant) in cases {
+        let mut whole = TrainConfig {
+            batch: 6,
+            batch_parts: 1,
+            ..tiny(stage, modality, 1)
+        };
+        for v in variant {
+            whole.apply_variant(v).expect("variant");
+        }
+        let (trainable, frozen) = split(&whole, fresh_model(&whole, 64, &device));
+        let nets = StageNets::of(&whole, &trainable, &frozen).expect("nets");
+        let latents = FrozenLatents::new(&nets, &corpus, &device);
+        let pool = corpus.windows(None, whole.window_frames());
+        let starts: Vec<WindowStart> = (0..6).map(|k| pool[k * pool.len() / 6]).collect();
+        let outcome = |parts: usize| {
+            let config = TrainConfig {
+                batch_parts: parts,
+                ..whole.clone()
+            };
+            let stepper = Stepper::new(&config, &frozen, &latents, &corpus, &device);
+            let outcome = stepper.step(&trainable, &starts).expect("step");
+            let mut visitor = GradValues {
+                grads: &outcome.grads,
+                out: Vec::new(),
+            };
+            trainable.visit(&mut visitor);
+            (outcome.terms, outcome.total, visitor.out)
+        };
+        let (terms_1, total_1, grads_1) = outcome(1);
+        let (terms_3, total_3, grads_3) = outcome(3);
+        let what = format!("{stage:?} {variant:?}");
+        assert!(
+            (total_1 - total_3).abs() < 1e-5 * total_1.abs().max(1.0),
+            "{what}: total {total_1} vs {total_3}"
+        );
+        assert_eq!(terms_1.len(), terms_3.len(), "{what}");
+        for ((name, a), (_, b)) in terms_1.iter().zip(&terms_3) {
+            assert!(
+                (a - b).abs() < 1e-5 * a.abs().max(1.0),
+                "{what} {name}: {a} vs {b}"
+            );
+        }
+        assert!(!grads_1.is_empty(), "{what}: no gradients");
+        assert_eq!(
+            grads_1.len(),
+            grads_3.len(),
+            "{what}: gradients of other parameters"
+        );
+        let scale = grads_1
+            .iter()
+            .flatten()
+            .fold(0f32, |m, g| m.max(g.abs()))
+            .max(1e-12);
+        for (a, b) in grads_1.iter().zip(&grads_3) {
+            for (x, y) in a.iter().zip(b) {
+                assert!(
+                    (x - y).abs() <= 1e-4 * scale,
+                    "{what}: gradient {x} vs {y} (largest {scale})"
+                );
+            }
+        }
+    }
+}
+
+#[test]
+fn the_same_seed_trains_the_same_way() {
+    let root = tempfile::tempdir().expect("tempdir");
+    let data = root.path().join("data");
+    corpus(&data, 60);
+    let s1 = root.path().join("s1");
+    train(&tiny(Stage::Lidar, None, 4), &options(&data, &s1, None)).expect("s1");
+    let losses = |out: &Path| {
+        train(
+            &tiny(Stage::Cross, Some(Modality::Radar), 20),
+            &options(&data, out, Some(&s1)),
+        )
+        .expect("s2");
+        let csv = std::fs::read_to_string(out.join(METRICS_FILE)).expect("metrics");
+        let header: Vec<&str> = csv.lines().next().expect("header").split(',').collect();
+        csv.lines()
+            .skip(1)
+            .map(|row| {
+                header
+                    .iter()
+                    .zip(row.split(','))
+                    .filter(|(h, _)| **h != "samples_per_s")
+                    .map(|(_, v)| v.to_string())
+                    .collect::<Vec<_>>()
+            })
+            .collect::<Vec<_>>()
+    };
+    let (a, b) = (
+        losses(&root.path().join("a")),
+        losses(&root.path().join("b")),
+    );
+    assert_eq!(a.len(), 2, "two epochs of 10 steps");
+    assert_eq!(a, b, "the same seed, another loss");
 }
