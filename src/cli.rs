@@ -35,6 +35,9 @@ pub enum Command {
     Train(TrainArgs),
     /// Translate radar/sonar heatmaps into LiDAR heatmaps with trained runs; writes a corpus.
     Predict(PredictArgs),
+    /// Reproduce the paper's Table II end to end: corpora, every training, predictions of the
+    /// eval worlds, SLAM with and without odometry; cached and resumable.
+    Reproduce(ReproduceArgs),
     /// Benchmarks that report throughput and memory.
     Bench {
         #[command(subcommand)]
@@ -236,6 +239,26 @@ pub struct TrainArgs {
 }
 
 #[derive(Debug, Args)]
+pub struct ReproduceArgs {
+    /// smoke (a minute, for tests), quick (the README's quick pipeline), standard (a 2-core
+    /// CPU in about two hours), full (the paper's scale, for a GPU).
+    #[arg(long, default_value = "quick")]
+    pub scale: String,
+    /// The run folder (rerunning with the same folder resumes).
+    #[arg(long, value_name = "DIR")]
+    pub out: PathBuf,
+    /// Which tables: main (Table II).
+    #[arg(long, default_value = "main")]
+    pub tables: String,
+    /// Training and inference device.
+    #[arg(long, default_value = "cpu")]
+    pub device: String,
+    /// Root seed of the corpora and trainings.
+    #[arg(long, default_value_t = 0)]
+    pub seed: u64,
+}
+
+#[derive(Debug, Args)]
 pub struct PredictArgs {
     /// Trained run folders (one per source; stage-3 runs with --temporal).
     #[arg(long, value_name = "RUN", num_args = 1.., required = true)]
@@ -332,6 +355,7 @@ fn flag_of(field: &str) -> Option<&'static str> {
         "steps" => "--steps",
         "variant" => "--variant",
         "device" => "--device",
+        "scale" => "--scale",
         "models" => "--model",
         "sources" => "--sources",
         "fusion" => "--fusion",
@@ -364,6 +388,10 @@ fn field_error(e: &anyhow::Error) -> Option<&FieldError> {
             })
             .or_else(|| match c.downcast_ref::<PredictError>()? {
                 PredictError::Field(f) => Some(f),
+                _ => None,
+            })
+            .or_else(|| match c.downcast_ref::<reproduce::ReproduceError>()? {
+                reproduce::ReproduceError::Field(f) => Some(f),
                 _ => None,
             })
     })

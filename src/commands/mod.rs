@@ -5,6 +5,7 @@ mod generate;
 mod inspect;
 mod metrics;
 mod regress;
+mod reproduce;
 mod slam;
 mod train;
 mod worlds;
@@ -23,6 +24,7 @@ pub fn run(cli: Cli) -> anyhow::Result<ExitCode> {
         Command::Regress(args) => regress::run(&args),
         Command::Train(args) => train::run_train(&args),
         Command::Predict(args) => train::run_predict(&args),
+        Command::Reproduce(args) => reproduce::run(&args),
         Command::Bench { command } => match command {
             BenchCommand::Train {
                 steps,

@@ -7,6 +7,7 @@ mod inspect;
 mod metrics;
 mod model;
 mod readme;
+mod reproduce;
 mod slam;
 mod support;
 mod worlds;

@@ -73,12 +73,12 @@ fn tensor4(values: Vec<f32>, shape: [usize; 4], device: &Device) -> Tensor<4> {
     Tensor::from_data(TensorData::new(values, shape), device)
 }
 
-fn to_vec(t: Tensor<4>) -> Vec<f32> {
+pub(super) fn to_vec(t: Tensor<4>) -> Vec<f32> {
     t.into_data().try_to_vec::<f32>().unwrap_or_default()
 }
 
 /// Frames `[first, first + n)` of modality `m` as `[n, 1, r, c]`.
-fn frames(
+pub(super) fn frames(
     seq: &Sequence,
     m: Modality,
     first: usize,

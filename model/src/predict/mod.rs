@@ -156,6 +156,11 @@ pub fn predict(options: &PredictOptions) -> Result<PredictReport, PredictError> 
         .iter()
         .map(|dir| checkpoint::load(dir, device))
         .collect::<Result<_, _>>()?;
+    if let [run] = runs.as_slice()
+        && let Some(unet) = &run.model.unet
+    {
+        return baseline(options, run, unet);
+    }
     let (reference, lidar, decoder) = reference_of(&runs)?;
     let nets = select_sources(&runs, &options.sources, options.temporal)?;
     let mut modalities = vec![Modality::Lidar];
@@ -213,6 +218,77 @@ pub fn predict(options: &PredictOptions) -> Result<PredictReport, PredictError> 
             .collect(),
         cosine_fused: options.fusion.then(|| tally.cosine_fused / samples as f64),
         flagged: tally.flagged,
+        frames_per_s,
+    };
+    let report_path = options.out.join(REPORT_FILE);
+    let text = serde_json::to_string_pretty(&report).map_err(|e| io(&report_path, e))?;
+    std::fs::write(&report_path, text + "\n").map_err(|e| io(&report_path, e))?;
+    Ok(report)
+}
+
+/// A U-Net baseline run's prediction: each source frame translated straight into a LiDAR
+/// heatmap (no shared latent, so no embedding similarity to report).
+fn baseline(
+    options: &PredictOptions,
+    run: &Run,
+    unet: &crate::nets::UNet,
+) -> Result<PredictReport, PredictError> {
+    let source = match (options.sources.as_slice(), run.info.config.modality) {
+        ([m], Some(trained)) if *m == trained => *m,
+        _ => {
+            let message = format!(
+                "{}: a baseline run translates {} alone; name it as the one source",
+                run.dir.display(),
+                run.info.config.modality.map_or("nothing", |m| m.name())
+            );
+            return Err(FieldError::new("sources", message).into());
+        }
+    };
+    let device = &options.device;
+    let corpus: Corpus = data::load(&options.data, &[Modality::Lidar, source], None)?;
+    corpus.check_grid(&run.info.grid, &run.dir)?;
+    std::fs::create_dir_all(&options.out).map_err(|e| io(&options.out, e))?;
+    let csv = EmbeddingsCsv::create(&options.out, &[], false)?;
+    let started = std::time::Instant::now();
+    let shape = corpus.shape();
+    let cells = shape[0] * shape[1];
+    let mut predicted: BTreeMap<u64, Vec<(u64, Vec<u8>)>> = BTreeMap::new();
+    let mut samples = 0;
+    for seq in &corpus.sequences {
+        if options.split.as_ref().is_some_and(|s| s != &seq.split) {
+            continue;
+        }
+        let mut heatmaps = Vec::with_capacity(seq.len());
+        for first in (0..seq.len()).step_by(BATCH) {
+            let count = BATCH.min(seq.len() - first);
+            let x = latents::frames(seq, source, first, count, shape, device);
+            let values = latents::to_vec(burn::tensor::activation::sigmoid(unet.forward(x)));
+            for k in 0..count {
+                let bytes = values[k * cells..(k + 1) * cells]
+                    .iter()
+                    .map(|v| (v.clamp(0.0, 1.0) * 255.0).round() as u8)
+                    .collect();
+                heatmaps.push((seq.times_ns[first + k], bytes));
+            }
+        }
+        samples += seq.len();
+        predicted.insert(seq.index, heatmaps);
+    }
+    csv.finish()?;
+    if samples == 0 {
+        return Err(PredictError::Config(format!(
+            "{}: no sequence in split {}",
+            options.data.display(),
+            options.split.as_deref().unwrap_or("(any)")
+        )));
+    }
+    let frames_per_s = samples as f64 / started.elapsed().as_secs_f64().max(1e-9);
+    write_corpus(&options.data, &options.out, &predicted)?;
+    let report = PredictReport {
+        samples,
+        cosine: BTreeMap::new(),
+        cosine_fused: None,
+        flagged: BTreeMap::new(),
         frames_per_s,
     };
     let report_path = options.out.join(REPORT_FILE);

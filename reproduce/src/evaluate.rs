@@ -1,0 +1,310 @@
+//! The steps of a reproduction and what each measures.
+
+use crate::plan::{EVAL_CORPUS, Plan, Row};
+use crate::store::Store;
+use crate::{ReproduceError, ReproduceOptions, step_error};
+use serde_json::{Value, json};
+use slam_harness::eval::metrics::compare;
+use slam_harness::eval::occupancy;
+use slam_harness::io::input::{self, InputSpec, Reference, Source};
+use slam_harness::slam::{OdometryMode, SlamOptions};
+use std::collections::BTreeMap;
+use std::path::PathBuf;
+
+/// One step of a reproduction.
+#[derive(Debug, Clone)]
+pub(crate) enum Step {
+    /// Generate a corpus of the plan.
+    Corpus(&'static str),
+    /// Train one network of the plan.
+    Train(&'static str),
+    /// Predict the eval split for one row of Table II.
+    Predict(&'static str),
+    /// Compare one row's predictions with the recorded LiDAR and run the SLAM on them.
+    Evaluate(&'static str),
+}
+
+/// The SLAM configurations of Table II: no odometry, and odometry weighted against scan
+/// matching.
+pub(crate) const ODOMETRY: [(&str, OdometryMode); 2] = [
+    ("none", OdometryMode::None),
+    ("weighted", OdometryMode::Weighted),
+];
+
+/// A row name as a folder name.
+pub(crate) fn slug(name: &str) -> String {
+    name.to_lowercase().replace(' ', "-")
+}
+
+/// Every step of `plan`, each after the steps it reads.
+pub(crate) fn steps(plan: &Plan) -> Vec<Step> {
+    let mut out: Vec<Step> = plan.corpora.iter().map(|c| Step::Corpus(c.name)).collect();
+    out.extend(plan.trainings.iter().map(|t| Step::Train(t.name)));
+    for row in &plan.rows {
+        if !row.models.is_empty() {
+            out.push(Step::Predict(row.name));
+        }
+    }
+    out.extend(plan.rows.iter().map(|r| Step::Evaluate(r.name)));
+    out
+}
+
+fn row<'a>(plan: &'a Plan, name: &str) -> &'a Row {
+    plan.rows
+        .iter()
+        .find(|r| r.name == name)
+        .unwrap_or_else(|| unreachable!("steps name only planned rows"))
+}
+
+impl Step {
+    /// Its marker's name.
+    pub(crate) fn id(&self) -> String {
+        match self {
+            Step::Corpus(n) => format!("corpus-{n}"),
+            Step::Train(n) => format!("train-{n}"),
+            Step::Predict(r) => format!("predict-{}", slug(r)),
+            Step::Evaluate(r) => format!("evaluate-{}", slug(r)),
+        }
+    }
+
+    /// The steps whose outputs it reads.
+    pub(crate) fn inputs(&self, plan: &Plan) -> Vec<String> {
+        match self {
+            Step::Corpus(_) => Vec::new(),
+            Step::Train(n) => {
+                let t = plan
+                    .trainings
+                    .iter()
+                    .find(|t| t.name == *n)
+                    .unwrap_or_else(|| unreachable!("steps name only planned trainings"));
+                let mut ids = vec![Step::Corpus(t.data).id()];
+                ids.extend(t.from.map(|f| Step::Train(f).id()));
+                ids
+            }
+            Step::Predict(r) => {
+                let mut ids = vec![Step::Corpus(EVAL_CORPUS).id()];
+                ids.extend(row(plan, r).models.iter().map(|m| Step::Train(m).id()));
+                ids
+            }
+            Step::Evaluate(r) => {
+                let mut ids = vec![Step::Corpus(EVAL_CORPUS).id()];
+                if !row(plan, r).models.is_empty() {
+                    ids.push(Step::Predict(r).id());
+                }
+                ids
+            }
+        }
+    }
+
+    /// What it is asked to do, as it enters its digest.
+    pub(crate) fn settings(&self, plan: &Plan) -> Value {
+        match self {
+            Step::Corpus(n) => json!(plan.corpora.iter().find(|c| c.name == *n)),
+            Step::Train(n) => json!(plan.trainings.iter().find(|t| t.name == *n)),
+            Step::Predict(r) | Step::Evaluate(r) => json!(row(plan, r)),
+        }
+    }
+}
+
+/// What the finished steps measured, by step id.
+#[derive(Debug, Default)]
+pub(crate) struct Results {
+    pub by_id: BTreeMap<String, Value>,
+}
+
+impl Results {
+    pub(crate) fn record(&mut self, step: &Step, measured: Value) {
+        self.by_id.insert(step.id(), measured);
+    }
+}
+
+/// Does `step`; returns what it measured.
+pub(crate) fn execute(
+    step: &Step,
+    plan: &Plan,
+    store: &Store,
+    options: &ReproduceOptions,
+    _results: &Results,
+) -> Result<Value, ReproduceError> {
+    let id = step.id();
+    match step {
+        Step::Corpus(name) => {
+            let c = plan
+                .corpora
+                .iter()
+                .find(|c| c.name == *name)
+                .unwrap_or_else(|| unreachable!("planned"));
+            let dir = store.corpora_dir().join(name);
+            let report = sensors::corpus::generate(
+                &c.config,
+                &dir,
+                &sensors::corpus::GenerateOptions {
+                    threads: options.threads,
+                    shard: None,
+                },
+                &|_| {},
+            )
+            .map_err(|e| step_error(&id, e))?;
+            Ok(json!({
+                "samples": report.samples_written + report.samples_skipped,
+            }))
+        }
+        Step::Train(name) => {
+            let t = plan
+                .trainings
+                .iter()
+                .find(|t| t.name == *name)
+                .unwrap_or_else(|| unreachable!("planned"));
+            let report = model::train::train(
+                &t.config,
+                &model::train::TrainOptions {
+                    data: store.corpora_dir().join(t.data),
+                    out: store.runs_dir().join(t.name),
+                    from: t.from.map(|f| store.runs_dir().join(f)),
+                    device: options.device.clone(),
+                    progress: false,
+                },
+            )
+            .map_err(|e| step_error(&id, e))?;
+            Ok(json!({
+                "step": report.step,
+                "samples_per_s": report.samples_per_s,
+                "metrics": report.metrics,
+            }))
+        }
+        Step::Predict(name) => {
+            let r = row(plan, name);
+            let out = store.predictions_dir().join(slug(name));
+            // A prediction is redone whole: an interrupted one is not trusted.
+            if out.exists() {
+                std::fs::remove_dir_all(&out).map_err(|e| crate::io_error(&out, e))?;
+            }
+            let report = model::predict::predict(&model::predict::PredictOptions {
+                models: r.models.iter().map(|m| store.runs_dir().join(m)).collect(),
+                data: store.corpora_dir().join(EVAL_CORPUS),
+                out,
+                sources: r.sources.clone(),
+                temporal: r.temporal,
+                fusion: r.fusion,
+                anomaly_deg: model::fusion::DEFAULT_ANOMALY_DEG,
+                split: Some("eval".into()),
+                device: options.device.clone(),
+            })
+            .map_err(|e| step_error(&id, e))?;
+            let cosine = if r.fusion {
+                report.cosine_fused
+            } else {
+                r.sources
+                    .first()
+                    .and_then(|m| report.cosine.get(m.name()).copied())
+            };
+            Ok(json!({ "samples": report.samples, "cosine": cosine }))
+        }
+        Step::Evaluate(name) => {
+            evaluate_row(plan, row(plan, name), store, options).map_err(|e| step_error(&id, e))
+        }
+    }
+}
+
+/// Heatmap metrics and the SLAM runs of one row, per eval sequence.
+fn evaluate_row(
+    plan: &Plan,
+    r: &Row,
+    store: &Store,
+    options: &ReproduceOptions,
+) -> Result<Value, String> {
+    let eval = store.corpora_dir().join(EVAL_CORPUS);
+    let (input_dir, source): (PathBuf, Source) = if r.models.is_empty() {
+        (eval.clone(), Source::Lidar)
+    } else {
+        (
+            store.predictions_dir().join(slug(r.name)),
+            Source::Topic(sensors::record::TOPIC_PREDICTED_HEATMAP.into()),
+        )
+    };
+    let sequences: Vec<u64> = (0..plan.eval_sequences()).collect();
+    let mut heatmaps = Vec::new();
+    if !r.models.is_empty() {
+        for &s in &sequences {
+            let (pred, _) =
+                input::load_heatmaps(&input_dir, s, sensors::record::TOPIC_PREDICTED_HEATMAP)
+                    .map_err(|e| e.to_string())?;
+            let (reference, _) =
+                input::load_heatmaps(&eval, s, sensors::record::TOPIC_LIDAR_HEATMAP)
+                    .map_err(|e| e.to_string())?;
+            let (p, q) = compare::pair_frames(&pred, &reference);
+            heatmaps.push(json!(compare::compare(&p, &q)));
+        }
+    }
+    // Every (sequence, odometry) SLAM run, on the worker threads.
+    let jobs: Vec<(u64, &str, OdometryMode)> = sequences
+        .iter()
+        .flat_map(|&s| ODOMETRY.iter().map(move |&(n, m)| (s, n, m)))
+        .collect();
+    let slam_root = store.slam_dir().join(slug(r.name));
+    let run_one = |&(s, mode_name, mode): &(u64, &str, OdometryMode)| -> Result<Value, String> {
+        let spec = InputSpec {
+            input: input_dir.display().to_string(),
+            source: source.clone(),
+            sequence: s,
+            reference: Reference::None,
+            seed: plan.seed,
+        };
+        let out = slam_root.join(format!("seq{s}-{mode_name}"));
+        let input = input::open(&spec, &out, 1).map_err(|e| e.to_string())?;
+        let slam_options = SlamOptions {
+            odometry: mode,
+            ..SlamOptions::default()
+        };
+        let run = slam_harness::eval::run::run(&input, slam_options, &spec.input, &source.name());
+        slam_harness::eval::run::write(&run, &out)
+            .map_err(|e| format!("{}: {e}", out.display()))?;
+        // The map's occupied cells in the world frame (the APE alignment), for the IoU
+        // against the L2L map.
+        let world_from_map = run.report.ape.as_ref().map(|a| a.alignment);
+        let points: Vec<[f64; 2]> = match world_from_map {
+            Some(t) => occupancy::occupied_points(&run.slam.map)
+                .into_iter()
+                .map(|p| {
+                    let w = t.transform_point(p);
+                    [w.x, w.y]
+                })
+                .collect(),
+            None => Vec::new(),
+        };
+        let points_file = out.join("occupied-world.json");
+        crate::store::write_atomic(
+            &points_file,
+            serde_json::to_string(&points)
+                .map_err(|e| e.to_string())?
+                .as_bytes(),
+        )
+        .map_err(|e| e.to_string())?;
+        Ok(json!({
+            "sequence": s,
+            "odometry": mode_name,
+            "scans": run.report.scans,
+            "ape": run.report.ape.as_ref().map(|a| json!({"rmse": a.stats.rmse, "mean": a.stats.mean, "std": a.stats.std})),
+            "ape_odometry": run.report.ape_odometry.as_ref().map(|a| json!({"rmse": a.stats.rmse, "mean": a.stats.mean, "std": a.stats.std})),
+            "points": points_file.display().to_string(),
+            "dir": out.display().to_string(),
+            "alignment": world_from_map.map(|t| [t.x_m, t.y_m, t.theta_rad]),
+        }))
+    };
+    let threads = options.threads.max(1);
+    let per_thread = jobs.len().div_ceil(threads).max(1);
+    let mut slots: Vec<Option<Result<Value, String>>> = (0..jobs.len()).map(|_| None).collect();
+    std::thread::scope(|scope| {
+        for (chunk_jobs, chunk_out) in jobs.chunks(per_thread).zip(slots.chunks_mut(per_thread)) {
+            let run_one = &run_one;
+            scope.spawn(move || {
+                for (job, slot) in chunk_jobs.iter().zip(chunk_out) {
+                    *slot = Some(run_one(job));
+                }
+            });
+        }
+    });
+    let slam: Vec<Result<Value, String>> = slots.into_iter().flatten().collect();
+    let slam: Vec<Value> = slam.into_iter().collect::<Result<_, _>>()?;
+    Ok(json!({ "heatmaps": heatmaps, "slam": slam }))
+}

@@ -1,0 +1,111 @@
+//! `bindsim reproduce`: the smoke scale end to end, its resumption, and its bad input.
+
+use crate::support::*;
+
+#[test]
+fn a_smoke_reproduction_writes_every_artefact_and_a_rerun_gives_the_same_table() {
+    let dir = tmp();
+    let out = dir.path().join("run");
+    let args = ["reproduce", "--scale", "smoke", "--out", path_str(&out)];
+    ok(&args);
+    for name in [
+        "table2.md",
+        "table2.csv",
+        "table2.json",
+        "correlations.json",
+        "reproduce.json",
+    ] {
+        assert!(out.join(name).is_file(), "no {name}");
+    }
+    let table: serde_json::Value =
+        serde_json::from_str(&std::fs::read_to_string(out.join("table2.json")).expect("table"))
+            .expect("json");
+    let lines = table["lines"].as_array().expect("lines");
+    let names: Vec<&str> = lines.iter().filter_map(|l| l["name"].as_str()).collect();
+    assert_eq!(
+        names,
+        [
+            "LiDAR",
+            "L2L",
+            "R2L",
+            "S2L",
+            "Fusion",
+            "R2L-BASELINE",
+            "S2L-BASELINE",
+            "R2L-T",
+            "S2L-T",
+            "Temporal Fusion"
+        ]
+    );
+    // Every row has both SLAM configurations; every predicted row its heatmap metrics; the
+    // real LiDAR maps the hallway to within centimetres even untrained models cannot spoil.
+    for l in lines {
+        for mode in ["no_odom", "odom"] {
+            assert!(
+                l[mode]["ape_mean_m"].as_f64().is_some(),
+                "{}: {mode}",
+                l["name"]
+            );
+        }
+        if l["name"] != "LiDAR" {
+            assert!(l["psnr_db"].as_f64().is_some(), "{}: PSNR", l["name"]);
+        }
+        assert!(l["paper"]["name"] == l["name"], "{}: paper row", l["name"]);
+    }
+    let lidar = lines[0]["no_odom"]["ape_mean_m"].as_f64().expect("ape");
+    assert!(lidar < 0.05, "real LiDAR APE {lidar} m");
+    assert_eq!(
+        lines[1]["cosine"].as_f64(),
+        Some(1.0),
+        "L2L is its own reference"
+    );
+
+    // A rerun finds every step done and writes the same table.
+    let table_text = || std::fs::read_to_string(out.join("table2.json")).expect("table");
+    let first = table_text();
+    let again = ok(&args);
+    assert!(!stderr(&again).contains("] step "), "{}", stderr(&again));
+    assert!(
+        table_text() == first,
+        "another table:\n{}\nvs\n{first}",
+        table_text()
+    );
+
+    // A step whose marker is gone is redone, the rest kept.
+    std::fs::remove_file(out.join("steps/evaluate-r2l-t.json")).expect("marker");
+    let redo = ok(&args);
+    let log = stderr(&redo);
+    assert!(
+        log.contains("evaluate-r2l-t") && !log.contains("train-s1"),
+        "{log}"
+    );
+    assert!(
+        table_text() == first,
+        "another table:\n{}\nvs\n{first}",
+        table_text()
+    );
+
+    // Another scale's folder is refused.
+    let other = run(&["reproduce", "--scale", "quick", "--out", path_str(&out)]);
+    one_line_error(&other, &["--out", "another reproduction", "smoke"]);
+}
+
+#[test]
+fn bad_reproduce_flags_are_one_line_errors() {
+    let dir = tmp();
+    let out = dir.path().join("run");
+    let scale = run(&["reproduce", "--scale", "medium", "--out", path_str(&out)]);
+    one_line_error(&scale, &["--scale", "medium", "standard"]);
+    let tables = run(&["reproduce", "--tables", "some", "--out", path_str(&out)]);
+    one_line_error(&tables, &["--tables", "some"]);
+    let device = run(&["reproduce", "--device", "tpu", "--out", path_str(&out)]);
+    one_line_error(&device, &["--device", "tpu"]);
+    std::fs::create_dir_all(&out).expect("dir");
+    std::fs::write(out.join("notes.txt"), "mine").expect("file");
+    let foreign = run(&["reproduce", "--scale", "smoke", "--out", path_str(&out)]);
+    one_line_error(&foreign, &["--out", "did not write"]);
+    assert_eq!(
+        std::fs::read_to_string(out.join("notes.txt")).expect("kept"),
+        "mine"
+    );
+}
