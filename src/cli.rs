@@ -247,7 +247,7 @@ pub struct ReproduceArgs {
     /// The run folder (rerunning with the same folder resumes).
     #[arg(long, value_name = "DIR")]
     pub out: PathBuf,
-    /// Which tables: main (Table II).
+    /// Which tables: main (Table II), ablations, all.
     #[arg(long, default_value = "main")]
     pub tables: String,
     /// Training and inference device.
@@ -256,6 +256,12 @@ pub struct ReproduceArgs {
     /// Root seed of the corpora and trainings.
     #[arg(long, default_value_t = 0)]
     pub seed: u64,
+    /// Do only the steps whose index is K modulo N (machines sharing the run folder).
+    #[arg(long, value_name = "K")]
+    pub shard: Option<usize>,
+    /// Number of shards.
+    #[arg(long, value_name = "N")]
+    pub of: Option<usize>,
 }
 
 #[derive(Debug, Args)]
@@ -356,6 +362,7 @@ fn flag_of(field: &str) -> Option<&'static str> {
         "variant" => "--variant",
         "device" => "--device",
         "scale" => "--scale",
+        "tables" => "--tables",
         "models" => "--model",
         "sources" => "--sources",
         "fusion" => "--fusion",

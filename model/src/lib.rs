@@ -26,3 +26,4 @@ pub mod losses;
 pub mod nets;
 pub mod predict;
 pub mod train;
+mod workers;

@@ -31,9 +31,17 @@ pub(crate) const ODOMETRY: [(&str, OdometryMode); 2] = [
     ("weighted", OdometryMode::Weighted),
 ];
 
-/// A row name as a folder name.
+/// A row name as a folder name: lower case, every run of other characters one `-`.
 pub(crate) fn slug(name: &str) -> String {
-    name.to_lowercase().replace(' ', "-")
+    let mut out = String::new();
+    for c in name.to_lowercase().chars() {
+        if c.is_ascii_alphanumeric() {
+            out.push(c);
+        } else if !out.ends_with('-') {
+            out.push('-');
+        }
+    }
+    out.trim_end_matches('-').to_string()
 }
 
 /// Every step of `plan`, each after the steps it reads.
@@ -201,18 +209,13 @@ pub(crate) fn execute(
             Ok(json!({ "samples": report.samples, "cosine": cosine }))
         }
         Step::Evaluate(name) => {
-            evaluate_row(plan, row(plan, name), store, options).map_err(|e| step_error(&id, e))
+            evaluate_row(plan, row(plan, name), store).map_err(|e| step_error(&id, e))
         }
     }
 }
 
 /// Heatmap metrics and the SLAM runs of one row, per eval sequence.
-fn evaluate_row(
-    plan: &Plan,
-    r: &Row,
-    store: &Store,
-    options: &ReproduceOptions,
-) -> Result<Value, String> {
+fn evaluate_row(plan: &Plan, r: &Row, store: &Store) -> Result<Value, String> {
     let eval = store.corpora_dir().join(EVAL_CORPUS);
     let (input_dir, source): (PathBuf, Source) = if r.models.is_empty() {
         (eval.clone(), Source::Lidar)
@@ -223,19 +226,16 @@ fn evaluate_row(
         )
     };
     let sequences: Vec<u64> = (0..plan.eval_sequences()).collect();
-    let mut heatmaps = Vec::new();
-    if !r.models.is_empty() {
-        for &s in &sequences {
-            let (pred, _) =
-                input::load_heatmaps(&input_dir, s, sensors::record::TOPIC_PREDICTED_HEATMAP)
-                    .map_err(|e| e.to_string())?;
-            let (reference, _) =
-                input::load_heatmaps(&eval, s, sensors::record::TOPIC_LIDAR_HEATMAP)
-                    .map_err(|e| e.to_string())?;
-            let (p, q) = compare::pair_frames(&pred, &reference);
-            heatmaps.push(json!(compare::compare(&p, &q)));
-        }
-    }
+    // The heatmap metrics of one sequence against the recorded LiDAR heatmaps.
+    let heatmaps_of = |s: u64| -> Result<Value, String> {
+        let (pred, _) =
+            input::load_heatmaps(&input_dir, s, sensors::record::TOPIC_PREDICTED_HEATMAP)
+                .map_err(|e| e.to_string())?;
+        let (reference, _) = input::load_heatmaps(&eval, s, sensors::record::TOPIC_LIDAR_HEATMAP)
+            .map_err(|e| e.to_string())?;
+        let (p, q) = compare::pair_frames(&pred, &reference);
+        Ok(json!(compare::compare(&p, &q)))
+    };
     // Every (sequence, odometry) SLAM run, on the worker threads.
     let jobs: Vec<(u64, &str, OdometryMode)> = sequences
         .iter()
@@ -291,20 +291,31 @@ fn evaluate_row(
             "alignment": world_from_map.map(|t| [t.x_m, t.y_m, t.theta_rad]),
         }))
     };
-    let threads = options.threads.max(1);
-    let per_thread = jobs.len().div_ceil(threads).max(1);
-    let mut slots: Vec<Option<Result<Value, String>>> = (0..jobs.len()).map(|_| None).collect();
-    std::thread::scope(|scope| {
-        for (chunk_jobs, chunk_out) in jobs.chunks(per_thread).zip(slots.chunks_mut(per_thread)) {
-            let run_one = &run_one;
-            scope.spawn(move || {
-                for (job, slot) in chunk_jobs.iter().zip(chunk_out) {
-                    *slot = Some(run_one(job));
-                }
-            });
-        }
+    // Every job on a thread of its own: the FVMD of a sequence (two 1,024-dimensional
+    // eigen-decompositions) takes far longer than its SLAM runs, so fixed shares of the jobs
+    // per core would leave one idle.
+    let heatmap_sequences: &[u64] = if r.models.is_empty() { &[] } else { &sequences };
+    let (heatmaps, slam) = std::thread::scope(|scope| {
+        let heatmaps: Vec<_> = heatmap_sequences
+            .iter()
+            .map(|&s| scope.spawn(move || heatmaps_of(s)))
+            .collect();
+        let slam: Vec<_> = jobs
+            .iter()
+            .map(|job| scope.spawn(|| run_one(job)))
+            .collect();
+        let join = |h: std::thread::ScopedJoinHandle<'_, Result<Value, String>>| {
+            h.join().unwrap_or_else(|e| std::panic::resume_unwind(e))
+        };
+        (
+            heatmaps
+                .into_iter()
+                .map(join)
+                .collect::<Result<Vec<_>, _>>(),
+            slam.into_iter().map(join).collect::<Vec<_>>(),
+        )
     });
-    let slam: Vec<Result<Value, String>> = slots.into_iter().flatten().collect();
+    let heatmaps = heatmaps?;
     let slam: Vec<Value> = slam.into_iter().collect::<Result<_, _>>()?;
     Ok(json!({ "heatmaps": heatmaps, "slam": slam }))
 }

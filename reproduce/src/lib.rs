@@ -18,7 +18,7 @@ mod evaluate;
 mod figure;
 mod store;
 
-use plan::{EVAL_CORPUS, Plan, Scale};
+use plan::{EVAL_CORPUS, Plan, Scale, Tables};
 use serde::Serialize;
 use sim::field::FieldError;
 use std::collections::BTreeMap;
@@ -30,6 +30,8 @@ use store::Store;
 #[derive(Debug, Clone)]
 pub struct ReproduceOptions {
     pub scale: Scale,
+    /// Which tables.
+    pub tables: Tables,
     /// The run folder.
     pub out: PathBuf,
     /// Root seed of corpora and trainings.
@@ -40,6 +42,20 @@ pub struct ReproduceOptions {
     pub device_name: String,
     /// Worker threads for corpus generation and the SLAM runs.
     pub threads: usize,
+    /// `Some((k, n))`: only the steps whose index is k modulo n, of those whose inputs are
+    /// done (machines sharing one run folder; a run without it finishes and writes the
+    /// tables).
+    pub shard: Option<(usize, usize)>,
+}
+
+/// What a run did: the tables when every step is done, else the steps left.
+#[derive(Debug)]
+pub struct Outcome {
+    pub table: Option<table::Table>,
+    /// Steps not done: another shard's, or waiting on one.
+    pub left: Vec<String>,
+    /// Steps this invocation did.
+    pub done_here: usize,
 }
 
 /// Why a reproduction stopped.
@@ -95,27 +111,33 @@ struct Record<'a> {
 pub const RECORD_FORMAT: &str = "bindsim-reproduce/1";
 
 /// The files a finished run writes at its top level.
-pub const ARTEFACTS: [&str; 6] = [
+pub const ARTEFACTS: [&str; 8] = [
     "table2.md",
-    "figure.png",
     "table2.csv",
     "table2.json",
     "correlations.json",
+    "ablations.md",
+    "ablations.json",
+    "figure.png",
     "reproduce.json",
 ];
 
-/// Runs (or resumes) the reproduction `options` describe; returns Table II.
-pub fn run(
-    options: &ReproduceOptions,
-    progress: &dyn Progress,
-) -> Result<table::Table, ReproduceError> {
-    let plan = Plan::new(options.scale, options.seed);
+/// Runs (or resumes) the reproduction `options` describe.
+pub fn run(options: &ReproduceOptions, progress: &dyn Progress) -> Result<Outcome, ReproduceError> {
+    if let Some((k, n)) = options.shard
+        && (n == 0 || k >= n)
+    {
+        let message = format!("shard {k} of {n}: needs 0 <= K < N");
+        return Err(FieldError::new("shard", message).into());
+    }
+    let plan = Plan::new(options.scale, options.seed, options.tables);
     let store = Store::open(&options.out, &plan)?;
     let started = Instant::now();
     let mut seconds = BTreeMap::new();
     let steps = evaluate::steps(&plan);
     let total = steps.len();
     let mut results = evaluate::Results::default();
+    let (mut left, mut done_here) = (Vec::new(), 0);
     for (k, step) in steps.iter().enumerate() {
         let id = step.id();
         let digest = store.digest(&plan, step)?;
@@ -125,7 +147,13 @@ pub fn run(
             seconds.insert(id, 0.0);
             continue;
         }
+        let mine = options.shard.is_none_or(|(shard, n)| k % n == shard);
+        if !mine || !store.inputs_done(&plan, step)? {
+            left.push(id);
+            continue;
+        }
         progress.step(k, total, &id, false);
+        done_here += 1;
         let t = Instant::now();
         let measured = evaluate::execute(step, &plan, &store, options, &results)?;
         store.mark(&id, &digest, &measured)?;
@@ -134,6 +162,13 @@ pub fn run(
         let kept = store.done(&id, &digest)?.unwrap_or(measured);
         results.record(step, kept);
         seconds.insert(id, t.elapsed().as_secs_f64());
+    }
+    if !left.is_empty() {
+        return Ok(Outcome {
+            table: None,
+            left,
+            done_here,
+        });
     }
     let table = table::Table::new(&plan, &results);
     table.write(&options.out)?;
@@ -149,7 +184,10 @@ pub fn run(
         artefacts.insert(name, path.display().to_string());
     }
     for name in ARTEFACTS {
-        artefacts.insert(name, options.out.join(name).display().to_string());
+        let path = options.out.join(name);
+        if path.exists() || name == "reproduce.json" {
+            artefacts.insert(name, path.display().to_string());
+        }
     }
     let record = Record {
         format: RECORD_FORMAT,
@@ -163,7 +201,11 @@ pub fn run(
         artefacts,
     };
     store.write_json(&options.out.join("reproduce.json"), &record)?;
-    Ok(table)
+    Ok(Outcome {
+        table: Some(table),
+        left,
+        done_here,
+    })
 }
 
 /// The eval corpus of a run folder.

@@ -105,3 +105,104 @@ pub const CORRELATIONS: [(&str, [(f64, f64); 3]); 2] = [
         [(0.85, 0.003), (0.73, 0.026), (0.72, 0.0059)],
     ),
 ];
+
+/// A line of an ablation table: its label and (APE mean, APE std, cosine, FVMD).
+pub type AblationLine = (&'static str, [Option<f64>; 4]);
+
+/// The paper's ablation tables by id; the latent-space table gives (APE RMSE, mean, std) and
+/// no cosine or FVMD.
+pub const ABLATIONS: [(&str, &[AblationLine]); 5] = [
+    (
+        "window-size",
+        &[
+            (
+                "Temporal Fusion (3)",
+                [Some(0.134), Some(0.109), Some(0.797), Some(1579.900)],
+            ),
+            (
+                "Temporal Fusion (5)",
+                [Some(0.095), Some(0.054), Some(0.803), Some(1287.790)],
+            ),
+            (
+                "Temporal Fusion (7)",
+                [Some(0.305), Some(0.248), Some(0.713), Some(3346.542)],
+            ),
+            (
+                "Windowing (3)",
+                [Some(0.158), Some(0.081), Some(0.587), Some(1522.971)],
+            ),
+            (
+                "Windowing (5)",
+                [Some(0.154), Some(0.099), Some(0.589), Some(1475.530)],
+            ),
+            (
+                "Windowing (7)",
+                [Some(0.218), Some(0.143), Some(0.590), Some(1614.833)],
+            ),
+        ],
+    ),
+    (
+        "fusion-stage",
+        &[
+            (
+                "Early Fusion",
+                [Some(0.120), Some(0.072), Some(0.892), Some(1494.904)],
+            ),
+            (
+                "Latent Fusion",
+                [Some(0.095), Some(0.054), Some(0.803), Some(1287.790)],
+            ),
+        ],
+    ),
+    (
+        "embedding-loss",
+        &[
+            (
+                "InfoNCE",
+                [Some(1.026), Some(0.486), Some(0.814), Some(1751.830)],
+            ),
+            (
+                "InfoNCE + Temporal Similarity",
+                [Some(0.877), Some(0.436), Some(0.819), Some(1569.666)],
+            ),
+            (
+                "InfoNCE modified",
+                [Some(1.370), Some(0.712), Some(0.840), Some(1719.935)],
+            ),
+        ],
+    ),
+    (
+        "architecture",
+        &[
+            (
+                "Original R2L",
+                [Some(1.064), Some(0.677), Some(0.308), Some(1737.440)],
+            ),
+            (
+                "Original R2L with proposed improvements",
+                [Some(0.926), Some(0.511), Some(0.574), Some(1704.944)],
+            ),
+            (
+                "New R2L",
+                [Some(0.877), Some(0.436), Some(0.819), Some(1569.666)],
+            ),
+        ],
+    ),
+    (
+        "latent-space",
+        &[
+            (
+                "Radar latent",
+                [Some(0.087), Some(0.075), Some(0.043), None],
+            ),
+            (
+                "LiDAR latent",
+                [Some(1.710), Some(1.432), Some(0.935), None],
+            ),
+            (
+                "Combined latent",
+                [Some(0.133), Some(0.116), Some(0.065), None],
+            ),
+        ],
+    ),
+];

@@ -93,6 +93,16 @@ impl Store {
         Ok(hash.finalize().iter().map(|b| format!("{b:02x}")).collect())
     }
 
+    /// Whether every step `step` reads is done (its marker present).
+    pub(crate) fn inputs_done(&self, plan: &Plan, step: &Step) -> Result<bool, ReproduceError> {
+        for id in step.inputs(plan) {
+            if read_marker(&self.marker(&id))?.is_none() {
+                return Ok(false);
+            }
+        }
+        Ok(true)
+    }
+
     /// What a finished step measured, if its marker holds `digest`.
     pub(crate) fn done(&self, id: &str, digest: &str) -> Result<Option<Value>, ReproduceError> {
         Ok(read_marker(&self.marker(id))?
@@ -125,7 +135,8 @@ impl Store {
 /// Writes `bytes` to `path` through a temporary file beside it, so a killed run never leaves
 /// a half-written file under the final name.
 pub(crate) fn write_atomic(path: &Path, bytes: &[u8]) -> Result<(), ReproduceError> {
-    let tmp = path.with_extension("partial");
+    // Per process: shards sharing a run folder may write the same file at once.
+    let tmp = path.with_extension(format!("partial-{}", std::process::id()));
     std::fs::write(&tmp, bytes).map_err(|e| io_error(&tmp, e))?;
     std::fs::rename(&tmp, path).map_err(|e| io_error(path, e))
 }

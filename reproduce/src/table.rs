@@ -24,6 +24,8 @@ const IOU_MAX_SHIFT_M: f64 = 0.3;
 /// One SLAM configuration's columns.
 #[derive(Debug, Clone, Copy, Default, Serialize)]
 pub struct Slam {
+    /// APE RMSE over the poses, averaged over the eval worlds, metres.
+    pub ape_rmse_m: Option<f64>,
     /// APE mean over the poses, averaged over the eval worlds, metres.
     pub ape_mean_m: Option<f64>,
     /// APE standard deviation over the poses, averaged over the eval worlds, metres.
@@ -59,13 +61,36 @@ pub struct Correlations {
     pub paper: [(f64, f64); 3],
 }
 
-/// Table II.
+/// A line of an ablation table: the SLAM configuration of its table.
+#[derive(Debug, Clone, Serialize)]
+pub struct AblationLine {
+    pub label: &'static str,
+    pub row: &'static str,
+    pub slam: Slam,
+    pub cosine: Option<f64>,
+    pub fvmd: Option<f64>,
+    /// The paper's (APE mean, std, cosine, FVMD); for the latent-space table (RMSE, mean,
+    /// std, -).
+    pub paper: Option<[Option<f64>; 4]>,
+}
+
+/// An ablation table.
+#[derive(Debug, Clone, Serialize)]
+pub struct AblationTable {
+    pub id: &'static str,
+    pub title: &'static str,
+    pub odometry: &'static str,
+    pub lines: Vec<AblationLine>,
+}
+
+/// Table II and the ablation tables.
 #[derive(Debug, Clone, Serialize)]
 pub struct Table {
     pub scale: crate::plan::Scale,
     pub eval_worlds: u64,
     pub lines: Vec<Line>,
     pub correlations: Vec<Correlations>,
+    pub ablations: Vec<AblationTable>,
 }
 
 fn mean(values: impl Iterator<Item = Option<f64>>) -> Option<f64> {
@@ -118,6 +143,7 @@ fn slam_columns(results: &Results, row: &str, mode: &str, with_iou: bool) -> Sla
         }))
     });
     Slam {
+        ape_rmse_m: mean(mine.iter().map(|r| r["ape"]["rmse"].as_f64())),
         ape_mean_m: mean(mine.iter().map(|r| r["ape"]["mean"].as_f64())),
         ape_std_m: mean(mine.iter().map(|r| r["ape"]["std"].as_f64())),
         iou: iou.flatten(),
@@ -128,7 +154,7 @@ fn slam_columns(results: &Results, row: &str, mode: &str, with_iou: bool) -> Sla
 impl Table {
     /// The table of `plan` from what its steps measured.
     pub(crate) fn new(plan: &Plan, results: &Results) -> Self {
-        let mut lines = Vec::new();
+        let mut lines: Vec<Line> = Vec::new();
         for row in &plan.rows {
             let predicted = !row.models.is_empty();
             let heatmaps: Vec<Value> = results
@@ -153,6 +179,40 @@ impl Table {
                 paper: paper::TABLE_II.iter().find(|p| p.name == row.name).copied(),
             });
         }
+        let ablations = plan
+            .ablations
+            .iter()
+            .map(|a| AblationTable {
+                id: a.id,
+                title: a.title,
+                odometry: a.odometry,
+                lines: a
+                    .lines
+                    .iter()
+                    .filter_map(|&(label, row)| {
+                        let line = lines.iter().find(|l| l.name == row)?;
+                        let paper = paper::ABLATIONS
+                            .iter()
+                            .find(|(id, _)| *id == a.id)
+                            .and_then(|(_, rows)| rows.iter().find(|(l, _)| *l == label))
+                            .map(|(_, v)| *v);
+                        Some(AblationLine {
+                            label,
+                            row,
+                            slam: if a.odometry == "none" {
+                                line.no_odom
+                            } else {
+                                line.odom
+                            },
+                            cosine: line.cosine,
+                            fvmd: line.fvmd,
+                            paper,
+                        })
+                    })
+                    .collect(),
+            })
+            .collect();
+        lines.retain(|l| plan.main.contains(&l.name));
         let correlations = paper::CORRELATIONS
             .iter()
             .map(|&(metric, paper)| {
@@ -179,11 +239,25 @@ impl Table {
             eval_worlds: plan.eval_sequences(),
             lines,
             correlations,
+            ablations,
         }
     }
 
-    /// `table2.md`, `table2.csv`, `table2.json` and `correlations.json` in `dir`.
+    /// `table2.md`, `table2.csv`, `table2.json` and `correlations.json` in `dir` (with Table
+    /// II), `ablations.md` and `ablations.json` (with ablations).
     pub fn write(&self, dir: &Path) -> Result<(), ReproduceError> {
+        if !self.ablations.is_empty() {
+            write_atomic(
+                &dir.join("ablations.md"),
+                self.ablations_markdown().as_bytes(),
+            )?;
+            let json =
+                serde_json::to_string_pretty(&self.ablations).map_err(|e| io_error(dir, e))?;
+            write_atomic(&dir.join("ablations.json"), json.as_bytes())?;
+        }
+        if self.lines.is_empty() {
+            return Ok(());
+        }
         write_atomic(&dir.join("table2.md"), self.markdown().as_bytes())?;
         write_atomic(&dir.join("table2.csv"), self.csv().as_bytes())?;
         let json = serde_json::to_string_pretty(self).map_err(|e| io_error(dir, e))?;
@@ -249,6 +323,52 @@ impl Table {
                 f(&c.pearson, c.paper[1]),
                 f(&c.kendall, c.paper[2])
             );
+        }
+        s
+    }
+
+    /// The ablation tables, each cell "ours (paper)".
+    pub fn ablations_markdown(&self) -> String {
+        let mut s = String::new();
+        for a in &self.ablations {
+            let latent = a.id == "latent-space";
+            let _ = writeln!(
+                s,
+                "## {} — SLAM odometry {}; each cell: ours (paper)\n",
+                a.title, a.odometry
+            );
+            if latent {
+                let _ = writeln!(
+                    s,
+                    "| latent | APE RMSE ↓ | mean ↓ | std ↓ |\n|---|---|---|---|"
+                );
+            } else {
+                let _ = writeln!(
+                    s,
+                    "| variant | APE mean ↓ | std ↓ | Cos. Sim. ↑ | FVMD ↓ |\n|---|---|---|---|---|"
+                );
+            }
+            for l in &a.lines {
+                let p = |k: usize| l.paper.and_then(|p| p[k]);
+                let cells = if latent {
+                    [
+                        cell(l.slam.ape_rmse_m, p(0), 3),
+                        cell(l.slam.ape_mean_m, p(1), 3),
+                        cell(l.slam.ape_std_m, p(2), 3),
+                    ]
+                    .join(" | ")
+                } else {
+                    [
+                        cell(l.slam.ape_mean_m, p(0), 3),
+                        cell(l.slam.ape_std_m, p(1), 3),
+                        cell(l.cosine, p(2), 3),
+                        cell(l.fvmd, p(3), 1),
+                    ]
+                    .join(" | ")
+                };
+                let _ = writeln!(s, "| {} | {cells} |", l.label);
+            }
+            s.push('\n');
         }
         s
     }

@@ -31,16 +31,7 @@ impl Progress for Bar {
 
 pub fn run(args: &ReproduceArgs) -> anyhow::Result<ExitCode> {
     let scale: Scale = args.scale.parse()?;
-    match args.tables.as_str() {
-        "main" => {}
-        "ablations" | "all" => anyhow::bail!(
-            "--tables {}: the ablation tables are not built yet; use --tables main",
-            args.tables
-        ),
-        other => {
-            anyhow::bail!("--tables: unknown table set \"{other}\" (known: main, ablations, all)")
-        }
-    }
+    let tables: reproduce::plan::Tables = args.tables.parse()?;
     let device = super::train::device(&args.device)?;
     let bar = ProgressBar::new(1).with_style(
         ProgressStyle::with_template(
@@ -54,15 +45,35 @@ pub fn run(args: &ReproduceArgs) -> anyhow::Result<ExitCode> {
     };
     let options = ReproduceOptions {
         scale,
+        tables,
         out: args.out.clone(),
         seed: args.seed,
         device,
         device_name: args.device.clone(),
         threads: super::threads(None)?,
+        shard: match (args.shard, args.of) {
+            (Some(k), Some(n)) => Some((k, n)),
+            (None, None) => None,
+            _ => anyhow::bail!("--shard and --of go together"),
+        },
     };
-    let table = reproduce::run(&options, &progress)?;
+    let outcome = reproduce::run(&options, &progress)?;
     progress.bar.finish_and_clear();
-    println!("{}", table.markdown());
+    let Some(table) = outcome.table else {
+        eprintln!(
+            "did {} step(s); {} left to other shards or waiting on them ({}); rerun to go on, or run without --shard to finish",
+            outcome.done_here,
+            outcome.left.len(),
+            outcome.left.join(", ")
+        );
+        return Ok(ExitCode::SUCCESS);
+    };
+    if tables.main() {
+        println!("{}", table.markdown());
+    }
+    if tables.ablations() {
+        println!("{}", table.ablations_markdown());
+    }
     eprintln!(
         "wrote {} ({}) in {:.0} s",
         args.out.display(),

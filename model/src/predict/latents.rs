@@ -9,6 +9,7 @@ use crate::data::Sequence;
 use crate::nets::{
     Decoder, EarlyFusionEncoder, Encoder, LATENT_CHANNELS, TOKEN_SIDE, TemporalFusion, windowing,
 };
+use crate::workers::map_chunks;
 use burn::tensor::activation::sigmoid;
 use burn::tensor::{Device, Tensor, TensorData};
 use sensors::Modality;
@@ -133,14 +134,12 @@ pub(crate) fn encode_frames(
     device: &Device,
 ) -> Vec<f32> {
     let n_samples = seq.len();
-    let mut out = Vec::with_capacity(n_samples * LATENT);
-    for first in (0..n_samples).step_by(BATCH) {
+    map_chunks(device, n_samples.div_ceil(BATCH), |c| {
+        let first = c * BATCH;
         let count = BATCH.min(n_samples - first);
-        out.extend(to_vec(
-            encoder.forward(frames(seq, m, first, count, shape, device)),
-        ));
-    }
-    out
+        to_vec(encoder.forward(frames(seq, m, first, count, shape, device)))
+    })
+    .concat()
 }
 
 /// The last `early.window()` frames of `m` before every sample through the early-fusion
@@ -156,8 +155,8 @@ fn early_latents(
     let n = early.window();
     let cells = shape[0] * shape[1];
     let bytes = &seq.frames[&m];
-    let mut out = Vec::with_capacity(n_samples * LATENT);
-    for first in (0..n_samples).step_by(BATCH) {
+    map_chunks(device, n_samples.div_ceil(BATCH), |c| {
+        let first = c * BATCH;
         let count = BATCH.min(n_samples - first);
         let mut values = Vec::with_capacity(count * n * cells);
         for k in first..first + count {
@@ -170,9 +169,9 @@ fn early_latents(
             }
         }
         let x = tensor4(values, [count, n, shape[0], shape[1]], device);
-        out.extend(to_vec(early.forward(x)));
-    }
-    out
+        to_vec(early.forward(x))
+    })
+    .concat()
 }
 
 /// The last `n` latents before every sample fused by `module` (averaged without one).
@@ -215,9 +214,8 @@ pub(super) fn decode_heatmaps(
     device: &Device,
 ) -> Vec<(u64, Vec<u8>)> {
     let n = latents.len() / LATENT;
-    let cells = shape[0] * shape[1];
-    let mut heatmaps = Vec::with_capacity(n);
-    for first in (0..n).step_by(BATCH) {
+    map_chunks(device, n.div_ceil(BATCH), |c| {
+        let first = c * BATCH;
         let count = BATCH.min(n - first);
         let z: Tensor<4> = Tensor::from_data(
             TensorData::new(
@@ -226,16 +224,33 @@ pub(super) fn decode_heatmaps(
             ),
             device,
         );
-        let values = to_vec(sigmoid(decoder.forward(z)));
-        for k in 0..count {
-            let bytes: Vec<u8> = values[k * cells..(k + 1) * cells]
+        heatmap_bytes(
+            &to_vec(sigmoid(decoder.forward(z))),
+            &seq.times_ns[first..first + count],
+            shape,
+        )
+    })
+    .concat()
+}
+
+/// Probabilities of `times.len()` heatmaps as bytes (0–255), each with its time.
+pub(super) fn heatmap_bytes(
+    values: &[f32],
+    times: &[u64],
+    shape: [usize; 2],
+) -> Vec<(u64, Vec<u8>)> {
+    let cells = shape[0] * shape[1];
+    times
+        .iter()
+        .enumerate()
+        .map(|(k, &t)| {
+            let bytes = values[k * cells..(k + 1) * cells]
                 .iter()
                 .map(|v| (v.clamp(0.0, 1.0) * 255.0).round() as u8)
                 .collect();
-            heatmaps.push((seq.times_ns[first + k], bytes));
-        }
-    }
-    heatmaps
+            (t, bytes)
+        })
+        .collect()
 }
 
 /// Picks, for every source, the run that holds its networks.

@@ -251,26 +251,20 @@ fn baseline(
     let csv = EmbeddingsCsv::create(&options.out, &[], false)?;
     let started = std::time::Instant::now();
     let shape = corpus.shape();
-    let cells = shape[0] * shape[1];
     let mut predicted: BTreeMap<u64, Vec<(u64, Vec<u8>)>> = BTreeMap::new();
     let mut samples = 0;
     for seq in &corpus.sequences {
         if options.split.as_ref().is_some_and(|s| s != &seq.split) {
             continue;
         }
-        let mut heatmaps = Vec::with_capacity(seq.len());
-        for first in (0..seq.len()).step_by(BATCH) {
+        let heatmaps = crate::workers::map_chunks(device, seq.len().div_ceil(BATCH), |c| {
+            let first = c * BATCH;
             let count = BATCH.min(seq.len() - first);
             let x = latents::frames(seq, source, first, count, shape, device);
             let values = latents::to_vec(burn::tensor::activation::sigmoid(unet.forward(x)));
-            for k in 0..count {
-                let bytes = values[k * cells..(k + 1) * cells]
-                    .iter()
-                    .map(|v| (v.clamp(0.0, 1.0) * 255.0).round() as u8)
-                    .collect();
-                heatmaps.push((seq.times_ns[first + k], bytes));
-            }
-        }
+            latents::heatmap_bytes(&values, &seq.times_ns[first..first + count], shape)
+        })
+        .concat();
         samples += seq.len();
         predicted.insert(seq.index, heatmaps);
     }

@@ -24,45 +24,11 @@ use super::stage_nets::{MissingPart, StageNets};
 use crate::checkpoint::Bind;
 use crate::config::TrainConfig;
 use crate::data::{Corpus, WindowStart};
+use crate::workers::Workers;
 use burn::module::Module;
 use burn::optim::{GradientsAccumulator, GradientsParams};
 use burn::tensor::{Device, Tensor, TensorData};
 use std::sync::mpsc;
-
-/// One single-threaded (or, with more cores than parts, few-threaded) pool per batch part.
-pub(crate) struct Workers {
-    pools: Vec<rayon::ThreadPool>,
-}
-
-impl std::fmt::Debug for Workers {
-    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
-        write!(f, "Workers({})", self.pools.len())
-    }
-}
-
-impl Workers {
-    /// Pools for `parts` parts, the cores shared among them.
-    pub(crate) fn new(parts: usize) -> Self {
-        let cores = std::thread::available_parallelism().map_or(1, |n| n.get());
-        let threads = (cores / parts.max(1)).max(1);
-        Workers {
-            pools: (0..parts)
-                .map(|k| {
-                    rayon::ThreadPoolBuilder::new()
-                        .num_threads(threads)
-                        .thread_name(move |i| format!("bindsim-train-{k}.{i}"))
-                        .build()
-                        .unwrap_or_else(|e| panic!("cannot start training worker threads: {e}"))
-                })
-                .collect(),
-        }
-    }
-
-    /// Parts a batch is split into.
-    pub(crate) fn parts(&self) -> usize {
-        self.pools.len()
-    }
-}
 
 /// What a step computed: the terms (unweighted) and the total, and the gradients.
 pub(crate) struct StepOutcome {
@@ -194,7 +160,7 @@ fn step(
     let (grads_tx, grads_rx) = mpsc::channel::<(usize, GradientsParams)>();
     std::thread::scope(|scope| {
         let mut backward_txs = Vec::with_capacity(chunks.len());
-        for (k, (chunk, pool)) in chunks.iter().zip(&workers.pools).enumerate() {
+        for (k, (chunk, pool)) in chunks.iter().zip(workers.pools()).enumerate() {
             let (backward_tx, backward_rx) = mpsc::channel::<Backward>();
             backward_txs.push(backward_tx);
             let (forward_tx, grads_tx) = (forward_tx.clone(), grads_tx.clone());

@@ -94,6 +94,9 @@ pub fn features(frames: &[Image]) -> Vec<Vec<f64>> {
         .collect()
 }
 
+/// Mean and sample covariance of the rows of `x`. The covariance is one matrix product of
+/// the centred `n × d` rows (`d` = 1,024 features): a sum of `n` outer products took minutes
+/// on a 15,000-clip eval sequence.
 fn mean_cov(x: &[Vec<f64>]) -> (DVector<f64>, DMatrix<f64>) {
     let n = x.len();
     let d = x.first().map_or(0, |r| r.len());
@@ -102,14 +105,11 @@ fn mean_cov(x: &[Vec<f64>]) -> (DVector<f64>, DMatrix<f64>) {
         mu += DVector::from_column_slice(r);
     }
     mu /= n.max(1) as f64;
-    let mut cov = DMatrix::zeros(d, d);
-    if n > 1 {
-        for r in x {
-            let c = DVector::from_column_slice(r) - &mu;
-            cov += &c * c.transpose();
-        }
-        cov /= (n - 1) as f64;
+    if n < 2 {
+        return (mu, DMatrix::zeros(d, d));
     }
+    let centred = DMatrix::from_fn(n, d, |i, j| x[i][j] - mu[j]);
+    let cov = centred.transpose() * &centred / (n - 1) as f64;
     (mu, cov)
 }
 
