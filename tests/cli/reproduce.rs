@@ -7,7 +7,7 @@ fn a_smoke_reproduction_in_two_shards_writes_every_artefact_and_a_rerun_gives_th
     let dir = tmp();
     let out = dir.path().join("run");
     let args = |extra: &[&'static str]| -> Vec<String> {
-        let mut a: Vec<String> = ["reproduce", "--scale", "smoke", "--tables", "all", "--out"]
+        let mut a: Vec<String> = ["reproduce", "--scale", "smoke", "--tables", "main", "--out"]
             .iter()
             .map(|s| s.to_string())
             .collect();
@@ -38,8 +38,6 @@ fn a_smoke_reproduction_in_two_shards_writes_every_artefact_and_a_rerun_gives_th
         "table2.csv",
         "table2.json",
         "correlations.json",
-        "ablations.md",
-        "ablations.json",
         "figure.png",
         "reproduce.json",
     ] {
@@ -89,28 +87,10 @@ fn a_smoke_reproduction_in_two_shards_writes_every_artefact_and_a_rerun_gives_th
         Some(1.0),
         "L2L is its own reference"
     );
-    let ablations = table["ablations"].as_array().expect("ablations");
-    let ids: Vec<&str> = ablations.iter().filter_map(|a| a["id"].as_str()).collect();
-    assert_eq!(
-        ids,
-        [
-            "window-size",
-            "fusion-stage",
-            "embedding-loss",
-            "architecture",
-            "latent-space"
-        ]
-    );
-    for a in ablations {
-        for l in a["lines"].as_array().expect("lines") {
-            assert!(
-                l["slam"]["ape_mean_m"].as_f64().is_some(),
-                "{}: {}",
-                a["id"],
-                l["label"]
-            );
-        }
-    }
+    // The ablations (14 trainings more) are left to the plan's test and `--tables all` runs:
+    // here they would triple the test's time.
+    assert_eq!(table["ablations"].as_array().map(Vec::len), Some(0));
+    assert!(!out.join("ablations.md").exists());
 
     // A rerun finds every step done and writes the same table.
     let table_text = || std::fs::read_to_string(out.join("table2.json")).expect("table");

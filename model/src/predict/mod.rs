@@ -200,26 +200,31 @@ pub fn predict(options: &PredictOptions) -> Result<PredictReport, PredictError> 
     }
     csv.finish()?;
     let samples = tally.samples;
-    if samples == 0 {
+    let n = samples.max(1) as f64;
+    let report = PredictReport {
+        samples,
+        cosine: tally.cosine.into_iter().map(|(k, v)| (k, v / n)).collect(),
+        cosine_fused: options.fusion.then(|| tally.cosine_fused / n),
+        flagged: tally.flagged,
+        frames_per_s: samples as f64 / started.elapsed().as_secs_f64().max(1e-9),
+    };
+    write_outputs(options, &predicted, report)
+}
+
+/// The predicted corpus and `predict.json`; an error if no sample was predicted.
+fn write_outputs(
+    options: &PredictOptions,
+    predicted: &BTreeMap<u64, Vec<(u64, Vec<u8>)>>,
+    report: PredictReport,
+) -> Result<PredictReport, PredictError> {
+    if report.samples == 0 {
         return Err(PredictError::Config(format!(
             "{}: no sequence in split {}",
             options.data.display(),
             options.split.as_deref().unwrap_or("(any)")
         )));
     }
-    let frames_per_s = samples as f64 / started.elapsed().as_secs_f64().max(1e-9);
-    write_corpus(&options.data, &options.out, &predicted)?;
-    let report = PredictReport {
-        samples,
-        cosine: tally
-            .cosine
-            .into_iter()
-            .map(|(k, v)| (k, v / samples as f64))
-            .collect(),
-        cosine_fused: options.fusion.then(|| tally.cosine_fused / samples as f64),
-        flagged: tally.flagged,
-        frames_per_s,
-    };
+    write_corpus(&options.data, &options.out, predicted)?;
     let report_path = options.out.join(REPORT_FILE);
     let text = serde_json::to_string_pretty(&report).map_err(|e| io(&report_path, e))?;
     std::fs::write(&report_path, text + "\n").map_err(|e| io(&report_path, e))?;
@@ -269,26 +274,14 @@ fn baseline(
         predicted.insert(seq.index, heatmaps);
     }
     csv.finish()?;
-    if samples == 0 {
-        return Err(PredictError::Config(format!(
-            "{}: no sequence in split {}",
-            options.data.display(),
-            options.split.as_deref().unwrap_or("(any)")
-        )));
-    }
-    let frames_per_s = samples as f64 / started.elapsed().as_secs_f64().max(1e-9);
-    write_corpus(&options.data, &options.out, &predicted)?;
     let report = PredictReport {
         samples,
         cosine: BTreeMap::new(),
         cosine_fused: None,
         flagged: BTreeMap::new(),
-        frames_per_s,
+        frames_per_s: samples as f64 / started.elapsed().as_secs_f64().max(1e-9),
     };
-    let report_path = options.out.join(REPORT_FILE);
-    let text = serde_json::to_string_pretty(&report).map_err(|e| io(&report_path, e))?;
-    std::fs::write(&report_path, text + "\n").map_err(|e| io(&report_path, e))?;
-    Ok(report)
+    write_outputs(options, &predicted, report)
 }
 
 /// The latent each sample of `seq` is decoded from: its one source's, or with fusion the
