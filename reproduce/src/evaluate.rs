@@ -1,6 +1,6 @@
 //! The steps of a reproduction and what each measures.
 
-use crate::plan::{EVAL_CORPUS, Plan, Row};
+use crate::plan::{CorpusPlan, EVAL_CORPUS, Plan, Row, TrainPlan};
 use crate::store::Store;
 use crate::{ReproduceError, ReproduceOptions, step_error};
 use serde_json::{Value, json};
@@ -64,6 +64,20 @@ fn row<'a>(plan: &'a Plan, name: &str) -> &'a Row {
         .unwrap_or_else(|| unreachable!("steps name only planned rows"))
 }
 
+fn training<'a>(plan: &'a Plan, name: &str) -> &'a TrainPlan {
+    plan.trainings
+        .iter()
+        .find(|t| t.name == name)
+        .unwrap_or_else(|| unreachable!("steps name only planned trainings"))
+}
+
+fn corpus<'a>(plan: &'a Plan, name: &str) -> &'a CorpusPlan {
+    plan.corpora
+        .iter()
+        .find(|c| c.name == name)
+        .unwrap_or_else(|| unreachable!("steps name only planned corpora"))
+}
+
 impl Step {
     /// Its marker's name.
     pub(crate) fn id(&self) -> String {
@@ -80,11 +94,7 @@ impl Step {
         match self {
             Step::Corpus(_) => Vec::new(),
             Step::Train(n) => {
-                let t = plan
-                    .trainings
-                    .iter()
-                    .find(|t| t.name == *n)
-                    .unwrap_or_else(|| unreachable!("steps name only planned trainings"));
+                let t = training(plan, n);
                 let mut ids = vec![Step::Corpus(t.data).id()];
                 ids.extend(t.from.map(|f| Step::Train(f).id()));
                 ids
@@ -107,8 +117,8 @@ impl Step {
     /// What it is asked to do, as it enters its digest.
     pub(crate) fn settings(&self, plan: &Plan) -> Value {
         match self {
-            Step::Corpus(n) => json!(plan.corpora.iter().find(|c| c.name == *n)),
-            Step::Train(n) => json!(plan.trainings.iter().find(|t| t.name == *n)),
+            Step::Corpus(n) => json!(corpus(plan, n)),
+            Step::Train(n) => json!(training(plan, n)),
             Step::Predict(r) | Step::Evaluate(r) => json!(row(plan, r)),
         }
     }
@@ -132,16 +142,11 @@ pub(crate) fn execute(
     plan: &Plan,
     store: &Store,
     options: &ReproduceOptions,
-    _results: &Results,
 ) -> Result<Value, ReproduceError> {
     let id = step.id();
     match step {
         Step::Corpus(name) => {
-            let c = plan
-                .corpora
-                .iter()
-                .find(|c| c.name == *name)
-                .unwrap_or_else(|| unreachable!("planned"));
+            let c = corpus(plan, name);
             let dir = store.corpora_dir().join(name);
             let report = sensors::corpus::generate(
                 &c.config,
@@ -158,11 +163,7 @@ pub(crate) fn execute(
             }))
         }
         Step::Train(name) => {
-            let t = plan
-                .trainings
-                .iter()
-                .find(|t| t.name == *name)
-                .unwrap_or_else(|| unreachable!("planned"));
+            let t = training(plan, name);
             let report = model::train::train(
                 &t.config,
                 &model::train::TrainOptions {

@@ -155,7 +155,7 @@ pub fn run(options: &ReproduceOptions, progress: &dyn Progress) -> Result<Outcom
         progress.step(k, total, &id, false);
         done_here += 1;
         let t = Instant::now();
-        let measured = evaluate::execute(step, &plan, &store, options, &results)?;
+        let measured = evaluate::execute(step, &plan, &store, options)?;
         store.mark(&id, &digest, &measured)?;
         // What the marker holds, read back: a rerun builds the table from markers, and JSON
         // text does not give every f64 back to the last bit, so both runs use the text's.
