@@ -4,12 +4,14 @@ use crate::plan::{CorpusPlan, EVAL_CORPUS, Plan, Row, TrainPlan};
 use crate::store::Store;
 use crate::{ReproduceError, ReproduceOptions, step_error};
 use serde_json::{Value, json};
-use slam_harness::eval::metrics::compare;
+use slam_harness::eval::metrics::{Image, compare, fvmd};
 use slam_harness::eval::occupancy;
 use slam_harness::io::input::{self, InputSpec, Reference, Source};
 use slam_harness::slam::{OdometryMode, SlamOptions};
-use std::collections::BTreeMap;
+use std::collections::{BTreeMap, HashMap};
+use std::hash::{Hash, Hasher};
 use std::path::PathBuf;
+use std::sync::{Arc, Mutex};
 
 /// One step of a reproduction.
 #[derive(Debug, Clone)]
@@ -136,12 +138,44 @@ impl Results {
     }
 }
 
+/// The FVMD clip features of reference sequences already computed in this process, by a
+/// hash of the frames: every row of one sensor's rate pairs its predictions with the same
+/// recorded LiDAR frames, and tracking them is half a row's evaluation.
+#[derive(Debug, Default)]
+pub(crate) struct ReferenceFeatures {
+    by_frames: Mutex<HashMap<u64, Arc<Vec<Vec<f64>>>>>,
+}
+
+impl ReferenceFeatures {
+    fn of(&self, frames: &[Image]) -> Arc<Vec<Vec<f64>>> {
+        let mut hasher = std::collections::hash_map::DefaultHasher::new();
+        for f in frames {
+            (f.width, f.height).hash(&mut hasher);
+            for p in &f.pixels {
+                p.to_bits().hash(&mut hasher);
+            }
+        }
+        let key = hasher.finish();
+        let cached = self.lock().get(&key).cloned();
+        cached.unwrap_or_else(|| {
+            let features = Arc::new(fvmd::features(frames));
+            self.lock().insert(key, features.clone());
+            features
+        })
+    }
+
+    fn lock(&self) -> std::sync::MutexGuard<'_, HashMap<u64, Arc<Vec<Vec<f64>>>>> {
+        self.by_frames.lock().unwrap_or_else(|e| e.into_inner())
+    }
+}
+
 /// Does `step`; returns what it measured.
 pub(crate) fn execute(
     step: &Step,
     plan: &Plan,
     store: &Store,
     options: &ReproduceOptions,
+    references: &ReferenceFeatures,
 ) -> Result<Value, ReproduceError> {
     let id = step.id();
     match step {
@@ -210,13 +244,18 @@ pub(crate) fn execute(
             Ok(json!({ "samples": report.samples, "cosine": cosine }))
         }
         Step::Evaluate(name) => {
-            evaluate_row(plan, row(plan, name), store).map_err(|e| step_error(&id, e))
+            evaluate_row(plan, row(plan, name), store, references).map_err(|e| step_error(&id, e))
         }
     }
 }
 
 /// Heatmap metrics and the SLAM runs of one row, per eval sequence.
-fn evaluate_row(plan: &Plan, r: &Row, store: &Store) -> Result<Value, String> {
+fn evaluate_row(
+    plan: &Plan,
+    r: &Row,
+    store: &Store,
+    references: &ReferenceFeatures,
+) -> Result<Value, String> {
     let eval = store.corpora_dir().join(EVAL_CORPUS);
     let (input_dir, source): (PathBuf, Source) = if r.models.is_empty() {
         (eval.clone(), Source::Lidar)
@@ -235,7 +274,8 @@ fn evaluate_row(plan: &Plan, r: &Row, store: &Store) -> Result<Value, String> {
         let (reference, _) = input::load_heatmaps(&eval, s, sensors::record::TOPIC_LIDAR_HEATMAP)
             .map_err(|e| e.to_string())?;
         let (p, q) = compare::pair_frames(&pred, &reference);
-        Ok(json!(compare::compare(&p, &q)))
+        let ref_clips = references.of(&q);
+        Ok(json!(compare::compare_given(&p, &q, Some(&ref_clips))))
     };
     // Every (sequence, odometry) SLAM run, on the worker threads.
     let jobs: Vec<(u64, &str, OdometryMode)> = sequences

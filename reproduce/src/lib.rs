@@ -137,6 +137,7 @@ pub fn run(options: &ReproduceOptions, progress: &dyn Progress) -> Result<Outcom
     let steps = evaluate::steps(&plan);
     let total = steps.len();
     let mut results = evaluate::Results::default();
+    let references = evaluate::ReferenceFeatures::default();
     let (mut left, mut done_here) = (Vec::new(), 0);
     for (k, step) in steps.iter().enumerate() {
         let id = step.id();
@@ -155,7 +156,7 @@ pub fn run(options: &ReproduceOptions, progress: &dyn Progress) -> Result<Outcom
         progress.step(k, total, &id, false);
         done_here += 1;
         let t = Instant::now();
-        let measured = evaluate::execute(step, &plan, &store, options)?;
+        let measured = evaluate::execute(step, &plan, &store, options, &references)?;
         store.mark(&id, &digest, &measured)?;
         // What the marker holds, read back: a rerun builds the table from markers, and JSON
         // text does not give every f64 back to the last bit, so both runs use the text's.

@@ -13,7 +13,8 @@ use sim::field::FieldError;
 pub enum Scale {
     /// A minute-long cut-down with every step and artefact of the others (tests).
     Smoke,
-    /// The README's quick pipeline: 64 × 64 corpora of ~3,000 samples, every training.
+    /// The README's quick pipeline: 64 × 64 corpora of ~3,000 samples, every training, 30 s of
+    /// each eval drive.
     Quick,
     /// Sized for a 2-core CPU in about two hours: 64 × 64 corpora of 50,000 samples.
     Standard,
@@ -171,12 +172,14 @@ fn sizes(scale: Scale) -> Sizes {
             stage3: Some((4, 4)),
             baseline: Some((3, 2)),
         },
-        // The README's quick pipeline: the quick training defaults.
+        // The README's quick pipeline: the quick training defaults, evaluated on the first
+        // 30 s (1,200 LiDAR scans) of each eval drive so that the whole run stays within
+        // half an hour on two cores.
         Scale::Quick => Sizes {
             lidar_samples: Some(3_200),
             paired_samples: Some(3_000),
             eval_worlds: all,
-            eval_samples: None,
+            eval_samples: Some(1_200),
             stage1: None,
             stage2: None,
             stage3: None,

@@ -55,6 +55,16 @@ pub fn pair_frames(
 /// The metrics of paired frames (`pred[i]` against `reference[i]`); `None` when there are no
 /// pairs.
 pub fn compare(pred: &[Image], reference: &[Image]) -> Option<HeatmapMetrics> {
+    compare_given(pred, reference, None)
+}
+
+/// [`compare`], with the reference's FVMD clip features when already computed
+/// ([`fvmd::features`] of `reference`): several predictions of one sequence share them.
+pub fn compare_given(
+    pred: &[Image],
+    reference: &[Image],
+    ref_clips: Option<&[Vec<f64>]>,
+) -> Option<HeatmapMetrics> {
     if pred.is_empty() {
         return None;
     }
@@ -65,8 +75,11 @@ pub fn compare(pred: &[Image], reference: &[Image]) -> Option<HeatmapMetrics> {
         .collect();
     let finite: Vec<f64> = psnrs.iter().copied().filter(|v| v.is_finite()).collect();
     let (pred_shifts, ref_shifts) = (frames::peak_shifts(pred), frames::peak_shifts(reference));
-    let (pred_clips, ref_clips) =
-        rayon::join(|| fvmd::features(pred), || fvmd::features(reference));
+    let (pred_clips, computed) = rayon::join(
+        || fvmd::features(pred),
+        || ref_clips.is_none().then(|| fvmd::features(reference)),
+    );
+    let ref_clips = ref_clips.or(computed.as_deref()).unwrap_or_default();
     Some(HeatmapMetrics {
         frames: pred.len(),
         psnr_db: (!finite.is_empty()).then(|| finite.iter().sum::<f64>() / finite.len() as f64),
@@ -74,7 +87,7 @@ pub fn compare(pred: &[Image], reference: &[Image]) -> Option<HeatmapMetrics> {
         peak_distance_px: frames::shift_distance(&pred_shifts, &ref_shifts),
         pred_moving_pairs: frames::moving_fraction(&pred_shifts),
         ref_moving_pairs: frames::moving_fraction(&ref_shifts),
-        fvmd: fvmd::fvmd_of_features(&pred_clips, &ref_clips),
+        fvmd: fvmd::fvmd_of_features(&pred_clips, ref_clips),
         fvmd_clips: ref_clips.len(),
     })
 }

@@ -70,7 +70,9 @@ impl Tap {
 
 /// Bilinear sample from a column and a row tap: the arithmetic of [`Image::sample`], so the
 /// value is bit-identical; bilinear sampling is separable, so a window needs only one tap
-/// per column and one per row instead of a floor per pixel.
+/// per column and one per row instead of a floor per pixel. ([`sample_grid`] is this over a
+/// whole window.)
+#[cfg(test)]
 fn sample(img: &Image, col: Tap, row: Tap) -> f64 {
     let v = |x: usize, y: usize| img.pixels[y * img.width + x] as f64;
     (v(col.lo, row.lo) * (1.0 - col.frac) + v(col.hi, row.lo) * col.frac) * (1.0 - row.frac)
@@ -86,12 +88,49 @@ fn taps(base: f64, shift: f64, size: usize, out: &mut Vec<Tap>) {
     );
 }
 
+/// Bilinear samples at every (column tap, row tap) pair, row-major into `out`:
+/// `out[r · cols.len() + c] = sample(img, cols[c], rows[r])`, bit for bit. Each image row's
+/// horizontal interpolation is computed once into `rows_buf` and shared by the (up to two)
+/// window rows that read it, which halves the arithmetic of a window.
+fn sample_grid(
+    img: &Image,
+    cols: &[Tap],
+    rows: &[Tap],
+    rows_buf: &mut Vec<f64>,
+    out: &mut Vec<f64>,
+) {
+    let n = cols.len();
+    // Row taps are monotone (coordinates ascend, clamping preserves order).
+    let y0 = rows.first().map_or(0, |t| t.lo);
+    let y1 = rows.last().map_or(0, |t| t.hi);
+    rows_buf.clear();
+    for y in y0..=y1 {
+        let line = &img.pixels[y * img.width..(y + 1) * img.width];
+        rows_buf.extend(
+            cols.iter()
+                .map(|t| line[t.lo] as f64 * (1.0 - t.frac) + line[t.hi] as f64 * t.frac),
+        );
+    }
+    out.clear();
+    for t in rows {
+        let lo = &rows_buf[(t.lo - y0) * n..(t.lo - y0 + 1) * n];
+        let hi = &rows_buf[(t.hi - y0) * n..(t.hi - y0 + 1) * n];
+        out.extend(
+            lo.iter()
+                .zip(hi)
+                .map(|(a, b)| a * (1.0 - t.frac) + b * t.frac),
+        );
+    }
+}
+
 /// Tracks `points` (x, y pixels) from `a` to `b`; returns their positions in `b`.
 pub fn track(a: &Image, b: &Image, points: &[(f64, f64)]) -> Vec<(f64, f64)> {
     let pa = pyramid(a);
     let pb = pyramid(b);
     let side = (2 * HALF_WINDOW + 1) as usize;
+    let border = side + 2;
     let (mut cols, mut rows) = (Vec::new(), Vec::new());
+    let (mut rows_buf, mut grid) = (Vec::new(), Vec::new());
     let mut window: Vec<(f64, f64, f64)> = Vec::with_capacity(side * side);
     points
         .iter()
@@ -101,22 +140,22 @@ pub fn track(a: &Image, b: &Image, points: &[(f64, f64)]) -> Vec<(f64, f64)> {
                 let (i, j) = (&pa[level], &pb[level]);
                 let scale = (1u32 << level) as f64;
                 let (x, y) = (px / scale, py / scale);
-                // Spatial gradient matrix over the window (central differences); taps[k + 1]
-                // is the window offset k.
+                // Spatial gradient matrix over the window (central differences); grid row and
+                // column k + 1 are the window offset k.
                 taps(x, 0.0, i.width, &mut cols);
                 taps(y, 0.0, i.height, &mut rows);
+                sample_grid(i, &cols, &rows, &mut rows_buf, &mut grid);
+                let at = |r: usize, c: usize| grid[r * border + c];
                 let (mut gxx, mut gxy, mut gyy) = (0.0, 0.0, 0.0);
                 window.clear();
                 for r in 1..=side {
                     for c in 1..=side {
-                        let ix = 0.5
-                            * (sample(i, cols[c + 1], rows[r]) - sample(i, cols[c - 1], rows[r]));
-                        let iy = 0.5
-                            * (sample(i, cols[c], rows[r + 1]) - sample(i, cols[c], rows[r - 1]));
+                        let ix = 0.5 * (at(r, c + 1) - at(r, c - 1));
+                        let iy = 0.5 * (at(r + 1, c) - at(r - 1, c));
                         gxx += ix * ix;
                         gxy += ix * iy;
                         gyy += iy * iy;
-                        window.push((ix, iy, sample(i, cols[c], rows[r])));
+                        window.push((ix, iy, at(r, c)));
                     }
                 }
                 let det = gxx * gyy - gxy * gxy;
@@ -125,10 +164,17 @@ pub fn track(a: &Image, b: &Image, points: &[(f64, f64)]) -> Vec<(f64, f64)> {
                     for _ in 0..ITERATIONS {
                         taps(x, g.0 + v.0, j.width, &mut cols);
                         taps(y, g.1 + v.1, j.height, &mut rows);
+                        // The window itself, without the border: `grid[k]` is window pixel k.
+                        sample_grid(
+                            j,
+                            &cols[1..=side],
+                            &rows[1..=side],
+                            &mut rows_buf,
+                            &mut grid,
+                        );
                         let (mut bx, mut by) = (0.0, 0.0);
-                        for (k, &(ix, iy, iv)) in window.iter().enumerate() {
-                            let (r, c) = (k / side + 1, k % side + 1);
-                            let diff = iv - sample(j, cols[c], rows[r]);
+                        for (&(ix, iy, iv), &jv) in window.iter().zip(&grid) {
+                            let diff = iv - jv;
                             bx += diff * ix;
                             by += diff * iy;
                         }
@@ -163,6 +209,29 @@ mod tests {
             for &y in &coords {
                 let fast = sample(&img, Tap::new(x, img.width), Tap::new(y, img.height));
                 assert_eq!(fast, img.sample(x, y), "at ({x}, {y})");
+            }
+        }
+    }
+
+    #[test]
+    fn a_sampled_grid_equals_sampling_each_pixel() {
+        let img = blobs(64, 48, (0.0, 0.0));
+        let (mut cols, mut rows, mut buf, mut grid) =
+            (Vec::new(), Vec::new(), Vec::new(), Vec::new());
+        // Inside, across each border, and wholly outside (every tap clamped).
+        for (x, y) in [(30.3, 20.7), (2.5, 45.2), (61.9, 1.1), (-40.0, 90.0)] {
+            taps(x, 0.0, img.width, &mut cols);
+            taps(y, 0.0, img.height, &mut rows);
+            sample_grid(&img, &cols, &rows, &mut buf, &mut grid);
+            assert_eq!(grid.len(), cols.len() * rows.len());
+            for (r, &row) in rows.iter().enumerate() {
+                for (c, &col) in cols.iter().enumerate() {
+                    assert_eq!(
+                        grid[r * cols.len() + c],
+                        sample(&img, col, row),
+                        "({x}, {y}) r {r} c {c}"
+                    );
+                }
             }
         }
     }
