@@ -223,372 +223,349 @@ fn corpus(preset: &str, seed: u64, samples: Option<u64>, grid: Option<Grid>) -> 
     config
 }
 
-impl Plan {
-    /// The plan of `scale` with root `seed`, for `tables`.
-    pub fn new(scale: Scale, seed: u64, tables: Tables) -> Self {
-        let s = sizes(scale);
-        // The paper's grid at full scale, the quick presets' 64 × 64 below it.
-        let grid = (scale != Scale::Full).then(Grid::quick);
-        let lidar_preset = if scale == Scale::Full {
-            "pretrain"
-        } else {
-            "quick"
-        };
-        let mut eval = corpus("eval", seed, None, grid);
-        if let sensors::corpus::WorldSource::Held { worlds } = &mut eval.worlds {
-            *worlds = s.eval_worlds.iter().map(|w| w.to_string()).collect();
-            eval.sequences = worlds.len() as u64;
-        }
-        eval.max_samples = s.eval_samples;
-        let mut lidar = corpus(lidar_preset, seed, None, grid);
-        if let Some(n) = s.lidar_samples {
-            // `quick` has 16 sequences of 200 samples; more samples need more sequences.
-            lidar.sequences = n.div_ceil(lidar.samples_per_sequence.unwrap_or(200));
-            lidar = lidar.with_max_samples(n);
-        }
-        let corpora = vec![
-            CorpusPlan {
-                name: "lidar",
-                config: lidar,
-            },
-            CorpusPlan {
-                name: "paired-radar",
-                config: corpus("paired-radar", seed, s.paired_samples, grid),
-            },
-            CorpusPlan {
-                name: "paired-sonar",
-                config: corpus("paired-sonar", seed, s.paired_samples, grid),
-            },
-            CorpusPlan {
-                name: EVAL_CORPUS,
-                config: eval,
-            },
-        ];
-        let train_scale = if scale == Scale::Full {
+/// The corpora of a scale: LiDAR-only pretraining, the two paired sets, and the eval drives.
+fn corpora(scale: Scale, seed: u64, s: &Sizes) -> Vec<CorpusPlan> {
+    // The paper's grid at full scale, the quick presets' 64 × 64 below it.
+    let grid = (scale != Scale::Full).then(Grid::quick);
+    let lidar_preset = if scale == Scale::Full {
+        "pretrain"
+    } else {
+        "quick"
+    };
+    let mut eval = corpus("eval", seed, None, grid);
+    if let sensors::corpus::WorldSource::Held { worlds } = &mut eval.worlds {
+        *worlds = s.eval_worlds.iter().map(|w| w.to_string()).collect();
+        eval.sequences = worlds.len() as u64;
+    }
+    eval.max_samples = s.eval_samples;
+    let mut lidar = corpus(lidar_preset, seed, None, grid);
+    if let Some(n) = s.lidar_samples {
+        // `quick` has 16 sequences of 200 samples; more samples need more sequences.
+        lidar.sequences = n.div_ceil(lidar.samples_per_sequence.unwrap_or(200));
+        lidar = lidar.with_max_samples(n);
+    }
+    vec![
+        CorpusPlan {
+            name: "lidar",
+            config: lidar,
+        },
+        CorpusPlan {
+            name: "paired-radar",
+            config: corpus("paired-radar", seed, s.paired_samples, grid),
+        },
+        CorpusPlan {
+            name: "paired-sonar",
+            config: corpus("paired-sonar", seed, s.paired_samples, grid),
+        },
+        CorpusPlan {
+            name: EVAL_CORPUS,
+            config: eval,
+        },
+    ]
+}
+
+/// Training configurations of a scale.
+struct Configs {
+    scale: Scale,
+    seed: u64,
+    sizes: Sizes,
+}
+
+impl Configs {
+    /// The defaults of `stage` at this scale, `length` = (steps, batch) when the scale sets it.
+    fn of(&self, stage: Stage, m: Option<Modality>, length: Option<(usize, usize)>) -> TrainConfig {
+        let train_scale = if self.scale == Scale::Full {
             TrainScale::Full
         } else {
             TrainScale::Quick
         };
-        let config = |stage, m, length: Option<(usize, usize)>| {
-            let mut c = TrainConfig::new(stage, m, train_scale, seed);
-            if scale != Scale::Quick && scale != Scale::Full {
-                c.max_samples = None;
-            }
-            if let Some((steps, batch)) = length {
-                c.steps = steps;
-                c.batch = batch;
-                c.batch_parts = c.batch_parts.min(batch);
-                c.steps_per_epoch = c.steps_per_epoch.min(steps).max(1);
-            }
-            c
-        };
-        let (radar, sonar) = (Some(Modality::Radar), Some(Modality::Sonar));
-        let train = |name, data, from, config| TrainPlan {
-            name,
-            data,
-            from,
-            config,
-        };
-        let with = |mut c: TrainConfig, variants: &[&str]| {
-            for v in variants {
-                c.apply_variant(v)
-                    .unwrap_or_else(|e| unreachable!("the plan names listed variants: {e}"));
-            }
-            c
-        };
-        let mut trainings = vec![
-            train("s1", "lidar", None, config(Stage::Lidar, None, s.stage1)),
-            train(
-                "s2-radar",
-                "paired-radar",
-                Some("s1"),
-                config(Stage::Cross, radar, s.stage2),
-            ),
-            train(
-                "s2-sonar",
-                "paired-sonar",
-                Some("s1"),
-                config(Stage::Cross, sonar, s.stage2),
-            ),
-            train(
-                "s3-radar",
-                "paired-radar",
-                Some("s2-radar"),
-                config(Stage::Temporal, radar, s.stage3),
-            ),
-            train(
-                "s3-sonar",
-                "paired-sonar",
-                Some("s2-sonar"),
-                config(Stage::Temporal, sonar, s.stage3),
-            ),
-            train(
-                "baseline-radar",
-                "paired-radar",
-                None,
-                config(Stage::Baseline, radar, s.baseline),
-            ),
-            train(
-                "baseline-sonar",
-                "paired-sonar",
-                None,
-                config(Stage::Baseline, sonar, s.baseline),
-            ),
-        ];
-        let s3 = |variants: &[&str]| with(config(Stage::Temporal, radar, s.stage3), variants);
-        let s2 = |variants: &[&str]| with(config(Stage::Cross, radar, s.stage2), variants);
-        // The original LiDAR-BIND: ViT, and no temporal similarity in stage 1 or 2.
-        let mut s1_original = with(config(Stage::Lidar, None, s.stage1), &["vit"]);
-        s1_original.weights.similarity = 0.0;
-        let ablation_trainings = vec![
-            train(
-                "s3-radar-w3",
-                "paired-radar",
-                Some("s2-radar"),
-                s3(&["window-3"]),
-            ),
-            train(
-                "s3-radar-w7",
-                "paired-radar",
-                Some("s2-radar"),
-                s3(&["window-7"]),
-            ),
-            train(
-                "s3-radar-windowing3",
-                "paired-radar",
-                Some("s2-radar"),
-                s3(&["windowing", "window-3"]),
-            ),
-            train(
-                "s3-radar-windowing5",
-                "paired-radar",
-                Some("s2-radar"),
-                s3(&["windowing"]),
-            ),
-            train(
-                "s3-radar-windowing7",
-                "paired-radar",
-                Some("s2-radar"),
-                s3(&["windowing", "window-7"]),
-            ),
-            train(
-                "s3-radar-early",
-                "paired-radar",
-                Some("s2-radar"),
-                s3(&["early-fusion"]),
-            ),
-            train(
-                "s2-radar-infonce",
-                "paired-radar",
-                Some("s1"),
-                s2(&["info-nce"]),
-            ),
-            train(
-                "s2-radar-modified",
-                "paired-radar",
-                Some("s1"),
-                s2(&["info-nce-modified"]),
-            ),
-            train(
-                "s2-radar-latent-modality",
-                "paired-radar",
-                Some("s1"),
-                s2(&["latent-modality"]),
-            ),
-            train(
-                "s2-radar-latent-combined",
-                "paired-radar",
-                Some("s1"),
-                s2(&["latent-combined"]),
-            ),
-            train("s1-vit-original", "lidar", None, s1_original),
-            train(
-                "s2-radar-vit-original",
-                "paired-radar",
-                Some("s1-vit-original"),
-                s2(&["vit", "info-nce"]),
-            ),
-            train(
-                "s1-vit",
-                "lidar",
-                None,
-                with(config(Stage::Lidar, None, s.stage1), &["vit"]),
-            ),
-            train("s2-radar-vit", "paired-radar", Some("s1-vit"), s2(&["vit"])),
-        ];
-        let row = |name, models: Vec<&'static str>, sources: Vec<Modality>, temporal| Row {
-            name,
-            fusion: sources.len() > 1,
-            models,
-            sources,
-            temporal,
-        };
-        use Modality::{Lidar, Radar, Sonar};
-        let mut rows = vec![
-            row("LiDAR", vec![], vec![Lidar], false),
-            row("L2L", vec!["s1"], vec![Lidar], false),
-            row("R2L", vec!["s2-radar"], vec![Radar], false),
-            row("S2L", vec!["s2-sonar"], vec![Sonar], false),
-            row(
-                "Fusion",
-                vec!["s2-radar", "s2-sonar"],
-                vec![Radar, Sonar],
-                false,
-            ),
-            row("R2L-BASELINE", vec!["baseline-radar"], vec![Radar], false),
-            row("S2L-BASELINE", vec!["baseline-sonar"], vec![Sonar], false),
-            row("R2L-T", vec!["s3-radar"], vec![Radar], true),
-            row("S2L-T", vec!["s3-sonar"], vec![Sonar], true),
-            row(
-                "Temporal Fusion",
-                vec!["s3-radar", "s3-sonar"],
-                vec![Radar, Sonar],
-                true,
-            ),
-        ];
-        let main: Vec<&'static str> = rows.iter().map(|r| r.name).collect();
-        let ablation_rows = vec![
-            row("R2L-T (3)", vec!["s3-radar-w3"], vec![Radar], true),
-            row("R2L-T (7)", vec!["s3-radar-w7"], vec![Radar], true),
-            row(
-                "Windowing (3)",
-                vec!["s3-radar-windowing3"],
-                vec![Radar],
-                true,
-            ),
-            row(
-                "Windowing (5)",
-                vec!["s3-radar-windowing5"],
-                vec![Radar],
-                true,
-            ),
-            row(
-                "Windowing (7)",
-                vec!["s3-radar-windowing7"],
-                vec![Radar],
-                true,
-            ),
-            row("Early fusion", vec!["s3-radar-early"], vec![Radar], true),
-            row("R2L InfoNCE", vec!["s2-radar-infonce"], vec![Radar], false),
-            row(
-                "R2L InfoNCE modified",
-                vec!["s2-radar-modified"],
-                vec![Radar],
-                false,
-            ),
-            row(
-                "R2L radar latent",
-                vec!["s2-radar-latent-modality"],
-                vec![Radar],
-                false,
-            ),
-            row(
-                "R2L combined latent",
-                vec!["s2-radar-latent-combined"],
-                vec![Radar],
-                false,
-            ),
-            row(
-                "Original R2L",
-                vec!["s2-radar-vit-original"],
-                vec![Radar],
-                false,
-            ),
-            row(
-                "Original R2L + improvements",
-                vec!["s2-radar-vit"],
-                vec![Radar],
-                false,
-            ),
-        ];
-        let ablation = |id, title, odometry, lines| Ablation {
-            id,
-            title,
-            odometry,
-            lines,
-        };
-        let ablations = vec![
-            ablation(
-                "window-size",
-                "Impact of temporal window size",
-                "weighted",
-                vec![
-                    ("Temporal Fusion (3)", "R2L-T (3)"),
-                    ("Temporal Fusion (5)", "R2L-T"),
-                    ("Temporal Fusion (7)", "R2L-T (7)"),
-                    ("Windowing (3)", "Windowing (3)"),
-                    ("Windowing (5)", "Windowing (5)"),
-                    ("Windowing (7)", "Windowing (7)"),
-                ],
-            ),
-            ablation(
-                "fusion-stage",
-                "Early fusion vs. latent fusion",
-                "weighted",
-                vec![("Early Fusion", "Early fusion"), ("Latent Fusion", "R2L-T")],
-            ),
-            ablation(
-                "embedding-loss",
-                "Embedding loss functions",
-                "none",
-                vec![
-                    ("InfoNCE", "R2L InfoNCE"),
-                    ("InfoNCE + Temporal Similarity", "R2L"),
-                    ("InfoNCE modified", "R2L InfoNCE modified"),
-                ],
-            ),
-            ablation(
-                "architecture",
-                "Optimised architecture for spatial encoding",
-                "none",
-                vec![
-                    ("Original R2L", "Original R2L"),
-                    (
-                        "Original R2L with proposed improvements",
-                        "Original R2L + improvements",
-                    ),
-                    ("New R2L", "R2L"),
-                ],
-            ),
-            ablation(
-                "latent-space",
-                "Latent space configurations",
-                "none",
-                vec![
-                    ("Radar latent", "R2L radar latent"),
-                    ("LiDAR latent", "R2L"),
-                    ("Combined latent", "R2L combined latent"),
-                ],
-            ),
-        ];
-        if tables.ablations() {
-            trainings.extend(ablation_trainings);
-            rows.extend(ablation_rows);
+        let mut c = TrainConfig::new(stage, m, train_scale, self.seed);
+        if self.scale != Scale::Quick && self.scale != Scale::Full {
+            c.max_samples = None;
         }
-        let ablations = if tables.ablations() {
-            ablations
-        } else {
-            Vec::new()
+        if let Some((steps, batch)) = length {
+            c.steps = steps;
+            c.batch = batch;
+            c.batch_parts = c.batch_parts.min(batch);
+            c.steps_per_epoch = c.steps_per_epoch.min(steps).max(1);
+        }
+        c
+    }
+
+    fn stage2(&self, m: Modality, variants: &[&str]) -> TrainConfig {
+        with(self.of(Stage::Cross, Some(m), self.sizes.stage2), variants)
+    }
+
+    fn stage3(&self, m: Modality, variants: &[&str]) -> TrainConfig {
+        with(
+            self.of(Stage::Temporal, Some(m), self.sizes.stage3),
+            variants,
+        )
+    }
+}
+
+/// `c` with each named variant applied.
+fn with(mut c: TrainConfig, variants: &[&str]) -> TrainConfig {
+    for v in variants {
+        c.apply_variant(v)
+            .unwrap_or_else(|e| unreachable!("the plan names listed variants: {e}"));
+    }
+    c
+}
+
+fn train(
+    name: &'static str,
+    data: &'static str,
+    from: Option<&'static str>,
+    config: TrainConfig,
+) -> TrainPlan {
+    TrainPlan {
+        name,
+        data,
+        from,
+        config,
+    }
+}
+
+/// The seven trainings Table II reads.
+fn main_trainings(c: &Configs) -> Vec<TrainPlan> {
+    use Modality::{Radar, Sonar};
+    let baseline = |m| c.of(Stage::Baseline, Some(m), c.sizes.baseline);
+    vec![
+        train(
+            "s1",
+            "lidar",
+            None,
+            c.of(Stage::Lidar, None, c.sizes.stage1),
+        ),
+        train("s2-radar", "paired-radar", Some("s1"), c.stage2(Radar, &[])),
+        train("s2-sonar", "paired-sonar", Some("s1"), c.stage2(Sonar, &[])),
+        train(
+            "s3-radar",
+            "paired-radar",
+            Some("s2-radar"),
+            c.stage3(Radar, &[]),
+        ),
+        train(
+            "s3-sonar",
+            "paired-sonar",
+            Some("s2-sonar"),
+            c.stage3(Sonar, &[]),
+        ),
+        train("baseline-radar", "paired-radar", None, baseline(Radar)),
+        train("baseline-sonar", "paired-sonar", None, baseline(Sonar)),
+    ]
+}
+
+/// The trainings only the ablation tables read (all on radar, as the paper's).
+fn ablation_trainings(c: &Configs) -> Vec<TrainPlan> {
+    use Modality::Radar;
+    let s3 = |name, variants: &[&str]| {
+        train(
+            name,
+            "paired-radar",
+            Some("s2-radar"),
+            c.stage3(Radar, variants),
+        )
+    };
+    let s2 = |name, from, variants: &[&str]| {
+        train(name, "paired-radar", Some(from), c.stage2(Radar, variants))
+    };
+    let s1_vit = || with(c.of(Stage::Lidar, None, c.sizes.stage1), &["vit"]);
+    // The original LiDAR-BIND: ViT, and no temporal similarity in stage 1 or 2.
+    let mut s1_original = s1_vit();
+    s1_original.weights.similarity = 0.0;
+    vec![
+        s3("s3-radar-w3", &["window-3"]),
+        s3("s3-radar-w7", &["window-7"]),
+        s3("s3-radar-windowing3", &["windowing", "window-3"]),
+        s3("s3-radar-windowing5", &["windowing"]),
+        s3("s3-radar-windowing7", &["windowing", "window-7"]),
+        s3("s3-radar-early", &["early-fusion"]),
+        s2("s2-radar-infonce", "s1", &["info-nce"]),
+        s2("s2-radar-modified", "s1", &["info-nce-modified"]),
+        s2("s2-radar-latent-modality", "s1", &["latent-modality"]),
+        s2("s2-radar-latent-combined", "s1", &["latent-combined"]),
+        train("s1-vit-original", "lidar", None, s1_original),
+        s2(
+            "s2-radar-vit-original",
+            "s1-vit-original",
+            &["vit", "info-nce"],
+        ),
+        train("s1-vit", "lidar", None, s1_vit()),
+        s2("s2-radar-vit", "s1-vit", &["vit"]),
+    ]
+}
+
+fn row(
+    name: &'static str,
+    models: Vec<&'static str>,
+    sources: Vec<Modality>,
+    temporal: bool,
+) -> Row {
+    Row {
+        name,
+        fusion: sources.len() > 1,
+        models,
+        sources,
+        temporal,
+    }
+}
+
+/// The rows of Table II, in the paper's order.
+fn main_rows() -> Vec<Row> {
+    use Modality::{Lidar, Radar, Sonar};
+    vec![
+        row("LiDAR", vec![], vec![Lidar], false),
+        row("L2L", vec!["s1"], vec![Lidar], false),
+        row("R2L", vec!["s2-radar"], vec![Radar], false),
+        row("S2L", vec!["s2-sonar"], vec![Sonar], false),
+        row(
+            "Fusion",
+            vec!["s2-radar", "s2-sonar"],
+            vec![Radar, Sonar],
+            false,
+        ),
+        row("R2L-BASELINE", vec!["baseline-radar"], vec![Radar], false),
+        row("S2L-BASELINE", vec!["baseline-sonar"], vec![Sonar], false),
+        row("R2L-T", vec!["s3-radar"], vec![Radar], true),
+        row("S2L-T", vec!["s3-sonar"], vec![Sonar], true),
+        row(
+            "Temporal Fusion",
+            vec!["s3-radar", "s3-sonar"],
+            vec![Radar, Sonar],
+            true,
+        ),
+    ]
+}
+
+/// The rows only the ablation tables read.
+fn ablation_rows() -> Vec<Row> {
+    let radar = |name, model, temporal| row(name, vec![model], vec![Modality::Radar], temporal);
+    vec![
+        radar("R2L-T (3)", "s3-radar-w3", true),
+        radar("R2L-T (7)", "s3-radar-w7", true),
+        radar("Windowing (3)", "s3-radar-windowing3", true),
+        radar("Windowing (5)", "s3-radar-windowing5", true),
+        radar("Windowing (7)", "s3-radar-windowing7", true),
+        radar("Early fusion", "s3-radar-early", true),
+        radar("R2L InfoNCE", "s2-radar-infonce", false),
+        radar("R2L InfoNCE modified", "s2-radar-modified", false),
+        radar("R2L radar latent", "s2-radar-latent-modality", false),
+        radar("R2L combined latent", "s2-radar-latent-combined", false),
+        radar("Original R2L", "s2-radar-vit-original", false),
+        radar("Original R2L + improvements", "s2-radar-vit", false),
+    ]
+}
+
+/// The paper's ablation tables: each line a label and the row it reads.
+fn ablation_tables() -> Vec<Ablation> {
+    let ablation = |id, title, odometry, lines| Ablation {
+        id,
+        title,
+        odometry,
+        lines,
+    };
+    vec![
+        ablation(
+            "window-size",
+            "Impact of temporal window size",
+            "weighted",
+            vec![
+                ("Temporal Fusion (3)", "R2L-T (3)"),
+                ("Temporal Fusion (5)", "R2L-T"),
+                ("Temporal Fusion (7)", "R2L-T (7)"),
+                ("Windowing (3)", "Windowing (3)"),
+                ("Windowing (5)", "Windowing (5)"),
+                ("Windowing (7)", "Windowing (7)"),
+            ],
+        ),
+        ablation(
+            "fusion-stage",
+            "Early fusion vs. latent fusion",
+            "weighted",
+            vec![("Early Fusion", "Early fusion"), ("Latent Fusion", "R2L-T")],
+        ),
+        ablation(
+            "embedding-loss",
+            "Embedding loss functions",
+            "none",
+            vec![
+                ("InfoNCE", "R2L InfoNCE"),
+                ("InfoNCE + Temporal Similarity", "R2L"),
+                ("InfoNCE modified", "R2L InfoNCE modified"),
+            ],
+        ),
+        ablation(
+            "architecture",
+            "Optimised architecture for spatial encoding",
+            "none",
+            vec![
+                ("Original R2L", "Original R2L"),
+                (
+                    "Original R2L with proposed improvements",
+                    "Original R2L + improvements",
+                ),
+                ("New R2L", "R2L"),
+            ],
+        ),
+        ablation(
+            "latent-space",
+            "Latent space configurations",
+            "none",
+            vec![
+                ("Radar latent", "R2L radar latent"),
+                ("LiDAR latent", "R2L"),
+                ("Combined latent", "R2L combined latent"),
+            ],
+        ),
+    ]
+}
+
+/// Keeps only the rows `ablations` read and the trainings those rows need (each with the
+/// trainings it starts from).
+fn keep_only_ablations(
+    ablations: &[Ablation],
+    rows: &mut Vec<Row>,
+    trainings: &mut Vec<TrainPlan>,
+) {
+    let read: Vec<&str> = ablations
+        .iter()
+        .flat_map(|a| a.lines.iter().map(|(_, r)| *r))
+        .collect();
+    rows.retain(|r| read.contains(&r.name));
+    let mut keep: Vec<&str> = rows.iter().flat_map(|r| r.models.clone()).collect();
+    for t in trainings.iter().rev() {
+        if keep.contains(&t.name)
+            && let Some(from) = t.from
+            && !keep.contains(&from)
+        {
+            keep.push(from);
+        }
+    }
+    trainings.retain(|t| keep.contains(&t.name));
+}
+
+impl Plan {
+    /// The plan of `scale` with root `seed`, for `tables`.
+    pub fn new(scale: Scale, seed: u64, tables: Tables) -> Self {
+        let configs = Configs {
+            scale,
+            seed,
+            sizes: sizes(scale),
         };
+        let corpora = corpora(scale, seed, &configs.sizes);
+        let mut trainings = main_trainings(&configs);
+        let mut rows = main_rows();
+        let main: Vec<&'static str> = rows.iter().map(|r| r.name).collect();
+        let mut ablations = Vec::new();
+        if tables.ablations() {
+            trainings.extend(ablation_trainings(&configs));
+            rows.extend(ablation_rows());
+            ablations = ablation_tables();
+        }
         if !tables.main() {
-            // Only what the ablation tables read.
-            let read: Vec<&str> = ablations
-                .iter()
-                .flat_map(|a| a.lines.iter().map(|(_, r)| *r))
-                .collect();
-            rows.retain(|r| read.contains(&r.name));
-            let used: Vec<&str> = rows.iter().flat_map(|r| r.models.clone()).collect();
-            // A training is kept when a row reads it or a kept training starts from it.
-            let mut keep: Vec<&str> = used;
-            for t in trainings.iter().rev() {
-                if keep.contains(&t.name)
-                    && let Some(from) = t.from
-                    && !keep.contains(&from)
-                {
-                    keep.push(from);
-                }
-            }
-            trainings.retain(|t| keep.contains(&t.name));
+            keep_only_ablations(&ablations, &mut rows, &mut trainings);
         }
         Plan {
             scale,
