@@ -236,6 +236,11 @@ pub struct TrainArgs {
     /// Seed of initialisation and batch sampling.
     #[arg(long, default_value_t = 0)]
     pub seed: u64,
+    /// Sets one field of the run's configuration (checkpoint.json's `config`), after the other
+    /// flags; repeatable: `--set schedule=cosine --set weights.alignment=1 --set
+    /// max_samples=null`.
+    #[arg(long = "set", value_name = "KEY=VALUE")]
+    pub set: Vec<String>,
 }
 
 #[derive(Debug, Args)]

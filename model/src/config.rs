@@ -87,6 +87,33 @@ pub struct LossWeights {
     pub transformation: f64,
     /// Weight of occupied pixels in the reconstruction loss.
     pub occupied_pixel: f64,
+    /// Weight of the alignment term `1 − cos(e, e_L)` of stages 2 and 3: the cosine between
+    /// a translated embedding and its LiDAR embedding, which the decoder reads and Table II
+    /// reports, pulled up directly (InfoNCE only ranks it above the batch's negatives). Runs
+    /// written before it existed have none.
+    #[serde(default)]
+    pub alignment: f64,
+}
+
+/// How the learning rate changes over a run.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize)]
+#[serde(rename_all = "kebab-case")]
+pub enum Schedule {
+    /// The same rate at every step (runs written before schedules existed).
+    Constant,
+    /// Linear warm-up over the first [`WARMUP_FRACTION`] of the steps, then a half cosine down
+    /// to [`FLOOR_FRACTION`] of the rate at the last step (Loshchilov & Hutter, "SGDR", ICLR
+    /// 2017; the warm-up as in Goyal et al. 2017).
+    Cosine,
+}
+
+/// Share of a run's steps spent warming up under [`Schedule::Cosine`].
+pub const WARMUP_FRACTION: f64 = 0.05;
+/// The rate at the end of a [`Schedule::Cosine`] run, as a share of the peak.
+pub const FLOOR_FRACTION: f64 = 0.05;
+
+fn constant() -> Schedule {
+    Schedule::Constant
 }
 
 /// A training run's full configuration (written into every checkpoint).
@@ -122,8 +149,11 @@ pub struct TrainConfig {
     pub steps: usize,
     /// Steps per epoch (progress bar, validation, checkpoint).
     pub steps_per_epoch: usize,
-    /// Adam learning rate.
+    /// Adam learning rate (the peak, under a schedule).
     pub learning_rate: f64,
+    /// How the rate changes over the steps.
+    #[serde(default = "constant")]
+    pub schedule: Schedule,
     /// InfoNCE temperature τ.
     pub temperature: f64,
     /// Largest displacement L_T considers, pixels.
@@ -208,12 +238,14 @@ impl TrainConfig {
             steps,
             steps_per_epoch,
             learning_rate: 1e-3,
+            schedule: Schedule::Constant,
             temperature: 0.07,
             max_shift_px: 6,
             weights: LossWeights {
                 similarity: 1.0,
                 transformation: 1.0,
                 occupied_pixel: 20.0,
+                alignment: 0.0,
             },
             seed,
         }
@@ -291,7 +323,72 @@ impl TrainConfig {
         if self.window < 2 {
             return Err(FieldError::new("window", "must be at least 2"));
         }
+        let w = &self.weights;
+        for (name, value) in [
+            ("weights.similarity", w.similarity),
+            ("weights.transformation", w.transformation),
+            ("weights.occupied_pixel", w.occupied_pixel),
+            ("weights.alignment", w.alignment),
+        ] {
+            if !(value >= 0.0 && value.is_finite()) {
+                return Err(FieldError::new(name, "must be a finite weight ≥ 0"));
+            }
+        }
         Ok(())
+    }
+
+    /// This configuration with `KEY=VALUE` assignments applied in order (`--set`): `KEY` a
+    /// field path (`learning_rate`, `weights.alignment`), `VALUE` JSON (`3e-4`, `null`,
+    /// `"cosine"`) or a bare word taken as a string (`cosine`). The result is validated.
+    pub fn with_overrides(&self, assignments: &[String]) -> Result<TrainConfig, FieldError> {
+        let mut value = serde_json::to_value(self)
+            .unwrap_or_else(|e| unreachable!("a configuration serialises: {e}"));
+        for assignment in assignments {
+            let Some((key, raw)) = assignment.split_once('=') else {
+                return Err(FieldError::new(
+                    "set",
+                    format!("\"{assignment}\" is not KEY=VALUE"),
+                ));
+            };
+            let (key, raw) = (key.trim(), raw.trim());
+            let new: serde_json::Value = serde_json::from_str(raw)
+                .unwrap_or_else(|_| serde_json::Value::String(raw.to_string()));
+            let mut at = &mut value;
+            for part in key.split('.') {
+                let serde_json::Value::Object(fields) = at else {
+                    return Err(FieldError::new(key, "has no fields"));
+                };
+                let known: Vec<String> = fields.keys().cloned().collect();
+                at = fields.get_mut(part).ok_or_else(|| {
+                    FieldError::new(
+                        key,
+                        format!("unknown field \"{part}\" (known: {})", known.join(", ")),
+                    )
+                })?;
+            }
+            *at = new;
+        }
+        let config: TrainConfig =
+            serde_json::from_value(value).map_err(|e| FieldError::new("set", e.to_string()))?;
+        config.validate()?;
+        Ok(config)
+    }
+
+    /// The learning rate of optimiser step `step` (0-based) of [`Self::steps`].
+    pub fn learning_rate_at(&self, step: usize) -> f64 {
+        match self.schedule {
+            Schedule::Constant => self.learning_rate,
+            Schedule::Cosine => {
+                let warmup = ((self.steps as f64 * WARMUP_FRACTION).round() as usize).max(1);
+                if step < warmup {
+                    return self.learning_rate * (step + 1) as f64 / warmup as f64;
+                }
+                let span = (self.steps - warmup).max(1) as f64;
+                let progress = ((step - warmup) as f64 / span).min(1.0);
+                let cosine = 0.5 * (1.0 + (std::f64::consts::PI * progress).cos());
+                self.learning_rate * (FLOOR_FRACTION + (1.0 - FLOOR_FRACTION) * cosine)
+            }
+        }
     }
 
     /// Consecutive frames each training window holds: two for the temporal-similarity pair,
@@ -307,6 +404,73 @@ impl TrainConfig {
 #[cfg(test)]
 mod tests {
     use super::*;
+
+    #[test]
+    fn the_cosine_schedule_warms_up_peaks_and_decays_to_its_floor() {
+        let mut c = TrainConfig::new(Stage::Cross, Some(Modality::Radar), Scale::Quick, 1);
+        c.steps = 1_000;
+        assert_eq!(c.learning_rate_at(0), c.learning_rate);
+        c.schedule = Schedule::Cosine;
+        // 50 warm-up steps: 1/50 of the rate first, the whole rate at step 49 and 50.
+        assert!((c.learning_rate_at(0) - c.learning_rate / 50.0).abs() < 1e-15);
+        assert!((c.learning_rate_at(49) - c.learning_rate).abs() < 1e-15);
+        assert!((c.learning_rate_at(50) - c.learning_rate).abs() < 1e-15);
+        // Halfway through the decay: the mean of peak and floor.
+        let mid = c.learning_rate * (1.0 + FLOOR_FRACTION) / 2.0;
+        assert!((c.learning_rate_at(525) - mid).abs() < 1e-12);
+        let last = c.learning_rate_at(999);
+        assert!(
+            (last - c.learning_rate * FLOOR_FRACTION).abs() < 1e-7,
+            "{last}"
+        );
+        let rates: Vec<f64> = (50..1_000).map(|k| c.learning_rate_at(k)).collect();
+        assert!(
+            rates.windows(2).all(|w| w[1] <= w[0]),
+            "decays monotonically"
+        );
+    }
+
+    #[test]
+    fn overrides_set_nested_fields_and_name_what_is_wrong() {
+        let c = TrainConfig::new(Stage::Cross, Some(Modality::Radar), Scale::Quick, 1);
+        let set =
+            |a: &[&str]| c.with_overrides(&a.iter().map(|s| s.to_string()).collect::<Vec<_>>());
+        let d = set(&[
+            "schedule=cosine",
+            "weights.alignment=0.5",
+            "max_samples=null",
+        ])
+        .expect("valid overrides");
+        assert_eq!(d.schedule, Schedule::Cosine);
+        assert_eq!(d.weights.alignment, 0.5);
+        assert_eq!(d.max_samples, None);
+        assert_eq!(d.weights.similarity, c.weights.similarity);
+        let err = set(&["weights.alignmnt=1"]).expect_err("typo");
+        assert_eq!(err.field, "weights.alignmnt");
+        assert!(err.message.contains("similarity, transformation"), "{}", err.message);
+        assert_eq!(
+            set(&["weights.alignment=-1"]).expect_err("negative").field,
+            "weights.alignment"
+        );
+        assert_eq!(set(&["steps=0"]).expect_err("no steps").field, "steps");
+        assert!(set(&["schedule=linear"]).is_err(), "unknown schedule");
+        assert_eq!(set(&["steps"]).expect_err("no value").field, "set");
+    }
+
+    #[test]
+    fn runs_written_before_schedules_and_alignment_read_as_constant_and_none() {
+        let c = TrainConfig::new(Stage::Cross, Some(Modality::Radar), Scale::Quick, 1);
+        let mut v = serde_json::to_value(&c).expect("json");
+        let fields = v.as_object_mut().expect("object");
+        fields.remove("schedule");
+        fields["weights"]
+            .as_object_mut()
+            .expect("weights")
+            .remove("alignment");
+        let old: TrainConfig = serde_json::from_value(v).expect("old run reads");
+        assert_eq!(old.schedule, Schedule::Constant);
+        assert_eq!(old.weights.alignment, 0.0);
+    }
 
     #[test]
     fn variants_apply_and_unknown_ones_are_named() {

@@ -50,6 +50,9 @@ pub fn config(args: &TrainArgs) -> anyhow::Result<TrainConfig> {
         config.batch = n;
     }
     config.validate()?;
+    let config = config
+        .with_overrides(&args.set)
+        .map_err(|e| anyhow::anyhow!("--set {e}"))?;
     Ok(config)
 }
 

@@ -287,6 +287,10 @@ fn cross_loss(
                     (batch.halves(embedding(z_l.clone())).1, Some(z_l))
                 }
             };
+            if w.alignment > 0.0 {
+                let align = alignment(now.clone(), l_now.clone());
+                local.push(batch.per_window("alignment", w.alignment, align));
+            }
             shared = vec![now.clone(), l_now];
             if let (CrossLatent::Combined { decoder, .. }, Some(z_l)) = (latent, z_l) {
                 local.push(batch.reconstruction(
@@ -362,11 +366,22 @@ fn temporal_loss(
     let p_now = sigmoid(decoder.forward(fused_now));
     let p_prev = sigmoid(decoder.forward(fused_prev));
     let lt = losses::transformation_consistency(p_now, p_prev, l_now, l_prev, config.max_shift_px);
+    let mut local = vec![
+        batch.per_window("similarity", w.similarity, sim),
+        batch.per_window("transformation", w.transformation, lt),
+    ];
+    if w.alignment > 0.0 {
+        let align = alignment(e_now.clone(), e_l.clone());
+        local.push(batch.per_window("alignment", w.alignment, align));
+    }
     PartLoss {
-        local: vec![
-            batch.per_window("similarity", w.similarity, sim),
-            batch.per_window("transformation", w.transformation, lt),
-        ],
+        local,
         shared: vec![e_now, e_l],
     }
+}
+
+/// `1 − cos(e, e_L)` averaged over the batch: how far translated embeddings point from
+/// their LiDAR embeddings.
+fn alignment(e: Tensor<2>, e_lidar: Tensor<2>) -> Tensor<1> {
+    losses::cosine(e, e_lidar).neg().add_scalar(1.0).mean()
 }

@@ -410,7 +410,7 @@ fn epochs(
                 });
             }
             running.add(&terms, total);
-            trainable = optim.step(config.learning_rate, trainable, outcome.grads);
+            trainable = optim.step(config.learning_rate_at(step), trainable, outcome.grads);
             step += 1;
             samples += config.batch * config.window_frames();
             bar.inc(1);
