@@ -90,9 +90,16 @@ pub struct LossWeights {
     /// Weight of the alignment term `1 − cos(e, e_L)` of stages 2 and 3: the cosine between
     /// a translated embedding and its LiDAR embedding, which the decoder reads and Table II
     /// reports, pulled up directly (InfoNCE only ranks it above the batch's negatives). Runs
-    /// written before it existed have none.
-    #[serde(default)]
+    /// written before it existed have none (and a weight of 0 is not written, so their
+    /// configurations, and the digests `reproduce` takes of them, are unchanged).
+    #[serde(default, skip_serializing_if = "is_zero")]
     pub alignment: f64,
+    /// Weight of the latent regression of stages 2 and 3, `‖z − z_L‖² / ‖z_L‖²`: the whole
+    /// latent the LiDAR decoder reads (direction and norm) pulled towards the LiDAR encoder's,
+    /// so that decoded translations stay within what the decoder was trained on. Runs written
+    /// before it existed have none (0 is not written, as for `alignment`).
+    #[serde(default, skip_serializing_if = "is_zero")]
+    pub latent: f64,
 }
 
 /// How the learning rate changes over a run.
@@ -114,6 +121,14 @@ pub const FLOOR_FRACTION: f64 = 0.05;
 
 fn constant() -> Schedule {
     Schedule::Constant
+}
+
+fn is_constant(s: &Schedule) -> bool {
+    *s == Schedule::Constant
+}
+
+fn is_zero(w: &f64) -> bool {
+    *w == 0.0
 }
 
 /// A training run's full configuration (written into every checkpoint).
@@ -151,8 +166,9 @@ pub struct TrainConfig {
     pub steps_per_epoch: usize,
     /// Adam learning rate (the peak, under a schedule).
     pub learning_rate: f64,
-    /// How the rate changes over the steps.
-    #[serde(default = "constant")]
+    /// How the rate changes over the steps (constant is not written: see
+    /// [`LossWeights::alignment`]).
+    #[serde(default = "constant", skip_serializing_if = "is_constant")]
     pub schedule: Schedule,
     /// InfoNCE temperature τ.
     pub temperature: f64,
@@ -246,6 +262,12 @@ impl TrainConfig {
                 transformation: 1.0,
                 occupied_pixel: 20.0,
                 alignment: 0.0,
+                // Stages 2 and 3 regress the LiDAR latent (docs/translators.md: eval cosine
+                // 0.14 → 0.83 for R2L, 0.19 → 0.86 for R2L-T, and decodable heatmaps).
+                latent: match stage {
+                    Stage::Cross | Stage::Temporal => 1.0,
+                    Stage::Lidar | Stage::Baseline => 0.0,
+                },
             },
             seed,
         }
@@ -329,6 +351,7 @@ impl TrainConfig {
             ("weights.transformation", w.transformation),
             ("weights.occupied_pixel", w.occupied_pixel),
             ("weights.alignment", w.alignment),
+            ("weights.latent", w.latent),
         ] {
             if !(value >= 0.0 && value.is_finite()) {
                 return Err(FieldError::new(name, "must be a finite weight ≥ 0"));
@@ -353,20 +376,25 @@ impl TrainConfig {
             let (key, raw) = (key.trim(), raw.trim());
             let new: serde_json::Value = serde_json::from_str(raw)
                 .unwrap_or_else(|_| serde_json::Value::String(raw.to_string()));
+            let parts: Vec<&str> = key.split('.').collect();
+            let (last, path) = parts.split_last().unwrap_or((&"", &[]));
             let mut at = &mut value;
-            for part in key.split('.') {
-                let serde_json::Value::Object(fields) = at else {
-                    return Err(FieldError::new(key, "has no fields"));
-                };
-                let known: Vec<String> = fields.keys().cloned().collect();
-                at = fields.get_mut(part).ok_or_else(|| {
-                    FieldError::new(
-                        key,
-                        format!("unknown field \"{part}\" (known: {})", known.join(", ")),
-                    )
-                })?;
+            for part in path {
+                at = match at {
+                    serde_json::Value::Object(fields) => fields.get_mut(*part),
+                    _ => None,
+                }
+                .filter(|v| v.is_object())
+                .ok_or_else(|| FieldError::new(key, format!("\"{part}\" has no fields")))?;
             }
-            *at = new;
+            // A field at its default may be absent from the serialised form: insert it, and
+            // let deserialisation reject a name that is no field.
+            if let serde_json::Value::Object(fields) = at {
+                fields.insert(last.to_string(), new);
+            }
+            if let Err(e) = serde_json::from_value::<TrainConfig>(value.clone()) {
+                return Err(FieldError::new(key, e.to_string()));
+            }
         }
         let config: TrainConfig =
             serde_json::from_value(value).map_err(|e| FieldError::new("set", e.to_string()))?;
@@ -447,7 +475,21 @@ mod tests {
         assert_eq!(d.weights.similarity, c.weights.similarity);
         let err = set(&["weights.alignmnt=1"]).expect_err("typo");
         assert_eq!(err.field, "weights.alignmnt");
-        assert!(err.message.contains("similarity, transformation"), "{}", err.message);
+        assert!(
+            err.message.contains("unknown field `alignmnt`"),
+            "{}",
+            err.message
+        );
+        assert_eq!(
+            set(&["wieghts.latent=1"]).expect_err("typo").field,
+            "wieghts.latent"
+        );
+        // A field at its default (not serialised) can still be set.
+        let lidar = TrainConfig::new(Stage::Lidar, None, Scale::Quick, 1);
+        let set_lidar = lidar
+            .with_overrides(&["weights.latent=2".to_string()])
+            .expect("settable");
+        assert_eq!(set_lidar.weights.latent, 2.0);
         assert_eq!(
             set(&["weights.alignment=-1"]).expect_err("negative").field,
             "weights.alignment"
@@ -462,14 +504,14 @@ mod tests {
         let c = TrainConfig::new(Stage::Cross, Some(Modality::Radar), Scale::Quick, 1);
         let mut v = serde_json::to_value(&c).expect("json");
         let fields = v.as_object_mut().expect("object");
-        fields.remove("schedule");
-        fields["weights"]
-            .as_object_mut()
-            .expect("weights")
-            .remove("alignment");
+        assert!(!fields.contains_key("schedule"), "constant is not written");
+        let weights = fields["weights"].as_object_mut().expect("weights");
+        assert!(!weights.contains_key("alignment"), "0 is not written");
+        weights.remove("latent");
         let old: TrainConfig = serde_json::from_value(v).expect("old run reads");
         assert_eq!(old.schedule, Schedule::Constant);
         assert_eq!(old.weights.alignment, 0.0);
+        assert_eq!(old.weights.latent, 0.0);
     }
 
     #[test]

@@ -29,6 +29,20 @@ pub fn temporal_similarity(e_t: Tensor<2>, e_prev: Tensor<2>) -> Tensor<1> {
     cosine(e_t, e_prev).neg().add_scalar(1.0).mean()
 }
 
+/// Alignment `1 − cos(e, e_L)` of translated embeddings with their LiDAR embeddings, averaged
+/// over the batch: 0 when each points along its LiDAR embedding, 2 when opposite.
+pub fn alignment(e: Tensor<2>, e_lidar: Tensor<2>) -> Tensor<1> {
+    cosine(e, e_lidar).neg().add_scalar(1.0).mean()
+}
+
+/// Latent regression `‖e − e_L‖² / ‖e_L‖²` (relative squared error, so independent of the
+/// latent's scale), averaged over the batch.
+pub fn latent_regression(e: Tensor<2>, e_lidar: Tensor<2>) -> Tensor<1> {
+    let error = (e - e_lidar.clone()).powf_scalar(2.0).sum_dim(1);
+    let scale = e_lidar.powf_scalar(2.0).sum_dim(1).clamp_min(EPS);
+    (error / scale).squeeze_dim::<1>(1).mean()
+}
+
 /// Cosine-similarity logits `s_ij = cos(q_i, k_j) / τ`, `[batch, batch]`.
 fn cosine_logits(queries: Tensor<2>, keys: Tensor<2>, temperature: f64) -> Tensor<2> {
     normalise(queries).matmul(normalise(keys).transpose()) / temperature
@@ -163,6 +177,22 @@ mod tests {
 
     fn close(a: f64, b: f64, tol: f64) {
         assert!((a - b).abs() <= tol, "{a} vs {b}");
+    }
+
+    #[test]
+    fn alignment_and_latent_regression_known_answers() {
+        let lidar = t2(&[&[3.0, 4.0], &[0.0, 2.0]]);
+        // Each translation along its LiDAR embedding at twice its length: aligned (0), relative
+        // error 1 each.
+        let twice = t2(&[&[6.0, 8.0], &[0.0, 4.0]]);
+        close(scalar(alignment(twice.clone(), lidar.clone())), 0.0, 1e-6);
+        close(scalar(latent_regression(twice, lidar.clone())), 1.0, 1e-6);
+        // Orthogonal (1 − 0) and opposite (1 − (−1)): mean 1.5; errors ‖(4,−3)−(3,4)‖²/25 = 2
+        // and ‖(0,−2)−(0,2)‖²/4 = 4: mean 3.
+        let off = t2(&[&[4.0, -3.0], &[0.0, -2.0]]);
+        close(scalar(alignment(off.clone(), lidar.clone())), 1.5, 1e-6);
+        close(scalar(latent_regression(off, lidar.clone())), 3.0, 1e-6);
+        close(scalar(latent_regression(lidar.clone(), lidar)), 0.0, 1e-9);
     }
 
     #[test]

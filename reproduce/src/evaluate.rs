@@ -198,11 +198,19 @@ pub(crate) fn execute(
         }
         Step::Train(name) => {
             let t = training(plan, name);
+            let out = store.runs_dir().join(t.name);
+            // A run of this step's own configuration is resumed; one of another (the plan of an
+            // older bindsim, whose marker no longer matches) is stale and trained again.
+            if let Ok(info) = model::checkpoint::read_info(&out)
+                && info.config != t.config
+            {
+                std::fs::remove_dir_all(&out).map_err(|e| crate::io_error(&out, e))?;
+            }
             let report = model::train::train(
                 &t.config,
                 &model::train::TrainOptions {
                     data: store.corpora_dir().join(t.data),
-                    out: store.runs_dir().join(t.name),
+                    out,
                     from: t.from.map(|f| store.runs_dir().join(f)),
                     device: options.device.clone(),
                     progress: false,

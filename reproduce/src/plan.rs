@@ -372,9 +372,12 @@ fn ablation_trainings(c: &Configs) -> Vec<TrainPlan> {
         train(name, "paired-radar", Some(from), c.stage2(Radar, variants))
     };
     let s1_vit = || with(c.of(Stage::Lidar, None, c.sizes.stage1), &["vit"]);
-    // The original LiDAR-BIND: ViT, and no temporal similarity in stage 1 or 2.
+    // The original LiDAR-BIND: ViT, and no temporal similarity in stage 1 or 2, nor latent
+    // regression in stage 2.
     let mut s1_original = s1_vit();
     s1_original.weights.similarity = 0.0;
+    let mut s2_original = c.stage2(Radar, &["vit", "info-nce"]);
+    s2_original.weights.latent = 0.0;
     vec![
         s3("s3-radar-w3", &["window-3"]),
         s3("s3-radar-w7", &["window-7"]),
@@ -387,10 +390,11 @@ fn ablation_trainings(c: &Configs) -> Vec<TrainPlan> {
         s2("s2-radar-latent-modality", "s1", &["latent-modality"]),
         s2("s2-radar-latent-combined", "s1", &["latent-combined"]),
         train("s1-vit-original", "lidar", None, s1_original),
-        s2(
+        train(
             "s2-radar-vit-original",
-            "s1-vit-original",
-            &["vit", "info-nce"],
+            "paired-radar",
+            Some("s1-vit-original"),
+            s2_original,
         ),
         train("s1-vit", "lidar", None, s1_vit()),
         s2("s2-radar-vit", "s1-vit", &["vit"]),

@@ -287,10 +287,7 @@ fn cross_loss(
                     (batch.halves(embedding(z_l.clone())).1, Some(z_l))
                 }
             };
-            if w.alignment > 0.0 {
-                let align = alignment(now.clone(), l_now.clone());
-                local.push(batch.per_window("alignment", w.alignment, align));
-            }
+            push_latent_terms(batch, &mut local, &now, &l_now);
             shared = vec![now.clone(), l_now];
             if let (CrossLatent::Combined { decoder, .. }, Some(z_l)) = (latent, z_l) {
                 local.push(batch.reconstruction(
@@ -370,18 +367,24 @@ fn temporal_loss(
         batch.per_window("similarity", w.similarity, sim),
         batch.per_window("transformation", w.transformation, lt),
     ];
-    if w.alignment > 0.0 {
-        let align = alignment(e_now.clone(), e_l.clone());
-        local.push(batch.per_window("alignment", w.alignment, align));
-    }
+    push_latent_terms(batch, &mut local, &e_now, &e_l);
     PartLoss {
         local,
         shared: vec![e_now, e_l],
     }
 }
 
-/// `1 − cos(e, e_L)` averaged over the batch: how far translated embeddings point from
-/// their LiDAR embeddings.
-fn alignment(e: Tensor<2>, e_lidar: Tensor<2>) -> Tensor<1> {
-    losses::cosine(e, e_lidar).neg().add_scalar(1.0).mean()
+/// The terms that pull translated embeddings `e` towards their LiDAR embeddings `e_lidar`
+/// (both `[batch, dim]`), those whose weights are set: alignment `1 − cos(e, e_L)` and
+/// latent regression `‖e − e_L‖² / ‖e_L‖²`, each averaged over the batch.
+fn push_latent_terms(batch: &Batch<'_>, local: &mut Vec<Term>, e: &Tensor<2>, e_lidar: &Tensor<2>) {
+    let w = &batch.config.weights;
+    if w.alignment > 0.0 {
+        let align = losses::alignment(e.clone(), e_lidar.clone());
+        local.push(batch.per_window("alignment", w.alignment, align));
+    }
+    if w.latent > 0.0 {
+        let regression = losses::latent_regression(e.clone(), e_lidar.clone());
+        local.push(batch.per_window("latent", w.latent, regression));
+    }
 }
