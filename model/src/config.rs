@@ -368,10 +368,7 @@ impl TrainConfig {
             .unwrap_or_else(|e| unreachable!("a configuration serialises: {e}"));
         for assignment in assignments {
             let Some((key, raw)) = assignment.split_once('=') else {
-                return Err(FieldError::new(
-                    "set",
-                    format!("\"{assignment}\" is not KEY=VALUE"),
-                ));
+                return Err(FieldError::new(assignment.as_str(), "expected KEY=VALUE"));
             };
             let (key, raw) = (key.trim(), raw.trim());
             let new: serde_json::Value = serde_json::from_str(raw)
@@ -496,7 +493,7 @@ mod tests {
         );
         assert_eq!(set(&["steps=0"]).expect_err("no steps").field, "steps");
         assert!(set(&["schedule=linear"]).is_err(), "unknown schedule");
-        assert_eq!(set(&["steps"]).expect_err("no value").field, "set");
+        assert_eq!(set(&["steps"]).expect_err("no value").field, "steps");
     }
 
     #[test]

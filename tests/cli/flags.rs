@@ -116,4 +116,38 @@ fn a_bad_setting_is_named_by_the_flag_that_sets_it() {
         "{}",
         stderr(&out)
     );
+    // --set names the key, and says what is wrong with it, on one line with exit code 2.
+    for (set, expected) in [
+        (
+            "weights.latnet=1",
+            "error: --set weights.latnet: unknown field `latnet`",
+        ),
+        (
+            "weights.latent=-1",
+            "error: --set weights.latent: must be a finite weight",
+        ),
+        (
+            "schedule=linear",
+            "error: --set schedule: unknown variant `linear`",
+        ),
+        ("steps", "error: --set steps: expected KEY=VALUE"),
+    ] {
+        let out = run(&[
+            "train",
+            "--stage",
+            "2",
+            "--modality",
+            "radar",
+            "--data",
+            d,
+            "--out",
+            d,
+            "--set",
+            set,
+        ]);
+        let err = stderr(&out);
+        assert_eq!(out.status.code(), Some(2), "{set}: {err}");
+        assert_eq!(err.lines().count(), 1, "{set}: {err}");
+        assert!(err.starts_with(expected), "{set}: {err}");
+    }
 }
