@@ -100,6 +100,11 @@ pub struct LossWeights {
     /// before it existed have none (0 is not written, as for `alignment`).
     #[serde(default, skip_serializing_if = "is_zero")]
     pub latent: f64,
+    /// Weight of stage 3's reconstruction term: the fused latent decoded by the frozen LiDAR
+    /// decoder against the LiDAR heatmap at `t` (stage 1's weighted cross-entropy), the output
+    /// the SLAM reads. Runs written before it existed have none (0 is not written).
+    #[serde(default, skip_serializing_if = "is_zero")]
+    pub reconstruction: f64,
 }
 
 /// How the learning rate changes over a run.
@@ -268,6 +273,10 @@ impl TrainConfig {
                     Stage::Cross | Stage::Temporal => 1.0,
                     Stage::Lidar | Stage::Baseline => 0.0,
                 },
+                // Stage 3 also reconstructs the LiDAR heatmap through the frozen decoder
+                // (docs/translators.md: R2L-T cosine 0.86 → 0.92, PSNR 13.6 → 17.4 dB, FVMD
+                // 8,015 → 5,171 on the flat world).
+                reconstruction: if stage == Stage::Temporal { 1.0 } else { 0.0 },
             },
             seed,
         }
@@ -352,6 +361,7 @@ impl TrainConfig {
             ("weights.occupied_pixel", w.occupied_pixel),
             ("weights.alignment", w.alignment),
             ("weights.latent", w.latent),
+            ("weights.reconstruction", w.reconstruction),
         ] {
             if !(value >= 0.0 && value.is_finite()) {
                 return Err(FieldError::new(name, "must be a finite weight ≥ 0"));

@@ -360,13 +360,19 @@ fn temporal_loss(
     let e_l = embedding(z_l).detach();
     let e_now = embedding(fused_now.clone());
     let sim = losses::temporal_similarity(e_now.clone(), embedding(fused_prev.clone()));
-    let p_now = sigmoid(decoder.forward(fused_now));
+    let logits_now = decoder.forward(fused_now);
+    let p_now = sigmoid(logits_now.clone());
     let p_prev = sigmoid(decoder.forward(fused_prev));
+    let reconstruction = (w.reconstruction > 0.0).then(|| Term {
+        weight: w.reconstruction,
+        ..batch.reconstruction("reconstruction", logits_now, l_now.clone())
+    });
     let lt = losses::transformation_consistency(p_now, p_prev, l_now, l_prev, config.max_shift_px);
     let mut local = vec![
         batch.per_window("similarity", w.similarity, sim),
         batch.per_window("transformation", w.transformation, lt),
     ];
+    local.extend(reconstruction);
     push_latent_terms(batch, &mut local, &e_now, &e_l);
     PartLoss {
         local,
