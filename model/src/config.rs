@@ -403,8 +403,8 @@ impl TrainConfig {
                 return Err(FieldError::new(key, e.to_string()));
             }
         }
-        let config: TrainConfig =
-            serde_json::from_value(value).map_err(|e| FieldError::new("set", e.to_string()))?;
+        let config: TrainConfig = serde_json::from_value(value)
+            .unwrap_or_else(|e| unreachable!("each assignment was checked to deserialise: {e}"));
         config.validate()?;
         Ok(config)
     }

@@ -26,11 +26,12 @@ pub fn cosine(a: Tensor<2>, b: Tensor<2>) -> Tensor<1> {
 /// Temporal similarity `L_sim = 1 − cos(e_t, e_{t−1})`, averaged over the batch (paper,
 /// "Embedding Similarity Between Consecutive Measurements").
 pub fn temporal_similarity(e_t: Tensor<2>, e_prev: Tensor<2>) -> Tensor<1> {
-    cosine(e_t, e_prev).neg().add_scalar(1.0).mean()
+    alignment(e_t, e_prev)
 }
 
 /// Alignment `1 − cos(e, e_L)` of translated embeddings with their LiDAR embeddings, averaged
-/// over the batch: 0 when each points along its LiDAR embedding, 2 when opposite.
+/// over the batch: 0 when each points along its LiDAR embedding, 2 when opposite (the same
+/// measure as [`temporal_similarity`], between other pairs).
 pub fn alignment(e: Tensor<2>, e_lidar: Tensor<2>) -> Tensor<1> {
     cosine(e, e_lidar).neg().add_scalar(1.0).mean()
 }

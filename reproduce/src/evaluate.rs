@@ -10,7 +10,7 @@ use slam_harness::io::input::{self, InputSpec, Reference, Source};
 use slam_harness::slam::{OdometryMode, SlamOptions};
 use std::collections::{BTreeMap, HashMap};
 use std::hash::{Hash, Hasher};
-use std::path::PathBuf;
+use std::path::{Path, PathBuf};
 use std::sync::{Arc, Mutex};
 
 /// One step of a reproduction.
@@ -196,33 +196,7 @@ pub(crate) fn execute(
                 "samples": report.samples_written + report.samples_skipped,
             }))
         }
-        Step::Train(name) => {
-            let t = training(plan, name);
-            let out = store.runs_dir().join(t.name);
-            // A run of this step's own configuration is resumed; one of another (the plan of an
-            // older bindsim, whose marker no longer matches) is stale and trained again.
-            if let Ok(info) = model::checkpoint::read_info(&out)
-                && info.config != t.config
-            {
-                std::fs::remove_dir_all(&out).map_err(|e| crate::io_error(&out, e))?;
-            }
-            let report = model::train::train(
-                &t.config,
-                &model::train::TrainOptions {
-                    data: store.corpora_dir().join(t.data),
-                    out,
-                    from: t.from.map(|f| store.runs_dir().join(f)),
-                    device: options.device.clone(),
-                    progress: false,
-                },
-            )
-            .map_err(|e| step_error(&id, e))?;
-            Ok(json!({
-                "step": report.step,
-                "samples_per_s": report.samples_per_s,
-                "metrics": report.metrics,
-            }))
-        }
+        Step::Train(name) => train_step(training(plan, name), store, options, &id),
         Step::Predict(name) => {
             let r = row(plan, name);
             let out = store.predictions_dir().join(slug(name));
@@ -255,6 +229,40 @@ pub(crate) fn execute(
             evaluate_row(plan, row(plan, name), store, references).map_err(|e| step_error(&id, e))
         }
     }
+}
+
+/// Trains `t` into its run folder (resuming a run of its own configuration); returns what it
+/// measured.
+fn train_step(
+    t: &TrainPlan,
+    store: &Store,
+    options: &ReproduceOptions,
+    id: &str,
+) -> Result<Value, ReproduceError> {
+    let out = store.runs_dir().join(t.name);
+    // A run of another configuration (the plan of an older bindsim, whose marker no longer
+    // matches) is stale and trained again.
+    if let Ok(info) = model::checkpoint::read_info(&out)
+        && info.config != t.config
+    {
+        std::fs::remove_dir_all(&out).map_err(|e| crate::io_error(&out, e))?;
+    }
+    let report = model::train::train(
+        &t.config,
+        &model::train::TrainOptions {
+            data: store.corpora_dir().join(t.data),
+            out,
+            from: t.from.map(|f| store.runs_dir().join(f)),
+            device: options.device.clone(),
+            progress: false,
+        },
+    )
+    .map_err(|e| step_error(id, e))?;
+    Ok(json!({
+        "step": report.step,
+        "samples_per_s": report.samples_per_s,
+        "metrics": report.metrics,
+    }))
 }
 
 /// Heatmap metrics and the SLAM runs of one row, per eval sequence.
@@ -300,48 +308,14 @@ fn evaluate_row(
             seed: plan.seed,
         };
         let out = slam_root.join(format!("seq{s}-{mode_name}"));
-        let input = input::open(&spec, &out, 1).map_err(|e| e.to_string())?;
-        let slam_options = SlamOptions {
-            odometry: mode,
-            ..SlamOptions::default()
-        };
-        let run = slam_harness::eval::run::run(&input, slam_options, &spec.input, &source.name());
-        slam_harness::eval::run::write(&run, &out)
-            .map_err(|e| format!("{}: {e}", out.display()))?;
-        // The map's occupied cells in the world frame (the APE alignment), for the IoU
-        // against the L2L map.
-        let world_from_map = run.report.ape.as_ref().map(|a| a.alignment);
-        let points: Vec<[f64; 2]> = match world_from_map {
-            Some(t) => occupancy::occupied_points(&run.slam.map)
-                .into_iter()
-                .map(|p| {
-                    let w = t.transform_point(p);
-                    [w.x, w.y]
-                })
-                .collect(),
-            None => Vec::new(),
-        };
-        let points_file = out.join("occupied-world.json");
-        crate::store::write_atomic(
-            &points_file,
-            serde_json::to_string(&points)
-                .map_err(|e| e.to_string())?
-                .as_bytes(),
-        )
-        .map_err(|e| e.to_string())?;
-        Ok(json!({
-            "sequence": s,
-            "odometry": mode_name,
-            "scans": run.report.scans,
-            "ape": run.report.ape.as_ref().map(|a| json!({"rmse": a.stats.rmse, "mean": a.stats.mean, "std": a.stats.std})),
-            "ape_odometry": run.report.ape_odometry.as_ref().map(|a| json!({"rmse": a.stats.rmse, "mean": a.stats.mean, "std": a.stats.std})),
-            "points": points_file.display().to_string(),
-            "dir": out.display().to_string(),
-            "alignment": world_from_map.map(|t| [t.x_m, t.y_m, t.theta_rad]),
-        }))
+        slam_run(&spec, &source, mode, &out).map(|mut v| {
+            v["sequence"] = json!(s);
+            v["odometry"] = json!(mode_name);
+            v
+        })
     };
-    // Every job on a thread of its own: the FVMD of a sequence (two 1,024-dimensional
-    // eigen-decompositions) takes far longer than its SLAM runs, so fixed shares of the jobs
+    // Every job on a thread of its own: the FVMD of a sequence (its Lucas–Kanade tracking)
+    // takes far longer than its SLAM runs, so fixed shares of the jobs
     // per core would leave one idle.
     let heatmap_sequences: &[u64] = if r.models.is_empty() { &[] } else { &sequences };
     let (heatmaps, slam) = std::thread::scope(|scope| {
@@ -367,4 +341,49 @@ fn evaluate_row(
     let heatmaps = heatmaps?;
     let slam: Vec<Value> = slam.into_iter().collect::<Result<_, _>>()?;
     Ok(json!({ "heatmaps": heatmaps, "slam": slam }))
+}
+
+/// One SLAM run of `spec` with odometry `mode` into `out`, and the map's occupied cells in the
+/// world frame (through the APE alignment) beside it, for the IoU against the L2L map.
+fn slam_run(
+    spec: &InputSpec,
+    source: &Source,
+    mode: OdometryMode,
+    out: &Path,
+) -> Result<Value, String> {
+    let input = input::open(spec, out, 1).map_err(|e| e.to_string())?;
+    let slam_options = SlamOptions {
+        odometry: mode,
+        ..SlamOptions::default()
+    };
+    let run = slam_harness::eval::run::run(&input, slam_options, &spec.input, &source.name());
+    slam_harness::eval::run::write(&run, out).map_err(|e| format!("{}: {e}", out.display()))?;
+    let world_from_map = run.report.ape.as_ref().map(|a| a.alignment);
+    let points: Vec<[f64; 2]> = match world_from_map {
+        Some(t) => occupancy::occupied_points(&run.slam.map)
+            .into_iter()
+            .map(|p| {
+                let w = t.transform_point(p);
+                [w.x, w.y]
+            })
+            .collect(),
+        None => Vec::new(),
+    };
+    let points_file = out.join("occupied-world.json");
+    crate::store::write_atomic(
+        &points_file,
+        serde_json::to_string(&points)
+            .map_err(|e| e.to_string())?
+            .as_bytes(),
+    )
+    .map_err(|e| e.to_string())?;
+    let stats = |a: &slam_harness::eval::ape::Ape| json!({"rmse": a.stats.rmse, "mean": a.stats.mean, "std": a.stats.std});
+    Ok(json!({
+        "scans": run.report.scans,
+        "ape": run.report.ape.as_ref().map(stats),
+        "ape_odometry": run.report.ape_odometry.as_ref().map(stats),
+        "points": points_file.display().to_string(),
+        "dir": out.display().to_string(),
+        "alignment": world_from_map.map(|t| [t.x_m, t.y_m, t.theta_rad]),
+    }))
 }
