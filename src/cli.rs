@@ -112,6 +112,10 @@ pub struct SlamArgs {
     /// trajectories); open it with a Rerun viewer 0.36.
     #[arg(long, value_name = "FILE.rrd")]
     pub rerun: Option<PathBuf>,
+    /// Sets one SLAM setting (report.json's `options`, docs/slam.md), after the other flags;
+    /// repeatable: `--set resolution_m=0.1 --set sparse.registration.prior_weight=3`.
+    #[arg(long = "set", value_name = "KEY=VALUE")]
+    pub set: Vec<String>,
 }
 
 #[derive(Debug, Args)]

@@ -374,37 +374,7 @@ impl TrainConfig {
     /// field path (`learning_rate`, `weights.alignment`), `VALUE` JSON (`3e-4`, `null`,
     /// `"cosine"`) or a bare word taken as a string (`cosine`). The result is validated.
     pub fn with_overrides(&self, assignments: &[String]) -> Result<TrainConfig, FieldError> {
-        let mut value = serde_json::to_value(self)
-            .unwrap_or_else(|e| unreachable!("a configuration serialises: {e}"));
-        for assignment in assignments {
-            let Some((key, raw)) = assignment.split_once('=') else {
-                return Err(FieldError::new(assignment.as_str(), "expected KEY=VALUE"));
-            };
-            let (key, raw) = (key.trim(), raw.trim());
-            let new: serde_json::Value = serde_json::from_str(raw)
-                .unwrap_or_else(|_| serde_json::Value::String(raw.to_string()));
-            let parts: Vec<&str> = key.split('.').collect();
-            let (last, path) = parts.split_last().unwrap_or((&"", &[]));
-            let mut at = &mut value;
-            for part in path {
-                at = match at {
-                    serde_json::Value::Object(fields) => fields.get_mut(*part),
-                    _ => None,
-                }
-                .filter(|v| v.is_object())
-                .ok_or_else(|| FieldError::new(key, format!("\"{part}\" has no fields")))?;
-            }
-            // A field at its default may be absent from the serialised form: insert it, and
-            // let deserialisation reject a name that is no field.
-            if let serde_json::Value::Object(fields) = at {
-                fields.insert(last.to_string(), new);
-            }
-            if let Err(e) = serde_json::from_value::<TrainConfig>(value.clone()) {
-                return Err(FieldError::new(key, e.to_string()));
-            }
-        }
-        let config: TrainConfig = serde_json::from_value(value)
-            .unwrap_or_else(|e| unreachable!("each assignment was checked to deserialise: {e}"));
+        let config = sim::field::with_overrides(self, assignments)?;
         config.validate()?;
         Ok(config)
     }

@@ -77,7 +77,12 @@ pub fn run(args: &ReproduceArgs) -> anyhow::Result<ExitCode> {
     eprintln!(
         "wrote {} ({}) in {:.0} s",
         args.out.display(),
-        reproduce::ARTEFACTS.join(", "),
+        reproduce::ARTEFACTS
+            .iter()
+            .filter(|name| args.out.join(name).exists())
+            .copied()
+            .collect::<Vec<_>>()
+            .join(", "),
         progress.started.elapsed().as_secs_f64()
     );
     Ok(ExitCode::SUCCESS)

@@ -44,6 +44,13 @@ pub fn run(args: &SlamArgs) -> anyhow::Result<ExitCode> {
     }
     let source: Source = args.source.parse().map_err(anyhow::Error::msg)?;
     let odometry: OdometryMode = args.odometry.parse().map_err(anyhow::Error::msg)?;
+    let options = SlamOptions {
+        odometry,
+        loop_closure: !args.no_loop_closure,
+        ..SlamOptions::default()
+    }
+    .with_overrides(&args.set)
+    .map_err(|e| anyhow::anyhow!("--set {e}"))?;
     let spec = input_spec(
         &args.input,
         source.clone(),
@@ -52,14 +59,9 @@ pub fn run(args: &SlamArgs) -> anyhow::Result<ExitCode> {
         args.seed,
     );
     let input = input::open(&spec, &args.out, super::threads(None)?)?;
-    if odometry != OdometryMode::None && input.odometry.is_none() {
+    if options.odometry != OdometryMode::None && input.odometry.is_none() {
         anyhow::bail!("{}: no odometry recorded; use --odometry none", args.input);
     }
-    let options = SlamOptions {
-        odometry,
-        loop_closure: !args.no_loop_closure,
-        ..SlamOptions::default()
-    };
     let run = slam_harness::eval::run::run(&input, options, &args.input, &source.name());
     slam_harness::eval::run::write(&run, &args.out)
         .with_context(|| format!("writing {}", args.out.display()))?;

@@ -150,4 +150,33 @@ fn a_bad_setting_is_named_by_the_flag_that_sets_it() {
         assert_eq!(err.lines().count(), 1, "{set}: {err}");
         assert!(err.starts_with(expected), "{set}: {err}");
     }
+    // So does `slam --set`, before the input is read (the input here does not exist).
+    for (set, expected) in [
+        (
+            "resolutions_m=0.1",
+            "error: --set resolutions_m: unknown field `resolutions_m`",
+        ),
+        (
+            "rescue.poor_score=-1",
+            "error: --set rescue.poor_score: must be a finite number",
+        ),
+        (
+            "resolution_m=0",
+            "error: --set resolution_m: must be at least 0.005 m",
+        ),
+    ] {
+        let out = run(&[
+            "slam",
+            "--input",
+            "no-such-corpus",
+            "--out",
+            d,
+            "--set",
+            set,
+        ]);
+        let err = stderr(&out);
+        assert_eq!(out.status.code(), Some(2), "{set}: {err}");
+        assert_eq!(err.lines().count(), 1, "{set}: {err}");
+        assert!(err.starts_with(expected), "{set}: {err}");
+    }
 }

@@ -5,6 +5,7 @@
 //! with the runs that chose it: `docs/tuning-history.md`.
 
 use serde::{Deserialize, Serialize};
+use sim::field::FieldError;
 
 /// How much the SLAM relies on odometry.
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize)]
@@ -113,6 +114,90 @@ impl Default for SlamOptions {
 }
 
 impl SlamOptions {
+    /// These options with `KEY=VALUE` assignments applied in order (`bindsim slam --set`,
+    /// e.g. `resolution_m=0.1`, `sparse.registration.prior_weight=3`), validated.
+    pub fn with_overrides(&self, assignments: &[String]) -> Result<SlamOptions, FieldError> {
+        let options = sim::field::with_overrides(self, assignments)?;
+        options.validate()?;
+        Ok(options)
+    }
+
+    /// Checks that every setting is usable: every number finite and not negative (each is a
+    /// length, angle, weight, score or count), the grid, step and count settings positive,
+    /// and the searches bounded (a grid finer than 5 mm, or a pose search of more than
+    /// 10,000 offsets per axis, would take the machine's memory or time, not give a result).
+    pub fn validate(&self) -> Result<(), FieldError> {
+        let tree = serde_json::to_value(self)
+            .unwrap_or_else(|e| unreachable!("the options serialise: {e}"));
+        non_negative_numbers(&tree, "")?;
+        let p = &self.pose_search;
+        let g = &self.global;
+        let steps = |half: f64, step: f64| half / step <= 10_000.0;
+        FieldError::first_failed(&[
+            (
+                self.resolution_m >= 0.005,
+                "resolution_m",
+                "must be at least 0.005 m",
+            ),
+            (
+                self.nodes_per_submap >= 2,
+                "nodes_per_submap",
+                "must be at least 2",
+            ),
+            (self.max_range_m > 0.0, "max_range_m", "must be positive"),
+            (
+                self.velocity_window >= 1,
+                "velocity_window",
+                "must be at least 1",
+            ),
+            (
+                self.score_smoothing > 0.0 && self.score_smoothing <= 1.0,
+                "score_smoothing",
+                "must be in (0, 1]",
+            ),
+            (
+                self.voxel_filter.voxel_m > 0.0,
+                "voxel_filter.voxel_m",
+                "must be positive",
+            ),
+            (
+                self.voxel_filter.max_voxel_m >= self.voxel_filter.voxel_m,
+                "voxel_filter.max_voxel_m",
+                "must be at least voxel_filter.voxel_m",
+            ),
+            (
+                (1..=12).contains(&self.rescue.depth),
+                "rescue.depth",
+                "must be 1 to 12",
+            ),
+            (
+                (1..=12).contains(&g.depth),
+                "global.depth",
+                "must be 1 to 12",
+            ),
+            (
+                p.rotation_step_deg > 0.0 && steps(p.rotation_deg, p.rotation_step_deg),
+                "pose_search.rotation_step_deg",
+                "must be positive and at most 10,000 steps across pose_search.rotation_deg",
+            ),
+            (
+                p.translation_step_m > 0.0 && steps(p.translation_m, p.translation_step_m),
+                "pose_search.translation_step_m",
+                "must be positive and at most 10,000 steps across pose_search.translation_m",
+            ),
+            (
+                g.closure_every_nodes >= 1,
+                "global.closure_every_nodes",
+                "must be at least 1",
+            ),
+            (
+                g.optimize_every_nodes >= 1,
+                "global.optimize_every_nodes",
+                "must be at least 1",
+            ),
+        ])
+    }
+
     /// The profile of a scan that is `sparse` or not.
     pub fn profile(&self, sparse: bool) -> &ScanProfile {
         if sparse { &self.sparse } else { &self.dense }
@@ -125,6 +210,25 @@ impl SlamOptions {
             OdometryMode::None => &self.profile(sparse).registration,
             OdometryMode::Weighted | OdometryMode::Full => &self.dense.registration,
         }
+    }
+}
+
+/// The first number under `tree` that is negative or not finite, named by its path.
+fn non_negative_numbers(tree: &serde_json::Value, path: &str) -> Result<(), FieldError> {
+    match tree {
+        serde_json::Value::Object(fields) => fields.iter().try_for_each(|(name, v)| {
+            let at = if path.is_empty() {
+                name.clone()
+            } else {
+                format!("{path}.{name}")
+            };
+            non_negative_numbers(v, &at)
+        }),
+        serde_json::Value::Number(n) => match n.as_f64() {
+            Some(x) if x >= 0.0 && x.is_finite() => Ok(()),
+            _ => Err(FieldError::new(path, "must be a finite number ≥ 0")),
+        },
+        _ => Ok(()),
     }
 }
 
@@ -495,6 +599,35 @@ mod tests {
         let err = serde_json::from_str::<SlamOptions>(r#"{"node_per_submap": 60}"#)
             .expect_err("an error");
         assert!(err.to_string().contains("node_per_submap"), "{err}");
+    }
+
+    #[test]
+    fn overrides_change_the_named_field_and_bad_ones_are_named() {
+        let base = SlamOptions::default();
+        assert_eq!(base.validate(), Ok(()));
+        let set =
+            |a: &[&str]| base.with_overrides(&a.iter().map(|s| s.to_string()).collect::<Vec<_>>());
+        let changed =
+            set(&["resolution_m=0.1", "sparse.registration.prior_weight=3"]).expect("valid");
+        assert_eq!(changed.resolution_m, 0.1);
+        assert_eq!(changed.sparse.registration.prior_weight, 3.0);
+        assert_eq!(changed.dense, base.dense);
+        for (assignment, field) in [
+            ("resolution_m=0", "resolution_m"),
+            ("resolution_m=fine", "resolution_m"),
+            ("resolutions_m=0.1", "resolutions_m"),
+            ("rescue.poor_score=-1", "rescue.poor_score"),
+            ("global.depth=40", "global.depth"),
+            (
+                "pose_search.translation_step_m=1e-9",
+                "pose_search.translation_step_m",
+            ),
+            ("motion_filter.distance_m.x=1", "motion_filter.distance_m.x"),
+            ("velocity_window", "velocity_window"),
+        ] {
+            let err = set(&[assignment]).expect_err(assignment);
+            assert_eq!(err.field, field, "{assignment}: {err}");
+        }
     }
 
     #[test]
