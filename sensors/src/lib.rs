@@ -18,6 +18,7 @@
 
 pub mod bench;
 pub mod corpus;
+pub mod faults;
 pub mod grid;
 pub mod lidar;
 pub mod modality;

@@ -70,8 +70,8 @@ impl Default for LidarConfig {
 
 /// Reflectance at which the detection threshold is set, and the range at which such a target
 /// fades out at normal incidence (module docs, step 2).
-const THRESHOLD_REFLECTANCE: f64 = 0.10;
-const THRESHOLD_RANGE_M: f64 = 8.0;
+pub(crate) const THRESHOLD_REFLECTANCE: f64 = 0.10;
+pub(crate) const THRESHOLD_RANGE_M: f64 = 8.0;
 /// Grazing-incidence dropout ramp, degrees (module docs, step 3).
 const GRAZING_START_DEG: f64 = 75.0;
 const GRAZING_END_DEG: f64 = 88.0;

@@ -1,0 +1,311 @@
+//! The faults bindsim injects: each one's id, the physical parameter its severity sets, the
+//! severity table, its default time process and its source.
+//!
+//! Severity 0 is off (byte-identical to a clean run); 1–5 read the fault's parameter from its
+//! table, in the spirit of ImageNet-C's five levels (Hendrycks & Dietterich, "Benchmarking
+//! neural network robustness to common corruptions and perturbations", ICLR 2019) and of the
+//! LiDAR corruption suites built on it (Dong et al., "Benchmarking robustness of 3D object
+//! detection to common corruptions in autonomous driving", CVPR 2023; Kong et al., "Robo3D",
+//! ICCV 2023), but injected where the physics happens rather than on finished point clouds.
+
+use super::process::Process;
+
+/// Where a fault enters.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub enum Layer {
+    /// The LiDAR's returns, per beam.
+    Lidar,
+    /// The wheel odometry's increments.
+    Odometry,
+    /// The messages' stamps and delivery.
+    Timing,
+    /// The sensor's mount on the robot.
+    Mounting,
+}
+
+impl Layer {
+    /// The id prefix (`lidar`, `odometry`, `timing`, `mounting`).
+    pub fn name(self) -> &'static str {
+        match self {
+            Layer::Lidar => "lidar",
+            Layer::Odometry => "odometry",
+            Layer::Timing => "timing",
+            Layer::Mounting => "mounting",
+        }
+    }
+}
+
+/// Every fault, by id.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, PartialOrd, Ord, Hash)]
+pub enum FaultId {
+    LidarDropout,
+    LidarBlockedSector,
+    LidarRangeNoise,
+    LidarCrosstalk,
+    LidarSmoke,
+    LidarStale,
+    LidarMotionSkew,
+    OdometrySlip,
+    OdometryScale,
+    OdometryHeadingDrift,
+    OdometryStuck,
+    TimingFrameDrops,
+    TimingClockOffset,
+    TimingClockDrift,
+    TimingStampJitter,
+    TimingOutOfOrder,
+    MountingYaw,
+    MountingOffset,
+}
+
+/// What the catalogue says of one fault.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct Fault {
+    pub id: FaultId,
+    /// `layer.name`, as specs write it.
+    pub name: &'static str,
+    pub layer: Layer,
+    /// The physical parameter the severity sets.
+    pub parameter: &'static str,
+    /// Its unit.
+    pub unit: &'static str,
+    /// The parameter at severities 1–5.
+    pub severities: [f64; 5],
+    /// When it acts unless a spec says otherwise.
+    pub process: Process,
+    /// What it does, and where its model and numbers come from.
+    pub source: &'static str,
+}
+
+impl Fault {
+    /// The parameter at `severity` (1–5).
+    pub fn parameter_at(&self, severity: u8) -> f64 {
+        self.severities[usize::from(severity.clamp(1, 5)) - 1]
+    }
+}
+
+/// Bursts of about a second, a tenth of the time (Gilbert–Elliott; `process.rs`).
+const BURSTS: Process = Process::Bursts {
+    mean_burst_s: 1.0,
+    duty: 0.1,
+};
+
+/// The catalogue, in the order `bindsim faults list` prints it.
+pub const CATALOGUE: [Fault; 18] = [
+    Fault {
+        id: FaultId::LidarDropout,
+        name: "lidar.dropout",
+        layer: Layer::Lidar,
+        parameter: "share of returns lost, each beam independently",
+        unit: "%",
+        severities: [5.0, 10.0, 20.0, 35.0, 50.0],
+        process: Process::Always,
+        source: "random point dropout (Dong et al. CVPR 2023 'density decrease'; Robo3D 'beam missing')",
+    },
+    Fault {
+        id: FaultId::LidarBlockedSector,
+        name: "lidar.blocked_sector",
+        layer: Layer::Lidar,
+        parameter: "width of a blocked sector (dirt on the window) at a seeded bearing",
+        unit: "°",
+        severities: [10.0, 20.0, 40.0, 60.0, 90.0],
+        process: Process::Always,
+        source: "occluded field of view (Dong et al. CVPR 2023 'FOV lost'); the UST's window is one curved cover",
+    },
+    Fault {
+        id: FaultId::LidarRangeNoise,
+        name: "lidar.range_noise",
+        layer: Layer::Lidar,
+        parameter: "extra 1σ Gaussian range noise",
+        unit: "mm",
+        severities: [10.0, 20.0, 40.0, 70.0, 100.0],
+        process: Process::Always,
+        source: "UST-20LX accuracy ±40 mm (sensor-reference §3); severity 3 doubles its 3σ",
+    },
+    Fault {
+        id: FaultId::LidarCrosstalk,
+        name: "lidar.crosstalk",
+        layer: Layer::Lidar,
+        parameter: "beams per scan replaced by another LiDAR's pulses, at uniform range",
+        unit: "%",
+        severities: [0.5, 1.0, 2.0, 4.0, 8.0],
+        process: Process::Always,
+        source: "a foreign pulse arrives at an unrelated delay, so at a uniform range (Robo3D 'cross-talk')",
+    },
+    Fault {
+        id: FaultId::LidarSmoke,
+        name: "lidar.smoke",
+        layer: Layer::Lidar,
+        parameter: "extinction coefficient of dust or smoke",
+        unit: "1/m",
+        severities: [0.02, 0.05, 0.1, 0.2, 0.3],
+        process: Process::Always,
+        source: "two-way transmission exp(-2αr) and near backscatter (Hahner et al., 'Fog simulation on real LiDAR point clouds', ICCV 2021); visibility 3.912/α (Koschmieder)",
+    },
+    Fault {
+        id: FaultId::LidarStale,
+        name: "lidar.stale",
+        layer: Layer::Lidar,
+        parameter: "share of scans that repeat the previous one (driver stuck), in bursts",
+        unit: "%",
+        severities: [2.0, 5.0, 10.0, 20.0, 40.0],
+        process: BURSTS,
+        source: "PX4 failure injection 'stuck'; the share is the process's duty",
+    },
+    Fault {
+        id: FaultId::LidarMotionSkew,
+        name: "lidar.motion_skew",
+        layer: Layer::Lidar,
+        parameter: "time over which a scan's beams are taken, uncompensated (the UST: 25 ms per sweep)",
+        unit: "ms",
+        severities: [5.0, 10.0, 25.0, 50.0, 100.0],
+        process: Process::Always,
+        source: "intra-scan motion distortion, which deskewing removes (Vizzo et al., KISS-ICP, RA-L 2023)",
+    },
+    Fault {
+        id: FaultId::OdometrySlip,
+        name: "odometry.slip",
+        layer: Layer::Odometry,
+        parameter: "wheel spin during a slip burst: travel the encoders count beyond the body's",
+        unit: "%",
+        severities: [10.0, 25.0, 50.0, 100.0, 200.0],
+        process: BURSTS,
+        source: "non-systematic odometry errors, wheel slippage (Borenstein & Feng, IEEE T-RA 12(6), 1996)",
+    },
+    Fault {
+        id: FaultId::OdometryScale,
+        name: "odometry.scale",
+        layer: Layer::Odometry,
+        parameter: "error of the distance travelled (wrong wheel radius)",
+        unit: "%",
+        severities: [1.0, 2.0, 5.0, 10.0, 20.0],
+        process: Process::Always,
+        source: "systematic scale error E_s (Borenstein & Feng 1996)",
+    },
+    Fault {
+        id: FaultId::OdometryHeadingDrift,
+        name: "odometry.heading_drift",
+        layer: Layer::Odometry,
+        parameter: "heading error per metre travelled (unequal wheel diameters)",
+        unit: "°/m",
+        severities: [0.5, 1.0, 2.0, 5.0, 10.0],
+        process: Process::Always,
+        source: "systematic wheel-diameter error E_d curves a straight path (Borenstein & Feng 1996)",
+    },
+    Fault {
+        id: FaultId::OdometryStuck,
+        name: "odometry.stuck",
+        layer: Layer::Odometry,
+        parameter: "share of time the reading is frozen, in bursts (then it jumps on)",
+        unit: "%",
+        severities: [2.0, 5.0, 10.0, 20.0, 40.0],
+        process: BURSTS,
+        source: "PX4 failure injection 'stuck'; MIT CSAIL's log repeats readings for a second",
+    },
+    Fault {
+        id: FaultId::TimingFrameDrops,
+        name: "timing.frame_drops",
+        layer: Layer::Timing,
+        parameter: "share of scans never delivered, in bursts",
+        unit: "%",
+        severities: [2.0, 5.0, 10.0, 20.0, 40.0],
+        process: BURSTS,
+        source: "PX4 failure injection 'off'/'intermittent'; bursty loss as a Gilbert–Elliott channel",
+    },
+    Fault {
+        id: FaultId::TimingClockOffset,
+        name: "timing.clock_offset",
+        layer: Layer::Timing,
+        parameter: "the scans' clock ahead of the odometry's",
+        unit: "ms",
+        severities: [5.0, 10.0, 25.0, 50.0, 100.0],
+        process: Process::Always,
+        source: "temporal misalignment between sensors (Dong et al. CVPR 2023; Furgale et al., 'Unified temporal and spatial calibration', IROS 2013)",
+    },
+    Fault {
+        id: FaultId::TimingClockDrift,
+        name: "timing.clock_drift",
+        layer: Layer::Timing,
+        parameter: "rate error of the scans' clock against the odometry's",
+        unit: "ppm",
+        severities: [100.0, 300.0, 1000.0, 3000.0, 10000.0],
+        process: Process::Always,
+        source: "an unsynchronised crystal runs tens to hundreds of ppm off; higher severities stand for a wrong rate setting",
+    },
+    Fault {
+        id: FaultId::TimingStampJitter,
+        name: "timing.stamp_jitter",
+        layer: Layer::Timing,
+        parameter: "1σ Gaussian error of each scan's stamp",
+        unit: "ms",
+        severities: [1.0, 2.0, 5.0, 10.0, 20.0],
+        process: Process::Always,
+        source: "stamping on arrival through a loaded host (PX4 failure injection 'delayed')",
+    },
+    Fault {
+        id: FaultId::TimingOutOfOrder,
+        name: "timing.out_of_order",
+        layer: Layer::Timing,
+        parameter: "share of scans delivered after their successor",
+        unit: "%",
+        severities: [1.0, 2.0, 5.0, 10.0, 20.0],
+        process: Process::Always,
+        source: "MCAP and ROS bags allow log times out of order; a consumer must not assume otherwise",
+    },
+    Fault {
+        id: FaultId::MountingYaw,
+        name: "mounting.yaw",
+        layer: Layer::Mounting,
+        parameter: "the sensor turned on its mount from where the calibration says",
+        unit: "°",
+        severities: [0.5, 1.0, 2.0, 5.0, 10.0],
+        process: Process::Always,
+        source: "spatial misalignment (Dong et al. CVPR 2023); extrinsic calibration error (Furgale et al. 2013)",
+    },
+    Fault {
+        id: FaultId::MountingOffset,
+        name: "mounting.offset",
+        layer: Layer::Mounting,
+        parameter: "the sensor moved forward on its mount from where the calibration says",
+        unit: "cm",
+        severities: [1.0, 2.0, 5.0, 10.0, 20.0],
+        process: Process::Always,
+        source: "spatial misalignment (Dong et al. CVPR 2023); extrinsic calibration error (Furgale et al. 2013)",
+    },
+];
+
+/// The catalogue's entry for `id`.
+pub fn fault(id: FaultId) -> &'static Fault {
+    CATALOGUE
+        .iter()
+        .find(|f| f.id == id)
+        .unwrap_or_else(|| unreachable!("every id is catalogued"))
+}
+
+/// The catalogue's entry named `name` (`lidar.dropout`).
+pub fn by_name(name: &str) -> Option<&'static Fault> {
+    CATALOGUE.iter().find(|f| f.name == name)
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn every_fault_is_catalogued_once_with_increasing_severities() {
+        for (i, f) in CATALOGUE.iter().enumerate() {
+            assert_eq!(fault(f.id).name, f.name);
+            assert!(f.name.starts_with(f.layer.name()), "{}", f.name);
+            assert!(
+                f.severities.windows(2).all(|w| w[0] < w[1]) && f.severities[0] > 0.0,
+                "{}",
+                f.name
+            );
+            assert!(
+                CATALOGUE[..i]
+                    .iter()
+                    .all(|g| g.name != f.name && g.id != f.id)
+            );
+        }
+    }
+}
