@@ -38,6 +38,11 @@ pub enum Command {
     /// Reproduce the paper's Table II end to end: corpora, every training, predictions of the
     /// eval worlds, SLAM with and without odometry; cached and resumable.
     Reproduce(ReproduceArgs),
+    /// The sensor faults bindsim injects (`--faults` on `slam`), with units and severities.
+    Faults {
+        #[command(subcommand)]
+        command: FaultsCommand,
+    },
     /// Benchmarks that report throughput and memory.
     Bench {
         #[command(subcommand)]
@@ -102,7 +107,7 @@ pub struct SlamArgs {
     /// Reference for a CARMEN log: `log` (its scan poses, for corrected logs) or a TUM file.
     #[arg(long, value_name = "log|FILE.tum")]
     pub reference: Option<String>,
-    /// Seed of a simulated world's drive.
+    /// Seed of a simulated world's drive, and of the faults' draws.
     #[arg(long, default_value_t = 0)]
     pub seed: u64,
     /// No loop closure (local SLAM only).
@@ -116,6 +121,11 @@ pub struct SlamArgs {
     /// repeatable: `--set resolution_m=0.1 --set sparse.registration.prior_weight=3`.
     #[arg(long = "set", value_name = "KEY=VALUE")]
     pub set: Vec<String>,
+    /// Sensor faults on the input, seeded by `--seed` (`bindsim faults list`):
+    /// `lidar.dropout=3,odometry.slip=2@bursts:0.5`, or `FILE.toml[:SCENARIO]`. Writes
+    /// `DIR/faults.json`: what each fault touched, scan by scan.
+    #[arg(long, value_name = "SPEC")]
+    pub faults: Option<String>,
 }
 
 #[derive(Debug, Args)]
@@ -171,6 +181,17 @@ pub struct InspectArgs {
     /// Number of samples drawn.
     #[arg(long, value_name = "N", default_value_t = 6, requires = "png")]
     pub rows: usize,
+}
+
+#[derive(Debug, Subcommand)]
+pub enum FaultsCommand {
+    /// Every fault: its parameter and unit, the parameter at severities 1–5, its default time
+    /// process and its source.
+    List {
+        /// Print the catalogue as JSON instead of a table.
+        #[arg(long)]
+        json: bool,
+    },
 }
 
 #[derive(Debug, Subcommand)]

@@ -30,8 +30,23 @@ fn keep_freed_memory() {
 #[cfg(not(all(target_os = "linux", target_env = "gnu")))]
 fn keep_freed_memory() {}
 
+/// Ends quietly when stdout's reader goes away (`bindsim faults list | head`), as Unix tools
+/// do: Rust ignores SIGPIPE, so the next print would fail and report an internal error.
+#[cfg(unix)]
+#[allow(unsafe_code)]
+fn quiet_broken_pipe() {
+    // SAFETY: restores the default disposition of one signal before any other thread exists.
+    unsafe {
+        libc::signal(libc::SIGPIPE, libc::SIG_DFL);
+    }
+}
+
+#[cfg(not(unix))]
+fn quiet_broken_pipe() {}
+
 fn main() -> ExitCode {
     keep_freed_memory();
+    quiet_broken_pipe();
     std::panic::set_hook(Box::new(|info| {
         let at = info
             .location()

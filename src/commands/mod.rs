@@ -1,6 +1,7 @@
 //! One `run` per subcommand.
 
 mod bench;
+mod faults;
 mod generate;
 mod inspect;
 mod metrics;
@@ -20,6 +21,7 @@ pub fn run(cli: Cli) -> anyhow::Result<ExitCode> {
         Command::Inspect(args) => inspect::run(&args),
         Command::Worlds { command } => worlds::run(&command),
         Command::Slam(args) => slam::run(&args),
+        Command::Faults { command } => faults::run(&command),
         Command::Metrics(args) => metrics::run(&args),
         Command::Regress(args) => regress::run(&args),
         Command::Train(args) => train::run_train(&args),

@@ -51,6 +51,12 @@ pub fn run(args: &SlamArgs) -> anyhow::Result<ExitCode> {
     }
     .with_overrides(&args.set)
     .map_err(|e| anyhow::anyhow!("--set {e}"))?;
+    let faults = args
+        .faults
+        .as_deref()
+        .map(sensors::faults::FaultSpec::parse)
+        .transpose()
+        .map_err(|e| anyhow::anyhow!("--faults {e}"))?;
     let spec = input_spec(
         &args.input,
         source.clone(),
@@ -62,9 +68,21 @@ pub fn run(args: &SlamArgs) -> anyhow::Result<ExitCode> {
     if options.odometry != OdometryMode::None && input.odometry.is_none() {
         anyhow::bail!("{}: no odometry recorded; use --odometry none", args.input);
     }
+    let (input, record) = match &faults {
+        Some(spec) => {
+            let (faulted, record) = slam_harness::io::faults::inject(&input, spec, args.seed);
+            (faulted, Some(record))
+        }
+        None => (input, None),
+    };
     let run = slam_harness::eval::run::run(&input, options, &args.input, &source.name());
     slam_harness::eval::run::write(&run, &args.out)
         .with_context(|| format!("writing {}", args.out.display()))?;
+    if let Some(record) = &record {
+        let path = args.out.join("faults.json");
+        std::fs::write(&path, serde_json::to_string(record)?)
+            .with_context(|| format!("writing {}", path.display()))?;
+    }
     #[cfg(feature = "rerun")]
     if let Some(path) = &args.rerun {
         crate::recording::write(path, &input, &run)?;

@@ -90,7 +90,12 @@ pub fn run(input: &Input, options: SlamOptions, label: &str, source: &str) -> Ru
     if let Some(robot_from_sensor) = input.robot_from_sensor {
         slam = slam.with_robot_from_sensor(robot_from_sensor);
     }
-    for s in &input.scans {
+    // Scans are taken in stamp order, as Cartographer's collator does: a sensor or a log may
+    // deliver some after their successors.
+    let mut scans: Vec<&crate::scan::Scan> = input.scans.iter().collect();
+    let late = scans.windows(2).filter(|w| w[1].t_ns < w[0].t_ns).count();
+    scans.sort_by_key(|s| s.t_ns);
+    for s in scans {
         slam.add_scan(s);
     }
     let result = slam.finish();
@@ -116,6 +121,11 @@ pub fn run(input: &Input, options: SlamOptions, label: &str, source: &str) -> Ru
         .map(|g| rpe(&estimate, g, MAX_DT_NS, 1.0));
 
     let mut notes = input.notes.clone();
+    if late > 0 {
+        notes.push(format!(
+            "{late} scan(s) arrived before an earlier-stamped one; taken in stamp order"
+        ));
+    }
     let (reference_map, map_alignment) = match (&input.world, &input.ground_truth, &ape_est) {
         (Some(world), Some(truth), Some(a)) => {
             match map_quality(world, truth, &result.map, a.alignment, &options) {
