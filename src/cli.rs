@@ -38,6 +38,9 @@ pub enum Command {
     /// Reproduce the paper's Table II end to end: corpora, every training, predictions of the
     /// eval worlds, SLAM with and without odometry; cached and resumable.
     Reproduce(ReproduceArgs),
+    /// Robustness under injected faults: every fault × severity × seed through the SLAM, with
+    /// a report (JSON, Markdown, HTML) and degradation curves; cached, resumable, shardable.
+    Stress(StressArgs),
     /// The sensor faults bindsim injects (`--faults` on `slam`), with units and severities.
     Faults {
         #[command(subcommand)]
@@ -160,6 +163,47 @@ pub struct RegressArgs {
     /// Scenarios run at once (default: one per core); the table keeps the scenario order.
     #[arg(long, value_name = "N")]
     pub jobs: Option<usize>,
+}
+
+#[derive(Debug, Args)]
+pub struct StressArgs {
+    /// A world (shipped name, procedural:KIND:SEED, TOML file) driven once per seed, or a
+    /// corpus folder or CARMEN log (with --reference), the same scans under every seed.
+    #[arg(long, alias = "world", value_name = "WORLD_CORPUS_OR_LOG")]
+    pub input: String,
+    /// Scans from: lidar, lidar-heatmap, radar, sonar, or a heatmap topic.
+    #[arg(long, default_value = "lidar")]
+    pub source: String,
+    /// Odometry reliance: none, weighted, full.
+    #[arg(long, default_value = "none")]
+    pub odometry: String,
+    /// A CARMEN log's reference: `log` or a TUM file.
+    #[arg(long, value_name = "log|FILE.tum")]
+    pub reference: Option<String>,
+    /// `all`, or fault names separated by commas (`bindsim faults list`).
+    #[arg(long, default_value = "all")]
+    pub faults: String,
+    /// Severities: `1..5`, or a list such as `1,3,5`.
+    #[arg(long, default_value = "1..5")]
+    pub severities: String,
+    /// Seeds 0..N (each a drive through a world, and the faults' draws).
+    #[arg(long, default_value_t = 3)]
+    pub seeds: u64,
+    /// Runs at once (default: one per core).
+    #[arg(long, value_name = "N")]
+    pub jobs: Option<usize>,
+    /// Another stress run's report.json: adds CE, relative CE and their means against it.
+    #[arg(long, value_name = "REPORT.json")]
+    pub baseline: Option<PathBuf>,
+    /// Output folder: report.json, report.md, report.html, curves.png, runs/ (a rerun resumes).
+    #[arg(long, value_name = "DIR")]
+    pub out: PathBuf,
+    /// This process's share of the runs: runs with index ≡ K (mod N); with --of.
+    #[arg(long, value_name = "K", requires = "of")]
+    pub shard: Option<usize>,
+    /// Number of shards.
+    #[arg(long, value_name = "N", requires = "shard")]
+    pub of: Option<usize>,
 }
 
 #[derive(Debug, Args)]

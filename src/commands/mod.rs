@@ -8,6 +8,7 @@ mod metrics;
 mod regress;
 mod reproduce;
 mod slam;
+mod stress;
 mod train;
 mod worlds;
 
@@ -22,6 +23,7 @@ pub fn run(cli: Cli) -> anyhow::Result<ExitCode> {
         Command::Worlds { command } => worlds::run(&command),
         Command::Slam(args) => slam::run(&args),
         Command::Faults { command } => faults::run(&command),
+        Command::Stress(args) => stress::run(&args),
         Command::Metrics(args) => metrics::run(&args),
         Command::Regress(args) => regress::run(&args),
         Command::Train(args) => train::run_train(&args),

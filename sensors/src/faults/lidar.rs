@@ -15,6 +15,22 @@ const ASSUMED_REFLECTANCE: f64 = 0.5;
 /// metres (Hahner et al. 2021 show it within the first metres).
 const BACKSCATTER_ZONE_M: f64 = 1.0;
 
+/// The order the faults act in, as the physics happens: where the sensor really is, the
+/// sweep over a moving sensor, the medium, foreign pulses, the returns lost at the receiver
+/// and the window, the range noise of what is left; last the driver, whose stale scan is a
+/// copy of the last one it delivered, every fault already in it.
+const ORDER: [FaultId; 9] = [
+    FaultId::MountingYaw,
+    FaultId::MountingOffset,
+    FaultId::LidarMotionSkew,
+    FaultId::LidarSmoke,
+    FaultId::LidarCrosstalk,
+    FaultId::LidarDropout,
+    FaultId::LidarBlockedSector,
+    FaultId::LidarRangeNoise,
+    FaultId::LidarStale,
+];
+
 /// Applies the mount and LiDAR faults of `active` to `frames` in place.
 pub(super) fn apply(
     active: &mut [Active<'_>],
@@ -31,12 +47,15 @@ pub(super) fn apply(
         return;
     }
     let twists = twists(frames, context);
-    // A blocked sector stays where the dirt is: its centre is drawn once per run.
+    // The last scan delivered, which a stale one repeats.
     let mut stale_source: Option<Vec<DVec2>> = None;
     for k in 0..frames.len() {
         let mut r = Returns::of(&frames[k].points);
         let span = bearing_span(&r.points);
-        for a in active.iter_mut() {
+        for id in ORDER {
+            let Some(a) = active.iter_mut().find(|a| a.entry.fault.id == id) else {
+                continue;
+            };
             let level = a.levels[k];
             if level == 0.0 {
                 continue;
@@ -99,7 +118,7 @@ pub(super) fn apply(
                     }
                     continue;
                 }
-                _ => continue,
+                _ => unreachable!("ORDER holds the LiDAR and mounting faults only"),
             }
             if let Some(t) = difference(&before, &r) {
                 touches.push(Touch {

@@ -7,3 +7,4 @@ pub mod occupancy;
 pub mod regress;
 pub mod run;
 pub mod scenario;
+pub mod stress;

@@ -106,6 +106,15 @@ pub fn run_scenario(
         scenario: scenario.name.clone(),
         source,
     })?;
+    let input = if scenario.faults.is_empty() {
+        input
+    } else {
+        let (faulted, record) = crate::io::faults::inject(&input, &scenario.faults, scenario.seed);
+        let text = serde_json::to_string(&record).map_err(|e| io(std::io::Error::other(e)))?;
+        std::fs::create_dir_all(out).map_err(io)?;
+        std::fs::write(out.join("faults.json"), text).map_err(io)?;
+        faulted
+    };
     let options = SlamOptions {
         odometry: scenario.odometry,
         ..SlamOptions::default()

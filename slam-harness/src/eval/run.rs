@@ -95,8 +95,21 @@ pub fn run(input: &Input, options: SlamOptions, label: &str, source: &str) -> Ru
     let mut scans: Vec<&crate::scan::Scan> = input.scans.iter().collect();
     let late = scans.windows(2).filter(|w| w[1].t_ns < w[0].t_ns).count();
     scans.sort_by_key(|s| s.t_ns);
+    // A scan whose every return equals the one before's is a repeated reading (a driver
+    // re-sending its last scan): a real sensor's noise never repeats a scan to the last bit,
+    // moving or still. Matched, it would say the robot had not moved; it is left out.
+    let mut repeated = 0;
+    let mut last: Option<&crate::scan::Scan> = None;
     for s in scans {
+        if let Some(l) = last
+            && !s.points.is_empty()
+            && s.points == l.points
+        {
+            repeated += 1;
+            continue;
+        }
         slam.add_scan(s);
+        last = Some(s);
     }
     let result = slam.finish();
     let secs = start.elapsed().as_secs_f64();
@@ -124,6 +137,11 @@ pub fn run(input: &Input, options: SlamOptions, label: &str, source: &str) -> Ru
     if late > 0 {
         notes.push(format!(
             "{late} scan(s) arrived before an earlier-stamped one; taken in stamp order"
+        ));
+    }
+    if repeated > 0 {
+        notes.push(format!(
+            "{repeated} scan(s) repeated the one before exactly (a stale reading); left out"
         ));
     }
     let (reference_map, map_alignment) = match (&input.world, &input.ground_truth, &ape_est) {

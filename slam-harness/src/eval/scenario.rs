@@ -7,7 +7,8 @@
 //! world = "loop"          # shipped name, procedural:KIND:SEED, or a file relative to this one
 //! source = "lidar"        # lidar, lidar-heatmap, radar, sonar
 //! odometry = "none"       # none, weighted, full
-//! seed = 0                # optional
+//! seed = 0                # optional; also seeds the faults' draws
+//! faults = ["lidar.dropout=3", "odometry.slip=2@bursts:0.5"]  # optional (`bindsim faults list`)
 //!
 //! [thresholds]
 //! ape_rmse_max_m = 0.03
@@ -36,6 +37,8 @@ pub struct Scenario {
     pub odometry: OdometryMode,
     /// Seed of the drive.
     pub seed: u64,
+    /// Faults injected into the drive's scans, odometry and stamps (empty: none).
+    pub faults: sensors::faults::FaultSpec,
     /// Largest acceptable APE RMSE, metres.
     pub ape_rmse_max_m: f64,
     /// Smallest acceptable map IoU, if checked.
@@ -53,6 +56,8 @@ struct Spec {
     odometry: String,
     #[serde(default)]
     seed: u64,
+    #[serde(default)]
+    faults: Vec<String>,
     thresholds: Thresholds,
 }
 
@@ -111,6 +116,8 @@ pub fn parse_scenario(text: &str, path: &Path) -> Result<Scenario, ScenarioError
         .odometry
         .parse()
         .map_err(|e: sim::field::UnknownName| err(line_of(text, "odometry"), e.to_string()))?;
+    let faults = sensors::faults::FaultSpec::parse(&spec.faults.join(","))
+        .map_err(|e| err(line_of(text, "faults"), format!("faults: {e}")))?;
     let t = &spec.thresholds;
     if !(t.ape_rmse_max_m.is_finite() && t.ape_rmse_max_m > 0.0) {
         return Err(err(
@@ -146,6 +153,7 @@ pub fn parse_scenario(text: &str, path: &Path) -> Result<Scenario, ScenarioError
         source,
         odometry,
         seed: spec.seed,
+        faults,
         ape_rmse_max_m: t.ape_rmse_max_m,
         map_iou_min: t.map_iou_min,
     })
@@ -201,6 +209,16 @@ mod tests {
             ("office", OdometryMode::None, 0)
         );
         assert_eq!(s.map_iou_min, None);
+        assert!(s.faults.is_empty());
+        let s = parse_scenario(
+            &GOOD.replace(
+                "[thresholds]",
+                "faults = [\"lidar.dropout=3\"]\n[thresholds]",
+            ),
+            Path::new("s.toml"),
+        )
+        .expect("valid");
+        assert_eq!(s.faults.to_string(), "lidar.dropout=3");
     }
 
     #[test]
@@ -223,6 +241,16 @@ mod tests {
         )
         .expect_err("world");
         assert_eq!(e.line, 2);
+        let e = parse_scenario(
+            &GOOD.replace(
+                "[thresholds]",
+                "faults = [\"lidar.dropuot=2\"]\n[thresholds]",
+            ),
+            Path::new("s.toml"),
+        )
+        .expect_err("fault");
+        assert_eq!(e.line, 6);
+        assert!(e.message.contains("unknown fault \"lidar.dropuot\""), "{e}");
         let e = parse_scenario(&format!("{GOOD}colour = 1\n"), Path::new("s.toml"))
             .expect_err("unknown");
         assert!(e.message.contains("colour"), "{e}");

@@ -17,6 +17,10 @@ use sim::Pose2;
 pub struct Precomputed {
     /// M_h for h = 0 … depth − 1, each `width × height`, `[y][x]`.
     levels: Vec<Vec<f32>>,
+    /// The largest value each level can read, [`P_UNKNOWN`] outside the grid included.
+    ///
+    /// [`P_UNKNOWN`]: crate::slam::probability_grid::P_UNKNOWN
+    maxima: Vec<f32>,
     width: usize,
     height: usize,
     origin: DVec2,
@@ -47,8 +51,17 @@ impl Precomputed {
             }
             levels.push(next);
         }
+        let maxima = levels
+            .iter()
+            .map(|l| {
+                l.iter()
+                    .copied()
+                    .fold(crate::slam::probability_grid::P_UNKNOWN, f32::max)
+            })
+            .collect();
         Precomputed {
             levels,
+            maxima,
             width: w,
             height: h,
             origin: grid.origin(),
@@ -210,22 +223,69 @@ fn branch_and_bound(
         }
         let half = 1i64 << (c.level - 1);
         let cells = &rotations[c.angle].cells;
+        let level = c.level - 1;
         let mut children: Vec<Candidate> = [(0, 0), (half, 0), (0, half), (half, half)]
             .iter()
             .map(|&(ox, oy)| (c.dx + ox, c.dy + oy))
             .filter(|&(dx, dy)| dx <= n_lin && dy <= n_lin)
-            .map(|(dx, dy)| Candidate {
-                angle: c.angle,
-                dx,
-                dy,
-                level: c.level - 1,
-                score: score(c.level - 1, cells, dx, dy),
+            .filter_map(|(dx, dy)| {
+                let sum = bounded_sum(pre, level, cells, dx, dy, best_score * n_points)?;
+                Some(Candidate {
+                    angle: c.angle,
+                    dx,
+                    dy,
+                    level,
+                    score: sum / n_points,
+                })
             })
             .collect();
         children.sort_by(|a, b| a.score.total_cmp(&b.score));
         stack.extend(children);
     }
     best
+}
+
+/// Cells summed between checks of [`bounded_sum`]'s bound.
+const CHUNK: usize = 16;
+
+/// The sum [`branch_and_bound`] scores a candidate by (level `level`'s values at `cells`
+/// shifted by `dx`, `dy`, added in the cells' order), or `None` as soon as it is certain to
+/// come to less than `floor`: the sum so far plus the level's largest value for every cell
+/// left is below it, with room for the rounding of an f32 sum of n terms of at most 1
+/// (n² · 2⁻²⁴, doubled). Such a candidate could never beat the best found, which only
+/// rises, so leaving it out changes nothing the search returns — it is only not scored in
+/// full; every sum that is returned is the same to the bit as the plain one.
+fn bounded_sum(
+    pre: &Precomputed,
+    level: usize,
+    cells: &[(i64, i64)],
+    dx: i64,
+    dy: i64,
+    floor: f32,
+) -> Option<f32> {
+    let n = cells.len() as f32;
+    let floor = floor - n * n * f32::EPSILON;
+    let max = pre.maxima[level];
+    let grid = &pre.levels[level];
+    let (w, h) = (pre.width as u64, pre.height as u64);
+    let mut sum = 0.0f32;
+    let mut left = cells.len();
+    for chunk in cells.chunks(CHUNK) {
+        for &(x, y) in chunk {
+            // A negative coordinate wraps past the width or height: one test per axis.
+            let (x, y) = ((x + dx) as u64, (y + dy) as u64);
+            sum += if x < w && y < h {
+                grid[(y * w + x) as usize]
+            } else {
+                crate::slam::probability_grid::P_UNKNOWN
+            };
+        }
+        left -= chunk.len();
+        if sum + left as f32 * max < floor {
+            return None;
+        }
+    }
+    Some(sum)
 }
 
 /// The rotation of `predicted` in ±`window_rad` (steps of `step_rad`) at which `points`

@@ -1,0 +1,369 @@
+//! `bindsim stress`: every fault × severity × seed, a faulted SLAM run beside a clean one on
+//! the same drive, and the robustness report (`report.rs`) with its curves (`curves.rs`).
+//!
+//! A unit of work is one SLAM run: the clean run of an input and seed, or one fault at one
+//! severity on it. Each unit's result is a file of its own under `DIR/runs/` keyed by
+//! everything that determines it, so a rerun skips what is done, `--shard K --of N` splits
+//! the units between processes, and a process that finds every unit done writes the report.
+
+mod curves;
+pub mod report;
+
+use crate::eval::run;
+use crate::io::faults;
+use crate::io::input::{self, Input, InputError, InputSpec, Reference, Source};
+use crate::slam::{OdometryMode, SlamOptions};
+use sensors::faults::{Fault, FaultSpec, Layer};
+use serde::{Deserialize, Serialize};
+use std::collections::HashMap;
+use std::path::{Path, PathBuf};
+use std::sync::atomic::{AtomicUsize, Ordering};
+use std::sync::{Arc, Mutex};
+use std::time::Instant;
+
+/// A run whose APE RMSE is above this is lost: at half a metre the estimate no longer says
+/// which side of a doorway the robot is on. A lost run did not crash; both count as failures.
+pub const LOST_APE_M: f64 = 0.5;
+
+/// What to stress.
+#[derive(Debug, Clone)]
+pub struct StressOptions {
+    /// A world (shipped name, `procedural:KIND:SEED`, TOML file) driven once per seed, or a
+    /// corpus folder or CARMEN log (the same scans for every seed; the seed draws the faults).
+    pub input: String,
+    pub source: Source,
+    pub odometry: OdometryMode,
+    /// A CARMEN log's reference (`--reference`).
+    pub reference: Reference,
+    pub faults: Vec<&'static Fault>,
+    /// Each 1–5.
+    pub severities: Vec<u8>,
+    /// Seeds `0..seeds`.
+    pub seeds: u64,
+    /// Runs at once.
+    pub jobs: usize,
+    pub out: PathBuf,
+    /// `(K, N)`: do only the units with index ≡ K (mod N).
+    pub shard: Option<(usize, usize)>,
+}
+
+/// Why a stress run stopped.
+#[derive(Debug, thiserror::Error)]
+pub enum StressError {
+    #[error(transparent)]
+    Input(#[from] InputError),
+    #[error("{}: {source}", path.display())]
+    Io {
+        path: PathBuf,
+        #[source]
+        source: std::io::Error,
+    },
+    #[error("{0}")]
+    Options(String),
+}
+
+fn io_error(path: &Path) -> impl FnOnce(std::io::Error) -> StressError + '_ {
+    move |source| StressError::Io {
+        path: path.into(),
+        source,
+    }
+}
+
+/// One SLAM run of the sweep.
+#[derive(Debug, Clone, PartialEq)]
+pub struct Unit {
+    pub seed: u64,
+    /// `None` for the clean run.
+    pub fault: Option<&'static Fault>,
+    pub severity: u8,
+}
+
+impl Unit {
+    fn spec(&self) -> FaultSpec {
+        match self.fault {
+            Some(f) => FaultSpec::single(f, self.severity),
+            None => FaultSpec::default(),
+        }
+    }
+
+    fn file(&self, out: &Path) -> PathBuf {
+        let name = match self.fault {
+            Some(f) => format!("{}-{}.json", f.name, self.severity),
+            None => "clean.json".into(),
+        };
+        out.join("runs")
+            .join(format!("seed{}", self.seed))
+            .join(name)
+    }
+}
+
+/// What one unit measured (`DIR/runs/seedS/FAULT-SEVERITY.json`).
+#[derive(Debug, Clone, Serialize, Deserialize, PartialEq)]
+pub struct UnitResult {
+    /// Everything that determines the result; a file with another key is redone.
+    pub key: String,
+    pub seed: u64,
+    /// The fault's name, `None` for the clean run.
+    pub fault: Option<String>,
+    pub severity: u8,
+    pub ape_rmse_m: Option<f64>,
+    pub map_iou: Option<f64>,
+    /// The panic's message, if the run crashed.
+    pub crashed: Option<String>,
+    /// APE over [`LOST_APE_M`].
+    pub lost: bool,
+    pub scans_delivered: usize,
+    pub seconds: f64,
+}
+
+/// Whether `fault` can change a run of `options`: the odometry's faults cannot when the SLAM
+/// runs without odometry (the report lists them as not applicable rather than run them).
+pub fn applies(fault: &Fault, options: &StressOptions) -> bool {
+    fault.layer != Layer::Odometry || options.odometry != OdometryMode::None
+}
+
+/// The sweep's units: per seed the clean run, then every applicable fault at every severity.
+pub fn units(options: &StressOptions) -> Vec<Unit> {
+    let mut out = Vec::new();
+    for seed in 0..options.seeds {
+        out.push(Unit {
+            seed,
+            fault: None,
+            severity: 0,
+        });
+        for &f in options.faults.iter().filter(|f| applies(f, options)) {
+            for &severity in &options.severities {
+                out.push(Unit {
+                    seed,
+                    fault: Some(f),
+                    severity,
+                });
+            }
+        }
+    }
+    out
+}
+
+fn key(options: &StressOptions, unit: &Unit) -> String {
+    format!(
+        "input={} source={} odometry={:?} seed={} faults={} lost_ape_m={LOST_APE_M}",
+        options.input,
+        options.source.name(),
+        options.odometry,
+        unit.seed,
+        unit.spec()
+    )
+}
+
+/// What a call did: the report when every unit is done, and the units left otherwise.
+#[derive(Debug)]
+pub struct Outcome {
+    pub report: Option<report::Report>,
+    pub done_here: usize,
+    pub left: usize,
+}
+
+/// Runs (or resumes) the sweep `options` describes; `progress(done, total)` after each unit.
+pub fn run(
+    options: &StressOptions,
+    progress: &(dyn Fn(usize, usize) + Sync),
+) -> Result<Outcome, StressError> {
+    validate(options)?;
+    std::fs::create_dir_all(&options.out).map_err(io_error(&options.out))?;
+    let all = units(options);
+    let todo: Vec<(usize, &Unit)> = all
+        .iter()
+        .enumerate()
+        .filter(|(i, _)| options.shard.is_none_or(|(k, n)| i % n == k))
+        .filter(|(_, u)| read_result(&u.file(&options.out), &key(options, u)).is_none())
+        .collect();
+    let inputs = Inputs::default();
+    let next = AtomicUsize::new(0);
+    let done = AtomicUsize::new(0);
+    let failure: Mutex<Option<StressError>> = Mutex::new(None);
+    std::thread::scope(|scope| {
+        for _ in 0..options.jobs.clamp(1, todo.len().max(1)) {
+            scope.spawn(|| {
+                loop {
+                    let i = next.fetch_add(1, Ordering::Relaxed);
+                    let Some(&(_, unit)) = todo.get(i) else { break };
+                    if failure.lock().is_ok_and(|f| f.is_some()) {
+                        break;
+                    }
+                    match run_unit(options, unit, &inputs) {
+                        Ok(()) => {
+                            progress(done.fetch_add(1, Ordering::Relaxed) + 1, todo.len());
+                        }
+                        Err(e) => {
+                            if let Ok(mut f) = failure.lock() {
+                                f.get_or_insert(e);
+                            }
+                            break;
+                        }
+                    }
+                }
+            });
+        }
+    });
+    if let Some(e) = failure.into_inner().ok().flatten() {
+        return Err(e);
+    }
+    let results: Vec<Option<UnitResult>> = all
+        .iter()
+        .map(|u| read_result(&u.file(&options.out), &key(options, u)))
+        .collect();
+    let left = results.iter().filter(|r| r.is_none()).count();
+    let report = if left == 0 {
+        let results: Vec<UnitResult> = results.into_iter().flatten().collect();
+        let report = report::Report::new(options, &results);
+        report.write(&options.out)?;
+        Some(report)
+    } else {
+        None
+    };
+    Ok(Outcome {
+        report,
+        done_here: done.into_inner(),
+        left,
+    })
+}
+
+fn validate(options: &StressOptions) -> Result<(), StressError> {
+    let bad = |m: &str| Err(StressError::Options(m.to_string()));
+    if options.faults.is_empty() {
+        return bad("--faults: no fault named");
+    }
+    if options.severities.is_empty() || options.severities.iter().any(|s| !(1..=5).contains(s)) {
+        return bad("--severities: each is 1–5 (e.g. 1..5 or 1,3,5)");
+    }
+    if options.seeds == 0 {
+        return bad("--seeds: at least 1");
+    }
+    if let Some((k, n)) = options.shard
+        && (n == 0 || k >= n)
+    {
+        return bad("--shard K --of N: needs 0 <= K < N");
+    }
+    Ok(())
+}
+
+/// Inputs loaded so far, one per seed (a world's drive differs per seed; a log's does not).
+#[derive(Default)]
+struct Inputs {
+    loaded: Mutex<HashMap<u64, Arc<Mutex<Option<Arc<Input>>>>>>,
+}
+
+impl Inputs {
+    /// The input of `seed`, loaded (or simulated) on first use; other seeds' loads go on
+    /// meanwhile.
+    fn get(&self, options: &StressOptions, seed: u64) -> Result<Arc<Input>, StressError> {
+        let world =
+            !Path::new(&options.input).is_dir() && !input::is_carmen(Path::new(&options.input));
+        let slot_seed = if world { seed } else { 0 };
+        let slot = {
+            let mut map = self.loaded.lock().map_err(|_| poisoned())?;
+            map.entry(slot_seed).or_default().clone()
+        };
+        let mut slot = slot.lock().map_err(|_| poisoned())?;
+        if let Some(input) = &*slot {
+            return Ok(input.clone());
+        }
+        let spec = InputSpec {
+            input: options.input.clone(),
+            source: options.source.clone(),
+            sequence: 0,
+            reference: options.reference.clone(),
+            seed: slot_seed,
+        };
+        let work = options.out.join("inputs").join(format!("seed{slot_seed}"));
+        let loaded = Arc::new(input::open(&spec, &work, 1)?);
+        if options.odometry != OdometryMode::None && loaded.odometry.is_none() {
+            return Err(StressError::Options(format!(
+                "{}: no odometry recorded; use --odometry none",
+                options.input
+            )));
+        }
+        if loaded.ground_truth.is_none() {
+            return Err(StressError::Options(format!(
+                "{}: no true poses to score against (a CARMEN log needs --reference)",
+                options.input
+            )));
+        }
+        *slot = Some(loaded.clone());
+        Ok(loaded)
+    }
+}
+
+fn poisoned() -> StressError {
+    StressError::Options("a worker thread stopped".into())
+}
+
+fn run_unit(options: &StressOptions, unit: &Unit, inputs: &Inputs) -> Result<(), StressError> {
+    let start = Instant::now();
+    let clean = inputs.get(options, unit.seed)?;
+    let spec = unit.spec();
+    let slam_options = SlamOptions {
+        odometry: options.odometry,
+        ..SlamOptions::default()
+    };
+    let label = options.input.clone();
+    let source = options.source.name();
+    let outcome = std::panic::catch_unwind(std::panic::AssertUnwindSafe(|| {
+        let (input, record) = if spec.is_empty() {
+            ((*clean).clone(), None)
+        } else {
+            let (faulted, record) = faults::inject(&clean, &spec, unit.seed);
+            (faulted, Some(record))
+        };
+        let delivered = input.scans.len();
+        if delivered == 0 {
+            return (None, None, delivered, record);
+        }
+        let r = run::run(&input, slam_options.clone(), &label, &source);
+        (
+            r.report.ape.map(|a| a.stats.rmse),
+            r.report.map_iou,
+            delivered,
+            record,
+        )
+    }));
+    let (ape, iou, delivered, crashed) = match outcome {
+        Ok((ape, iou, delivered, _)) => (ape, iou, delivered, None),
+        Err(payload) => {
+            let message = payload
+                .downcast_ref::<&str>()
+                .map(|s| s.to_string())
+                .or_else(|| payload.downcast_ref::<String>().cloned())
+                .unwrap_or_else(|| "panic".into());
+            (None, None, 0, Some(message))
+        }
+    };
+    let result = UnitResult {
+        key: key(options, unit),
+        seed: unit.seed,
+        fault: unit.fault.map(|f| f.name.to_string()),
+        severity: unit.severity,
+        ape_rmse_m: ape,
+        map_iou: iou,
+        lost: crashed.is_none() && (delivered == 0 || ape.is_some_and(|a| a > LOST_APE_M)),
+        crashed,
+        scans_delivered: delivered,
+        seconds: start.elapsed().as_secs_f64(),
+    };
+    let path = unit.file(&options.out);
+    if let Some(dir) = path.parent() {
+        std::fs::create_dir_all(dir).map_err(io_error(dir))?;
+    }
+    let tmp = path.with_extension(format!("partial-{}", std::process::id()));
+    let text =
+        serde_json::to_string_pretty(&result).map_err(|e| StressError::Options(e.to_string()))?;
+    std::fs::write(&tmp, text).map_err(io_error(&tmp))?;
+    std::fs::rename(&tmp, &path).map_err(io_error(&path))
+}
+
+/// A unit's result, if its file exists, parses and has `key`.
+fn read_result(path: &Path, key: &str) -> Option<UnitResult> {
+    let text = std::fs::read_to_string(path).ok()?;
+    let r: UnitResult = serde_json::from_str(&text).ok()?;
+    (r.key == key).then_some(r)
+}

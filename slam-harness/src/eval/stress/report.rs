@@ -1,0 +1,334 @@
+//! The robustness report: per fault and severity, the APE over seeds with a 95 % interval,
+//! the success rate (neither crashed nor lost), map IoU; per fault its breakdown severity,
+//! resilience rate and, against a baseline report, its corruption errors.
+//!
+//! Definitions (ImageNet-C: Hendrycks & Dietterich, ICLR 2019; Robo3D: Kong et al., ICCV 2023):
+//! - corruption error CE_f = Σ_s APE_{f,s} / Σ_s APE^base_{f,s}; relative CE_f =
+//!   Σ_s (APE_{f,s} − APE_clean) / Σ_s (APE^base_{f,s} − APE^base_clean); mCE and relative mCE
+//!   their means over the faults both reports hold;
+//! - resilience rate RR_f = mean_s IoU_{f,s} / IoU_clean, on the map IoU (a score bounded by 1),
+//!   mRR its mean over the faults;
+//! - breakdown severity: the lowest severity whose success rate is under one half.
+
+use super::{LOST_APE_M, StressError, StressOptions, UnitResult, curves, io_error};
+use serde::{Deserialize, Serialize};
+use std::path::Path;
+
+/// The runs of one fault at one severity (or the clean runs), over the seeds.
+#[derive(Debug, Clone, Serialize, Deserialize, PartialEq)]
+pub struct Cell {
+    pub severity: u8,
+    pub runs: usize,
+    /// Mean APE RMSE of the runs that produced a trajectory, metres.
+    pub ape_mean_m: Option<f64>,
+    /// Half-width of its 95 % Student-t interval (two runs at least).
+    pub ape_ci95_m: Option<f64>,
+    /// Share of the runs that neither crashed nor got lost.
+    pub success_rate: f64,
+    pub lost: usize,
+    pub crashed: usize,
+    pub map_iou_mean: Option<f64>,
+}
+
+/// One fault's row.
+#[derive(Debug, Clone, Serialize, Deserialize, PartialEq)]
+pub struct FaultRow {
+    pub fault: String,
+    pub unit: String,
+    /// The fault's parameter at each reported severity.
+    pub parameters: Vec<f64>,
+    pub cells: Vec<Cell>,
+    pub breakdown_severity: Option<u8>,
+    pub resilience_rate: Option<f64>,
+    /// Whether the mean APE never falls from one severity to the next (clean first) by more
+    /// than the two intervals' half-widths (1 cm at least).
+    pub monotone: bool,
+    /// Against `--baseline`.
+    pub corruption_error: Option<f64>,
+    pub relative_corruption_error: Option<f64>,
+}
+
+/// `report.json`.
+#[derive(Debug, Clone, Serialize, Deserialize, PartialEq)]
+pub struct Report {
+    pub format: String,
+    pub input: String,
+    pub source: String,
+    pub odometry: String,
+    pub seeds: u64,
+    pub severities: Vec<u8>,
+    pub lost_ape_m: f64,
+    pub clean: Cell,
+    pub faults: Vec<FaultRow>,
+    /// Faults asked for that cannot change these runs, with why.
+    pub not_applicable: Vec<String>,
+    pub runs: usize,
+    pub crashed: usize,
+    pub lost: usize,
+    /// Mean over the faults' cells of the success rate.
+    pub mean_success_rate: f64,
+    pub mean_resilience_rate: Option<f64>,
+    /// The baseline report's input, when CE is computed.
+    pub baseline: Option<String>,
+    pub mean_corruption_error: Option<f64>,
+    pub mean_relative_corruption_error: Option<f64>,
+    /// Wall time summed over the runs, seconds.
+    pub run_seconds: f64,
+}
+
+/// The report's format tag.
+pub const FORMAT: &str = "bindsim-stress/1";
+
+/// Student's t at 97.5 % for 1–30 degrees of freedom.
+const T975: [f64; 30] = [
+    12.706, 4.303, 3.182, 2.776, 2.571, 2.447, 2.365, 2.306, 2.262, 2.228, 2.201, 2.179, 2.160,
+    2.145, 2.131, 2.120, 2.110, 2.101, 2.093, 2.086, 2.080, 2.074, 2.069, 2.064, 2.060, 2.056,
+    2.052, 2.048, 2.045, 2.042,
+];
+
+fn cell(severity: u8, runs: &[&UnitResult]) -> Cell {
+    let apes: Vec<f64> = runs.iter().filter_map(|r| r.ape_rmse_m).collect();
+    let mean = |v: &[f64]| (!v.is_empty()).then(|| v.iter().sum::<f64>() / v.len() as f64);
+    let ape_mean_m = mean(&apes);
+    let ape_ci95_m = (apes.len() >= 2).then(|| {
+        let m = ape_mean_m.unwrap_or(0.0);
+        let n = apes.len();
+        let sd = (apes.iter().map(|a| (a - m).powi(2)).sum::<f64>() / (n - 1) as f64).sqrt();
+        T975.get(n - 2).copied().unwrap_or(1.96) * sd / (n as f64).sqrt()
+    });
+    let ious: Vec<f64> = runs.iter().filter_map(|r| r.map_iou).collect();
+    let crashed = runs.iter().filter(|r| r.crashed.is_some()).count();
+    let lost = runs.iter().filter(|r| r.lost).count();
+    Cell {
+        severity,
+        runs: runs.len(),
+        ape_mean_m,
+        ape_ci95_m,
+        success_rate: if runs.is_empty() {
+            0.0
+        } else {
+            (runs.len() - crashed - lost) as f64 / runs.len() as f64
+        },
+        lost,
+        crashed,
+        map_iou_mean: mean(&ious),
+    }
+}
+
+fn monotone(clean: &Cell, cells: &[Cell]) -> bool {
+    let chain: Vec<&Cell> = std::iter::once(clean).chain(cells).collect();
+    chain
+        .windows(2)
+        .all(|w| match (w[0].ape_mean_m, w[1].ape_mean_m) {
+            (Some(a), Some(b)) => {
+                let noise =
+                    (w[0].ape_ci95_m.unwrap_or(0.0) + w[1].ape_ci95_m.unwrap_or(0.0)).max(0.01);
+                b >= a - noise
+            }
+            // A severity whose runs all failed to give a trajectory is worse than any that did.
+            (Some(_), None) | (None, None) => true,
+            (None, Some(_)) => false,
+        })
+}
+
+impl Report {
+    /// The report of `results` (every unit of `options`), and against `baseline` if given.
+    pub fn new(options: &StressOptions, results: &[UnitResult]) -> Report {
+        let clean_runs: Vec<&UnitResult> = results.iter().filter(|r| r.fault.is_none()).collect();
+        let clean = cell(0, &clean_runs);
+        let faults: Vec<FaultRow> = options
+            .faults
+            .iter()
+            .filter(|f| super::applies(f, options))
+            .map(|f| {
+                let cells: Vec<Cell> = options
+                    .severities
+                    .iter()
+                    .map(|&s| {
+                        let runs: Vec<&UnitResult> = results
+                            .iter()
+                            .filter(|r| r.fault.as_deref() == Some(f.name) && r.severity == s)
+                            .collect();
+                        cell(s, &runs)
+                    })
+                    .collect();
+                let resilience_rate = clean.map_iou_mean.filter(|c| *c > 0.0).and_then(|c| {
+                    let v: Vec<f64> = cells.iter().filter_map(|x| x.map_iou_mean).collect();
+                    (!v.is_empty()).then(|| v.iter().sum::<f64>() / v.len() as f64 / c)
+                });
+                FaultRow {
+                    fault: f.name.to_string(),
+                    unit: f.unit.to_string(),
+                    parameters: options
+                        .severities
+                        .iter()
+                        .map(|&s| f.parameter_at(s))
+                        .collect(),
+                    breakdown_severity: cells
+                        .iter()
+                        .find(|c| c.success_rate < 0.5)
+                        .map(|c| c.severity),
+                    resilience_rate,
+                    monotone: monotone(&clean, &cells),
+                    cells,
+                    corruption_error: None,
+                    relative_corruption_error: None,
+                }
+            })
+            .collect();
+        let all_cells: Vec<&Cell> = faults.iter().flat_map(|f| &f.cells).collect();
+        let rr: Vec<f64> = faults.iter().filter_map(|f| f.resilience_rate).collect();
+        Report {
+            format: FORMAT.into(),
+            input: options.input.clone(),
+            source: options.source.name(),
+            odometry: format!("{:?}", options.odometry).to_lowercase(),
+            seeds: options.seeds,
+            severities: options.severities.clone(),
+            lost_ape_m: LOST_APE_M,
+            runs: results.len(),
+            crashed: results.iter().filter(|r| r.crashed.is_some()).count(),
+            lost: results.iter().filter(|r| r.lost).count(),
+            mean_success_rate: if all_cells.is_empty() {
+                0.0
+            } else {
+                all_cells.iter().map(|c| c.success_rate).sum::<f64>() / all_cells.len() as f64
+            },
+            mean_resilience_rate: (!rr.is_empty())
+                .then(|| rr.iter().sum::<f64>() / rr.len() as f64),
+            clean,
+            faults,
+            not_applicable: options
+                .faults
+                .iter()
+                .filter(|f| !super::applies(f, options))
+                .map(|f| format!("{}: the SLAM runs without odometry", f.name))
+                .collect(),
+            baseline: None,
+            mean_corruption_error: None,
+            mean_relative_corruption_error: None,
+            run_seconds: results.iter().map(|r| r.seconds).sum(),
+        }
+    }
+
+    /// Adds the corruption errors against `baseline` (another stress report), over the faults
+    /// and severities both hold.
+    pub fn against(mut self, baseline: &Report) -> Report {
+        let mut ce = Vec::new();
+        let mut rce = Vec::new();
+        for row in &mut self.faults {
+            let Some(base) = baseline.faults.iter().find(|b| b.fault == row.fault) else {
+                continue;
+            };
+            let (mut ours, mut theirs, mut ours_rel, mut theirs_rel) = (0.0, 0.0, 0.0, 0.0);
+            for c in &row.cells {
+                let Some(b) = base.cells.iter().find(|b| b.severity == c.severity) else {
+                    continue;
+                };
+                if let (Some(a), Some(bb)) = (c.ape_mean_m, b.ape_mean_m) {
+                    ours += a;
+                    theirs += bb;
+                    ours_rel += a - self.clean.ape_mean_m.unwrap_or(0.0);
+                    theirs_rel += bb - baseline.clean.ape_mean_m.unwrap_or(0.0);
+                }
+            }
+            if theirs > 0.0 {
+                row.corruption_error = Some(ours / theirs);
+                ce.push(ours / theirs);
+            }
+            if theirs_rel > 0.0 {
+                row.relative_corruption_error = Some(ours_rel / theirs_rel);
+                rce.push(ours_rel / theirs_rel);
+            }
+        }
+        let mean = |v: &[f64]| (!v.is_empty()).then(|| v.iter().sum::<f64>() / v.len() as f64);
+        self.baseline = Some(baseline.input.clone());
+        self.mean_corruption_error = mean(&ce);
+        self.mean_relative_corruption_error = mean(&rce);
+        self
+    }
+
+    /// The tables, in Markdown.
+    pub fn markdown(&self) -> String {
+        let m = |v: Option<f64>| v.map_or("–".into(), |x| format!("{x:.3}"));
+        let mut s = format!(
+            "# Stress report — {} ({}, odometry {}), {} seed(s)\n\n\
+             Clean: APE {} m (± {}), map IoU {}, success {:.0} %. Runs {}: crashed {}, lost {} \
+             (APE over {} m). Mean success rate {:.0} %, mRR {}{}.\n\n",
+            self.input,
+            self.source,
+            self.odometry,
+            self.seeds,
+            m(self.clean.ape_mean_m),
+            m(self.clean.ape_ci95_m),
+            m(self.clean.map_iou_mean),
+            100.0 * self.clean.success_rate,
+            self.runs,
+            self.crashed,
+            self.lost,
+            self.lost_ape_m,
+            100.0 * self.mean_success_rate,
+            m(self.mean_resilience_rate),
+            match (&self.baseline, self.mean_corruption_error) {
+                (Some(b), ce) => format!(
+                    ", mCE {} and relative mCE {} against {b}",
+                    m(ce),
+                    m(self.mean_relative_corruption_error)
+                ),
+                _ => String::new(),
+            }
+        );
+        if !self.not_applicable.is_empty() {
+            s.push_str(&format!("Not run: {}.\n\n", self.not_applicable.join("; ")));
+        }
+        s.push_str(
+            "APE mean in metres (95 % interval half-width), success rate, per severity:\n\n",
+        );
+        s.push_str("| fault | unit |");
+        for sev in &self.severities {
+            s.push_str(&format!(" {sev} |"));
+        }
+        s.push_str(" breakdown | RR | monotone | CE | rCE |\n|---|---|");
+        for _ in &self.severities {
+            s.push_str("---|");
+        }
+        s.push_str("---|---|---|---|---|\n");
+        for row in &self.faults {
+            s.push_str(&format!("| {} | {} |", row.fault, row.unit));
+            for (c, p) in row.cells.iter().zip(&row.parameters) {
+                s.push_str(&format!(
+                    " {p}: {} (± {}), {:.0} % |",
+                    m(c.ape_mean_m),
+                    m(c.ape_ci95_m),
+                    100.0 * c.success_rate
+                ));
+            }
+            s.push_str(&format!(
+                " {} | {} | {} | {} | {} |\n",
+                row.breakdown_severity.map_or("–".into(), |b| b.to_string()),
+                m(row.resilience_rate),
+                if row.monotone { "yes" } else { "no" },
+                m(row.corruption_error),
+                m(row.relative_corruption_error)
+            ));
+        }
+        s
+    }
+
+    /// Writes `report.json`, `report.md`, `curves.png` and `report.html` into `dir`.
+    pub fn write(&self, dir: &Path) -> Result<(), StressError> {
+        let write = |name: &str, bytes: &[u8]| {
+            let path = dir.join(name);
+            let tmp = path.with_extension(format!("partial-{}", std::process::id()));
+            std::fs::write(&tmp, bytes).map_err(io_error(&tmp))?;
+            std::fs::rename(&tmp, &path).map_err(io_error(&path))
+        };
+        let json = serde_json::to_string_pretty(self)
+            .unwrap_or_else(|e| unreachable!("a report serialises: {e}"));
+        write("report.json", json.as_bytes())?;
+        write("report.md", self.markdown().as_bytes())?;
+        let png = curves::png(self).map_err(StressError::Options)?;
+        write("curves.png", &png)?;
+        write("report.html", curves::html(self).as_bytes())
+    }
+}

@@ -1,0 +1,220 @@
+//! `bindsim faults list`, `slam --faults` and `bindsim stress`: the catalogue, faulted runs
+//! with their masks, the robustness report, resuming, and bad input.
+
+use crate::support::*;
+
+#[test]
+fn the_catalogue_lists_every_fault_with_unit_severities_and_source() {
+    let o = ok(&["faults", "list", "--json"]);
+    let list: Vec<serde_json::Value> = serde_json::from_slice(&o.stdout).expect("json");
+    assert_eq!(list.len(), sensors::faults::CATALOGUE.len());
+    assert!(list.len() >= 18);
+    for f in &list {
+        assert!(f["unit"].as_str().is_some_and(|u| !u.is_empty()), "{f}");
+        assert_eq!(f["severities"].as_array().map(Vec::len), Some(5), "{f}");
+        assert!(f["source"].as_str().is_some_and(|s| s.len() > 10), "{f}");
+    }
+    let table = String::from_utf8(ok(&["faults", "list"]).stdout).expect("utf8");
+    for f in &list {
+        assert!(table.contains(f["name"].as_str().expect("name")), "{table}");
+    }
+}
+
+#[test]
+fn a_faulted_slam_run_writes_its_masks_and_severity_zero_is_the_clean_run() {
+    let dir = tmp();
+    let clean = dir.path().join("clean");
+    ok(&["slam", "--input", "flat", "--out", path_str(&clean)]);
+    let corpus = clean.join("corpus");
+    let zero = dir.path().join("zero");
+    ok(&[
+        "slam",
+        "--input",
+        path_str(&corpus),
+        "--out",
+        path_str(&zero),
+        "--faults",
+        "lidar.dropout=0",
+    ]);
+    let read = |d: &std::path::Path, f: &str| std::fs::read(d.join(f)).expect(f);
+    assert_eq!(
+        read(&clean, "trajectory.tum"),
+        read(&zero, "trajectory.tum")
+    );
+    let faulted = dir.path().join("faulted");
+    let o = ok(&[
+        "slam",
+        "--input",
+        path_str(&corpus),
+        "--out",
+        path_str(&faulted),
+        "--faults",
+        "lidar.dropout=3,timing.frame_drops=2",
+        "--seed",
+        "4",
+    ]);
+    assert!(stderr(&o).contains("note: faults"), "{}", stderr(&o));
+    let record: serde_json::Value =
+        serde_json::from_slice(&read(&faulted, "faults.json")).expect("json");
+    let recorded = record["scans_recorded"].as_u64().expect("recorded");
+    let delivered = record["scans_delivered"].as_u64().expect("delivered");
+    let dropped = record["masks"]
+        .as_array()
+        .expect("masks")
+        .iter()
+        .flat_map(|m| m["touched"].as_array().expect("touched").iter())
+        .filter(|t| t["what"] == "dropped")
+        .count() as u64;
+    assert!(
+        dropped > 0 && recorded - delivered == dropped,
+        "{recorded} {delivered} {dropped}"
+    );
+    let dropout = &record["faults"][0];
+    assert_eq!(dropout["fault"], "lidar.dropout");
+    let removed = dropout["returns_removed"].as_u64().expect("removed") as f64;
+    let report: serde_json::Value =
+        serde_json::from_slice(&read(&faulted, "report.json")).expect("json");
+    assert_eq!(report["scans"].as_u64(), Some(delivered));
+    // Severity 3 loses 20 % of the returns of every scan (the flat's scans hold ~1,000).
+    let per_scan = removed / recorded as f64;
+    assert!(
+        (150.0..260.0).contains(&per_scan),
+        "{per_scan} returns removed per scan"
+    );
+}
+
+#[test]
+fn stress_writes_its_report_resumes_and_skips_what_is_done() {
+    let dir = tmp();
+    let out = dir.path().join("stress");
+    let args = [
+        "stress",
+        "--world",
+        "flat",
+        "--faults",
+        "lidar.range_noise,odometry.scale",
+        "--severities",
+        "2,5",
+        "--seeds",
+        "1",
+        "--out",
+        path_str(&out),
+    ];
+    let o = ok(&args);
+    for f in ["report.json", "report.md", "report.html", "curves.png"] {
+        assert!(out.join(f).exists(), "{f} missing");
+    }
+    let report: serde_json::Value =
+        serde_json::from_slice(&std::fs::read(out.join("report.json")).expect("report"))
+            .expect("json");
+    // Without odometry, its faults cannot change a run: listed, not run.
+    assert_eq!(report["runs"], 3, "{report}");
+    assert_eq!(report["crashed"], 0);
+    assert!(
+        report["not_applicable"][0]
+            .as_str()
+            .is_some_and(|s| s.starts_with("odometry.scale"))
+    );
+    let cells = report["faults"][0]["cells"].as_array().expect("cells");
+    let ape = |c: &serde_json::Value| c["ape_mean_m"].as_f64().expect("ape");
+    // 100 mm of extra range noise costs more than 20 mm does.
+    assert!(ape(&cells[1]) > ape(&cells[0]), "{cells:?}");
+    let html = std::fs::read_to_string(out.join("report.html")).expect("html");
+    assert!(html.contains("<svg") && html.contains("lidar.range_noise"));
+    let stdout = String::from_utf8(o.stdout).expect("utf8");
+    assert!(stdout.contains("| lidar.range_noise | mm |"), "{stdout}");
+    // A rerun finds every run done and writes the same report.
+    let first = std::fs::read(out.join("report.json")).expect("report");
+    let o = ok(&args);
+    assert!(stderr(&o).contains("(0 here)"), "{}", stderr(&o));
+    assert_eq!(
+        std::fs::read(out.join("report.json")).expect("report"),
+        first
+    );
+}
+
+#[test]
+fn bad_fault_specs_and_stress_flags_are_one_line_errors() {
+    let dir = tmp();
+    let d = path_str(dir.path());
+    for (args, needles) in [
+        (
+            vec![
+                "slam",
+                "--input",
+                "flat",
+                "--out",
+                d,
+                "--faults",
+                "lidar.dropuot=2",
+            ],
+            vec!["--faults lidar.dropuot=2", "unknown fault"],
+        ),
+        (
+            vec![
+                "slam",
+                "--input",
+                "flat",
+                "--out",
+                d,
+                "--faults",
+                "lidar.dropout=9",
+            ],
+            vec!["--faults lidar.dropout=9", "0–5"],
+        ),
+        (
+            vec![
+                "slam",
+                "--input",
+                "flat",
+                "--out",
+                d,
+                "--faults",
+                "nothere.toml",
+            ],
+            vec!["--faults nothere.toml"],
+        ),
+        (
+            vec![
+                "stress",
+                "--world",
+                "flat",
+                "--out",
+                d,
+                "--severities",
+                "0..9",
+            ],
+            vec!["--severities 0..9"],
+        ),
+        (
+            vec![
+                "stress",
+                "--world",
+                "flat",
+                "--out",
+                d,
+                "--faults",
+                "lidar.fog",
+            ],
+            vec!["unknown fault \"lidar.fog\""],
+        ),
+        (
+            vec!["stress", "--world", "flat", "--out", d, "--seeds", "0"],
+            vec!["--seeds"],
+        ),
+        (
+            vec![
+                "stress",
+                "--world",
+                "flat",
+                "--out",
+                d,
+                "--baseline",
+                "none.json",
+            ],
+            vec!["--baseline none.json"],
+        ),
+    ] {
+        one_line_error(&run(&args), &needles);
+    }
+}
