@@ -247,10 +247,13 @@ fn validate(options: &StressOptions) -> Result<(), StressError> {
     Ok(())
 }
 
+/// One seed's input, loaded on first use; its own lock, so other seeds load meanwhile.
+type Slot = Arc<Mutex<Option<Arc<Input>>>>;
+
 /// Inputs loaded so far, one per seed (a world's drive differs per seed; a log's does not).
 #[derive(Default)]
 struct Inputs {
-    loaded: Mutex<HashMap<u64, Arc<Mutex<Option<Arc<Input>>>>>>,
+    loaded: Mutex<HashMap<u64, Slot>>,
 }
 
 impl Inputs {
