@@ -169,8 +169,18 @@ pub struct RegressArgs {
 pub struct StressArgs {
     /// A world (shipped name, procedural:KIND:SEED, TOML file) driven once per seed, or a
     /// corpus folder or CARMEN log (with --reference), the same scans under every seed.
-    #[arg(long, alias = "world", value_name = "WORLD_CORPUS_OR_LOG")]
-    pub input: String,
+    #[arg(
+        long,
+        alias = "world",
+        value_name = "WORLD_CORPUS_OR_LOG",
+        required_unless_present = "scenarios",
+        conflicts_with = "scenarios"
+    )]
+    pub input: Option<String>,
+    /// A folder of regression scenarios instead: each one's world, source and odometry mode
+    /// swept alike, into DIR/SCENARIO/, with DIR/index.md summarising them.
+    #[arg(long, value_name = "DIR")]
+    pub scenarios: Option<PathBuf>,
     /// Scans from: lidar, lidar-heatmap, radar, sonar, or a heatmap topic.
     #[arg(long, default_value = "lidar")]
     pub source: String,

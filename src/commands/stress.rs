@@ -64,8 +64,8 @@ pub fn run(args: &StressArgs) -> anyhow::Result<ExitCode> {
             Some(report)
         }
     };
-    let options = StressOptions {
-        input: args.input.clone(),
+    let base = StressOptions {
+        input: args.input.clone().unwrap_or_default(),
         source: args.source.parse::<Source>().map_err(anyhow::Error::msg)?,
         odometry: args
             .odometry
@@ -83,14 +83,59 @@ pub fn run(args: &StressArgs) -> anyhow::Result<ExitCode> {
         out: args.out.clone(),
         shard: args.shard.zip(args.of),
     };
-    let total = stress::units(&options).len();
+    let Some(dir) = &args.scenarios else {
+        sweep(&base, baseline.as_ref())?;
+        return Ok(ExitCode::SUCCESS);
+    };
+    let scenarios = slam_harness::eval::scenario::read_scenarios(dir)?;
+    let mut index = String::from(
+        "# Stress over scenarios\n\n| scenario | world | source | odometry | clean APE (m) | mean success | mRR | lost | crashed |\n|---|---|---|---|---|---|---|---|---|\n",
+    );
+    let mut complete = true;
+    for s in &scenarios {
+        let options = StressOptions {
+            input: s.world.clone(),
+            source: s.source.clone(),
+            odometry: s.odometry,
+            out: args.out.join(&s.name),
+            ..base.clone()
+        };
+        eprintln!("scenario {}:", s.name);
+        match sweep(&options, baseline.as_ref())? {
+            Some(r) => index.push_str(&format!(
+                "| {} | {} | {} | {} | {} | {:.0} % | {} | {} | {} |\n",
+                s.name,
+                s.world,
+                r.source,
+                r.odometry,
+                r.clean.ape_mean_m.map_or("–".into(), |a| format!("{a:.3}")),
+                100.0 * r.mean_success_rate,
+                r.mean_resilience_rate
+                    .map_or("–".into(), |a| format!("{a:.3}")),
+                r.lost,
+                r.crashed
+            )),
+            None => complete = false,
+        }
+    }
+    if complete {
+        let path = args.out.join("index.md");
+        std::fs::write(&path, &index).map_err(|e| anyhow::anyhow!("{}: {e}", path.display()))?;
+        println!("{index}");
+    }
+    Ok(ExitCode::SUCCESS)
+}
+
+/// One input's sweep: runs what is left, prints and returns the report when all is done.
+fn sweep(options: &StressOptions, baseline: Option<&Report>) -> anyhow::Result<Option<Report>> {
+    let total = stress::units(options).len();
     let bar = indicatif::ProgressBar::new(total as u64);
     bar.set_style(
         indicatif::ProgressStyle::with_template("{bar:40} {pos}/{len} runs, {elapsed} (ETA {eta})")
             .unwrap_or_else(|_| indicatif::ProgressStyle::default_bar()),
     );
     let started = Instant::now();
-    let outcome = stress::run(&options, &|done, todo| {
+    let outcome = stress::run(options, &|done, todo| {
         bar.set_length(todo as u64);
         bar.set_position(done as u64);
     })?;
@@ -100,11 +145,11 @@ pub fn run(args: &StressArgs) -> anyhow::Result<ExitCode> {
             "did {} run(s); {} left to other shards; rerun without --shard to finish",
             outcome.done_here, outcome.left
         );
-        return Ok(ExitCode::SUCCESS);
+        return Ok(None);
     };
-    if let Some(base) = &baseline {
+    if let Some(base) = baseline {
         report = report.against(base);
-        report.write(&args.out)?;
+        report.write(&options.out)?;
     }
     println!("{}", report.markdown());
     eprintln!(
@@ -114,7 +159,7 @@ pub fn run(args: &StressArgs) -> anyhow::Result<ExitCode> {
         started.elapsed().as_secs_f64(),
         report.crashed,
         report.lost,
-        args.out.display()
+        options.out.display()
     );
-    Ok(ExitCode::SUCCESS)
+    Ok(Some(report))
 }

@@ -134,6 +134,38 @@ fn stress_writes_its_report_resumes_and_skips_what_is_done() {
 }
 
 #[test]
+fn stress_over_scenarios_sweeps_each_and_writes_an_index() {
+    let dir = tmp();
+    let scenarios = dir.path().join("scenarios");
+    std::fs::create_dir(&scenarios).expect("dir");
+    std::fs::write(
+        scenarios.join("flat.toml"),
+        "name = \"flat-none\"\nworld = \"flat\"\nsource = \"lidar\"\nodometry = \"none\"\n\n[thresholds]\nape_rmse_max_m = 0.03\n",
+    )
+    .expect("write");
+    let out = dir.path().join("stress");
+    ok(&[
+        "stress",
+        "--scenarios",
+        path_str(&scenarios),
+        "--faults",
+        "lidar.dropout",
+        "--severities",
+        "5",
+        "--seeds",
+        "1",
+        "--out",
+        path_str(&out),
+    ]);
+    let index = std::fs::read_to_string(out.join("index.md")).expect("index");
+    assert!(
+        index.contains("| flat-none | flat | lidar | none |"),
+        "{index}"
+    );
+    assert!(out.join("flat-none").join("report.json").exists());
+}
+
+#[test]
 fn bad_fault_specs_and_stress_flags_are_one_line_errors() {
     let dir = tmp();
     let d = path_str(dir.path());
