@@ -68,7 +68,7 @@ pub fn run(args: &SlamArgs) -> anyhow::Result<ExitCode> {
     if options.odometry != OdometryMode::None && input.odometry.is_none() {
         anyhow::bail!("{}: no odometry recorded; use --odometry none", args.input);
     }
-    let (input, record) = match &faults {
+    let (input, record) = match faults.as_ref().filter(|f| !f.is_empty()) {
         Some(spec) => {
             let (faulted, record) = slam_harness::io::faults::inject(&input, spec, args.seed);
             (faulted, Some(record))

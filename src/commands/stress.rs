@@ -13,7 +13,8 @@ fn faults(list: &str) -> anyhow::Result<Vec<&'static Fault>> {
     if list.trim() == "all" {
         return Ok(CATALOGUE.iter().collect());
     }
-    list.split(',')
+    let mut named: Vec<&'static Fault> = list
+        .split(',')
         .map(str::trim)
         .filter(|s| !s.is_empty())
         .map(|name| {
@@ -23,7 +24,11 @@ fn faults(list: &str) -> anyhow::Result<Vec<&'static Fault>> {
                 )
             })
         })
-        .collect()
+        .collect::<anyhow::Result<_>>()?;
+    // Catalogue order, each once.
+    named.sort_by_key(|f| f.id);
+    named.dedup_by_key(|f| f.id);
+    Ok(named)
 }
 
 /// `1..5`, `2..4` or `1,3,5`.
@@ -46,6 +51,9 @@ fn severities(text: &str) -> anyhow::Result<Vec<u8>> {
         }
         None => text.split(',').map(parse).collect::<anyhow::Result<_>>()?,
     };
+    let mut out = out;
+    out.sort_unstable();
+    out.dedup();
     Ok(out)
 }
 

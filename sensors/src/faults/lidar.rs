@@ -5,7 +5,6 @@ use super::{Active, Context, Frame, Returns, Touch, Touched};
 use crate::lidar::{THRESHOLD_RANGE_M, THRESHOLD_REFLECTANCE};
 use glam::DVec2;
 use rand::RngExt;
-use rand_distr::StandardNormal;
 use sim::Pose2;
 
 /// Reflectance assumed for a recorded return whose own is unknown, in the smoke fault's power
@@ -61,7 +60,7 @@ pub(super) fn apply(
                 continue;
             }
             let before = r.clone();
-            let x = a.parameter() * level;
+            let x = a.parameter() * super::signed_level(a.entry.fault.id, level);
             match a.entry.fault.id {
                 FaultId::MountingYaw => {
                     let actual = Pose2::new(0.0, 0.0, x.to_radians()).inverse();
@@ -72,12 +71,12 @@ pub(super) fn apply(
                     transform(&mut r, actual);
                 }
                 FaultId::LidarMotionSkew => skew(&mut r, span, x * 1e-3, twists[k]),
-                FaultId::LidarSmoke => smoke(&mut r, x, context.range_m.0, a),
+                FaultId::LidarSmoke => smoke(&mut r, x, context.range_m.0, a.seed, k),
                 FaultId::LidarCrosstalk => {
                     let (lo, hi) = context.range_m;
                     for p in r.points.iter_mut().zip(r.origin.iter_mut()) {
-                        if a.rng.random::<f64>() < x / 100.0 {
-                            let range = lo + (hi - lo) * a.rng.random::<f64>();
+                        if super::draw(a.seed, k, *p.1, 0) < x / 100.0 {
+                            let range = lo + (hi - lo) * super::draw(a.seed, k, *p.1, 1);
                             *p.0 = p.0.normalize_or_zero() * range;
                             *p.1 = r.next_added;
                             r.next_added += 1;
@@ -85,8 +84,10 @@ pub(super) fn apply(
                     }
                 }
                 FaultId::LidarDropout => {
-                    let keep: Vec<bool> = (0..r.points.len())
-                        .map(|_| a.rng.random::<f64>() >= x / 100.0)
+                    let keep: Vec<bool> = r
+                        .origin
+                        .iter()
+                        .map(|&id| super::draw(a.seed, k, id, 0) >= x / 100.0)
                         .collect();
                     retain(&mut r, |i, _| keep[i]);
                 }
@@ -98,8 +99,8 @@ pub(super) fn apply(
                     });
                 }
                 FaultId::LidarRangeNoise => {
-                    for p in &mut r.points {
-                        let e: f64 = a.rng.sample(StandardNormal);
+                    for (p, &id) in r.points.iter_mut().zip(&r.origin) {
+                        let e = super::normal(a.seed, k, id, 0);
                         let range = (p.length() + e * x * 1e-3).max(context.range_m.0);
                         *p = p.normalize_or_zero() * range;
                     }
@@ -107,8 +108,10 @@ pub(super) fn apply(
                 FaultId::LidarStale => {
                     let hit = !a.entry.is_share_of_frames()
                         || matches!(a.entry.process, super::Process::Bursts { .. })
-                        || a.rng.random::<f64>() < a.parameter() / 100.0;
+                        || super::draw(a.seed, k, super::WHOLE_FRAME, 0) < a.parameter() / 100.0;
                     if let (true, Some(previous)) = (hit, &stale_source) {
+                        // What the other faults did to this scan was never delivered.
+                        touches.retain(|t| t.frame != k);
                         touches.push(Touch {
                             fault: a.entry.fault.id,
                             frame: k,
@@ -211,7 +214,8 @@ fn sector_centre(a: &mut Active<'_>, span: (f64, f64)) -> f64 {
 
 /// The returns of a sweep taken over `sweep_s` while the sensor moved at `twist` (its
 /// velocity in its own frame: vx, vy m/s, ω rad/s), reported as if taken at the stamp: beam
-/// by bearing `b` is taken at `(f − 1) sweep_s` before the stamp, `f` its place in the span.
+/// by bearing is taken `(1 − f) sweep_s` before the stamp, `f` its place (0–1) in the span
+/// of the scan's bearings (a sweep of less than a full turn, as the UST's 270°).
 fn skew(r: &mut Returns, span: (f64, f64), sweep_s: f64, twist: (f64, f64, f64)) {
     let width = (span.1 - span.0).max(1e-9);
     for p in &mut r.points {
@@ -226,7 +230,7 @@ fn skew(r: &mut Returns, span: (f64, f64), sweep_s: f64, twist: (f64, f64, f64))
 /// Smoke: a return survives where its power margin over the detection threshold, times the
 /// two-way transmission e^{−2αr}, is still at least 1; and backscatter from the zone before
 /// the window replaces a return with probability 1 − e^{−2α·zone}, at a uniform range there.
-fn smoke(r: &mut Returns, alpha_per_m: f64, range_min_m: f64, a: &mut Active<'_>) {
+fn smoke(r: &mut Returns, alpha_per_m: f64, range_min_m: f64, seed: u64, frame: usize) {
     let p_backscatter = 1.0 - (-2.0 * alpha_per_m * BACKSCATTER_ZONE_M).exp();
     let mut keep = Vec::with_capacity(r.points.len());
     let mut next = r.next_added;
@@ -235,8 +239,9 @@ fn smoke(r: &mut Returns, alpha_per_m: f64, range_min_m: f64, a: &mut Active<'_>
         let margin = (ASSUMED_REFLECTANCE / THRESHOLD_REFLECTANCE
             * (THRESHOLD_RANGE_M / range.max(1e-6)).powi(2))
         .max(1.0);
-        if a.rng.random::<f64>() < p_backscatter {
-            let near = range_min_m + (BACKSCATTER_ZONE_M - range_min_m) * a.rng.random::<f64>();
+        if super::draw(seed, frame, *o, 0) < p_backscatter {
+            let near =
+                range_min_m + (BACKSCATTER_ZONE_M - range_min_m) * super::draw(seed, frame, *o, 1);
             if near < range {
                 *p = p.normalize_or_zero() * near;
                 *o = next;

@@ -126,6 +126,9 @@ impl Returns {
 /// One fault as it runs: its entry, its stream and its level per frame.
 pub(crate) struct Active<'s> {
     pub entry: &'s SpecEntry,
+    /// The stream's seed: per-return and per-frame draws are keyed by it ([`draw`]).
+    pub seed: u64,
+    /// The stream the time process and once-per-run draws take.
     pub rng: ChaCha8Rng,
     pub levels: Vec<f64>,
     /// A value drawn once per run (the blocked sector's place).
@@ -137,6 +140,45 @@ impl Active<'_> {
     pub fn parameter(&self) -> f64 {
         self.entry.fault.parameter_at(self.entry.severity)
     }
+}
+
+/// The factor a process's `level` puts on a fault's parameter: signed for the faults whose
+/// parameter has a direction (a mount's turn or shift, a clock's offset or rate, a heading
+/// drift), its size for the others (a Gauss–Markov level below zero is no negative smoke).
+pub(crate) fn signed_level(id: FaultId, level: f64) -> f64 {
+    match id {
+        FaultId::MountingYaw
+        | FaultId::MountingOffset
+        | FaultId::TimingClockOffset
+        | FaultId::TimingClockDrift
+        | FaultId::OdometryHeadingDrift => level,
+        _ => level.abs(),
+    }
+}
+
+/// The key of a draw about a whole frame rather than one of its returns.
+pub(crate) const WHOLE_FRAME: u32 = u32::MAX;
+
+fn splitmix(mut z: u64) -> u64 {
+    z = z.wrapping_add(0x9E37_79B9_7F4A_7C15);
+    z = (z ^ (z >> 30)).wrapping_mul(0xBF58_4476_D1CE_4E5B);
+    z = (z ^ (z >> 27)).wrapping_mul(0x94D0_49BB_1331_11EB);
+    z ^ (z >> 31)
+}
+
+/// Uniform in [0, 1): draw `k` of stream `seed` about return `id` (its recorded index, or
+/// [`WHOLE_FRAME`]) of frame `frame`. Keyed rather than sequential, so what one fault does
+/// to a frame's returns never changes which numbers another fault draws for them.
+pub(crate) fn draw(seed: u64, frame: usize, id: u32, k: u32) -> f64 {
+    let h = splitmix(splitmix(splitmix(seed ^ frame as u64) ^ u64::from(id)) ^ u64::from(k));
+    (h >> 11) as f64 * (1.0 / (1u64 << 53) as f64)
+}
+
+/// A standard normal draw keyed as [`draw`] (Box–Muller on draws 2k and 2k + 1).
+pub(crate) fn normal(seed: u64, frame: usize, id: u32, k: u32) -> f64 {
+    let u1 = 1.0 - draw(seed, frame, id, 2 * k);
+    let u2 = draw(seed, frame, id, 2 * k + 1);
+    (-2.0 * u1.ln()).sqrt() * (std::f64::consts::TAU * u2).cos()
 }
 
 /// The seed of `fault`'s stream in a run seeded `seed`.
@@ -158,10 +200,12 @@ pub fn inject(
         .entries()
         .iter()
         .map(|entry| {
-            let mut rng = ChaCha8Rng::seed_from_u64(stream_seed(seed, entry.fault));
+            let stream = stream_seed(seed, entry.fault);
+            let mut rng = ChaCha8Rng::seed_from_u64(stream);
             let levels = entry.process.levels(&times_s, &mut rng);
             Active {
                 entry,
+                seed: stream,
                 rng,
                 levels,
                 memo: None,

@@ -6,22 +6,29 @@
 
 use super::catalogue::FaultId;
 use super::{Active, Frame, Process, Touch, Touched};
-use rand::RngExt;
 use sim::Pose2;
 
 pub(super) fn apply(active: &mut [Active<'_>], frames: &mut [Frame], touches: &mut Vec<Touch>) {
     if !active
         .iter()
         .any(|a| a.entry.fault.layer == super::Layer::Odometry)
-        || frames.iter().any(|f| f.odometry.is_none())
     {
         return;
     }
-    let recorded: Vec<Pose2> = frames.iter().filter_map(|f| f.odometry).collect();
-    let mut integrated = recorded[0];
-    let mut delivered = recorded[0];
-    for k in 1..frames.len() {
-        let mut step = recorded[k - 1].inverse() * recorded[k];
+    // The frames that carry a reading; the others keep none.
+    let with: Vec<usize> = (0..frames.len())
+        .filter(|&k| frames[k].odometry.is_some())
+        .collect();
+    let recorded: Vec<Pose2> = with.iter().filter_map(|&k| frames[k].odometry).collect();
+    let Some(&first) = recorded.first() else {
+        return;
+    };
+    let mut integrated = first;
+    let mut delivered = first;
+    // Until a fault first acts, the readings are passed on as recorded (bit for bit).
+    let mut diverged = false;
+    for (i, &k) in with.iter().enumerate().skip(1) {
+        let mut step = recorded[i - 1].inverse() * recorded[i];
         let mut stuck = false;
         let mut touched = Vec::new();
         for a in active.iter_mut() {
@@ -29,34 +36,35 @@ pub(super) fn apply(active: &mut [Active<'_>], frames: &mut [Frame], touches: &m
             if level == 0.0 {
                 continue;
             }
-            let x = a.parameter() * level;
+            let x = a.parameter() * super::signed_level(a.entry.fault.id, level);
             let distance = step.translation().length();
             match a.entry.fault.id {
-                FaultId::OdometrySlip => {
-                    step.x_m *= 1.0 + x / 100.0;
-                    step.y_m *= 1.0 + x / 100.0;
-                }
-                FaultId::OdometryScale => {
-                    step.x_m *= 1.0 + x / 100.0;
-                    step.y_m *= 1.0 + x / 100.0;
+                // Wheels turning more (spin) or less than the encoders assume: every wheel's
+                // travel scales, so the distance and the turn dθ = (d_R − d_L)/b both do.
+                FaultId::OdometrySlip | FaultId::OdometryScale => {
+                    let f = 1.0 + x / 100.0;
+                    step = Pose2::new(step.x_m * f, step.y_m * f, step.theta_rad * f);
                 }
                 FaultId::OdometryHeadingDrift => {
                     step.theta_rad += x.to_radians() * distance;
                 }
                 FaultId::OdometryStuck => {
                     stuck = matches!(a.entry.process, Process::Bursts { .. })
-                        || a.rng.random::<f64>() < a.parameter() / 100.0;
+                        || super::draw(a.seed, k, super::WHOLE_FRAME, 0) < a.parameter() / 100.0;
                     if !stuck {
                         continue;
                     }
                 }
                 _ => continue,
             }
-            if distance > 0.0 || step.theta_rad != 0.0 || stuck {
-                touched.push(a.entry.fault.id);
-            }
+            touched.push(a.entry.fault.id);
         }
-        integrated = integrated * step;
+        diverged |= !touched.is_empty();
+        integrated = if diverged {
+            integrated * step
+        } else {
+            recorded[i]
+        };
         if !stuck {
             delivered = integrated;
         }

@@ -90,10 +90,13 @@ impl FaultSpec {
         self.entries.is_empty()
     }
 
-    /// One fault at one severity (`bindsim stress`'s unit of work).
+    /// One fault at one severity (`bindsim stress`'s unit of work); severity 0 is no fault.
     pub fn single(fault: &'static Fault, severity: u8) -> Self {
         FaultSpec {
-            entries: vec![SpecEntry::new(fault, severity, None)],
+            entries: (severity > 0)
+                .then(|| SpecEntry::new(fault, severity.min(5), None))
+                .into_iter()
+                .collect(),
         }
     }
 

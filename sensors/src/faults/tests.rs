@@ -324,8 +324,7 @@ fn dropped_and_reordered_scans_are_the_ones_the_mask_names() {
     let backwards = out.windows(2).filter(|w| w[1].t_ns < w[0].t_ns).count();
     assert_eq!(backwards, touches.len());
     let share = backwards as f64 / frames.len() as f64;
-    // Each swap takes two frames, so 20 % asked of every frame is ~ 0.2 / 1.2 swaps per frame.
-    assert!((share - 0.2 / 1.2).abs() < 0.02, "share {share}");
+    assert!((share - 0.2).abs() < 0.02, "share {share}");
 }
 
 #[test]
@@ -348,6 +347,53 @@ fn each_fault_draws_from_its_own_stream() {
         &truth,
     );
     assert_eq!(removed(&alone), removed(&with));
+    // Upstream too: dropout acts after crosstalk and smoke, range noise after dropout, and
+    // each keeps its draws for the returns it sees.
+    let (_, with_upstream) = run(
+        "lidar.crosstalk=3,lidar.smoke=2,lidar.dropout=2",
+        &frames,
+        &truth,
+    );
+    let recorded_removed = |touches: &[Touch]| -> Vec<(usize, Vec<u32>)> {
+        removed(touches)
+            .into_iter()
+            .map(|(k, ids)| {
+                (
+                    k,
+                    ids.into_iter().filter(|&i| (i as usize) < BEAMS).collect(),
+                )
+            })
+            .collect()
+    };
+    let alone_ids = recorded_removed(&alone);
+    for (k, ids) in recorded_removed(&with_upstream) {
+        let before: Vec<u32> = alone_ids
+            .iter()
+            .find(|(j, _)| *j == k)
+            .map(|(_, v)| v.clone())
+            .unwrap_or_default();
+        assert!(ids.iter().all(|i| before.contains(i)), "frame {k}: {ids:?}");
+    }
+    let (noisy, _) = run("lidar.range_noise=3", &frames, &truth);
+    let (both, touches) = run("lidar.dropout=3,lidar.range_noise=3", &frames, &truth);
+    for (k, f) in both.iter().enumerate() {
+        let lost: Vec<u32> = removed(&touches)
+            .into_iter()
+            .filter(|(j, _)| *j == k)
+            .flat_map(|(_, v)| v)
+            .collect();
+        let kept: Vec<DVec2> = noisy[k]
+            .points
+            .iter()
+            .enumerate()
+            .filter(|(i, _)| !lost.contains(&(*i as u32)))
+            .map(|(_, p)| *p)
+            .collect();
+        assert_eq!(
+            kept, f.points,
+            "frame {k}: the noise on what dropout left is unchanged"
+        );
+    }
     let (a, _) = run("lidar.dropout=2", &frames, &truth);
     let (b, _) = run("lidar.dropout=2", &frames, &truth);
     assert_eq!(a, b, "seeded");

@@ -6,8 +6,6 @@
 
 use super::catalogue::FaultId;
 use super::{Active, Frame, Process, Touch, Touched};
-use rand::RngExt;
-use rand_distr::StandardNormal;
 use sim::Pose2;
 
 pub(super) fn apply(
@@ -29,10 +27,11 @@ pub(super) fn apply(
         let mut dropped = false;
         for a in active.iter_mut() {
             let level = a.levels[k];
-            if level == 0.0 {
+            // A dropped scan's stamp is no one's concern; the draws go on all the same.
+            if level == 0.0 || (dropped && a.entry.fault.id != FaultId::TimingFrameDrops) {
                 continue;
             }
-            let x = a.parameter() * level;
+            let x = a.parameter() * super::signed_level(a.entry.fault.id, level);
             let before = stamp_ns;
             match a.entry.fault.id {
                 FaultId::TimingClockOffset => stamp_ns += (x * 1e6).round() as i64,
@@ -40,12 +39,12 @@ pub(super) fn apply(
                     stamp_ns += ((frame.t_ns - t0) as f64 * x * 1e-6).round() as i64;
                 }
                 FaultId::TimingStampJitter => {
-                    let e: f64 = a.rng.sample(StandardNormal);
+                    let e = super::normal(a.seed, k, super::WHOLE_FRAME, 0);
                     stamp_ns += (e * x * 1e6).round() as i64;
                 }
                 FaultId::TimingFrameDrops => {
                     dropped |= matches!(a.entry.process, Process::Bursts { .. })
-                        || a.rng.random::<f64>() < a.parameter() / 100.0;
+                        || super::draw(a.seed, k, super::WHOLE_FRAME, 0) < a.parameter() / 100.0;
                     if dropped {
                         touches.push(Touch {
                             fault: a.entry.fault.id,
@@ -80,11 +79,14 @@ pub(super) fn apply(
         .iter_mut()
         .find(|a| a.entry.fault.id == FaultId::TimingOutOfOrder)
     {
-        let p = a.parameter() / 100.0;
+        // Each swap takes a frame and its successor, so a frame is swapped with probability
+        // q / (1 + q) of those drawn for: q = p / (1 − p) delivers the share p late.
+        let p = (a.parameter() / 100.0).min(0.5);
+        let q = p / (1.0 - p);
         let mut i = 0;
         while i + 1 < kept.len() {
             let k = kept[i].0;
-            if a.levels[k] != 0.0 && a.rng.random::<f64>() < p {
+            if a.levels[k] != 0.0 && super::draw(a.seed, k, super::WHOLE_FRAME, 0) < q {
                 kept.swap(i, i + 1);
                 touches.push(Touch {
                     fault: a.entry.fault.id,

@@ -75,8 +75,9 @@ fn is_zero_i64(x: &i64) -> bool {
 }
 
 /// `input` as a sensor with the faults of `spec` (seeded `seed`) would have delivered it, and
-/// the record of what each fault touched. The true poses stay at the capture times, so a
-/// restamped scan is scored where it was really taken.
+/// the record of what each fault touched. A restamped scan's pose is scored at its stamp,
+/// against the true pose at that time (interpolated between the recorded ones): a scan clock
+/// 25 ms ahead at 0.5 m/s costs 1.25 cm, which is what a user of the stamped trajectory gets.
 pub fn inject(input: &Input, spec: &FaultSpec, seed: u64) -> (Input, FaultRecord) {
     let frames: Vec<Frame> = input
         .scans
@@ -121,6 +122,19 @@ pub fn inject(input: &Input, spec: &FaultSpec, seed: u64) -> (Input, FaultRecord
             odometry: f.odometry,
         })
         .collect();
+    if let Some(truth) = &input.ground_truth
+        && delivered.iter().zip(&frames).any(|(d, f)| d.t_ns != f.t_ns)
+    {
+        let mut sorted = truth.poses.clone();
+        sorted.sort_by_key(|p| p.t_ns);
+        let mut poses: Vec<Stamped> = delivered
+            .iter()
+            .filter_map(|f| pose_at(&sorted, f.t_ns).map(|pose| Stamped { t_ns: f.t_ns, pose }))
+            .collect();
+        poses.sort_by_key(|p| p.t_ns);
+        poses.dedup_by_key(|p| p.t_ns);
+        out.ground_truth = Some(Trajectory { poses });
+    }
     if input.odometry.is_some() {
         let mut poses: Vec<Stamped> = delivered
             .iter()
@@ -142,6 +156,19 @@ pub fn inject(input: &Input, spec: &FaultSpec, seed: u64) -> (Input, FaultRecord
         record.spec, record.scans_delivered, record.scans_recorded
     ));
     (out, record)
+}
+
+/// The pose of `sorted` (by time) at `t_ns`, interpolated between its neighbours; `None`
+/// outside its span.
+fn pose_at(sorted: &[Stamped], t_ns: i64) -> Option<sim::Pose2> {
+    let after = sorted.partition_point(|p| p.t_ns < t_ns);
+    let b = sorted.get(after)?;
+    if b.t_ns == t_ns {
+        return Some(b.pose);
+    }
+    let a = sorted.get(after.checked_sub(1)?)?;
+    let s = (t_ns - a.t_ns) as f64 / (b.t_ns - a.t_ns) as f64;
+    Some(a.pose.lerp(&b.pose, s))
 }
 
 fn summaries(spec: &FaultSpec, touches: &[Touch]) -> Vec<FaultSummary> {

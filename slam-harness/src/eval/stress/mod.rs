@@ -146,8 +146,9 @@ pub fn units(options: &StressOptions) -> Vec<Unit> {
 
 fn key(options: &StressOptions, unit: &Unit) -> String {
     format!(
-        "input={} source={} odometry={:?} seed={} faults={} lost_ape_m={LOST_APE_M}",
+        "input={} reference={:?} source={} odometry={:?} seed={} faults={} lost_ape_m={LOST_APE_M}",
         options.input,
+        options.reference,
         options.source.name(),
         options.odometry,
         unit.seed,
@@ -324,7 +325,8 @@ fn run_unit(options: &StressOptions, unit: &Unit, inputs: &Inputs) -> Result<(),
         }
         let r = run::run(&input, slam_options.clone(), &label, &source);
         (
-            r.report.ape.map(|a| a.stats.rmse),
+            // No pose associated with the truth is no score, not a perfect one.
+            r.report.ape.filter(|a| a.pairs > 0).map(|a| a.stats.rmse),
             r.report.map_iou,
             delivered,
             record,
@@ -348,7 +350,7 @@ fn run_unit(options: &StressOptions, unit: &Unit, inputs: &Inputs) -> Result<(),
         severity: unit.severity,
         ape_rmse_m: ape,
         map_iou: iou,
-        lost: crashed.is_none() && (delivered == 0 || ape.is_some_and(|a| a > LOST_APE_M)),
+        lost: crashed.is_none() && ape.is_none_or(|a| a > LOST_APE_M),
         crashed,
         scans_delivered: delivered,
         seconds: start.elapsed().as_secs_f64(),
