@@ -106,10 +106,7 @@ pub(super) fn apply(
                     }
                 }
                 FaultId::LidarStale => {
-                    let hit = !a.entry.is_share_of_frames()
-                        || matches!(a.entry.process, super::Process::Bursts { .. })
-                        || super::draw(a.seed, k, super::WHOLE_FRAME, 0) < a.parameter() / 100.0;
-                    if let (true, Some(previous)) = (hit, &stale_source) {
+                    if let (true, Some(previous)) = (a.takes_frame(k), &stale_source) {
                         // What the other faults did to this scan was never delivered.
                         touches.retain(|t| t.frame != k);
                         touches.push(Touch {

@@ -140,6 +140,14 @@ impl Active<'_> {
     pub fn parameter(&self) -> f64 {
         self.entry.fault.parameter_at(self.entry.severity)
     }
+
+    /// Whether a share-of-frames fault (stale, stuck, drops) takes frame `k`, where its level
+    /// is on: every frame of a burst, whose duty is the share; under another process, each
+    /// frame with the share's probability.
+    pub fn takes_frame(&self, k: usize) -> bool {
+        matches!(self.entry.process, Process::Bursts { .. })
+            || draw(self.seed, k, WHOLE_FRAME, 0) < self.parameter() / 100.0
+    }
 }
 
 /// The factor a process's `level` puts on a fault's parameter: signed for the faults whose

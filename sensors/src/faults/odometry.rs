@@ -5,7 +5,7 @@
 //! delivered while the faulted integration goes on beneath it, so it jumps when it frees.
 
 use super::catalogue::FaultId;
-use super::{Active, Frame, Process, Touch, Touched};
+use super::{Active, Frame, Touch, Touched};
 use sim::Pose2;
 
 pub(super) fn apply(active: &mut [Active<'_>], frames: &mut [Frame], touches: &mut Vec<Touch>) {
@@ -49,8 +49,7 @@ pub(super) fn apply(active: &mut [Active<'_>], frames: &mut [Frame], touches: &m
                     step.theta_rad += x.to_radians() * distance;
                 }
                 FaultId::OdometryStuck => {
-                    stuck = matches!(a.entry.process, Process::Bursts { .. })
-                        || super::draw(a.seed, k, super::WHOLE_FRAME, 0) < a.parameter() / 100.0;
+                    stuck = a.takes_frame(k);
                     if !stuck {
                         continue;
                     }

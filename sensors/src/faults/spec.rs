@@ -72,11 +72,6 @@ impl SpecEntry {
             process,
         }
     }
-
-    /// Whether the fault takes whole frames at the share its parameter gives.
-    pub fn is_share_of_frames(&self) -> bool {
-        SHARE_OF_FRAMES.contains(&self.fault.id)
-    }
 }
 
 impl FaultSpec {

@@ -5,7 +5,7 @@
 //! interpolated there (from the readings of the recorded frames, held at the ends).
 
 use super::catalogue::FaultId;
-use super::{Active, Frame, Process, Touch, Touched};
+use super::{Active, Frame, Touch, Touched};
 use sim::Pose2;
 
 pub(super) fn apply(
@@ -43,8 +43,7 @@ pub(super) fn apply(
                     stamp_ns += (e * x * 1e6).round() as i64;
                 }
                 FaultId::TimingFrameDrops => {
-                    dropped |= matches!(a.entry.process, Process::Bursts { .. })
-                        || super::draw(a.seed, k, super::WHOLE_FRAME, 0) < a.parameter() / 100.0;
+                    dropped |= a.takes_frame(k);
                     if dropped {
                         touches.push(Touch {
                             fault: a.entry.fault.id,

@@ -83,6 +83,29 @@ fn to_base(t: &Trajectory, robot_from_sensor: Option<Pose2>) -> Trajectory {
     }
 }
 
+/// The scans the SLAM takes, in stamp order as Cartographer's collator takes them (a sensor or
+/// a log may deliver some after their successors), leaving out a scan whose every return
+/// equals the one before's: a repeated reading (a driver re-sending its last scan), since a
+/// real sensor's noise never repeats a scan to the last bit, moving or still, and matched it
+/// would say the robot had not moved. With the counts of late and of repeated scans.
+fn delivery_order(scans: &[crate::scan::Scan]) -> (Vec<&crate::scan::Scan>, usize, usize) {
+    let mut sorted: Vec<&crate::scan::Scan> = scans.iter().collect();
+    let late = sorted.windows(2).filter(|w| w[1].t_ns < w[0].t_ns).count();
+    sorted.sort_by_key(|s| s.t_ns);
+    let mut kept: Vec<&crate::scan::Scan> = Vec::with_capacity(sorted.len());
+    for s in sorted {
+        if kept
+            .last()
+            .is_some_and(|l| !s.points.is_empty() && s.points == l.points)
+        {
+            continue;
+        }
+        kept.push(s);
+    }
+    let repeated = scans.len() - kept.len();
+    (kept, late, repeated)
+}
+
 /// Runs the SLAM on `input` and measures it; `label` names the input in the report.
 pub fn run(input: &Input, options: SlamOptions, label: &str, source: &str) -> Run {
     let start = Instant::now();
@@ -90,26 +113,9 @@ pub fn run(input: &Input, options: SlamOptions, label: &str, source: &str) -> Ru
     if let Some(robot_from_sensor) = input.robot_from_sensor {
         slam = slam.with_robot_from_sensor(robot_from_sensor);
     }
-    // Scans are taken in stamp order, as Cartographer's collator does: a sensor or a log may
-    // deliver some after their successors.
-    let mut scans: Vec<&crate::scan::Scan> = input.scans.iter().collect();
-    let late = scans.windows(2).filter(|w| w[1].t_ns < w[0].t_ns).count();
-    scans.sort_by_key(|s| s.t_ns);
-    // A scan whose every return equals the one before's is a repeated reading (a driver
-    // re-sending its last scan): a real sensor's noise never repeats a scan to the last bit,
-    // moving or still. Matched, it would say the robot had not moved; it is left out.
-    let mut repeated = 0;
-    let mut last: Option<&crate::scan::Scan> = None;
+    let (scans, late, repeated) = delivery_order(&input.scans);
     for s in scans {
-        if let Some(l) = last
-            && !s.points.is_empty()
-            && s.points == l.points
-        {
-            repeated += 1;
-            continue;
-        }
         slam.add_scan(s);
-        last = Some(s);
     }
     let result = slam.finish();
     let secs = start.elapsed().as_secs_f64();

@@ -359,11 +359,17 @@ fn run_unit(options: &StressOptions, unit: &Unit, inputs: &Inputs) -> Result<(),
     if let Some(dir) = path.parent() {
         std::fs::create_dir_all(dir).map_err(io_error(dir))?;
     }
-    let tmp = path.with_extension(format!("partial-{}", std::process::id()));
     let text =
         serde_json::to_string_pretty(&result).map_err(|e| StressError::Options(e.to_string()))?;
-    std::fs::write(&tmp, text).map_err(io_error(&tmp))?;
-    std::fs::rename(&tmp, &path).map_err(io_error(&path))
+    write_atomic(&path, text.as_bytes())
+}
+
+/// Writes `bytes` to `path` through a per-process temporary file, so a reader (or a shard
+/// beside this one) never sees half a file.
+fn write_atomic(path: &Path, bytes: &[u8]) -> Result<(), StressError> {
+    let tmp = path.with_extension(format!("partial-{}", std::process::id()));
+    std::fs::write(&tmp, bytes).map_err(io_error(&tmp))?;
+    std::fs::rename(&tmp, path).map_err(io_error(path))
 }
 
 /// A unit's result, if its file exists, parses and has `key`.

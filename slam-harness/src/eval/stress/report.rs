@@ -10,7 +10,7 @@
 //!   mRR its mean over the faults;
 //! - breakdown severity: the lowest severity whose success rate is under one half.
 
-use super::{LOST_APE_M, StressError, StressOptions, UnitResult, curves, io_error};
+use super::{LOST_APE_M, StressError, StressOptions, UnitResult, curves, write_atomic};
 use serde::{Deserialize, Serialize};
 use std::path::Path;
 
@@ -317,12 +317,7 @@ impl Report {
 
     /// Writes `report.json`, `report.md`, `curves.png` and `report.html` into `dir`.
     pub fn write(&self, dir: &Path) -> Result<(), StressError> {
-        let write = |name: &str, bytes: &[u8]| {
-            let path = dir.join(name);
-            let tmp = path.with_extension(format!("partial-{}", std::process::id()));
-            std::fs::write(&tmp, bytes).map_err(io_error(&tmp))?;
-            std::fs::rename(&tmp, &path).map_err(io_error(&path))
-        };
+        let write = |name: &str, bytes: &[u8]| write_atomic(&dir.join(name), bytes);
         let json = serde_json::to_string_pretty(self)
             .unwrap_or_else(|e| unreachable!("a report serialises: {e}"));
         write("report.json", json.as_bytes())?;
