@@ -235,33 +235,20 @@ pub(super) fn html(report: &Report) -> String {
         body.push('\n');
     }
     let f = |v: Option<f64>| v.map_or("–".into(), |x| format!("{x:.3}"));
-    let mut table = String::from("<table><tr><th>fault</th><th>unit</th>");
-    for s in &report.severities {
-        table.push_str(&format!("<th>{s}</th>"));
+    let (header, rows) = report.table();
+    let mut table = String::from(
+        "<p>APE mean in metres (95 % interval half-width), success rate, per severity:</p><table><tr>",
+    );
+    for h in &header {
+        table.push_str(&format!("<th>{}</th>", escape(h)));
     }
-    table.push_str("<th>breakdown</th><th>RR</th><th>monotone</th><th>CE</th><th>rCE</th></tr>");
-    for row in &report.faults {
-        table.push_str(&format!(
-            "<tr><td>{}</td><td>{}</td>",
-            escape(&row.fault),
-            escape(&row.unit)
-        ));
-        for (c, p) in row.cells.iter().zip(&row.parameters) {
-            table.push_str(&format!(
-                "<td>{p}: {} m (± {}), {:.0} %</td>",
-                f(c.ape_mean_m),
-                f(c.ape_ci95_m),
-                100.0 * c.success_rate
-            ));
+    table.push_str("</tr>");
+    for row in rows {
+        table.push_str("<tr>");
+        for c in row {
+            table.push_str(&format!("<td>{}</td>", escape(&c)));
         }
-        table.push_str(&format!(
-            "<td>{}</td><td>{}</td><td>{}</td><td>{}</td><td>{}</td></tr>",
-            row.breakdown_severity.map_or("–".into(), |b| b.to_string()),
-            f(row.resilience_rate),
-            if row.monotone { "yes" } else { "no" },
-            f(row.corruption_error),
-            f(row.relative_corruption_error)
-        ));
+        table.push_str("</tr>");
     }
     table.push_str("</table>");
     format!(

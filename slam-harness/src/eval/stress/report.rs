@@ -248,6 +248,40 @@ impl Report {
         self
     }
 
+    /// The per-fault table as text cells, its header first: fault, unit, one cell per
+    /// severity (`parameter: APE mean (± 95 % half-width), success rate`), breakdown, RR,
+    /// monotone, CE, relative CE. Markdown and HTML both render it.
+    pub fn table(&self) -> (Vec<String>, Vec<Vec<String>>) {
+        let m = |v: Option<f64>| v.map_or("–".into(), |x| format!("{x:.3}"));
+        let mut header = vec!["fault".to_string(), "unit".to_string()];
+        header.extend(self.severities.iter().map(|s| s.to_string()));
+        header.extend(["breakdown", "RR", "monotone", "CE", "rCE"].map(String::from));
+        let rows = self
+            .faults
+            .iter()
+            .map(|row| {
+                let mut cells = vec![row.fault.clone(), row.unit.clone()];
+                cells.extend(row.cells.iter().zip(&row.parameters).map(|(c, p)| {
+                    format!(
+                        "{p}: {} (± {}), {:.0} %",
+                        m(c.ape_mean_m),
+                        m(c.ape_ci95_m),
+                        100.0 * c.success_rate
+                    )
+                }));
+                cells.extend([
+                    row.breakdown_severity.map_or("–".into(), |b| b.to_string()),
+                    m(row.resilience_rate),
+                    (if row.monotone { "yes" } else { "no" }).to_string(),
+                    m(row.corruption_error),
+                    m(row.relative_corruption_error),
+                ]);
+                cells
+            })
+            .collect();
+        (header, rows)
+    }
+
     /// The tables, in Markdown.
     pub fn markdown(&self) -> String {
         let m = |v: Option<f64>| v.map_or("–".into(), |x| format!("{x:.3}"));
@@ -284,33 +318,12 @@ impl Report {
         s.push_str(
             "APE mean in metres (95 % interval half-width), success rate, per severity:\n\n",
         );
-        s.push_str("| fault | unit |");
-        for sev in &self.severities {
-            s.push_str(&format!(" {sev} |"));
-        }
-        s.push_str(" breakdown | RR | monotone | CE | rCE |\n|---|---|");
-        for _ in &self.severities {
-            s.push_str("---|");
-        }
-        s.push_str("---|---|---|---|---|\n");
-        for row in &self.faults {
-            s.push_str(&format!("| {} | {} |", row.fault, row.unit));
-            for (c, p) in row.cells.iter().zip(&row.parameters) {
-                s.push_str(&format!(
-                    " {p}: {} (± {}), {:.0} % |",
-                    m(c.ape_mean_m),
-                    m(c.ape_ci95_m),
-                    100.0 * c.success_rate
-                ));
-            }
-            s.push_str(&format!(
-                " {} | {} | {} | {} | {} |\n",
-                row.breakdown_severity.map_or("–".into(), |b| b.to_string()),
-                m(row.resilience_rate),
-                if row.monotone { "yes" } else { "no" },
-                m(row.corruption_error),
-                m(row.relative_corruption_error)
-            ));
+        let (header, rows) = self.table();
+        s.push_str(&format!("| {} |\n|", header.join(" | ")));
+        s.push_str(&"---|".repeat(header.len()));
+        s.push('\n');
+        for row in rows {
+            s.push_str(&format!("| {} |\n", row.join(" | ")));
         }
         s
     }
