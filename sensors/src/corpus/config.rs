@@ -5,6 +5,7 @@
 //! seeds and split, and shard `s` always holds sequences `s·k .. (s+1)·k`, whatever the
 //! thread count or the `--shard K --of N` split of the work.
 
+use crate::faults::{FaultSpec, Layer};
 use crate::grid::Grid;
 use crate::lidar::LidarConfig;
 use crate::radar::RadarConfig;
@@ -87,6 +88,12 @@ pub struct CorpusConfig {
     pub sonar: SonarConfig,
     /// The simulator.
     pub sim: SimConfig,
+    /// Faults injected into the radar's and the sonar's measurements, as a spec
+    /// (`radar.interference=3,sonar.wind=2`, `sensors::faults`); empty for none. Each sequence
+    /// draws them from its own streams, and the corpus records what they touched on
+    /// `/faults/radar` and `/faults/sonar`.
+    #[serde(default, skip_serializing_if = "String::is_empty")]
+    pub faults: String,
 }
 
 /// Longest a sequence may run when it runs to the end of its task, nanoseconds (30 min).
@@ -148,6 +155,7 @@ impl CorpusConfig {
             radar: RadarConfig::default(),
             sonar: SonarConfig::default(),
             sim: SimConfig::default(),
+            faults: String::new(),
         }
     }
 
@@ -238,6 +246,24 @@ impl CorpusConfig {
         self.modalities.contains(&m)
     }
 
+    /// The fault spec (`faults`), parsed.
+    pub fn fault_spec(&self) -> Result<FaultSpec, FieldError> {
+        FaultSpec::parse(&self.faults).map_err(|e| FieldError::new("faults", e.to_string()))
+    }
+
+    /// Whether the corpus records faults on modality `m`'s measurements.
+    pub fn faulted(&self, m: Modality) -> bool {
+        let layer = match m {
+            Modality::Radar => Layer::Radar,
+            Modality::Sonar => Layer::Sonar,
+            Modality::Lidar => return false,
+        };
+        self.has(m)
+            && self
+                .fault_spec()
+                .is_ok_and(|s| s.entries().iter().any(|e| e.fault.layer == layer))
+    }
+
     /// Checks the configuration; the error names the bad field.
     pub fn validate(&self) -> Result<(), FieldError> {
         self.grid.validate()?;
@@ -269,6 +295,31 @@ impl CorpusConfig {
         }
         if self.val_every == 0 {
             return Err(FieldError::new("val_every", "must be at least 1"));
+        }
+        for e in self.fault_spec()?.entries() {
+            let recorded = match e.fault.layer {
+                Layer::Radar => self.has(Modality::Radar),
+                Layer::Sonar => self.has(Modality::Sonar),
+                _ => {
+                    return Err(FieldError::new(
+                        "faults",
+                        format!(
+                            "{}: a corpus injects radar.* and sonar.* faults; LiDAR, odometry, timing and mounting faults apply to what the SLAM reads (`bindsim slam --faults`, `bindsim stress`)",
+                            e.fault.name
+                        ),
+                    ));
+                }
+            };
+            if !recorded {
+                return Err(FieldError::new(
+                    "faults",
+                    format!(
+                        "{}: the corpus does not record the {}",
+                        e.fault.name,
+                        e.fault.layer.name()
+                    ),
+                ));
+            }
         }
         if self.sim.step_ns <= 0 {
             return Err(FieldError::new("sim.step_ns", "must be positive"));

@@ -88,6 +88,7 @@ pub fn topics(config: &CorpusConfig) -> Vec<TopicRecord> {
             Recorded::With(m) => config.has(m),
             Recorded::Paired => paired,
             Recorded::Predicted => false,
+            Recorded::Faulted(m) => config.faulted(m),
         })
         .map(TopicRecord::of)
         .collect()

@@ -9,14 +9,17 @@
 
 use super::CorpusError;
 use super::config::{CorpusConfig, MAX_SEQUENCE_NS, Modality, Recording, SequencePlan};
+use crate::faults::radar::RadarFaults;
+use crate::faults::sonar::SonarFaults;
 use crate::lidar::Lidar;
 use crate::radar::Radar;
 use crate::record::manifest::SequenceRecord;
-use crate::record::messages::{self, Pairing};
+use crate::record::messages::{self, FaultMask, Pairing};
 use crate::record::writer::ShardWriter;
 use crate::record::{
-    TOPIC_GROUND_TRUTH, TOPIC_LIDAR_HEATMAP, TOPIC_LIDAR_SCAN, TOPIC_ODOMETRY, TOPIC_PAIRING,
-    TOPIC_RADAR_HEATMAP, TOPIC_SONAR_HEATMAP, TOPIC_TF, log_time_ns,
+    TOPIC_FAULTS_RADAR, TOPIC_FAULTS_SONAR, TOPIC_GROUND_TRUTH, TOPIC_LIDAR_HEATMAP,
+    TOPIC_LIDAR_SCAN, TOPIC_ODOMETRY, TOPIC_PAIRING, TOPIC_RADAR_HEATMAP, TOPIC_SONAR_HEATMAP,
+    TOPIC_TF, log_time_ns,
 };
 use crate::sonar::Sonar;
 use crate::sonar::echoes::Disc;
@@ -86,6 +89,9 @@ struct Recorder<'a> {
     sim: Simulator,
     surfaces: Surfaces,
     rngs: [ChaCha8Rng; 3],
+    /// The radar's and the sonar's injected faults (empty without `faults`).
+    radar_faults: RadarFaults,
+    sonar_faults: SonarFaults,
     index: u64,
     last_pose_t: Option<i64>,
     frames: BTreeMap<String, u64>,
@@ -111,6 +117,9 @@ impl<'a> Recorder<'a> {
                 plan.sensor_seed ^ super::config::mix(plan.index, slot(m) as u64, b"rng"),
             )
         };
+        // The faults' streams: per sequence, apart from every sensor's noise.
+        let spec = config.fault_spec()?;
+        let fault_seed = plan.sensor_seed ^ super::config::mix(plan.index, 3, b"faults");
         Ok(Recorder {
             config,
             sensors,
@@ -121,6 +130,8 @@ impl<'a> Recorder<'a> {
                 rng_of(Modality::Radar),
                 rng_of(Modality::Sonar),
             ],
+            radar_faults: RadarFaults::new(&spec, fault_seed),
+            sonar_faults: SonarFaults::new(&spec, fault_seed),
             index: plan.index,
             last_pose_t: None,
             frames: BTreeMap::new(),
@@ -169,19 +180,33 @@ impl<'a> Recorder<'a> {
                 let Some(radar) = &self.sensors.radar else {
                     return Ok(0);
                 };
-                let frame = radar.measure(
-                    &scene,
-                    &self.surfaces,
-                    world_from_sensor,
-                    sensor_velocity(&self.sim, world_from_robot, robot_from_sensor),
-                    rng,
-                );
+                let velocity = sensor_velocity(&self.sim, world_from_robot, robot_from_sensor);
+                let faults = &mut self.radar_faults;
+                let (frame, touches) = if faults.is_empty() {
+                    let frame =
+                        radar.measure(&scene, &self.surfaces, world_from_sensor, velocity, rng);
+                    (frame, None)
+                } else {
+                    faults.begin(t_ns as f64 * 1e-9);
+                    let (frame, touches) = radar.measure_faulted(
+                        &scene,
+                        &self.surfaces,
+                        world_from_sensor,
+                        velocity,
+                        rng,
+                        faults,
+                    );
+                    (frame, Some((faults.frame(), touches)))
+                };
                 let heatmap = Radar::heatmap(&frame.map, grid);
                 writer.write(
                     TOPIC_RADAR_HEATMAP,
                     t,
                     &messages::heatmap_image("radar", &heatmap, t),
                 )?;
+                if let Some((k, touches)) = touches {
+                    writer.write(TOPIC_FAULTS_RADAR, t, &FaultMask::of(k as u64, &touches))?;
+                }
                 frame.rays_cast
             }
             Modality::Sonar => {
@@ -189,13 +214,32 @@ impl<'a> Recorder<'a> {
                     return Ok(0);
                 };
                 let discs = actor_discs(&self.sim);
-                let frame = sonar.measure(&scene, &self.surfaces, &discs, world_from_sensor, rng);
+                let faults = &mut self.sonar_faults;
+                let (frame, touches) = if faults.is_empty() {
+                    let frame =
+                        sonar.measure(&scene, &self.surfaces, &discs, world_from_sensor, rng);
+                    (frame, None)
+                } else {
+                    faults.begin(t_ns as f64 * 1e-9);
+                    let (frame, touches) = sonar.measure_faulted(
+                        &scene,
+                        &self.surfaces,
+                        &discs,
+                        world_from_sensor,
+                        rng,
+                        faults,
+                    );
+                    (frame, Some((faults.frame(), touches)))
+                };
                 let heatmap = sonar.heatmap(&frame.energy);
                 writer.write(
                     TOPIC_SONAR_HEATMAP,
                     t,
                     &messages::heatmap_image("sonar", &heatmap, t),
                 )?;
+                if let Some((k, touches)) = touches {
+                    writer.write(TOPIC_FAULTS_SONAR, t, &FaultMask::of(k as u64, &touches))?;
+                }
                 frame.rays_cast
             }
         };

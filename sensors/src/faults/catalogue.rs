@@ -21,16 +21,22 @@ pub enum Layer {
     Timing,
     /// The sensor's mount on the robot.
     Mounting,
+    /// The radar's IF samples (and its propagation paths, for the radome and multipath).
+    Radar,
+    /// The sonar's echoes, microphones and noise.
+    Sonar,
 }
 
 impl Layer {
-    /// The id prefix (`lidar`, `odometry`, `timing`, `mounting`).
+    /// The id prefix (`lidar`, `odometry`, `timing`, `mounting`, `radar`, `sonar`).
     pub fn name(self) -> &'static str {
         match self {
             Layer::Lidar => "lidar",
             Layer::Odometry => "odometry",
             Layer::Timing => "timing",
             Layer::Mounting => "mounting",
+            Layer::Radar => "radar",
+            Layer::Sonar => "sonar",
         }
     }
 }
@@ -56,6 +62,19 @@ pub enum FaultId {
     TimingOutOfOrder,
     MountingYaw,
     MountingOffset,
+    RadarInterference,
+    RadarGhosts,
+    RadarNoiseFigure,
+    RadarDeadChannel,
+    RadarPhaseError,
+    RadarAdcClipping,
+    RadarRadomeFilm,
+    RadarMultipath,
+    SonarDeadMics,
+    SonarForeignEmitter,
+    SonarNoise,
+    SonarWind,
+    SonarSpeedOfSound,
 }
 
 /// What the catalogue says of one fault.
@@ -91,7 +110,7 @@ const BURSTS: Process = Process::Bursts {
 };
 
 /// The catalogue, in the order `bindsim faults list` prints it.
-pub const CATALOGUE: [Fault; 18] = [
+pub const CATALOGUE: [Fault; 31] = [
     Fault {
         id: FaultId::LidarDropout,
         name: "lidar.dropout",
@@ -271,6 +290,136 @@ pub const CATALOGUE: [Fault; 18] = [
         severities: [1.0, 2.0, 5.0, 10.0, 20.0],
         process: Process::Always,
         source: "spatial misalignment (Dong et al. CVPR 2023); extrinsic calibration error (Furgale et al. 2013)",
+    },
+    Fault {
+        id: FaultId::RadarInterference,
+        name: "radar.interference",
+        layer: Layer::Radar,
+        parameter: "noise-floor rise after the range FFT from another radar's crossing chirp: a glitch over 1 % of each chirp's IF samples, at a seeded bearing and an unrelated time per chirp",
+        unit: "dB",
+        severities: [4.0, 10.0, 14.0, 20.0, 24.0],
+        process: Process::Always,
+        source: "TI SWRA662 (Yang & Mani, 'Interference mitigation for AWR/IWR devices', 2020) §2.3.1-2.3.2: a crossing chirp is a glitch in the ADC data; Table 2-1's rises for 1 % of the samples at 10, 5 and 1 m, 10 % at 10 and 5 m",
+    },
+    Fault {
+        id: FaultId::RadarGhosts,
+        name: "radar.ghosts",
+        layer: Layer::Radar,
+        parameter: "level above the noise floor of a parallel interferer's ghost (same slope, start offset), at a seeded range and bearing",
+        unit: "dB",
+        severities: [6.0, 10.0, 15.0, 20.0, 30.0],
+        process: Process::Always,
+        source: "TI SWRA662 §2.3.3: a parallel interferer beats at a constant frequency, a ghost object; one-way, so its phase between TX1's and TX3's chirps is unrelated",
+    },
+    Fault {
+        id: FaultId::RadarNoiseFigure,
+        name: "radar.noise_figure",
+        layer: Layer::Radar,
+        parameter: "rise of the receiver's noise figure (a degraded LNA, a hot board)",
+        unit: "dB",
+        severities: [1.0, 3.0, 6.0, 10.0, 15.0],
+        process: Process::Always,
+        source: "thermal noise power kTB·F (Friis); the IWR1443 datasheet's noise figure is about 15 dB at 76-77 GHz",
+    },
+    Fault {
+        id: FaultId::RadarDeadChannel,
+        name: "radar.dead_channel",
+        layer: Layer::Radar,
+        parameter: "virtual channels of the 8 that output nothing, seeded once per run",
+        unit: "channels",
+        severities: [1.0, 2.0, 3.0, 4.0, 6.0],
+        process: Process::Always,
+        source: "a broken RX path (or TX: 4 channels); the angle response becomes the array factor of the elements left (Balanis, 'Antenna theory', ch. 6)",
+    },
+    Fault {
+        id: FaultId::RadarPhaseError,
+        name: "radar.phase_error",
+        layer: Layer::Radar,
+        parameter: "1σ phase error of each virtual channel, drawn once per run (calibration lost)",
+        unit: "°",
+        severities: [5.0, 10.0, 20.0, 40.0, 60.0],
+        process: Process::Always,
+        source: "the mmWave SDK multiplies each channel by a measured calibration vector (compRangeBiasAndRxChanPhase); a boresight peak keeps |Σ exp(jφ)|²/64 of its power",
+    },
+    Fault {
+        id: FaultId::RadarAdcClipping,
+        name: "radar.adc_clipping",
+        layer: Layer::Radar,
+        parameter: "IF gain above the nominal setting, whose ADC full scale sits 12 dB above the frame's IF RMS: I and Q clip",
+        unit: "dB",
+        severities: [3.0, 6.0, 9.0, 12.0, 15.0],
+        process: Process::Always,
+        source: "ADC saturation (TI SWRA553, 'Programming chirp parameters in TI radar devices', IF gain); on Gaussian IF a share erfc(10^(headroom/20)) of I and Q values clips",
+    },
+    Fault {
+        id: FaultId::RadarRadomeFilm,
+        name: "radar.radome_film",
+        layer: Layer::Radar,
+        parameter: "thickness of a water film on the radome",
+        unit: "mm",
+        severities: [0.02, 0.05, 0.1, 0.2, 0.3],
+        process: Process::Always,
+        source: "two-way transmission through a lossy slab at normal incidence (Fabry-Perot; 4.0, 8.8, 14.5, 21.6, 26.5 dB), water at 77 GHz and 20 °C ε = 8.8 - 15.9j (Liebe, Hufford & Manabe, Int. J. Infrared Millim. Waves 12(7), 1991)",
+    },
+    Fault {
+        id: FaultId::RadarMultipath,
+        name: "radar.multipath",
+        layer: Layer::Radar,
+        parameter: "extra amplitude gain on every bounce of a multipath path (wet or metal surroundings)",
+        unit: "dB",
+        severities: [2.0, 4.0, 6.0, 9.0, 12.0],
+        process: Process::Always,
+        source: "the image method's bounce paths (radar/multipath.rs), each reflection |Γ| raised above the material table's drywall and wood",
+    },
+    Fault {
+        id: FaultId::SonarDeadMics,
+        name: "sonar.dead_mics",
+        layer: Layer::Sonar,
+        parameter: "microphones of the 32 that output nothing, seeded once per run",
+        unit: "mics",
+        severities: [1.0, 2.0, 4.0, 8.0, 16.0],
+        process: Process::Always,
+        source: "a failed MEMS microphone; delay-and-sum over the rest: the beam's peak falls by 20 log10(live/32), its sidelobes rise, the noise by 10 log10(live/32)",
+    },
+    Fault {
+        id: FaultId::SonarForeignEmitter,
+        name: "sonar.foreign_emitter",
+        layer: Layer::Sonar,
+        parameter: "level above the noise of another emitter's call, at a seeded bearing and an unrelated delay each frame",
+        unit: "dB",
+        severities: [6.0, 12.0, 20.0, 30.0, 40.0],
+        process: Process::Always,
+        source: "crosstalk between ultrasonic sensors firing unsynchronised (Borenstein & Koren, 'Error eliminating rapid ultrasonic firing', IEEE T-RA 11(1), 1995); a call like ours matched-filters into a point",
+    },
+    Fault {
+        id: FaultId::SonarNoise,
+        name: "sonar.noise",
+        layer: Layer::Sonar,
+        parameter: "broadband ultrasonic noise above the ambient (air jets, ventilation, machinery)",
+        unit: "dB",
+        severities: [3.0, 6.0, 10.0, 15.0, 20.0],
+        process: Process::Always,
+        source: "the noise floor's amplitude scaled by 10^(dB/20) in every cell",
+    },
+    Fault {
+        id: FaultId::SonarWind,
+        name: "sonar.wind",
+        layer: Layer::Sonar,
+        parameter: "1σ log-amplitude fluctuation of each echo from frame to frame (turbulent scintillation)",
+        unit: "dB",
+        severities: [1.0, 2.0, 3.0, 5.0, 8.0],
+        process: Process::Always,
+        source: "log-normal amplitude fluctuations of sound through turbulence (Ostashev & Wilson, 'Acoustics in moving inhomogeneous media', 2nd ed., CRC 2015)",
+    },
+    Fault {
+        id: FaultId::SonarSpeedOfSound,
+        name: "sonar.speed_of_sound",
+        layer: Layer::Sonar,
+        parameter: "air warmer than the configured temperature, which sets the assumed speed of sound",
+        unit: "°C",
+        severities: [2.0, 5.0, 10.0, 15.0, 25.0],
+        process: Process::Always,
+        source: "c ∝ √T for an ideal gas (343.2 m/s at 20 °C): echoes read at ranges × c_assumed/c_true and at sin θ × c_assumed/c_true",
     },
 ];
 

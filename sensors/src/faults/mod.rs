@@ -15,17 +15,25 @@
 //! LiDAR's beams (motion skew, smoke, crosstalk, dropout, blocked sector, range noise), the
 //! driver (stale scans), the odometry, then the stamps and delivery (clock offset, drift,
 //! jitter, drops, reordering).
+//!
+//! The radar's and the sonar's faults act inside their measurement rather than on finished
+//! frames ([`radar`]: on the propagation paths and the IF samples, before the FFTs; [`sonar`]:
+//! on the echoes, the microphones and the noise), one frame at a time ([`FrameFaults`]).
 
 pub mod catalogue;
 mod lidar;
 mod odometry;
 pub mod process;
+pub mod radar;
+pub mod sonar;
 mod spec;
+mod stream;
 mod timing;
 
 pub use catalogue::{CATALOGUE, Fault, FaultId, Layer};
 pub use process::Process;
 pub use spec::{FaultSpec, SpecEntry, SpecError};
+pub use stream::FrameFaults;
 
 use glam::DVec2;
 use rand::SeedableRng;
@@ -64,12 +72,16 @@ pub struct Touch {
 }
 
 /// What was touched.
-#[derive(Debug, Clone, PartialEq)]
+#[derive(Debug, Clone, PartialEq, serde::Serialize)]
+#[serde(tag = "what", rename_all = "snake_case")]
 pub enum Touched {
     /// Returns moved (`changed`), lost (`removed`) or new (`added` of them).
     Returns {
+        #[serde(skip_serializing_if = "Vec::is_empty")]
         changed: Vec<u32>,
+        #[serde(skip_serializing_if = "Vec::is_empty")]
         removed: Vec<u32>,
+        #[serde(skip_serializing_if = "is_zero")]
         added: u32,
     },
     /// The whole scan (stale: a copy of the previous one).
@@ -82,6 +94,25 @@ pub enum Touched {
     Dropped,
     /// Delivered after its successor.
     Reordered,
+    /// Elements of the array: the radar's virtual channels (TX1 × RX1–4 as 0–3, TX3 × RX1–4
+    /// as 4–7), the sonar's microphones (0–31, `sonar::array`).
+    Elements { elements: Vec<u8> },
+    /// A region of the range-azimuth image, sensor frame: ranges and bearings (radians,
+    /// counter-clockwise from boresight), each as [low, high].
+    Region {
+        range_m: [f64; 2],
+        bearing_rad: [f64; 2],
+    },
+    /// The whole frame: its noise floor raised (positive) or its signal lowered (negative), dB.
+    Level { db: f64 },
+    /// I or Q values of IF samples the ADC clipped.
+    Clipped { values: u32 },
+    /// Propagation paths (radar) or echoes (sonar) changed.
+    Paths { changed: u32 },
+}
+
+fn is_zero(x: &u32) -> bool {
+    *x == 0
 }
 
 /// A frame's returns with an id each: the recorded index for a recorded return, `recorded`
@@ -159,7 +190,8 @@ pub(crate) fn signed_level(id: FaultId, level: f64) -> f64 {
         | FaultId::MountingOffset
         | FaultId::TimingClockOffset
         | FaultId::TimingClockDrift
-        | FaultId::OdometryHeadingDrift => level,
+        | FaultId::OdometryHeadingDrift
+        | FaultId::SonarSpeedOfSound => level,
         _ => level.abs(),
     }
 }

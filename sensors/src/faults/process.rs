@@ -27,57 +27,26 @@ impl Process {
     /// The level at each of `times_s` (seconds from the start, ascending), drawing from `rng`
     /// (the fault's own stream) only for the random processes.
     pub fn levels(&self, times_s: &[f64], rng: &mut ChaCha8Rng) -> Vec<f64> {
-        match *self {
-            Process::Always => vec![1.0; times_s.len()],
-            Process::Schedule {
-                onset_s,
-                duration_s,
-            } => times_s
-                .iter()
-                .map(|&t| f64::from(u8::from(t >= onset_s && t < onset_s + duration_s)))
-                .collect(),
-            Process::Bursts { mean_burst_s, duty } => {
-                if duty <= 0.0 {
-                    return vec![0.0; times_s.len()];
-                }
-                if duty >= 1.0 {
-                    return vec![1.0; times_s.len()];
-                }
-                let mean_good_s = mean_burst_s * (1.0 - duty) / duty;
-                // Start in the stationary distribution.
-                let mut bad = rng.random::<f64>() < duty;
-                let mut last = times_s.first().copied().unwrap_or(0.0);
-                times_s
-                    .iter()
-                    .map(|&t| {
-                        let dt = (t - last).max(0.0);
-                        last = t;
-                        let leave_rate = if bad {
-                            1.0 / mean_burst_s
-                        } else {
-                            1.0 / mean_good_s
-                        };
-                        if rng.random::<f64>() < 1.0 - (-dt * leave_rate).exp() {
-                            bad = !bad;
-                        }
-                        f64::from(u8::from(bad))
-                    })
-                    .collect()
+        let mut stepper = self.stepper(times_s.first().copied().unwrap_or(0.0), rng);
+        times_s.iter().map(|&t| stepper.next(t, rng)).collect()
+    }
+
+    /// The process as a frame-by-frame state, for a sequence whose length is not known in
+    /// advance; `start_s` is the first frame's time. [`Stepper::next`] on ascending times
+    /// gives exactly what [`Process::levels`] gives.
+    pub fn stepper(&self, start_s: f64, rng: &mut ChaCha8Rng) -> Stepper {
+        let state = match *self {
+            // Start in the stationary distribution.
+            Process::Bursts { duty, .. } if duty > 0.0 && duty < 1.0 => {
+                f64::from(u8::from(rng.random::<f64>() < duty))
             }
-            Process::Drift { tau_s } => {
-                let mut x: f64 = rng.sample(StandardNormal);
-                let mut last = times_s.first().copied().unwrap_or(0.0);
-                times_s
-                    .iter()
-                    .map(|&t| {
-                        let a = (-(t - last).max(0.0) / tau_s).exp();
-                        last = t;
-                        let w: f64 = rng.sample(StandardNormal);
-                        x = a * x + (1.0 - a * a).sqrt() * w;
-                        x
-                    })
-                    .collect()
-            }
+            Process::Drift { .. } => rng.sample(StandardNormal),
+            _ => 0.0,
+        };
+        Stepper {
+            process: *self,
+            state,
+            last_s: start_s,
         }
     }
 
@@ -114,6 +83,51 @@ impl std::fmt::Display for Process {
             } => write!(f, "{onset_s}+{duration_s}"),
             Process::Bursts { mean_burst_s, .. } => write!(f, "bursts:{mean_burst_s}"),
             Process::Drift { tau_s } => write!(f, "drift:{tau_s}"),
+        }
+    }
+}
+
+/// A process's level frame by frame ([`Process::stepper`]).
+#[derive(Debug, Clone)]
+pub struct Stepper {
+    process: Process,
+    /// Bursts: 1 in the bad state; drift: the level.
+    state: f64,
+    last_s: f64,
+}
+
+impl Stepper {
+    /// The level at `t_s` (not before the previous call's).
+    pub fn next(&mut self, t_s: f64, rng: &mut ChaCha8Rng) -> f64 {
+        let dt = (t_s - self.last_s).max(0.0);
+        self.last_s = t_s;
+        match self.process {
+            Process::Always => 1.0,
+            Process::Schedule {
+                onset_s,
+                duration_s,
+            } => f64::from(u8::from(t_s >= onset_s && t_s < onset_s + duration_s)),
+            Process::Bursts { duty, .. } if duty <= 0.0 => 0.0,
+            Process::Bursts { duty, .. } if duty >= 1.0 => 1.0,
+            Process::Bursts { mean_burst_s, duty } => {
+                let mean_good_s = mean_burst_s * (1.0 - duty) / duty;
+                let bad = self.state == 1.0;
+                let leave_rate = if bad {
+                    1.0 / mean_burst_s
+                } else {
+                    1.0 / mean_good_s
+                };
+                if rng.random::<f64>() < 1.0 - (-dt * leave_rate).exp() {
+                    self.state = f64::from(u8::from(!bad));
+                }
+                self.state
+            }
+            Process::Drift { tau_s } => {
+                let a = (-dt / tau_s).exp();
+                let w: f64 = rng.sample(StandardNormal);
+                self.state = a * self.state + (1.0 - a * a).sqrt() * w;
+                self.state
+            }
         }
     }
 }

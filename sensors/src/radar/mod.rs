@@ -31,6 +31,8 @@ pub mod multipath;
 pub mod scatter;
 pub mod signal;
 
+use crate::faults::Touch;
+use crate::faults::radar::RadarFaults;
 use crate::grid::{Grid, Heatmap};
 use glam::DVec2;
 use rand_chacha::ChaCha8Rng;
@@ -251,7 +253,8 @@ impl Radar {
         &self.config
     }
 
-    /// Every propagation path of a frame from the sensor pose: scatterers, multipath, leakage.
+    /// Every propagation path of a frame from the sensor pose: scatterers, multipath, and last
+    /// the leakage.
     pub fn paths(
         &self,
         scene: &dyn RayCaster,
@@ -325,6 +328,7 @@ impl Radar {
             amplitude: cell_noise * 10f64.powf(self.config.leakage_db / 20.0) / gain,
             phase_rad: 0.0,
             length_rate_mps: 0.0,
+            bounces: 0,
         }
     }
 
@@ -333,7 +337,19 @@ impl Radar {
     /// With noise on, paths whose own peak would sit more than [`NEGLIGIBLE_DB`] below the
     /// noise floor are left out: each adds under 1 % of the noise power even in its own cell.
     pub fn frame(&self, paths: &[Path], rng: &mut ChaCha8Rng) -> RangeAngleMap {
-        let x = if self.config.noise {
+        self.frame_faulted(paths, rng, None, &mut Vec::new())
+    }
+
+    /// [`Radar::frame`] with `faults`' IF faults on the samples before the FFTs; what they
+    /// touched goes to `touches`.
+    pub(crate) fn frame_faulted(
+        &self,
+        paths: &[Path],
+        rng: &mut ChaCha8Rng,
+        faults: Option<&RadarFaults>,
+        touches: &mut Vec<Touch>,
+    ) -> RangeAngleMap {
+        let mut x = if self.config.noise {
             let gain = (self.config.adc_samples * CHANNELS) as f64;
             let floor = (signal::noise_power(&self.config) as f64).sqrt() / gain;
             let threshold = floor * 10f64.powf(-NEGLIGIBLE_DB / 20.0);
@@ -346,6 +362,9 @@ impl Radar {
         } else {
             signal::if_samples(&self.config, paths, None)
         };
+        if let Some(faults) = faults {
+            faults.on_if(&self.config, &mut x, touches);
+        }
         signal::range_angle_map(&self.config, &self.chain, &x)
     }
 
@@ -371,6 +390,40 @@ impl Radar {
             rays_cast: rays,
             paths: paths.len(),
         }
+    }
+
+    /// [`Radar::measure`] with `faults` (whose frame the caller has begun): the path faults on
+    /// the scene's paths, the IF faults on the samples. The thermal noise is the clean
+    /// frame's, drawn from `rng` alike; the faults draw from their own streams.
+    pub fn measure_faulted(
+        &self,
+        scene: &dyn RayCaster,
+        surfaces: &Surfaces,
+        world_from_sensor: Pose2,
+        sensor_velocity: DVec2,
+        rng: &mut ChaCha8Rng,
+        faults: &RadarFaults,
+    ) -> (RadarFrame, Vec<Touch>) {
+        let mut rays = 0;
+        let mut paths = self.paths(
+            scene,
+            surfaces,
+            world_from_sensor,
+            sensor_velocity,
+            &mut rays,
+        );
+        let mut touches = Vec::new();
+        // The last path is the TX→RX leakage, inside the radome ([`Radar::paths`]).
+        if let Some((_leakage, scene_paths)) = paths.split_last_mut() {
+            faults.on_paths(scene_paths, &mut touches);
+        }
+        let map = self.frame_faulted(&paths, rng, Some(faults), &mut touches);
+        let frame = RadarFrame {
+            map,
+            rays_cast: rays,
+            paths: paths.len(),
+        };
+        (frame, touches)
     }
 
     /// The heatmap of a map on `grid`: power in dB above the noise floor, 3 dB → 0 and 53 dB →

@@ -123,8 +123,10 @@ pub fn paths(
             (b.sin(), gain(b), -sensor_velocity.dot(l.dir))
         })
         .collect();
-    for (d, di) in legs.iter().zip(&info) {
-        for (a, ai) in legs.iter().zip(&info) {
+    // legs[0] is the direct leg (`legs`), every other one bounces once.
+    let bounces = |k: usize| u8::from(k > 0);
+    for (kd, (d, di)) in legs.iter().zip(&info).enumerate() {
+        for (ka, (a, ai)) in legs.iter().zip(&info).enumerate() {
             let amplitude = p.reflectivity(0.5 * (d.cos_incidence + a.cos_incidence))
                 * d.gain
                 * a.gain
@@ -141,6 +143,7 @@ pub fn paths(
                 amplitude,
                 phase_rad: p.phase_rad,
                 length_rate_mps: di.2 + ai.2,
+                bounces: bounces(kd) + bounces(ka),
             });
         }
     }

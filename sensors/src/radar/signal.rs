@@ -34,6 +34,8 @@ pub struct Path {
     pub phase_rad: f64,
     /// Rate of change of the path length, m/s.
     pub length_rate_mps: f64,
+    /// Specular bounces besides the scatterer (0 for a direct return, 1 or 2 for multipath).
+    pub bounces: u8,
 }
 
 /// The range-angle power map of one frame.

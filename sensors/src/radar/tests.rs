@@ -24,6 +24,7 @@ fn target(range_m: f64, bearing_rad: f64, phase_rad: f64) -> Path {
         amplitude: 1.0,
         phase_rad,
         length_rate_mps: 0.0,
+        bounces: 0,
     }
 }
 

@@ -48,6 +48,65 @@ impl foxglove::Encode for Pairing {
     }
 }
 
+/// What the injected faults touched in one frame (`/faults/radar`, `/faults/sonar`): schema
+/// `bindsim.FaultMask`, JSON, at the frame's log time. An empty `touched` is a clean frame.
+#[derive(Debug, Clone, PartialEq, serde::Serialize)]
+pub struct FaultMask {
+    /// The frame's index among its sensor's frames in the sequence.
+    pub frame: u64,
+    /// One entry per fault that acted on the frame.
+    pub touched: Vec<FaultTouch>,
+}
+
+/// One fault's touch of a frame.
+#[derive(Debug, Clone, PartialEq, serde::Serialize)]
+pub struct FaultTouch {
+    /// The fault's name (`radar.interference`).
+    pub fault: String,
+    /// What it touched, tagged by `what` (`sensors::faults::Touched`).
+    #[serde(flatten)]
+    pub what: crate::faults::Touched,
+}
+
+impl FaultMask {
+    /// The mask of frame `frame` from its touches.
+    pub fn of(frame: u64, touches: &[crate::faults::Touch]) -> Self {
+        FaultMask {
+            frame,
+            touched: touches
+                .iter()
+                .map(|t| FaultTouch {
+                    fault: crate::faults::catalogue::fault(t.fault).name.to_string(),
+                    what: t.what.clone(),
+                })
+                .collect(),
+        }
+    }
+}
+
+const FAULT_MASK_SCHEMA: &str = r#"{"title":"bindsim.FaultMask","type":"object","properties":{"frame":{"type":"integer"},"touched":{"type":"array","items":{"type":"object","properties":{"fault":{"type":"string"},"what":{"type":"string","enum":["returns","scan","odometry","stamp","dropped","reordered","elements","region","level","clipped","paths"]}},"required":["fault","what"]}}},"required":["frame","touched"]}"#;
+
+impl foxglove::Encode for FaultMask {
+    type Error = serde_json::Error;
+
+    fn get_schema() -> Option<foxglove::Schema> {
+        Some(foxglove::Schema::new(
+            "bindsim.FaultMask",
+            "jsonschema",
+            FAULT_MASK_SCHEMA.as_bytes(),
+        ))
+    }
+
+    fn get_message_encoding() -> String {
+        "json".to_string()
+    }
+
+    fn encode(&self, buf: &mut impl BufMut) -> Result<(), Self::Error> {
+        buf.put_slice(&serde_json::to_vec(self)?);
+        Ok(())
+    }
+}
+
 /// A Foxglove timestamp from nanoseconds since the Unix epoch.
 pub fn timestamp(log_time_ns: u64) -> Timestamp {
     Timestamp::new(

@@ -57,6 +57,10 @@ pub const TOPIC_GROUND_TRUTH: &str = "/ground_truth/pose";
 pub const TOPIC_ODOMETRY: &str = "/odometry/pose";
 /// Topic of frame transforms.
 pub const TOPIC_TF: &str = "/tf";
+/// What the injected faults touched in each radar frame (`messages::FaultMask`).
+pub const TOPIC_FAULTS_RADAR: &str = "/faults/radar";
+/// What the injected faults touched in each sonar frame.
+pub const TOPIC_FAULTS_SONAR: &str = "/faults/sonar";
 
 /// When a corpus holds a topic.
 #[derive(Debug, Clone, Copy, PartialEq, Eq)]
@@ -69,6 +73,8 @@ pub enum Recorded {
     Paired,
     /// Only corpora written by `bindsim predict`.
     Predicted,
+    /// Corpora with faults injected into this modality's measurements.
+    Faulted(Modality),
 }
 
 /// A topic: its schema, its manifest description, when a corpus holds it, and for a frame
@@ -152,6 +158,20 @@ pub const TOPICS: &[TopicInfo] = &[
         description: "world->base_link at every capture, base_link->sensors per sequence",
         recorded: Recorded::Always,
         frames: None,
+    },
+    TopicInfo {
+        topic: TOPIC_FAULTS_RADAR,
+        schema: "bindsim.FaultMask",
+        description: "per radar frame, at its log time: which injected fault touched what (channels, a range-azimuth region, the floor in dB); an empty list for a clean frame (JSON)",
+        recorded: Recorded::Faulted(Modality::Radar),
+        frames: Some("radar"),
+    },
+    TopicInfo {
+        topic: TOPIC_FAULTS_SONAR,
+        schema: "bindsim.FaultMask",
+        description: "per sonar frame, at its log time: which injected fault touched what (microphones, a range-azimuth region, echoes, the floor in dB); an empty list for a clean frame (JSON)",
+        recorded: Recorded::Faulted(Modality::Sonar),
+        frames: Some("sonar"),
     },
 ];
 

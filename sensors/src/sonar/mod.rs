@@ -24,6 +24,8 @@ pub mod chain;
 pub mod echoes;
 pub mod psf;
 
+use crate::faults::Touch;
+use crate::faults::sonar::SonarFaults;
 use crate::grid::{Grid, Heatmap};
 use absorption::Air;
 use echoes::{Disc, Echo};
@@ -168,6 +170,11 @@ impl Sonar {
         &self.config
     }
 
+    /// The grid it renders onto.
+    pub fn grid(&self) -> &Grid {
+        &self.grid
+    }
+
     /// The acoustics (call spectrum, absorption).
     pub fn acoustics(&self) -> &Acoustics {
         &self.acoustics
@@ -204,9 +211,21 @@ impl Sonar {
 
     /// The energyscape of `echoes`, with noise from `rng` when enabled.
     pub fn energyscape(&self, echoes: &[Echo], rng: &mut ChaCha8Rng) -> Vec<f64> {
-        let mut e = psf::synthesize(&self.acoustics, &self.table, &self.grid, echoes);
+        self.energyscape_with(echoes, rng, &self.table, 1.0)
+    }
+
+    /// [`Sonar::energyscape`] through `table` (the array's beam), the noise's amplitude
+    /// times `noise_gain`; the same draws from `rng` whatever the two are.
+    fn energyscape_with(
+        &self,
+        echoes: &[Echo],
+        rng: &mut ChaCha8Rng,
+        table: &PsfTable,
+        noise_gain: f64,
+    ) -> Vec<f64> {
+        let mut e = psf::synthesize(&self.acoustics, table, &self.grid, echoes);
         if self.config.noise {
-            let s = self.noise_amplitude / std::f64::consts::SQRT_2;
+            let s = self.noise_amplitude / std::f64::consts::SQRT_2 * noise_gain;
             for v in &mut e {
                 let re: f64 = rand::RngExt::sample(rng, StandardNormal);
                 let im: f64 = rand::RngExt::sample(rng, StandardNormal);
@@ -232,6 +251,36 @@ impl Sonar {
             echoes: echoes.len(),
             rays_cast: rays,
         }
+    }
+
+    /// [`Sonar::measure`] with `faults` (whose frame the caller has begun) on the echoes, the
+    /// microphones and the noise; the noise draws from `rng` are the clean frame's.
+    pub fn measure_faulted(
+        &self,
+        scene: &dyn RayCaster,
+        surfaces: &Surfaces,
+        discs: &[Disc],
+        world_from_sensor: Pose2,
+        rng: &mut ChaCha8Rng,
+        faults: &SonarFaults,
+    ) -> (SonarFrame, Vec<Touch>) {
+        let mut rays = 0;
+        let mut echoes = self.echoes(scene, surfaces, discs, world_from_sensor, &mut rays);
+        let mut touches = Vec::new();
+        faults.on_echoes(self, &mut echoes, &mut touches);
+        let dead = faults.dead_mics(&mut touches);
+        let table = if dead == 0 {
+            self.table.clone()
+        } else {
+            psf::shared_table_dead(&self.acoustics, &self.grid, dead)
+        };
+        let noise_gain = faults.noise_gain(dead, &mut touches);
+        let frame = SonarFrame {
+            energy: self.energyscape_with(&echoes, rng, &table, noise_gain),
+            echoes: echoes.len(),
+            rays_cast: rays,
+        };
+        (frame, touches)
     }
 
     /// The heatmap of an energyscape: background removal, log, 3 dB above the noise → 0,

@@ -128,6 +128,13 @@ pub struct PsfTable {
 impl PsfTable {
     /// Builds the table for range cells of `cell_s` seconds (round trip).
     pub fn new(acoustics: &Acoustics, cell_s: f64) -> Self {
+        Self::with_dead(acoustics, cell_s, 0)
+    }
+
+    /// The table of the array with the microphones in the bit mask `dead` silent: the
+    /// delay-and-sum still divides by all 32, and the values stay normalised to the whole
+    /// array's on-axis peak (an on-axis echo reads live/32).
+    pub fn with_dead(acoustics: &Acoustics, cell_s: f64, dead: u32) -> Self {
         let c = acoustics.c_mps;
         let aperture_s = MICROPHONES_YZ_M
             .iter()
@@ -160,15 +167,20 @@ impl PsfTable {
         let u_step = 1.0 / 128.0;
         let u_count = (4.0 / u_step) as usize + 1;
         let box_half = (0.5 * cell_s / fine_step).round() as i64;
-        let ys: Vec<f64> = MICROPHONES_YZ_M.iter().map(|m| m.0).collect();
+        let ys: Vec<f64> = MICROPHONES_YZ_M
+            .iter()
+            .enumerate()
+            .filter(|&(i, _)| dead & (1 << i) == 0)
+            .map(|(_, m)| m.0)
+            .collect();
         let mut values = vec![0.0f32; u_count * (2 * d_half + 1)];
         let mut envelope = vec![0.0f64; (2 * fine_n + 1) as usize];
         for iu in 0..u_count {
             let u = -2.0 + iu as f64 * u_step;
             for (idx, e) in envelope.iter_mut().enumerate() {
                 let t = (idx as i64 - fine_n) as f64 * fine_step;
-                let b: Complex64 =
-                    ys.iter().map(|y| acf_at(t - y * u / c)).sum::<Complex64>() / ys.len() as f64;
+                let b: Complex64 = ys.iter().map(|y| acf_at(t - y * u / c)).sum::<Complex64>()
+                    / MICROPHONES_YZ_M.len() as f64;
                 *e = b.norm();
             }
             for id in 0..=2 * d_half {
@@ -184,7 +196,11 @@ impl PsfTable {
                 values[iu * (2 * d_half + 1) + id] = m as f32;
             }
         }
-        let k = values[(u_count / 2) * (2 * d_half + 1) + d_half] as f64;
+        // On axis every live microphone adds the same copy: the whole array's peak is the
+        // live ones' scaled by 32/live.
+        let live = ys.len() as f64;
+        let k = values[(u_count / 2) * (2 * d_half + 1) + d_half] as f64
+            * (MICROPHONES_YZ_M.len() as f64 / live);
         for v in &mut values {
             *v = (*v as f64 / k) as f32;
         }
@@ -221,7 +237,12 @@ pub fn cell_s(grid: &Grid, c_mps: f64) -> f64 {
 
 /// The table for (air, c, grid), built once per process and shared.
 pub fn shared_table(acoustics: &Acoustics, grid: &Grid) -> Arc<PsfTable> {
-    type Cache = Mutex<Vec<([u64; 5], Arc<PsfTable>)>>;
+    shared_table_dead(acoustics, grid, 0)
+}
+
+/// [`shared_table`] for the array with the microphones in the bit mask `dead` silent.
+pub fn shared_table_dead(acoustics: &Acoustics, grid: &Grid, dead: u32) -> Arc<PsfTable> {
+    type Cache = Mutex<Vec<([u64; 6], Arc<PsfTable>)>>;
     static CACHE: OnceLock<Cache> = OnceLock::new();
     let key = [
         acoustics.c_mps.to_bits(),
@@ -229,6 +250,7 @@ pub fn shared_table(acoustics: &Acoustics, grid: &Grid) -> Arc<PsfTable> {
         acoustics.air.humidity_pct.to_bits(),
         acoustics.air.pressure_kpa.to_bits(),
         grid.range_step_m().to_bits(),
+        u64::from(dead),
     ];
     let cache = CACHE.get_or_init(|| Mutex::new(Vec::new()));
     if let Some((_, t)) = cache
@@ -238,7 +260,11 @@ pub fn shared_table(acoustics: &Acoustics, grid: &Grid) -> Arc<PsfTable> {
     {
         return t;
     }
-    let table = Arc::new(PsfTable::new(acoustics, cell_s(grid, acoustics.c_mps)));
+    let table = Arc::new(PsfTable::with_dead(
+        acoustics,
+        cell_s(grid, acoustics.c_mps),
+        dead,
+    ));
     if let Ok(mut c) = cache.lock() {
         c.push((key, table.clone()));
     }

@@ -48,30 +48,13 @@ pub struct ScanMask {
     pub touched: Vec<MaskEntry>,
 }
 
-/// One fault's touch of one scan.
+/// One fault's touch of one scan: the fault's name and what it touched
+/// ([`sensors::faults::Touched`], tagged by `what`).
 #[derive(Debug, Clone, Serialize)]
 pub struct MaskEntry {
     pub fault: String,
-    /// `returns`, `scan`, `odometry`, `stamp`, `dropped`, `reordered`.
-    pub what: &'static str,
-    /// Recorded indices of the returns moved / removed, and how many were added.
-    #[serde(skip_serializing_if = "Vec::is_empty")]
-    pub changed: Vec<u32>,
-    #[serde(skip_serializing_if = "Vec::is_empty")]
-    pub removed: Vec<u32>,
-    #[serde(skip_serializing_if = "is_zero")]
-    pub added: u32,
-    /// How far the stamp moved, nanoseconds.
-    #[serde(skip_serializing_if = "is_zero_i64")]
-    pub stamp_by_ns: i64,
-}
-
-fn is_zero(x: &u32) -> bool {
-    *x == 0
-}
-
-fn is_zero_i64(x: &i64) -> bool {
-    *x == 0
+    #[serde(flatten)]
+    pub what: Touched,
 }
 
 /// `input` as a sensor with the faults of `spec` (seeded `seed`) would have delivered it, and
@@ -210,34 +193,10 @@ fn summaries(spec: &FaultSpec, touches: &[Touch]) -> Vec<FaultSummary> {
 fn masks(touches: &[Touch]) -> Vec<ScanMask> {
     let mut out: Vec<ScanMask> = Vec::new();
     for t in touches {
-        let name = faults::catalogue::fault(t.fault).name.to_string();
-        let mut entry = MaskEntry {
-            fault: name,
-            what: "returns",
-            changed: Vec::new(),
-            removed: Vec::new(),
-            added: 0,
-            stamp_by_ns: 0,
+        let entry = MaskEntry {
+            fault: faults::catalogue::fault(t.fault).name.to_string(),
+            what: t.what.clone(),
         };
-        match &t.what {
-            Touched::Returns {
-                changed,
-                removed,
-                added,
-            } => {
-                entry.changed = changed.clone();
-                entry.removed = removed.clone();
-                entry.added = *added;
-            }
-            Touched::Scan => entry.what = "scan",
-            Touched::Odometry => entry.what = "odometry",
-            Touched::Stamp { by_ns } => {
-                entry.what = "stamp";
-                entry.stamp_by_ns = *by_ns;
-            }
-            Touched::Dropped => entry.what = "dropped",
-            Touched::Reordered => entry.what = "reordered",
-        }
         match out.last_mut() {
             Some(m) if m.scan == t.frame => m.touched.push(entry),
             _ => out.push(ScanMask {
