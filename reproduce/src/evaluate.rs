@@ -306,6 +306,7 @@ fn evaluate_row(
             sequence: s,
             reference: Reference::None,
             seed: plan.seed,
+            faults: sensors::faults::FaultSpec::default(),
         };
         let out = slam_root.join(format!("seq{s}-{mode_name}"));
         slam_run(&spec, &source, mode, &out).map(|mut v| {

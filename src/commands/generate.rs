@@ -64,13 +64,26 @@ pub fn progress_bar(total: Option<u64>, quiet: bool) -> ProgressBar {
 }
 
 pub fn run(args: &GenerateArgs) -> anyhow::Result<ExitCode> {
-    let config = config_from(
+    let mut config = config_from(
         args.preset.as_deref(),
         args.world.as_deref(),
         args.seed,
         args.samples,
         args.config.as_deref(),
     )?;
+    if let Some(spec) = &args.faults {
+        // The manifest keeps the spec itself, not the file it may have come from.
+        let parsed =
+            sensors::faults::FaultSpec::parse(spec).map_err(|e| anyhow::anyhow!("--faults {e}"))?;
+        config.faults = parsed.to_string();
+        config.validate().map_err(|e| {
+            if e.field == "faults" {
+                anyhow::anyhow!("--faults {spec}: {}", e.message)
+            } else {
+                e.into()
+            }
+        })?;
+    }
     let shard = args.shard.zip(args.of);
     let options = GenerateOptions {
         threads: super::threads(args.threads)?,

@@ -2,6 +2,7 @@
 
 use crate::cli::SlamArgs;
 use anyhow::Context;
+use sensors::faults::FaultSpec;
 use slam_harness::io::input::{self, InputSpec, Reference, Source};
 use slam_harness::slam::{OdometryMode, SlamOptions};
 use std::process::ExitCode;
@@ -24,6 +25,7 @@ pub fn input_spec(
             Some(file) => Reference::Tum(file.into()),
         },
         seed,
+        faults: FaultSpec::default(),
     }
 }
 
@@ -57,18 +59,24 @@ pub fn run(args: &SlamArgs) -> anyhow::Result<ExitCode> {
         .map(sensors::faults::FaultSpec::parse)
         .transpose()
         .map_err(|e| anyhow::anyhow!("--faults {e}"))?;
-    let spec = input_spec(
+    let mut spec = input_spec(
         &args.input,
         source.clone(),
         args.sequence,
         args.reference.as_deref(),
         args.seed,
     );
+    // Radar and sonar faults act while a world's sensors measure; the rest on what is read.
+    spec.faults = faults.as_ref().map(FaultSpec::measured).unwrap_or_default();
     let input = input::open(&spec, &args.out, super::threads(None)?)?;
     if options.odometry != OdometryMode::None && input.odometry.is_none() {
         anyhow::bail!("{}: no odometry recorded; use --odometry none", args.input);
     }
-    let (input, record) = match faults.as_ref().filter(|f| !f.is_empty()) {
+    let read_faults = faults
+        .as_ref()
+        .map(|f| f.filtered(|e| !e.fault.layer.is_measured()))
+        .filter(|f| !f.is_empty());
+    let (input, record) = match &read_faults {
         Some(spec) => {
             let (faulted, record) = slam_harness::io::faults::inject(&input, spec, args.seed);
             (faulted, Some(record))

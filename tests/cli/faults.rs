@@ -250,3 +250,103 @@ fn bad_fault_specs_and_stress_flags_are_one_line_errors() {
         one_line_error(&run(&args), &needles);
     }
 }
+
+#[test]
+fn a_faulted_corpus_records_a_mask_per_frame_and_severity_zero_is_the_clean_corpus() {
+    use sensors::corpus::CorpusReader;
+    use sensors::record::{TOPIC_FAULTS_RADAR, TOPIC_LIDAR_HEATMAP, TOPIC_RADAR_HEATMAP};
+    let dir = tmp();
+    let (clean, zero, faulted) = (
+        dir.path().join("clean"),
+        dir.path().join("zero"),
+        dir.path().join("faulted"),
+    );
+    let samples = ["--samples", "30"];
+    generate_preset("quick-paired", &clean, &samples);
+    generate_preset(
+        "quick-paired",
+        &zero,
+        &[&samples[..], &["--faults", "radar.interference=0"]].concat(),
+    );
+    assert_eq!(shard_hashes(&clean), shard_hashes(&zero));
+    assert!(manifest_json(&clean)["config"].get("faults").is_none());
+    generate_preset(
+        "quick-paired",
+        &faulted,
+        &[
+            &samples[..],
+            &["--faults", "radar.dead_channel=2,sonar.noise=3"],
+        ]
+        .concat(),
+    );
+    ok(&["inspect", path_str(&faulted)]);
+    let m = manifest_json(&faulted);
+    assert_eq!(m["config"]["faults"], "radar.dead_channel=2,sonar.noise=3");
+    let topics: Vec<&str> = m["topics"]
+        .as_array()
+        .expect("topics")
+        .iter()
+        .filter_map(|t| t["topic"].as_str())
+        .collect();
+    assert!(topics.contains(&"/faults/radar") && topics.contains(&"/faults/sonar"));
+
+    let (a, b) = (
+        CorpusReader::open(&clean).expect("clean"),
+        CorpusReader::open(&faulted).expect("faulted"),
+    );
+    // The LiDAR is untouched, the radar is not; every radar frame has its mask, naming the
+    // same two dead channels throughout the sequence.
+    let lidar = |r: &CorpusReader| r.heatmaps(0, TOPIC_LIDAR_HEATMAP).expect("lidar");
+    assert_eq!(lidar(&a), lidar(&b));
+    let (ra, rb) = (
+        a.heatmaps(0, TOPIC_RADAR_HEATMAP).expect("radar"),
+        b.heatmaps(0, TOPIC_RADAR_HEATMAP).expect("radar"),
+    );
+    assert_ne!(ra, rb);
+    let masks = b.fault_masks(0, TOPIC_FAULTS_RADAR).expect("masks");
+    assert_eq!(masks.len(), rb.len());
+    let first = &masks[0].1.touched;
+    assert_eq!(first.len(), 1);
+    assert_eq!(first[0].fault, "radar.dead_channel");
+    let sensors::faults::Touched::Elements { elements } = &first[0].what else {
+        panic!("elements: {:?}", first[0].what);
+    };
+    assert_eq!(elements.len(), 2);
+    for ((t_mask, mask), (t_map, _)) in masks.iter().zip(&rb) {
+        assert_eq!(t_mask, t_map);
+        assert_eq!(&mask.touched, first);
+    }
+}
+
+#[test]
+fn a_corpus_refuses_faults_it_cannot_inject() {
+    let dir = tmp();
+    let out = dir.path().join("c");
+    let generate = |preset: &str, spec: &str| {
+        run(&[
+            "generate",
+            "--preset",
+            preset,
+            "--samples",
+            "10",
+            "--quiet",
+            "--out",
+            path_str(&out),
+            "--faults",
+            spec,
+        ])
+    };
+    one_line_error(
+        &generate("quick-paired", "lidar.dropout=2"),
+        &["--faults", "lidar.dropout", "bindsim slam --faults"],
+    );
+    one_line_error(
+        &generate("quick", "sonar.noise=2"),
+        &["--faults", "sonar.noise", "does not record the sonar"],
+    );
+    one_line_error(
+        &generate("quick-paired", "radar.bogus=2"),
+        &["--faults", "radar.bogus", "unknown fault"],
+    );
+    assert!(!out.join("manifest.json").exists());
+}

@@ -5,7 +5,7 @@
 use crate::grid::{Grid, Heatmap};
 use crate::record::RecordError;
 use crate::record::manifest::{Manifest, SequenceRecord, ShardRecord, read_json};
-use crate::record::messages::heatmap_from;
+use crate::record::messages::{FaultMask, heatmap_from};
 use crate::record::reader::{RawMessage, ShardReader, decode};
 use foxglove::messages::RawImage;
 use std::collections::BTreeMap;
@@ -157,6 +157,28 @@ impl CorpusReader {
         self.for_each_message(sequence, |path, msg| {
             if msg.topic == topic {
                 out.push((msg.log_time_ns, self.heatmap(path, &msg)?));
+            }
+            Ok::<(), RecordError>(())
+        })?;
+        out.sort_by_key(|(t, _)| *t);
+        Ok(out)
+    }
+
+    /// The fault masks of `topic` (`/faults/radar`, `/faults/sonar`) in sequence `index`, with
+    /// their log times (ns), in time order.
+    pub fn fault_masks(
+        &self,
+        index: u64,
+        topic: &str,
+    ) -> Result<Vec<(u64, FaultMask)>, RecordError> {
+        self.require_topic(topic)?;
+        let sequence = self.sequence(index)?;
+        let mut out = Vec::new();
+        self.for_each_message(sequence, |path, msg| {
+            if msg.topic == topic {
+                let mask: FaultMask = serde_json::from_slice(msg.data.as_ref())
+                    .map_err(|e| RecordError::corrupt(path, format!("{topic}: {e}")))?;
+                out.push((msg.log_time_ns, mask));
             }
             Ok::<(), RecordError>(())
         })?;

@@ -28,6 +28,12 @@ pub enum Layer {
 }
 
 impl Layer {
+    /// Whether its faults act inside the measurement (the radar's IF samples, the sonar's
+    /// echoes), so only while a corpus is generated, not on finished scans.
+    pub fn is_measured(self) -> bool {
+        matches!(self, Layer::Radar | Layer::Sonar)
+    }
+
     /// The id prefix (`lidar`, `odometry`, `timing`, `mounting`, `radar`, `sonar`).
     pub fn name(self) -> &'static str {
         match self {

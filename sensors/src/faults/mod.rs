@@ -72,16 +72,16 @@ pub struct Touch {
 }
 
 /// What was touched.
-#[derive(Debug, Clone, PartialEq, serde::Serialize)]
+#[derive(Debug, Clone, PartialEq, serde::Serialize, serde::Deserialize)]
 #[serde(tag = "what", rename_all = "snake_case")]
 pub enum Touched {
     /// Returns moved (`changed`), lost (`removed`) or new (`added` of them).
     Returns {
-        #[serde(skip_serializing_if = "Vec::is_empty")]
+        #[serde(default, skip_serializing_if = "Vec::is_empty")]
         changed: Vec<u32>,
-        #[serde(skip_serializing_if = "Vec::is_empty")]
+        #[serde(default, skip_serializing_if = "Vec::is_empty")]
         removed: Vec<u32>,
-        #[serde(skip_serializing_if = "is_zero")]
+        #[serde(default, skip_serializing_if = "is_zero")]
         added: u32,
     },
     /// The whole scan (stale: a copy of the previous one).

@@ -85,6 +85,19 @@ impl FaultSpec {
         self.entries.is_empty()
     }
 
+    /// The entries injected inside a sensor's measurement (radar, sonar): a corpus records
+    /// them as it is generated, and they cannot be added to finished frames.
+    pub fn measured(&self) -> FaultSpec {
+        self.filtered(|e| e.fault.layer.is_measured())
+    }
+
+    /// The entries `keep` keeps.
+    pub fn filtered(&self, keep: impl Fn(&SpecEntry) -> bool) -> FaultSpec {
+        FaultSpec {
+            entries: self.entries.iter().filter(|e| keep(e)).cloned().collect(),
+        }
+    }
+
     /// One fault at one severity (`bindsim stress`'s unit of work); severity 0 is no fault.
     pub fn single(fault: &'static Fault, severity: u8) -> Self {
         FaultSpec {

@@ -50,7 +50,7 @@ impl foxglove::Encode for Pairing {
 
 /// What the injected faults touched in one frame (`/faults/radar`, `/faults/sonar`): schema
 /// `bindsim.FaultMask`, JSON, at the frame's log time. An empty `touched` is a clean frame.
-#[derive(Debug, Clone, PartialEq, serde::Serialize)]
+#[derive(Debug, Clone, PartialEq, serde::Serialize, serde::Deserialize)]
 pub struct FaultMask {
     /// The frame's index among its sensor's frames in the sequence.
     pub frame: u64,
@@ -59,7 +59,7 @@ pub struct FaultMask {
 }
 
 /// One fault's touch of a frame.
-#[derive(Debug, Clone, PartialEq, serde::Serialize)]
+#[derive(Debug, Clone, PartialEq, serde::Serialize, serde::Deserialize)]
 pub struct FaultTouch {
     /// The fault's name (`radar.interference`).
     pub fault: String,

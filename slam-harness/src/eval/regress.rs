@@ -101,6 +101,7 @@ pub fn run_scenario(
         sequence: 0,
         reference: Reference::None,
         seed: scenario.seed,
+        faults: scenario.faults.measured(),
     };
     let input = input::open(&spec, out, threads).map_err(|source| RegressError::Input {
         scenario: scenario.name.clone(),

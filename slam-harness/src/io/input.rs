@@ -7,6 +7,7 @@ use foxglove::messages::{LaserScan as FgLaserScan, PoseInFrame};
 use glam::DVec2;
 use sensors::Modality;
 use sensors::corpus::{self, CorpusConfig, CorpusError, CorpusReader, GenerateOptions};
+use sensors::faults::FaultSpec;
 use sensors::record::messages::{pose2, scan_from};
 use sensors::record::reader::decode;
 use sensors::record::{RecordError, TOPIC_GROUND_TRUTH, TOPIC_ODOMETRY};
@@ -127,6 +128,17 @@ pub enum InputError {
         /// The time.
         log_time_ns: u64,
     },
+    /// Radar or sonar faults asked of recorded measurements.
+    #[error(
+        "{}: {faults} act while the radar or sonar measures; give a world to drive (--input lab), or generate a corpus with `bindsim generate --faults`",
+        input.display()
+    )]
+    MeasuredFaults {
+        /// The corpus or log.
+        input: PathBuf,
+        /// The faults.
+        faults: String,
+    },
     /// A corpus sequence without a message of the source's topic.
     #[error("{}: sequence {sequence} has no {topic} messages", dir.display())]
     NoScans {
@@ -140,7 +152,7 @@ pub enum InputError {
 }
 
 /// What to run the SLAM on.
-#[derive(Debug, Clone, PartialEq, Eq)]
+#[derive(Debug, Clone, PartialEq)]
 pub struct InputSpec {
     /// A corpus folder, a CARMEN log (`.clf`, `.log`, optionally `.gz`), or a world (a shipped
     /// name, `procedural:KIND:SEED`, or a TOML file) to drive through.
@@ -153,12 +165,21 @@ pub struct InputSpec {
     pub reference: Reference,
     /// Seed of the drive through a world.
     pub seed: u64,
+    /// Faults injected while a world's radar and sonar measure (`FaultSpec::measured`); a
+    /// corpus or log already holds its measurements, so takes none.
+    pub faults: FaultSpec,
 }
 
 /// Loads what `spec` names. A world is simulated first, one drive with every modality the
 /// source needs, into the corpus `work_dir/corpus` (on `threads` threads).
 pub fn open(spec: &InputSpec, work_dir: &Path, threads: usize) -> Result<Input, InputError> {
     let path = Path::new(&spec.input);
+    if !spec.faults.is_empty() && (path.is_dir() || is_carmen(path)) {
+        return Err(InputError::MeasuredFaults {
+            input: path.into(),
+            faults: spec.faults.to_string(),
+        });
+    }
     if path.is_dir() {
         if !path.join("manifest.json").exists() {
             return Err(InputError::NotACorpus { dir: path.into() });
@@ -179,6 +200,7 @@ pub fn open(spec: &InputSpec, work_dir: &Path, threads: usize) -> Result<Input, 
     }
     sim::world_file::load_world(&spec.input)?;
     let mut config = CorpusConfig::world(&spec.input, spec.seed);
+    config.faults = spec.faults.to_string();
     config.modalities = match spec.source {
         Source::Lidar | Source::LidarHeatmap => vec![Modality::Lidar],
         Source::Radar => vec![Modality::Lidar, Modality::Radar],

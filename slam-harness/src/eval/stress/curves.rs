@@ -1,5 +1,5 @@
 //! Degradation curves: APE against severity, one line per fault, one panel per layer (LiDAR,
-//! odometry, timing, mounting). `curves.png` has no text (its legend is `report.md`'s and
+//! radar, sonar, odometry, timing, mounting). `curves.png` has no text (its legend is `report.md`'s and
 //! `report.html`'s); `report.html` draws the same panels as inline SVG with axes and labels,
 //! so it is one self-contained file.
 //!
@@ -28,7 +28,7 @@ const PALETTE: [Rgba; 8] = [
 ];
 
 /// The layers in panel order, by the prefix of their faults' names.
-const LAYERS: [&str; 4] = ["lidar", "odometry", "timing", "mounting"];
+const LAYERS: [&str; 6] = ["lidar", "radar", "sonar", "odometry", "timing", "mounting"];
 
 fn layers(report: &Report) -> Vec<(&'static str, Vec<&FaultRow>)> {
     LAYERS

@@ -116,10 +116,39 @@ pub struct UnitResult {
     pub seconds: f64,
 }
 
-/// Whether `fault` can change a run of `options`: the odometry's faults cannot when the SLAM
-/// runs without odometry (the report lists them as not applicable rather than run them).
+/// Whether `fault` can change a run of `options` (the report lists the others as not
+/// applicable rather than run them): the odometry's faults need the SLAM to use odometry; the
+/// LiDAR's, scans from the LiDAR; the radar's and the sonar's, scans from that sensor measured
+/// in a world driven for the sweep (a corpus or log holds finished measurements).
 pub fn applies(fault: &Fault, options: &StressOptions) -> bool {
-    fault.layer != Layer::Odometry || options.odometry != OdometryMode::None
+    let world = is_world(&options.input);
+    match fault.layer {
+        Layer::Odometry => options.odometry != OdometryMode::None,
+        Layer::Lidar => matches!(options.source, Source::Lidar | Source::LidarHeatmap),
+        Layer::Radar => world && options.source == Source::Radar,
+        Layer::Sonar => world && options.source == Source::Sonar,
+        Layer::Timing | Layer::Mounting => true,
+    }
+}
+
+/// Why `fault` does not apply to a run of `options` ([`applies`]).
+pub fn why_not(fault: &Fault, options: &StressOptions) -> &'static str {
+    match fault.layer {
+        Layer::Odometry => "the SLAM runs without odometry",
+        Layer::Lidar => "the scans are not the LiDAR's",
+        Layer::Radar | Layer::Sonar if !is_world(&options.input) => {
+            "it acts while the sensor measures, and a corpus or log holds finished measurements"
+        }
+        Layer::Radar => "the scans are not the radar's",
+        Layer::Sonar => "the scans are not the sonar's",
+        Layer::Timing | Layer::Mounting => "",
+    }
+}
+
+/// Whether `input` names a world to drive rather than a corpus or a log.
+fn is_world(input: &str) -> bool {
+    let path = Path::new(input);
+    !path.is_dir() && !input::is_carmen(path)
 }
 
 /// The sweep's units: per seed the clean run, then every applicable fault at every severity.
@@ -251,19 +280,18 @@ fn validate(options: &StressOptions) -> Result<(), StressError> {
 /// One seed's input, loaded on first use; its own lock, so other seeds load meanwhile.
 type Slot = Arc<Mutex<Option<Arc<Input>>>>;
 
-/// Inputs loaded so far, one per seed (a world's drive differs per seed; a log's does not).
+/// Clean inputs loaded so far, one per seed (a world's drive differs per seed; a log's does
+/// not).
 #[derive(Default)]
 struct Inputs {
     loaded: Mutex<HashMap<u64, Slot>>,
 }
 
 impl Inputs {
-    /// The input of `seed`, loaded (or simulated) on first use; other seeds' loads go on
-    /// meanwhile.
+    /// The clean input of `seed`, loaded (or simulated) on first use; other seeds' loads go
+    /// on meanwhile.
     fn get(&self, options: &StressOptions, seed: u64) -> Result<Arc<Input>, StressError> {
-        let world =
-            !Path::new(&options.input).is_dir() && !input::is_carmen(Path::new(&options.input));
-        let slot_seed = if world { seed } else { 0 };
+        let slot_seed = if is_world(&options.input) { seed } else { 0 };
         let slot = {
             let mut map = self.loaded.lock().map_err(|_| poisoned())?;
             map.entry(slot_seed).or_default().clone()
@@ -272,30 +300,43 @@ impl Inputs {
         if let Some(input) = &*slot {
             return Ok(input.clone());
         }
-        let spec = InputSpec {
-            input: options.input.clone(),
-            source: options.source.clone(),
-            sequence: 0,
-            reference: options.reference.clone(),
-            seed: slot_seed,
-        };
         let work = options.out.join("inputs").join(format!("seed{slot_seed}"));
-        let loaded = Arc::new(input::open(&spec, &work, 1)?);
-        if options.odometry != OdometryMode::None && loaded.odometry.is_none() {
-            return Err(StressError::Options(format!(
-                "{}: no odometry recorded; use --odometry none",
-                options.input
-            )));
-        }
-        if loaded.ground_truth.is_none() {
-            return Err(StressError::Options(format!(
-                "{}: no true poses to score against (a CARMEN log needs --reference)",
-                options.input
-            )));
-        }
+        let loaded = Arc::new(open(options, slot_seed, FaultSpec::default(), &work)?);
         *slot = Some(loaded.clone());
         Ok(loaded)
     }
+}
+
+/// Loads (or drives) the input of `options` with seed `seed`, its radar and sonar measuring
+/// under `measured`, in `work`; checks it can be scored.
+fn open(
+    options: &StressOptions,
+    seed: u64,
+    measured: FaultSpec,
+    work: &Path,
+) -> Result<Input, StressError> {
+    let spec = InputSpec {
+        input: options.input.clone(),
+        source: options.source.clone(),
+        sequence: 0,
+        reference: options.reference.clone(),
+        seed,
+        faults: measured,
+    };
+    let loaded = input::open(&spec, work, 1)?;
+    if options.odometry != OdometryMode::None && loaded.odometry.is_none() {
+        return Err(StressError::Options(format!(
+            "{}: no odometry recorded; use --odometry none",
+            options.input
+        )));
+    }
+    if loaded.ground_truth.is_none() {
+        return Err(StressError::Options(format!(
+            "{}: no true poses to score against (a CARMEN log needs --reference)",
+            options.input
+        )));
+    }
+    Ok(loaded)
 }
 
 fn poisoned() -> StressError {
@@ -304,8 +345,24 @@ fn poisoned() -> StressError {
 
 fn run_unit(options: &StressOptions, unit: &Unit, inputs: &Inputs) -> Result<(), StressError> {
     let start = Instant::now();
-    let clean = inputs.get(options, unit.seed)?;
     let spec = unit.spec();
+    // A radar or sonar fault acts while the world's sensor measures: its own drive, the same
+    // seed and trajectory as the clean one, its corpus removed once read.
+    let measured = spec.measured();
+    let clean = if measured.is_empty() {
+        inputs.get(options, unit.seed)?
+    } else {
+        let work = options.out.join("inputs").join(format!(
+            "seed{}-{}-{}",
+            unit.seed,
+            unit.fault.map_or("clean", |f| f.name),
+            unit.severity
+        ));
+        let input = open(options, unit.seed, measured, &work);
+        std::fs::remove_dir_all(&work).ok();
+        Arc::new(input?)
+    };
+    let spec = spec.filtered(|e| !e.fault.layer.is_measured());
     let slam_options = SlamOptions {
         odometry: options.odometry,
         ..SlamOptions::default()

@@ -202,7 +202,7 @@ impl Report {
                 .faults
                 .iter()
                 .filter(|f| !super::applies(f, options))
-                .map(|f| format!("{}: the SLAM runs without odometry", f.name))
+                .map(|f| format!("{}: {}", f.name, super::why_not(f, options)))
                 .collect(),
             baseline: None,
             mean_corruption_error: None,
