@@ -219,6 +219,23 @@ pub struct StressArgs {
     /// Number of shards.
     #[arg(long, value_name = "N", requires = "shard")]
     pub of: Option<usize>,
+    /// Trained run folders: the SLAM reads the model's LiDAR heatmaps translated from the
+    /// --source sensor (from radar and sonar with --fusion), and the report adds the model's
+    /// cosine and anomaly flags per fault. Needs a world.
+    #[arg(long, value_name = "RUN", num_args = 1..)]
+    pub model: Vec<PathBuf>,
+    /// With --model: apply each source's temporal module (stage-3 runs).
+    #[arg(long, requires = "model")]
+    pub temporal: bool,
+    /// With --model: translate radar and sonar and fuse them, flagging anomalous ones.
+    #[arg(long, requires = "model")]
+    pub fusion: bool,
+    /// With --model --fusion: angle beyond which a modality's embedding is flagged, degrees.
+    #[arg(long, default_value_t = model::fusion::DEFAULT_ANOMALY_DEG)]
+    pub anomaly_deg: f64,
+    /// With --model: compute device.
+    #[arg(long, default_value = "cpu")]
+    pub device: String,
 }
 
 #[derive(Debug, Args)]

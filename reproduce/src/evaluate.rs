@@ -307,6 +307,7 @@ fn evaluate_row(
             reference: Reference::None,
             seed: plan.seed,
             faults: sensors::faults::FaultSpec::default(),
+            grid: None,
         };
         let out = slam_root.join(format!("seq{s}-{mode_name}"));
         slam_run(&spec, &source, mode, &out).map(|mut v| {

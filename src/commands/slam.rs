@@ -26,6 +26,7 @@ pub fn input_spec(
         },
         seed,
         faults: FaultSpec::default(),
+        grid: None,
     }
 }
 

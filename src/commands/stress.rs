@@ -1,11 +1,15 @@
 //! `bindsim stress`.
 
 use crate::cli::StressArgs;
+use sensors::Modality;
 use sensors::faults::{CATALOGUE, Fault, catalogue};
-use slam_harness::eval::stress::{self, StressOptions, report::Report};
+use slam_harness::eval::stress::{self, StressOptions, Translation, Translator, report::Report};
 use slam_harness::io::input::{Reference, Source};
 use slam_harness::slam::OdometryMode;
+use std::collections::BTreeMap;
+use std::path::{Path, PathBuf};
 use std::process::ExitCode;
+use std::sync::Arc;
 use std::time::Instant;
 
 /// `all`, or named faults.
@@ -29,6 +33,119 @@ fn faults(list: &str) -> anyhow::Result<Vec<&'static Fault>> {
     named.sort_by_key(|f| f.id);
     named.dedup_by_key(|f| f.id);
     Ok(named)
+}
+
+/// The model `--model` names, reading the `--source` sensor (radar and sonar with
+/// `--fusion`).
+struct ModelTranslator {
+    models: Vec<PathBuf>,
+    sources: Vec<Modality>,
+    temporal: bool,
+    fusion: bool,
+    anomaly_deg: f64,
+    device: model::Device,
+    grid: sensors::grid::Grid,
+}
+
+impl Translator for ModelTranslator {
+    fn sources(&self) -> Vec<Modality> {
+        self.sources.clone()
+    }
+
+    fn key(&self) -> String {
+        let runs: Vec<String> = self
+            .models
+            .iter()
+            .map(|m| m.display().to_string())
+            .collect();
+        let sources: Vec<&str> = self.sources.iter().map(|m| m.name()).collect();
+        format!(
+            "{} sources={} temporal={} fusion={} anomaly_deg={}",
+            runs.join(","),
+            sources.join(","),
+            self.temporal,
+            self.fusion,
+            self.anomaly_deg
+        )
+    }
+
+    fn grid(&self) -> Option<sensors::grid::Grid> {
+        Some(self.grid)
+    }
+
+    fn translate(&self, corpus: &Path, out: &Path) -> Result<Translation, String> {
+        let report = model::predict::predict(&model::predict::PredictOptions {
+            models: self.models.clone(),
+            data: corpus.to_path_buf(),
+            out: out.to_path_buf(),
+            sources: self.sources.clone(),
+            temporal: self.temporal,
+            fusion: self.fusion,
+            anomaly_deg: self.anomaly_deg,
+            split: None,
+            device: self.device.clone(),
+        })
+        .map_err(|e| e.to_string())?;
+        let samples = report.samples.max(1) as f64;
+        Ok(Translation {
+            cosine: if self.fusion {
+                report.cosine_fused
+            } else {
+                report.cosine.get(self.sources[0].name()).copied()
+            },
+            flagged: if self.fusion {
+                self.sources
+                    .iter()
+                    .map(|m| {
+                        let n = report.flagged.get(m.name()).copied().unwrap_or(0);
+                        (m.name().to_string(), n as f64 / samples)
+                    })
+                    .collect()
+            } else {
+                BTreeMap::new()
+            },
+        })
+    }
+}
+
+/// The translator of `--model`, if given.
+fn translator(args: &StressArgs) -> anyhow::Result<Option<Arc<dyn Translator>>> {
+    if args.model.is_empty() {
+        return Ok(None);
+    }
+    if !(args.anomaly_deg > 0.0 && args.anomaly_deg <= 180.0) {
+        anyhow::bail!("--anomaly-deg: must be in (0, 180]");
+    }
+    let sources = if args.fusion {
+        vec![Modality::Radar, Modality::Sonar]
+    } else {
+        match args.source.as_str() {
+            "radar" => vec![Modality::Radar],
+            "sonar" => vec![Modality::Sonar],
+            other => anyhow::bail!(
+                "--source {other}: with --model the source is the sensor the model translates (radar or sonar; --fusion for both)"
+            ),
+        }
+    };
+    if args.scenarios.is_some() {
+        anyhow::bail!("--model: sweeps one world (--input), not --scenarios");
+    }
+    let mut grid = None;
+    for run in &args.model {
+        let info = model::checkpoint::read_info(run)
+            .map_err(|e| anyhow::anyhow!("--model {}: {e}", run.display()))?;
+        grid.get_or_insert(info.grid);
+    }
+    let grid = grid.unwrap_or_default();
+    Ok(Some(Arc::new(ModelTranslator {
+        models: args.model.clone(),
+        sources,
+        temporal: args.temporal,
+        fusion: args.fusion,
+        anomaly_deg: args.anomaly_deg,
+        device: super::train::device(&args.device)?,
+        grid,
+    })))
 }
 
 /// `1..5`, `2..4` or `1,3,5`.
@@ -90,6 +207,7 @@ pub fn run(args: &StressArgs) -> anyhow::Result<ExitCode> {
         jobs: super::per_core(args.jobs, "--jobs")?,
         out: args.out.clone(),
         shard: args.shard.zip(args.of),
+        translator: translator(args)?,
     };
     let Some(dir) = &args.scenarios else {
         sweep(&base, baseline.as_ref())?;

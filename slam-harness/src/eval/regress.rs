@@ -102,6 +102,7 @@ pub fn run_scenario(
         reference: Reference::None,
         seed: scenario.seed,
         faults: scenario.faults.measured(),
+        grid: None,
     };
     let input = input::open(&spec, out, threads).map_err(|source| RegressError::Input {
         scenario: scenario.name.clone(),

@@ -168,6 +168,8 @@ pub struct InputSpec {
     /// Faults injected while a world's radar and sonar measure (`FaultSpec::measured`); a
     /// corpus or log already holds its measurements, so takes none.
     pub faults: FaultSpec,
+    /// The heatmap grid of a world's drive (`None`: the default), e.g. a model's.
+    pub grid: Option<sensors::grid::Grid>,
 }
 
 /// Loads what `spec` names. A world is simulated first, one drive with every modality the
@@ -198,9 +200,19 @@ pub fn open(spec: &InputSpec, work_dir: &Path, threads: usize) -> Result<Input, 
         }
         return load_carmen(path, &spec.reference);
     }
+    let dir = drive(spec, work_dir, threads)?;
+    load_corpus(&dir, 0, &spec.source)
+}
+
+/// Drives through the world `spec` names, recording every modality its source needs (all of
+/// them for a heatmap topic), into the corpus `work_dir/corpus`; returns that folder.
+pub fn drive(spec: &InputSpec, work_dir: &Path, threads: usize) -> Result<PathBuf, InputError> {
     sim::world_file::load_world(&spec.input)?;
     let mut config = CorpusConfig::world(&spec.input, spec.seed);
     config.faults = spec.faults.to_string();
+    if let Some(grid) = spec.grid {
+        config.grid = grid;
+    }
     config.modalities = match spec.source {
         Source::Lidar | Source::LidarHeatmap => vec![Modality::Lidar],
         Source::Radar => vec![Modality::Lidar, Modality::Radar],
@@ -213,7 +225,7 @@ pub fn open(spec: &InputSpec, work_dir: &Path, threads: usize) -> Result<Input, 
         shard: None,
     };
     corpus::generate(&config, &dir, &options, &|_| {})?;
-    load_corpus(&dir, 0, &spec.source)
+    Ok(dir)
 }
 
 /// Scans with what is known about them.

@@ -251,6 +251,12 @@ pub(super) fn html(report: &Report) -> String {
         table.push_str("</tr>");
     }
     table.push_str("</table>");
+    if let Some(model) = &report.model {
+        table.push_str(&format!(
+            "<pre>{}</pre>",
+            escape(report.model_markdown(model).trim())
+        ));
+    }
     format!(
         "<!DOCTYPE html>\n<html><head><meta charset=\"utf-8\"><title>bindsim stress: {input}</title>\
          <style>body{{font-family:sans-serif;margin:2em}}table{{border-collapse:collapse}}\

@@ -13,9 +13,11 @@ use crate::eval::run;
 use crate::io::faults;
 use crate::io::input::{self, Input, InputError, InputSpec, Reference, Source};
 use crate::slam::{OdometryMode, SlamOptions};
+use sensors::Modality;
 use sensors::faults::{Fault, FaultSpec, Layer};
+use sensors::record::TOPIC_PREDICTED_HEATMAP;
 use serde::{Deserialize, Serialize};
-use std::collections::HashMap;
+use std::collections::{BTreeMap, HashMap};
 use std::path::{Path, PathBuf};
 use std::sync::atomic::{AtomicUsize, Ordering};
 use std::sync::{Arc, Mutex};
@@ -45,6 +47,41 @@ pub struct StressOptions {
     pub out: PathBuf,
     /// `(K, N)`: do only the units with index ≡ K (mod N).
     pub shard: Option<(usize, usize)>,
+    /// The model between a world's measurements and the SLAM (`--model`): with it, every
+    /// drive records all sensors, the translator turns them into LiDAR heatmaps, and the SLAM
+    /// reads those.
+    pub translator: Option<Arc<dyn Translator>>,
+}
+
+/// What the model measured of one translated drive.
+#[derive(Debug, Clone, Default, Serialize, Deserialize, PartialEq)]
+pub struct Translation {
+    /// Mean cosine similarity to the L2L embedding of the latent decoded (the fused one, or
+    /// the one source's).
+    pub cosine: Option<f64>,
+    /// Per source modality, the share of its samples the fusion flagged anomalous.
+    pub flagged: BTreeMap<String, f64>,
+}
+
+/// Turns a driven corpus's measurements into the LiDAR heatmaps the SLAM reads: the
+/// translators and fusion of `bindsim stress --model` (implemented where the model is; this
+/// crate never depends on it).
+pub trait Translator: Send + Sync {
+    /// The measurement modalities it reads.
+    fn sources(&self) -> Vec<Modality>;
+    /// What identifies it in the results' keys: its runs and settings.
+    fn key(&self) -> String;
+    /// The heatmap grid it was trained on, which the drives record.
+    fn grid(&self) -> Option<sensors::grid::Grid>;
+    /// Translates the corpus in `corpus` into a corpus in `out` holding
+    /// `TOPIC_PREDICTED_HEATMAP`, with the ground truth and odometry.
+    fn translate(&self, corpus: &Path, out: &Path) -> Result<Translation, String>;
+}
+
+impl std::fmt::Debug for dyn Translator {
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        write!(f, "Translator({})", self.key())
+    }
 }
 
 /// Why a stress run stopped.
@@ -114,6 +151,9 @@ pub struct UnitResult {
     pub lost: bool,
     pub scans_delivered: usize,
     pub seconds: f64,
+    /// With `--model`: what the model measured of this run's drive.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub translation: Option<Translation>,
 }
 
 /// Whether `fault` can change a run of `options` (the report lists the others as not
@@ -122,11 +162,22 @@ pub struct UnitResult {
 /// in a world driven for the sweep (a corpus or log holds finished measurements).
 pub fn applies(fault: &Fault, options: &StressOptions) -> bool {
     let world = is_world(&options.input);
+    let measures = |m: Modality| match &options.translator {
+        Some(t) => t.sources().contains(&m),
+        None => match m {
+            Modality::Radar => options.source == Source::Radar,
+            Modality::Sonar => options.source == Source::Sonar,
+            Modality::Lidar => false,
+        },
+    };
     match fault.layer {
         Layer::Odometry => options.odometry != OdometryMode::None,
-        Layer::Lidar => matches!(options.source, Source::Lidar | Source::LidarHeatmap),
-        Layer::Radar => world && options.source == Source::Radar,
-        Layer::Sonar => world && options.source == Source::Sonar,
+        Layer::Lidar => {
+            options.translator.is_none()
+                && matches!(options.source, Source::Lidar | Source::LidarHeatmap)
+        }
+        Layer::Radar => world && measures(Modality::Radar),
+        Layer::Sonar => world && measures(Modality::Sonar),
         Layer::Timing | Layer::Mounting => true,
     }
 }
@@ -135,10 +186,13 @@ pub fn applies(fault: &Fault, options: &StressOptions) -> bool {
 pub fn why_not(fault: &Fault, options: &StressOptions) -> &'static str {
     match fault.layer {
         Layer::Odometry => "the SLAM runs without odometry",
+        Layer::Lidar if options.translator.is_some() => "the scans are the model's",
         Layer::Lidar => "the scans are not the LiDAR's",
         Layer::Radar | Layer::Sonar if !is_world(&options.input) => {
             "it acts while the sensor measures, and a corpus or log holds finished measurements"
         }
+        Layer::Radar if options.translator.is_some() => "the model does not read the radar",
+        Layer::Sonar if options.translator.is_some() => "the model does not read the sonar",
         Layer::Radar => "the scans are not the radar's",
         Layer::Sonar => "the scans are not the sonar's",
         Layer::Timing | Layer::Mounting => "",
@@ -175,13 +229,17 @@ pub fn units(options: &StressOptions) -> Vec<Unit> {
 
 fn key(options: &StressOptions, unit: &Unit) -> String {
     format!(
-        "input={} reference={:?} source={} odometry={:?} seed={} faults={} lost_ape_m={LOST_APE_M}",
+        "input={} reference={:?} source={} odometry={:?} seed={} faults={} lost_ape_m={LOST_APE_M}{}",
         options.input,
         options.reference,
         options.source.name(),
         options.odometry,
         unit.seed,
-        unit.spec()
+        unit.spec(),
+        options
+            .translator
+            .as_ref()
+            .map_or(String::new(), |t| format!(" model={}", t.key()))
     )
 }
 
@@ -278,7 +336,10 @@ fn validate(options: &StressOptions) -> Result<(), StressError> {
 }
 
 /// One seed's input, loaded on first use; its own lock, so other seeds load meanwhile.
-type Slot = Arc<Mutex<Option<Arc<Input>>>>;
+type Slot = Arc<Mutex<Option<Loaded>>>;
+
+/// An input as the SLAM reads it, and what the model measured of it (with `--model`).
+type Loaded = (Arc<Input>, Option<Translation>);
 
 /// Clean inputs loaded so far, one per seed (a world's drive differs per seed; a log's does
 /// not).
@@ -290,40 +351,61 @@ struct Inputs {
 impl Inputs {
     /// The clean input of `seed`, loaded (or simulated) on first use; other seeds' loads go
     /// on meanwhile.
-    fn get(&self, options: &StressOptions, seed: u64) -> Result<Arc<Input>, StressError> {
+    fn get(&self, options: &StressOptions, seed: u64) -> Result<Loaded, StressError> {
         let slot_seed = if is_world(&options.input) { seed } else { 0 };
         let slot = {
             let mut map = self.loaded.lock().map_err(|_| poisoned())?;
             map.entry(slot_seed).or_default().clone()
         };
         let mut slot = slot.lock().map_err(|_| poisoned())?;
-        if let Some(input) = &*slot {
-            return Ok(input.clone());
+        if let Some(loaded) = &*slot {
+            return Ok(loaded.clone());
         }
         let work = options.out.join("inputs").join(format!("seed{slot_seed}"));
-        let loaded = Arc::new(open(options, slot_seed, FaultSpec::default(), &work)?);
+        let (input, translation) = open(options, slot_seed, FaultSpec::default(), &work)?;
+        let loaded = (Arc::new(input), translation);
         *slot = Some(loaded.clone());
         Ok(loaded)
     }
 }
 
 /// Loads (or drives) the input of `options` with seed `seed`, its radar and sonar measuring
-/// under `measured`, in `work`; checks it can be scored.
+/// under `measured`, in `work`, through the translator if there is one; checks it can be
+/// scored.
 fn open(
     options: &StressOptions,
     seed: u64,
     measured: FaultSpec,
     work: &Path,
-) -> Result<Input, StressError> {
+) -> Result<(Input, Option<Translation>), StressError> {
+    let predicted = Source::Topic(TOPIC_PREDICTED_HEATMAP.into());
     let spec = InputSpec {
         input: options.input.clone(),
-        source: options.source.clone(),
+        source: if options.translator.is_some() {
+            predicted.clone()
+        } else {
+            options.source.clone()
+        },
         sequence: 0,
         reference: options.reference.clone(),
         seed,
         faults: measured,
+        grid: options.translator.as_ref().and_then(|t| t.grid()),
     };
-    let loaded = input::open(&spec, work, 1)?;
+    let (loaded, translation) = match &options.translator {
+        None => (input::open(&spec, work, 1)?, None),
+        Some(t) => {
+            let corpus = input::drive(&spec, work, 1)?;
+            let out = work.join("predicted");
+            if out.exists() {
+                std::fs::remove_dir_all(&out).map_err(io_error(&out))?;
+            }
+            let translation = t
+                .translate(&corpus, &out)
+                .map_err(|e| StressError::Options(format!("{}: {e}", options.input)))?;
+            (input::load_corpus(&out, 0, &predicted)?, Some(translation))
+        }
+    };
     if options.odometry != OdometryMode::None && loaded.odometry.is_none() {
         return Err(StressError::Options(format!(
             "{}: no odometry recorded; use --odometry none",
@@ -336,7 +418,7 @@ fn open(
             options.input
         )));
     }
-    Ok(loaded)
+    Ok((loaded, translation))
 }
 
 fn poisoned() -> StressError {
@@ -349,7 +431,7 @@ fn run_unit(options: &StressOptions, unit: &Unit, inputs: &Inputs) -> Result<(),
     // A radar or sonar fault acts while the world's sensor measures: its own drive, the same
     // seed and trajectory as the clean one, its corpus removed once read.
     let measured = spec.measured();
-    let clean = if measured.is_empty() {
+    let (clean, translation) = if measured.is_empty() {
         inputs.get(options, unit.seed)?
     } else {
         let work = options.out.join("inputs").join(format!(
@@ -358,9 +440,10 @@ fn run_unit(options: &StressOptions, unit: &Unit, inputs: &Inputs) -> Result<(),
             unit.fault.map_or("clean", |f| f.name),
             unit.severity
         ));
-        let input = open(options, unit.seed, measured, &work);
+        let loaded = open(options, unit.seed, measured, &work);
         std::fs::remove_dir_all(&work).ok();
-        Arc::new(input?)
+        let (input, translation) = loaded?;
+        (Arc::new(input), translation)
     };
     let spec = spec.filtered(|e| !e.fault.layer.is_measured());
     let slam_options = SlamOptions {
@@ -411,6 +494,7 @@ fn run_unit(options: &StressOptions, unit: &Unit, inputs: &Inputs) -> Result<(),
         crashed,
         scans_delivered: delivered,
         seconds: start.elapsed().as_secs_f64(),
+        translation,
     };
     let path = unit.file(&options.out);
     if let Some(dir) = path.parent() {

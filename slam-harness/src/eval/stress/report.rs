@@ -10,8 +10,11 @@
 //!   mRR its mean over the faults;
 //! - breakdown severity: the lowest severity whose success rate is under one half.
 
-use super::{LOST_APE_M, StressError, StressOptions, UnitResult, curves, write_atomic};
+use super::{
+    LOST_APE_M, StressError, StressOptions, Translation, UnitResult, curves, write_atomic,
+};
 use serde::{Deserialize, Serialize};
+use std::collections::BTreeMap;
 use std::path::Path;
 
 /// The runs of one fault at one severity (or the clean runs), over the seeds.
@@ -28,7 +31,28 @@ pub struct Cell {
     pub lost: usize,
     pub crashed: usize,
     pub map_iou_mean: Option<f64>,
+    /// With `--model`: the mean cosine similarity to the L2L embedding over the runs.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub cosine_mean: Option<f64>,
+    /// With `--model` and fusion: per source, the mean share of samples flagged anomalous.
+    #[serde(default, skip_serializing_if = "BTreeMap::is_empty")]
+    pub flagged: BTreeMap<String, f64>,
 }
+
+/// The fusion's anomaly flag as a fault detector (`--model` with fusion).
+#[derive(Debug, Clone, Serialize, Deserialize, PartialEq)]
+pub struct Anomaly {
+    /// The lowest severity counted as a fault to detect.
+    pub from_severity: u8,
+    /// Per source: the share of its samples flagged in the runs of its own faults at
+    /// `from_severity` and above (every sample of such a run is faulted).
+    pub detection_rate: BTreeMap<String, f64>,
+    /// Per source: the share of its samples flagged in the clean runs.
+    pub false_alarm_rate: BTreeMap<String, f64>,
+}
+
+/// Severities from which a fault is counted as one the anomaly flag should catch.
+pub const DETECT_FROM_SEVERITY: u8 = 3;
 
 /// One fault's row.
 #[derive(Debug, Clone, Serialize, Deserialize, PartialEq)]
@@ -74,6 +98,11 @@ pub struct Report {
     pub mean_relative_corruption_error: Option<f64>,
     /// Wall time summed over the runs, seconds.
     pub run_seconds: f64,
+    /// The model the scans came through (`--model`), as its key.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub model: Option<String>,
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub anomaly: Option<Anomaly>,
 }
 
 /// The report's format tag.
@@ -97,6 +126,15 @@ fn cell(severity: u8, runs: &[&UnitResult]) -> Cell {
         T975.get(n - 2).copied().unwrap_or(1.96) * sd / (n as f64).sqrt()
     });
     let ious: Vec<f64> = runs.iter().filter_map(|r| r.map_iou).collect();
+    let translations: Vec<&Translation> =
+        runs.iter().filter_map(|r| r.translation.as_ref()).collect();
+    let cosines: Vec<f64> = translations.iter().filter_map(|t| t.cosine).collect();
+    let mut flagged: BTreeMap<String, Vec<f64>> = BTreeMap::new();
+    for t in &translations {
+        for (source, share) in &t.flagged {
+            flagged.entry(source.clone()).or_default().push(*share);
+        }
+    }
     let crashed = runs.iter().filter(|r| r.crashed.is_some()).count();
     let lost = runs.iter().filter(|r| r.lost).count();
     Cell {
@@ -112,7 +150,65 @@ fn cell(severity: u8, runs: &[&UnitResult]) -> Cell {
         lost,
         crashed,
         map_iou_mean: mean(&ious),
+        cosine_mean: mean(&cosines),
+        flagged: flagged
+            .into_iter()
+            .filter_map(|(source, v)| Some((source, mean(&v)?)))
+            .collect(),
     }
+}
+
+/// The anomaly flag's detection and false-alarm rates over `results`, per source the fusion
+/// flags, where the runs carry flags.
+fn anomaly(options: &StressOptions, results: &[UnitResult]) -> Option<Anomaly> {
+    let flagged = |r: &UnitResult, source: &str| {
+        r.translation
+            .as_ref()
+            .and_then(|t| t.flagged.get(source).copied())
+    };
+    let sources: Vec<String> = results
+        .iter()
+        .filter_map(|r| r.translation.as_ref())
+        .flat_map(|t| t.flagged.keys().cloned())
+        .collect::<std::collections::BTreeSet<_>>()
+        .into_iter()
+        .collect();
+    if sources.is_empty() {
+        return None;
+    }
+    let mean = |v: Vec<f64>| (!v.is_empty()).then(|| v.iter().sum::<f64>() / v.len() as f64);
+    let mut detection_rate = BTreeMap::new();
+    let mut false_alarm_rate = BTreeMap::new();
+    for source in sources {
+        let own = |r: &&UnitResult| {
+            r.severity >= DETECT_FROM_SEVERITY
+                && r.fault
+                    .as_deref()
+                    .and_then(sensors::faults::catalogue::by_name)
+                    .is_some_and(|f| f.layer.name() == source && super::applies(f, options))
+        };
+        let faulted: Vec<f64> = results
+            .iter()
+            .filter(own)
+            .filter_map(|r| flagged(r, &source))
+            .collect();
+        let clean: Vec<f64> = results
+            .iter()
+            .filter(|r| r.fault.is_none())
+            .filter_map(|r| flagged(r, &source))
+            .collect();
+        if let Some(d) = mean(faulted) {
+            detection_rate.insert(source.clone(), d);
+        }
+        if let Some(f) = mean(clean) {
+            false_alarm_rate.insert(source, f);
+        }
+    }
+    Some(Anomaly {
+        from_severity: DETECT_FROM_SEVERITY,
+        detection_rate,
+        false_alarm_rate,
+    })
 }
 
 fn monotone(clean: &Cell, cells: &[Cell]) -> bool {
@@ -208,6 +304,8 @@ impl Report {
             mean_corruption_error: None,
             mean_relative_corruption_error: None,
             run_seconds: results.iter().map(|r| r.seconds).sum(),
+            model: options.translator.as_ref().map(|t| t.key()),
+            anomaly: anomaly(options, results),
         }
     }
 
@@ -324,6 +422,63 @@ impl Report {
         s.push('\n');
         for row in rows {
             s.push_str(&format!("| {} |\n", row.join(" | ")));
+        }
+        if let Some(model) = &self.model {
+            s.push_str(&self.model_markdown(model));
+        }
+        s
+    }
+
+    /// The model's section: its cosine and anomaly flags per fault and severity, and the
+    /// flag's detection and false-alarm rates.
+    pub(super) fn model_markdown(&self, model: &str) -> String {
+        let pct = |v: Option<&f64>| v.map_or("–".into(), |x| format!("{:.0} %", 100.0 * x));
+        let m = |v: Option<f64>| v.map_or("–".into(), |x| format!("{x:.3}"));
+        let mut s = format!(
+            "\nThrough the model {model}: clean cosine to L2L {}{}.\n\n",
+            m(self.clean.cosine_mean),
+            if self.clean.flagged.is_empty() {
+                String::new()
+            } else {
+                format!(
+                    ", flagged {}",
+                    self.clean
+                        .flagged
+                        .iter()
+                        .map(|(k, v)| format!("{k} {}", pct(Some(v))))
+                        .collect::<Vec<_>>()
+                        .join(", ")
+                )
+            }
+        );
+        if let Some(a) = &self.anomaly {
+            for (source, d) in &a.detection_rate {
+                s.push_str(&format!(
+                    "Anomaly flag on {source} faults at severity ≥ {}: detection rate {} of their frames; false-alarm rate on clean frames {}.\n\n",
+                    a.from_severity,
+                    pct(Some(d)),
+                    pct(a.false_alarm_rate.get(source))
+                ));
+            }
+        }
+        s.push_str("Cosine to L2L and the faulted sensor's share of frames flagged, per severity:\n\n| fault |");
+        for sev in &self.severities {
+            s.push_str(&format!(" {sev} |"));
+        }
+        s.push_str("\n|---|");
+        s.push_str(&"---|".repeat(self.severities.len()));
+        s.push('\n');
+        for row in &self.faults {
+            let layer = row.fault.split('.').next().unwrap_or("");
+            s.push_str(&format!("| {} |", row.fault));
+            for c in &row.cells {
+                s.push_str(&format!(
+                    " {}, {} |",
+                    m(c.cosine_mean),
+                    pct(c.flagged.get(layer))
+                ));
+            }
+            s.push('\n');
         }
         s
     }
