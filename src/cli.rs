@@ -195,7 +195,8 @@ pub struct StressArgs {
     /// A CARMEN log's reference: `log` or a TUM file.
     #[arg(long, value_name = "log|FILE.tum")]
     pub reference: Option<String>,
-    /// `all`, or fault names separated by commas (`bindsim faults list`).
+    /// `all`, or fault names separated by commas (`bindsim faults list`); `LAYER.*` names every
+    /// fault of a layer (`radar.*`).
     #[arg(long, default_value = "all")]
     pub faults: String,
     /// Severities: `1..5`, or a list such as `1,3,5`.

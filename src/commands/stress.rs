@@ -22,13 +22,25 @@ fn faults(list: &str) -> anyhow::Result<Vec<&'static Fault>> {
         .map(str::trim)
         .filter(|s| !s.is_empty())
         .map(|name| {
-            catalogue::by_name(name).ok_or_else(|| {
+            // `radar.*` (or `radar`): every fault of a layer.
+            let layer = name.strip_suffix(".*").unwrap_or(name);
+            let of_layer: Vec<&'static Fault> = CATALOGUE
+                .iter()
+                .filter(|f| f.layer.name() == layer)
+                .collect();
+            if !of_layer.is_empty() {
+                return Ok(of_layer);
+            }
+            catalogue::by_name(name).map(|f| vec![f]).ok_or_else(|| {
                 anyhow::anyhow!(
-                    "--faults: unknown fault \"{name}\" (`bindsim faults list` lists them)"
+                    "--faults: unknown fault \"{name}\" (`bindsim faults list` lists them; LAYER.* names a layer's)"
                 )
             })
         })
-        .collect::<anyhow::Result<_>>()?;
+        .collect::<anyhow::Result<Vec<Vec<_>>>>()?
+        .into_iter()
+        .flatten()
+        .collect();
     // Catalogue order, each once.
     named.sort_by_key(|f| f.id);
     named.dedup_by_key(|f| f.id);
@@ -73,6 +85,10 @@ impl Translator for ModelTranslator {
         Some(self.grid)
     }
 
+    fn anomaly_deg(&self) -> Option<f64> {
+        self.fusion.then_some(self.anomaly_deg)
+    }
+
     fn translate(&self, corpus: &Path, out: &Path) -> Result<Translation, String> {
         let report = model::predict::predict(&model::predict::PredictOptions {
             models: self.models.clone(),
@@ -104,6 +120,18 @@ impl Translator for ModelTranslator {
             } else {
                 BTreeMap::new()
             },
+            source_cosine: report.cosine.clone(),
+            // A hundredth of a degree is finer than any threshold, and keeps runs/ small.
+            deviations_deg: report
+                .deviations_deg
+                .iter()
+                .map(|(k, v)| {
+                    (
+                        k.clone(),
+                        v.iter().map(|d| (d * 100.0).round() / 100.0).collect(),
+                    )
+                })
+                .collect(),
         })
     }
 }

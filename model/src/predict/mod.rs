@@ -98,6 +98,13 @@ pub struct PredictReport {
     pub cosine_fused: Option<f64>,
     /// Samples where each source was flagged anomalous.
     pub flagged: BTreeMap<String, usize>,
+    /// With fusion: each source's mean angle to the others' fused direction, degrees (what
+    /// the anomaly threshold is compared with).
+    pub deviation_deg: BTreeMap<String, f64>,
+    /// With fusion: each source's angle per sample, in prediction order (for scoring the
+    /// anomaly flag as a detector at any threshold; not in `predict.json`).
+    #[serde(skip)]
+    pub deviations_deg: BTreeMap<String, Vec<f64>>,
     /// Inference frames per second.
     pub frames_per_s: f64,
 }
@@ -116,6 +123,7 @@ struct Tally {
     cosine: BTreeMap<String, f64>,
     cosine_fused: f64,
     flagged: BTreeMap<String, usize>,
+    deviations_deg: BTreeMap<String, Vec<f64>>,
 }
 
 /// The run that holds the LiDAR encoder and decoder every prediction decodes with, and them;
@@ -206,6 +214,12 @@ pub fn predict(options: &PredictOptions) -> Result<PredictReport, PredictError> 
         cosine: tally.cosine.into_iter().map(|(k, v)| (k, v / n)).collect(),
         cosine_fused: options.fusion.then(|| tally.cosine_fused / n),
         flagged: tally.flagged,
+        deviation_deg: tally
+            .deviations_deg
+            .iter()
+            .map(|(k, v)| (k.clone(), v.iter().sum::<f64>() / n))
+            .collect(),
+        deviations_deg: tally.deviations_deg,
         frames_per_s: samples as f64 / started.elapsed().as_secs_f64().max(1e-9),
     };
     write_outputs(options, &predicted, report)
@@ -279,6 +293,8 @@ fn baseline(
         cosine: BTreeMap::new(),
         cosine_fused: None,
         flagged: BTreeMap::new(),
+        deviation_deg: BTreeMap::new(),
+        deviations_deg: BTreeMap::new(),
         frames_per_s: samples as f64 / started.elapsed().as_secs_f64().max(1e-9),
     };
     write_outputs(options, &predicted, report)
@@ -319,6 +335,13 @@ fn translate(
             let c = fusion::cosine(&f.latent, l);
             tally.cosine_fused += c;
             row.push(format!("{c:.6}"));
+            for (s, &d) in nets.iter().zip(&f.deviation_deg) {
+                tally
+                    .deviations_deg
+                    .entry(s.modality.name().to_string())
+                    .or_default()
+                    .push(d);
+            }
             for (s, &flag) in nets.iter().zip(&f.flagged) {
                 row.push(u8::from(flag).to_string());
                 if flag {

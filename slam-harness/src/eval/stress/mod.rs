@@ -61,6 +61,13 @@ pub struct Translation {
     pub cosine: Option<f64>,
     /// Per source modality, the share of its samples the fusion flagged anomalous.
     pub flagged: BTreeMap<String, f64>,
+    /// Per source modality, its own embedding's mean cosine similarity to the L2L one.
+    #[serde(default)]
+    pub source_cosine: BTreeMap<String, f64>,
+    /// Per source modality, its angle to the others' fused direction in each sample,
+    /// degrees: what the anomaly flag thresholds.
+    #[serde(default)]
+    pub deviations_deg: BTreeMap<String, Vec<f64>>,
 }
 
 /// Turns a driven corpus's measurements into the LiDAR heatmaps the SLAM reads: the
@@ -73,6 +80,8 @@ pub trait Translator: Send + Sync {
     fn key(&self) -> String;
     /// The heatmap grid it was trained on, which the drives record.
     fn grid(&self) -> Option<sensors::grid::Grid>;
+    /// The fusion's anomaly threshold, degrees, if it fuses.
+    fn anomaly_deg(&self) -> Option<f64>;
     /// Translates the corpus in `corpus` into a corpus in `out` holding
     /// `TOPIC_PREDICTED_HEATMAP`, with the ground truth and odometry.
     fn translate(&self, corpus: &Path, out: &Path) -> Result<Translation, String>;

@@ -37,6 +37,35 @@ pub struct Cell {
     /// With `--model` and fusion: per source, the mean share of samples flagged anomalous.
     #[serde(default, skip_serializing_if = "BTreeMap::is_empty")]
     pub flagged: BTreeMap<String, f64>,
+    /// With `--model`: per source, its own embedding's mean cosine to L2L.
+    #[serde(default, skip_serializing_if = "BTreeMap::is_empty")]
+    pub source_cosine: BTreeMap<String, f64>,
+    /// With `--model` and fusion: per source, its mean angle to the others, degrees.
+    #[serde(default, skip_serializing_if = "BTreeMap::is_empty")]
+    pub deviation_deg: BTreeMap<String, f64>,
+    /// With fusion, per source: the area under the ROC curve of its angle as a detector of
+    /// this cell's faulted frames against the clean runs' frames (0.5: no better than chance).
+    #[serde(default, skip_serializing_if = "BTreeMap::is_empty")]
+    pub auroc: BTreeMap<String, f64>,
+    /// With fusion, per source: the share of frames over the calibrated threshold
+    /// ([`Anomaly::calibrated_deg`]).
+    #[serde(default, skip_serializing_if = "BTreeMap::is_empty")]
+    pub detected_calibrated: BTreeMap<String, f64>,
+}
+
+/// Per key, the mean over `maps` of the maps that hold it.
+fn mean_by_key<'a>(maps: impl Iterator<Item = &'a BTreeMap<String, f64>>) -> BTreeMap<String, f64> {
+    let mut sums: BTreeMap<String, (f64, usize)> = BTreeMap::new();
+    for m in maps {
+        for (k, v) in m {
+            let e = sums.entry(k.clone()).or_default();
+            e.0 += v;
+            e.1 += 1;
+        }
+    }
+    sums.into_iter()
+        .map(|(k, (sum, n))| (k, sum / n as f64))
+        .collect()
 }
 
 /// The fusion's anomaly flag as a fault detector (`--model` with fusion).
@@ -44,11 +73,68 @@ pub struct Cell {
 pub struct Anomaly {
     /// The lowest severity counted as a fault to detect.
     pub from_severity: u8,
+    /// The fusion's threshold (`--anomaly-deg`), degrees.
+    pub threshold_deg: Option<f64>,
     /// Per source: the share of its samples flagged in the runs of its own faults at
     /// `from_severity` and above (every sample of such a run is faulted).
     pub detection_rate: BTreeMap<String, f64>,
     /// Per source: the share of its samples flagged in the clean runs.
     pub false_alarm_rate: BTreeMap<String, f64>,
+    /// Per source: the angle over which 5 % of the clean runs' frames lie, degrees: a
+    /// threshold calibrated on these clean runs.
+    pub calibrated_deg: BTreeMap<String, f64>,
+    /// Per source: the share of its faults' frames (`from_severity` and above) over the
+    /// calibrated threshold.
+    pub detection_rate_calibrated: BTreeMap<String, f64>,
+    /// Per source: the area under the ROC curve of its angle, its faults' frames
+    /// (`from_severity` and above) against the clean ones.
+    pub auroc: BTreeMap<String, f64>,
+}
+
+/// The calibrated threshold's false-alarm rate on the clean frames.
+pub const CALIBRATED_FALSE_ALARM: f64 = 0.05;
+
+/// Area under the ROC curve of `positive` against `negative` scores (Mann–Whitney U over the
+/// pairs, ties counting a half); `None` when either is empty.
+pub fn auroc(positive: &[f64], negative: &[f64]) -> Option<f64> {
+    if positive.is_empty() || negative.is_empty() {
+        return None;
+    }
+    let mut neg = negative.to_vec();
+    neg.sort_by(f64::total_cmp);
+    let mut wins = 0.0;
+    for &p in positive {
+        let below = neg.partition_point(|&n| n < p);
+        let equal = neg[below..].partition_point(|&n| n <= p);
+        wins += below as f64 + 0.5 * equal as f64;
+    }
+    Some(wins / (positive.len() as f64 * neg.len() as f64))
+}
+
+/// The value over which a share `tail` of `values` lies (the (1 − tail) quantile, nearest
+/// rank); `None` when empty.
+fn upper_quantile(values: &[f64], tail: f64) -> Option<f64> {
+    if values.is_empty() {
+        return None;
+    }
+    let mut v = values.to_vec();
+    v.sort_by(f64::total_cmp);
+    let rank = ((1.0 - tail) * v.len() as f64).ceil() as usize;
+    Some(v[rank.clamp(1, v.len()) - 1])
+}
+
+/// Every run's angles of `source`, pooled.
+fn pooled<'a>(runs: impl Iterator<Item = &'a UnitResult>, source: &str) -> Vec<f64> {
+    runs.filter_map(|r| r.translation.as_ref()?.deviations_deg.get(source))
+        .flatten()
+        .copied()
+        .collect()
+}
+
+/// Share of `values` over `threshold`.
+fn share_over(values: &[f64], threshold: f64) -> Option<f64> {
+    (!values.is_empty())
+        .then(|| values.iter().filter(|&&v| v > threshold).count() as f64 / values.len() as f64)
 }
 
 /// Severities from which a fault is counted as one the anomaly flag should catch.
@@ -129,12 +215,6 @@ fn cell(severity: u8, runs: &[&UnitResult]) -> Cell {
     let translations: Vec<&Translation> =
         runs.iter().filter_map(|r| r.translation.as_ref()).collect();
     let cosines: Vec<f64> = translations.iter().filter_map(|t| t.cosine).collect();
-    let mut flagged: BTreeMap<String, Vec<f64>> = BTreeMap::new();
-    for t in &translations {
-        for (source, share) in &t.flagged {
-            flagged.entry(source.clone()).or_default().push(*share);
-        }
-    }
     let crashed = runs.iter().filter(|r| r.crashed.is_some()).count();
     let lost = runs.iter().filter(|r| r.lost).count();
     Cell {
@@ -151,25 +231,38 @@ fn cell(severity: u8, runs: &[&UnitResult]) -> Cell {
         crashed,
         map_iou_mean: mean(&ious),
         cosine_mean: mean(&cosines),
-        flagged: flagged
-            .into_iter()
-            .filter_map(|(source, v)| Some((source, mean(&v)?)))
-            .collect(),
+        flagged: mean_by_key(translations.iter().map(|t| &t.flagged)),
+        source_cosine: mean_by_key(translations.iter().map(|t| &t.source_cosine)),
+        deviation_deg: {
+            let means: Vec<BTreeMap<String, f64>> = translations
+                .iter()
+                .map(|t| {
+                    t.deviations_deg
+                        .iter()
+                        .filter(|(_, v)| !v.is_empty())
+                        .map(|(k, v)| (k.clone(), v.iter().sum::<f64>() / v.len() as f64))
+                        .collect()
+                })
+                .collect();
+            mean_by_key(means.iter())
+        },
+        auroc: BTreeMap::new(),
+        detected_calibrated: BTreeMap::new(),
     }
 }
 
 /// The anomaly flag's detection and false-alarm rates over `results`, per source the fusion
-/// flags, where the runs carry flags.
-fn anomaly(options: &StressOptions, results: &[UnitResult]) -> Option<Anomaly> {
-    let flagged = |r: &UnitResult, source: &str| {
-        r.translation
-            .as_ref()
-            .and_then(|t| t.flagged.get(source).copied())
-    };
+/// flags, at the fusion's threshold and at one calibrated on the clean runs; and each fault
+/// cell's AUROC and detections at the calibrated threshold, filled into `faults`.
+fn anomaly(
+    options: &StressOptions,
+    results: &[UnitResult],
+    faults: &mut [FaultRow],
+) -> Option<Anomaly> {
     let sources: Vec<String> = results
         .iter()
         .filter_map(|r| r.translation.as_ref())
-        .flat_map(|t| t.flagged.keys().cloned())
+        .flat_map(|t| t.deviations_deg.keys().cloned())
         .collect::<std::collections::BTreeSet<_>>()
         .into_iter()
         .collect();
@@ -177,38 +270,72 @@ fn anomaly(options: &StressOptions, results: &[UnitResult]) -> Option<Anomaly> {
         return None;
     }
     let mean = |v: Vec<f64>| (!v.is_empty()).then(|| v.iter().sum::<f64>() / v.len() as f64);
-    let mut detection_rate = BTreeMap::new();
-    let mut false_alarm_rate = BTreeMap::new();
+    let flagged = |r: &UnitResult, source: &str| {
+        r.translation
+            .as_ref()
+            .and_then(|t| t.flagged.get(source).copied())
+    };
+    let fault_of = |r: &UnitResult| {
+        r.fault
+            .as_deref()
+            .and_then(sensors::faults::catalogue::by_name)
+    };
+    let mut a = Anomaly {
+        from_severity: DETECT_FROM_SEVERITY,
+        threshold_deg: options.translator.as_ref().and_then(|t| t.anomaly_deg()),
+        detection_rate: BTreeMap::new(),
+        false_alarm_rate: BTreeMap::new(),
+        calibrated_deg: BTreeMap::new(),
+        detection_rate_calibrated: BTreeMap::new(),
+        auroc: BTreeMap::new(),
+    };
     for source in sources {
         let own = |r: &&UnitResult| {
             r.severity >= DETECT_FROM_SEVERITY
-                && r.fault
-                    .as_deref()
-                    .and_then(sensors::faults::catalogue::by_name)
+                && fault_of(r)
                     .is_some_and(|f| f.layer.name() == source && super::applies(f, options))
         };
-        let faulted: Vec<f64> = results
-            .iter()
-            .filter(own)
-            .filter_map(|r| flagged(r, &source))
-            .collect();
-        let clean: Vec<f64> = results
-            .iter()
-            .filter(|r| r.fault.is_none())
-            .filter_map(|r| flagged(r, &source))
-            .collect();
-        if let Some(d) = mean(faulted) {
-            detection_rate.insert(source.clone(), d);
+        let clean_runs = || results.iter().filter(|r| r.fault.is_none());
+        if let Some(d) = mean(
+            results
+                .iter()
+                .filter(own)
+                .filter_map(|r| flagged(r, &source))
+                .collect(),
+        ) {
+            a.detection_rate.insert(source.clone(), d);
         }
-        if let Some(f) = mean(clean) {
-            false_alarm_rate.insert(source, f);
+        if let Some(f) = mean(clean_runs().filter_map(|r| flagged(r, &source)).collect()) {
+            a.false_alarm_rate.insert(source.clone(), f);
+        }
+        let clean = pooled(clean_runs(), &source);
+        let Some(threshold) = upper_quantile(&clean, CALIBRATED_FALSE_ALARM) else {
+            continue;
+        };
+        a.calibrated_deg.insert(source.clone(), threshold);
+        let faulted = pooled(results.iter().filter(own), &source);
+        if let Some(d) = share_over(&faulted, threshold) {
+            a.detection_rate_calibrated.insert(source.clone(), d);
+        }
+        if let Some(u) = auroc(&faulted, &clean) {
+            a.auroc.insert(source.clone(), u);
+        }
+        for row in faults.iter_mut() {
+            for c in &mut row.cells {
+                let runs = results
+                    .iter()
+                    .filter(|r| r.fault.as_deref() == Some(&row.fault) && r.severity == c.severity);
+                let cell = pooled(runs, &source);
+                if let Some(u) = auroc(&cell, &clean) {
+                    c.auroc.insert(source.clone(), u);
+                }
+                if let Some(d) = share_over(&cell, threshold) {
+                    c.detected_calibrated.insert(source.clone(), d);
+                }
+            }
         }
     }
-    Some(Anomaly {
-        from_severity: DETECT_FROM_SEVERITY,
-        detection_rate,
-        false_alarm_rate,
-    })
+    Some(a)
 }
 
 fn monotone(clean: &Cell, cells: &[Cell]) -> bool {
@@ -272,6 +399,8 @@ impl Report {
                 }
             })
             .collect();
+        let mut faults = faults;
+        let anomaly = anomaly(options, results, &mut faults);
         let all_cells: Vec<&Cell> = faults.iter().flat_map(|f| &f.cells).collect();
         let rr: Vec<f64> = faults.iter().filter_map(|f| f.resilience_rate).collect();
         Report {
@@ -305,7 +434,7 @@ impl Report {
             mean_relative_corruption_error: None,
             run_seconds: results.iter().map(|r| r.seconds).sum(),
             model: options.translator.as_ref().map(|t| t.key()),
-            anomaly: anomaly(options, results),
+            anomaly,
         }
     }
 
@@ -432,11 +561,22 @@ impl Report {
     /// The model's section: its cosine and anomaly flags per fault and severity, and the
     /// flag's detection and false-alarm rates.
     pub(super) fn model_markdown(&self, model: &str) -> String {
+        let join = |map: &BTreeMap<String, f64>, f: fn(f64) -> String| {
+            if map.is_empty() {
+                return "–".to_string();
+            }
+            map.iter()
+                .map(|(k, v)| format!("{k} {}", f(*v)))
+                .collect::<Vec<_>>()
+                .join(", ")
+        };
         let pct = |v: Option<&f64>| v.map_or("–".into(), |x| format!("{:.0} %", 100.0 * x));
         let m = |v: Option<f64>| v.map_or("–".into(), |x| format!("{x:.3}"));
         let mut s = format!(
-            "\nThrough the model {model}: clean cosine to L2L {}{}.\n\n",
+            "\nThrough the model {model}: clean cosine to L2L {} (per source {}; angle to the other {}){}.\n\n",
             m(self.clean.cosine_mean),
+            join(&self.clean.source_cosine, |v| format!("{v:.3}")),
+            join(&self.clean.deviation_deg, |v| format!("{v:.1}°")),
             if self.clean.flagged.is_empty() {
                 String::new()
             } else {
@@ -454,14 +594,20 @@ impl Report {
         if let Some(a) = &self.anomaly {
             for (source, d) in &a.detection_rate {
                 s.push_str(&format!(
-                    "Anomaly flag on {source} faults at severity ≥ {}: detection rate {} of their frames; false-alarm rate on clean frames {}.\n\n",
+                    "Anomaly flag on {source} faults at severity ≥ {}: at the fusion's threshold ({}°), detection rate {} of their frames, false-alarm rate {} of the clean frames; at {} (5 % of the clean frames above it), detection rate {}; AUROC {}.\n\n",
                     a.from_severity,
+                    m(a.threshold_deg),
                     pct(Some(d)),
-                    pct(a.false_alarm_rate.get(source))
+                    pct(a.false_alarm_rate.get(source)),
+                    a.calibrated_deg
+                        .get(source)
+                        .map_or("–".into(), |t| format!("{t:.2}°")),
+                    pct(a.detection_rate_calibrated.get(source)),
+                    m(a.auroc.get(source).copied())
                 ));
             }
         }
-        s.push_str("Cosine to L2L and the faulted sensor's share of frames flagged, per severity:\n\n| fault |");
+        s.push_str("Per severity: the fused cosine to L2L; the faulted sensor's own cosine, its angle to the other sensor (degrees), its share of frames flagged, over the calibrated threshold, and the angle's AUROC against clean frames:\n\n| fault |");
         for sev in &self.severities {
             s.push_str(&format!(" {sev} |"));
         }
@@ -473,9 +619,15 @@ impl Report {
             s.push_str(&format!("| {} |", row.fault));
             for c in &row.cells {
                 s.push_str(&format!(
-                    " {}, {} |",
+                    " {}; {}, {}°, {}, {}, {} |",
                     m(c.cosine_mean),
-                    pct(c.flagged.get(layer))
+                    m(c.source_cosine.get(layer).copied()),
+                    c.deviation_deg
+                        .get(layer)
+                        .map_or("–".into(), |d| format!("{d:.1}")),
+                    pct(c.flagged.get(layer)),
+                    pct(c.detected_calibrated.get(layer)),
+                    m(c.auroc.get(layer).copied())
                 ));
             }
             s.push('\n');
@@ -493,5 +645,27 @@ impl Report {
         let png = curves::png(self).map_err(StressError::Options)?;
         write("curves.png", &png)?;
         write("report.html", curves::html(self).as_bytes())
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn auroc_counts_the_pairs_a_positive_wins_and_ties_as_halves() {
+        assert_eq!(auroc(&[3.0, 4.0], &[1.0, 2.0]), Some(1.0));
+        assert_eq!(auroc(&[1.0, 2.0], &[3.0, 4.0]), Some(0.0));
+        // 2 beats 1 and ties 2: (1 + 0.5) of 2 pairs; 0 beats nothing.
+        assert_eq!(auroc(&[2.0, 0.0], &[1.0, 2.0]), Some(0.375));
+        assert_eq!(auroc(&[], &[1.0]), None);
+    }
+
+    #[test]
+    fn the_calibrated_threshold_leaves_its_share_above() {
+        let clean: Vec<f64> = (1..=100).map(f64::from).collect();
+        let t = upper_quantile(&clean, CALIBRATED_FALSE_ALARM).expect("values");
+        assert_eq!(t, 95.0);
+        assert_eq!(share_over(&clean, t), Some(0.05));
     }
 }
