@@ -121,6 +121,28 @@ fn stress_writes_its_report_resumes_and_skips_what_is_done() {
     assert!(ape(&cells[1]) > ape(&cells[0]), "{cells:?}");
     let html = std::fs::read_to_string(out.join("report.html")).expect("html");
     assert!(html.contains("<svg") && html.contains("lidar.range_noise"));
+    if let Some(chromium) = chromium() {
+        // It renders: Chromium parses the curves and the table, and paints them.
+        let (dom, shot) = render(&chromium, &out.join("report.html"));
+        assert!(dom.contains("<svg") && dom.contains("<polyline"), "{dom}");
+        assert!(dom.contains("<td>lidar.range_noise</td>"), "{dom}");
+        let pixels = shot.pixels();
+        let inked = pixels
+            .iter()
+            .filter(|p| p.red() < 128 || p.green() < 128 || p.blue() < 128)
+            .count();
+        // A curve's colour (not grey): red, green and blue far apart.
+        let coloured = pixels
+            .iter()
+            .filter(|p| {
+                let (r, g, b) = (i32::from(p.red()), i32::from(p.green()), i32::from(p.blue()));
+                (r - g).abs().max((g - b).abs()).max((r - b).abs()) > 80
+            })
+            .count();
+        assert_eq!(shot.width(), 1200);
+        assert!(inked > pixels.len() / 200, "{inked} dark pixels");
+        assert!(coloured > 100, "{coloured} coloured pixels");
+    }
     let stdout = String::from_utf8(o.stdout).expect("utf8");
     assert!(stdout.contains("| lidar.range_noise | mm |"), "{stdout}");
     // A rerun finds every run done and writes the same report.

@@ -157,4 +157,58 @@ fn train_and_predict_a_tiny_model_whose_output_slam_and_metrics_read() {
     info["grid"]["azimuth_bins"] = 32.into();
     std::fs::write(bad.join("checkpoint.json"), info.to_string()).expect("write");
     one_line_error(&predict_bad(), &["checkpoint.json"]);
+
+    // Stress through the model: each drive's radar translated, a radar fault measured inside
+    // its own drive, the LiDAR's faults not applicable, the model's cosine per cell.
+    ok(&[
+        "stress",
+        "--world",
+        "flat",
+        "--source",
+        "radar",
+        "--model",
+        path_str(&p("s2")),
+        "--faults",
+        "radar.noise_figure,lidar.dropout",
+        "--severities",
+        "5",
+        "--seeds",
+        "1",
+        "--out",
+        path_str(&p("stress")),
+    ]);
+    let r: serde_json::Value =
+        serde_json::from_slice(&std::fs::read(p("stress").join("report.json")).expect("report"))
+            .expect("json");
+    assert!(r["model"].as_str().is_some_and(|m| m.contains("s2")), "{r}");
+    assert_eq!(r["faults"][0]["fault"], "radar.noise_figure");
+    let clean_cos = r["clean"]["cosine_mean"].as_f64().expect("clean cosine");
+    let faulted_cos = r["faults"][0]["cells"][0]["cosine_mean"]
+        .as_f64()
+        .expect("faulted cosine");
+    assert!((-1.0..=1.0).contains(&clean_cos) && (-1.0..=1.0).contains(&faulted_cos));
+    assert_ne!(
+        clean_cos, faulted_cos,
+        "15 dB more noise changes the radar's embeddings"
+    );
+    assert!(
+        r["not_applicable"][0]
+            .as_str()
+            .is_some_and(|n| n.contains("lidar.dropout") && n.contains("model")),
+        "{r}"
+    );
+    one_line_error(
+        &run(&[
+            "stress",
+            "--world",
+            "flat",
+            "--source",
+            "lidar",
+            "--model",
+            path_str(&p("s2")),
+            "--out",
+            path_str(&p("stress-bad")),
+        ]),
+        &["--source lidar", "radar or sonar"],
+    );
 }

@@ -102,3 +102,53 @@ pub fn shared_data() -> Option<std::path::PathBuf> {
     eprintln!("skipped: {} is absent (a clone on its own)", real.display());
     None
 }
+
+/// Headless Chromium on the PATH, or `None` with a note on stderr. With
+/// `BINDSIM_REQUIRE_CHROMIUM=1` (CI installs it and sets that) its absence fails the test.
+pub fn chromium() -> Option<std::path::PathBuf> {
+    let found = ["chromium", "chromium-browser", "google-chrome"]
+        .iter()
+        .find_map(|name| {
+            let ok = Command::new(name)
+                .arg("--version")
+                .output()
+                .is_ok_and(|o| o.status.success());
+            ok.then(|| std::path::PathBuf::from(name))
+        });
+    if found.is_none() {
+        assert!(
+            std::env::var_os("BINDSIM_REQUIRE_CHROMIUM").is_none(),
+            "BINDSIM_REQUIRE_CHROMIUM is set but no chromium is on the PATH"
+        );
+        eprintln!("skipped: no headless Chromium on the PATH");
+    }
+    found
+}
+
+/// `page` rendered by headless Chromium: the DOM it parsed, and a 1200 px wide screenshot.
+pub fn render(chromium: &Path, page: &Path) -> (String, tiny_skia::Pixmap) {
+    let url = format!("file://{}", page.canonicalize().expect("page").display());
+    let headless = ["--headless", "--no-sandbox", "--disable-gpu", "--hide-scrollbars"];
+    let dom = Command::new(chromium)
+        .args(headless)
+        .args(["--dump-dom", &url])
+        .output()
+        .expect("chromium runs");
+    assert!(dom.status.success(), "{}", stderr(&dom));
+    let shot = page.with_extension("png");
+    let o = Command::new(chromium)
+        .args(headless)
+        .args([
+            "--window-size=1200,1400",
+            &format!("--screenshot={}", shot.display()),
+            &url,
+        ])
+        .output()
+        .expect("chromium runs");
+    assert!(o.status.success(), "{}", stderr(&o));
+    let png = std::fs::read(&shot).expect("screenshot");
+    (
+        String::from_utf8(dom.stdout).expect("utf8"),
+        tiny_skia::Pixmap::decode_png(&png).expect("a PNG"),
+    )
+}

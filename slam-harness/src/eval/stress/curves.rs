@@ -227,6 +227,23 @@ fn svg_panel(report: &Report, layer: &str, rows: &[&FaultRow]) -> String {
     s
 }
 
+/// Appends an HTML table.
+fn html_table(s: &mut String, header: &[String], rows: &[Vec<String>]) {
+    s.push_str("<table><tr>");
+    for h in header {
+        s.push_str(&format!("<th>{}</th>", escape(h)));
+    }
+    s.push_str("</tr>");
+    for row in rows {
+        s.push_str("<tr>");
+        for c in row {
+            s.push_str(&format!("<td>{}</td>", escape(c)));
+        }
+        s.push_str("</tr>");
+    }
+    s.push_str("</table>");
+}
+
 /// `report.html`: the curves as inline SVG and the tables, in one file.
 pub(super) fn html(report: &Report) -> String {
     let mut body = String::new();
@@ -237,25 +254,15 @@ pub(super) fn html(report: &Report) -> String {
     let f = |v: Option<f64>| v.map_or("–".into(), |x| format!("{x:.3}"));
     let (header, rows) = report.table();
     let mut table = String::from(
-        "<p>APE mean in metres (95 % interval half-width), success rate, per severity:</p><table><tr>",
+        "<p>APE mean in metres (95 % interval half-width), success rate, per severity:</p>",
     );
-    for h in &header {
-        table.push_str(&format!("<th>{}</th>", escape(h)));
-    }
-    table.push_str("</tr>");
-    for row in rows {
-        table.push_str("<tr>");
-        for c in row {
-            table.push_str(&format!("<td>{}</td>", escape(&c)));
-        }
-        table.push_str("</tr>");
-    }
-    table.push_str("</table>");
+    html_table(&mut table, &header, &rows);
     if let Some(model) = &report.model {
-        table.push_str(&format!(
-            "<pre>{}</pre>",
-            escape(report.model_markdown(model).trim())
-        ));
+        let (paragraphs, header, rows) = report.model_section(model);
+        for p in paragraphs {
+            table.push_str(&format!("<p>{}</p>", escape(&p)));
+        }
+        html_table(&mut table, &header, &rows);
     }
     format!(
         "<!DOCTYPE html>\n<html><head><meta charset=\"utf-8\"><title>bindsim stress: {input}</title>\

@@ -53,6 +53,16 @@ pub struct Cell {
     pub detected_calibrated: BTreeMap<String, f64>,
 }
 
+/// Appends a Markdown table.
+fn markdown_table(s: &mut String, header: &[String], rows: &[Vec<String>]) {
+    s.push_str(&format!("| {} |\n|", header.join(" | ")));
+    s.push_str(&"---|".repeat(header.len()));
+    s.push('\n');
+    for row in rows {
+        s.push_str(&format!("| {} |\n", row.join(" | ")));
+    }
+}
+
 /// Per key, the mean over `maps` of the maps that hold it.
 fn mean_by_key<'a>(maps: impl Iterator<Item = &'a BTreeMap<String, f64>>) -> BTreeMap<String, f64> {
     let mut sums: BTreeMap<String, (f64, usize)> = BTreeMap::new();
@@ -546,22 +556,25 @@ impl Report {
             "APE mean in metres (95 % interval half-width), success rate, per severity:\n\n",
         );
         let (header, rows) = self.table();
-        s.push_str(&format!("| {} |\n|", header.join(" | ")));
-        s.push_str(&"---|".repeat(header.len()));
-        s.push('\n');
-        for row in rows {
-            s.push_str(&format!("| {} |\n", row.join(" | ")));
-        }
+        markdown_table(&mut s, &header, &rows);
         if let Some(model) = &self.model {
-            s.push_str(&self.model_markdown(model));
+            let (paragraphs, header, rows) = self.model_section(model);
+            for p in paragraphs {
+                s.push_str(&format!("\n{p}\n"));
+            }
+            s.push('\n');
+            markdown_table(&mut s, &header, &rows);
         }
         s
     }
 
     /// The model's section: its cosine and anomaly flags per fault and severity, and the
     /// flag's detection and false-alarm rates.
-    pub(super) fn model_markdown(&self, model: &str) -> String {
-        let join = |map: &BTreeMap<String, f64>, f: fn(f64) -> String| {
+    pub(super) fn model_section(
+        &self,
+        model: &str,
+    ) -> (Vec<String>, Vec<String>, Vec<Vec<String>>) {
+        let join = |map: &BTreeMap<String, f64>, f: &dyn Fn(f64) -> String| {
             if map.is_empty() {
                 return "–".to_string();
             }
@@ -572,29 +585,17 @@ impl Report {
         };
         let pct = |v: Option<&f64>| v.map_or("–".into(), |x| format!("{:.0} %", 100.0 * x));
         let m = |v: Option<f64>| v.map_or("–".into(), |x| format!("{x:.3}"));
-        let mut s = format!(
-            "\nThrough the model {model}: clean cosine to L2L {} (per source {}; angle to the other {}){}.\n\n",
+        let mut paragraphs = vec![format!(
+            "Through the model {model}: clean cosine to L2L {} (per source {}; angle to the other {}; flagged {}).",
             m(self.clean.cosine_mean),
-            join(&self.clean.source_cosine, |v| format!("{v:.3}")),
-            join(&self.clean.deviation_deg, |v| format!("{v:.1}°")),
-            if self.clean.flagged.is_empty() {
-                String::new()
-            } else {
-                format!(
-                    ", flagged {}",
-                    self.clean
-                        .flagged
-                        .iter()
-                        .map(|(k, v)| format!("{k} {}", pct(Some(v))))
-                        .collect::<Vec<_>>()
-                        .join(", ")
-                )
-            }
-        );
+            join(&self.clean.source_cosine, &|v| format!("{v:.3}")),
+            join(&self.clean.deviation_deg, &|v| format!("{v:.1}°")),
+            join(&self.clean.flagged, &|v| pct(Some(&v))),
+        )];
         if let Some(a) = &self.anomaly {
             for (source, d) in &a.detection_rate {
-                s.push_str(&format!(
-                    "Anomaly flag on {source} faults at severity ≥ {}: at the fusion's threshold ({}°), detection rate {} of their frames, false-alarm rate {} of the clean frames; at {} (5 % of the clean frames above it), detection rate {}; AUROC {}.\n\n",
+                paragraphs.push(format!(
+                    "Anomaly flag on {source} faults at severity ≥ {}: at the fusion's threshold ({}°), detection rate {} of their frames, false-alarm rate {} of the clean frames; at {} (5 % of the clean frames above it), detection rate {}; AUROC {}.",
                     a.from_severity,
                     m(a.threshold_deg),
                     pct(Some(d)),
@@ -607,32 +608,42 @@ impl Report {
                 ));
             }
         }
-        s.push_str("Per severity: the fused cosine to L2L; the faulted sensor's own cosine, its angle to the other sensor (degrees), its share of frames flagged, over the calibrated threshold, and the angle's AUROC against clean frames:\n\n| fault |");
-        for sev in &self.severities {
-            s.push_str(&format!(" {sev} |"));
-        }
-        s.push_str("\n|---|");
-        s.push_str(&"---|".repeat(self.severities.len()));
-        s.push('\n');
+        paragraphs.push(
+            "Per fault and severity: the fused cosine to L2L; the faulted sensor's own cosine, its angle to the other sensor, the share of its frames the fusion flagged and the share over the calibrated threshold, and the angle's AUROC against the clean frames:".into(),
+        );
+        let header = [
+            "fault",
+            "severity",
+            "parameter",
+            "fused cos",
+            "own cos",
+            "angle",
+            "flagged",
+            "over calibrated",
+            "AUROC",
+        ]
+        .map(String::from)
+        .to_vec();
+        let mut rows = Vec::new();
         for row in &self.faults {
             let layer = row.fault.split('.').next().unwrap_or("");
-            s.push_str(&format!("| {} |", row.fault));
-            for c in &row.cells {
-                s.push_str(&format!(
-                    " {}; {}, {}°, {}, {}, {} |",
+            for (c, p) in row.cells.iter().zip(&row.parameters) {
+                rows.push(vec![
+                    row.fault.clone(),
+                    c.severity.to_string(),
+                    format!("{p} {}", row.unit),
                     m(c.cosine_mean),
                     m(c.source_cosine.get(layer).copied()),
                     c.deviation_deg
                         .get(layer)
-                        .map_or("–".into(), |d| format!("{d:.1}")),
+                        .map_or("–".into(), |d| format!("{d:.1}°")),
                     pct(c.flagged.get(layer)),
                     pct(c.detected_calibrated.get(layer)),
-                    m(c.auroc.get(layer).copied())
-                ));
+                    m(c.auroc.get(layer).copied()),
+                ]);
             }
-            s.push('\n');
         }
-        s
+        (paragraphs, header, rows)
     }
 
     /// Writes `report.json`, `report.md`, `curves.png` and `report.html` into `dir`.
