@@ -24,6 +24,8 @@
 //!    of the two surfaces — the classic "veiling" points between foreground and background
 //!    (Hebert & Krotkov, "3D measurements from imaging laser radars", IVC 10(3), 1992).
 
+use crate::faults::Touch;
+use crate::faults::glass::{LidarFaults, Mirror};
 use crate::grid::{Grid, Heatmap};
 use glam::DVec2;
 use rand::RngExt;
@@ -139,7 +141,11 @@ impl Lidar {
         -0.5 * self.config.fov_deg.to_radians()
     }
 
-    /// The first echo strong enough to be seen along `dir`, after transparent surfaces.
+    /// The first echo strong enough to be seen along `dir`, after transparent surfaces; with
+    /// a `mirror` (beam `beam` of a scan under `lidar.glass`), a transparent surface may
+    /// reflect the ray instead, which goes on along the mirrored direction, its path length
+    /// the range (`mirrored` is then set).
+    #[allow(clippy::too_many_arguments)]
     fn trace(
         &self,
         scene: &dyn RayCaster,
@@ -147,10 +153,13 @@ impl Lidar {
         dir: DVec2,
         rng: &mut ChaCha8Rng,
         rays: &mut u64,
+        mirror: Option<(&Mirror, u32)>,
+        mirrored: &mut bool,
     ) -> Option<Echo> {
         let mut travelled = 0.0;
         let mut from = origin;
-        for _ in 0..MAX_PASSES {
+        let mut dir = dir;
+        for pass in 0..MAX_PASSES {
             *rays += 1;
             let hit = scene.cast_ray(from, dir, self.config.range_max_m - travelled)?;
             let range_m = travelled + hit.range_m;
@@ -162,7 +171,19 @@ impl Lidar {
             };
             if passes {
                 travelled = range_m + 1e-4;
-                from = origin + dir * travelled;
+                if let Some((m, beam)) = mirror
+                    && m.reflects(beam, pass as u32)
+                {
+                    // Specular reflection: d' = d − 2 (d·n) n, from the hit point.
+                    let at = from + dir * hit.range_m;
+                    dir = dir - 2.0 * dir.dot(hit.normal) * hit.normal;
+                    from = at + dir * 1e-4;
+                    *mirrored = true;
+                } else if *mirrored {
+                    from = from + dir * (hit.range_m + 1e-4);
+                } else {
+                    from = origin + dir * travelled;
+                }
                 continue;
             }
             let cos_incidence = (-dir.dot(hit.normal)).clamp(0.0, 1.0);
@@ -198,21 +219,55 @@ impl Lidar {
         world_from_sensor: Pose2,
         rng: &mut ChaCha8Rng,
     ) -> LaserScan {
+        self.measure_mirrored(scene, world_from_sensor, rng, None).0
+    }
+
+    /// [`Lidar::measure`] with `faults` (whose scan the caller has begun): glass may mirror
+    /// beams (`faults::glass`). Returns the scan and what the faults touched.
+    pub fn measure_faulted(
+        &self,
+        scene: &dyn RayCaster,
+        world_from_sensor: Pose2,
+        rng: &mut ChaCha8Rng,
+        faults: &LidarFaults,
+    ) -> (LaserScan, Vec<Touch>) {
+        let (scan, mirrored) =
+            self.measure_mirrored(scene, world_from_sensor, rng, faults.mirror());
+        (scan, faults.touch(mirrored).into_iter().collect())
+    }
+
+    /// One scan, with glass mirroring the beams `mirror` picks; returns the scan and the beams
+    /// it mirrored.
+    fn measure_mirrored(
+        &self,
+        scene: &dyn RayCaster,
+        world_from_sensor: Pose2,
+        rng: &mut ChaCha8Rng,
+        mirror: Option<Mirror>,
+    ) -> (LaserScan, Vec<u32>) {
         let origin = world_from_sensor.translation();
         let step = self.config.step_deg.to_radians();
         let angle_min = self.angle_min_rad();
         let mut rays = 0u64;
         let dir_of = |a: f64| DVec2::from_angle(world_from_sensor.theta_rad + a);
 
+        let mut mirrored = Vec::new();
         let echoes: Vec<Option<Echo>> = (0..self.beams)
             .map(|k| {
-                self.trace(
+                let mut this = false;
+                let echo = self.trace(
                     scene,
                     origin,
                     dir_of(angle_min + k as f64 * step),
                     rng,
                     &mut rays,
-                )
+                    mirror.as_ref().map(|m| (m, k as u32)),
+                    &mut this,
+                );
+                if this {
+                    mirrored.push(k as u32);
+                }
+                echo
             })
             .collect();
 
@@ -264,13 +319,14 @@ impl Lidar {
                 }
             }
         }
-        LaserScan {
+        let scan = LaserScan {
             angle_min_rad: angle_min,
             angle_step_rad: step,
             ranges_m,
             intensities,
             rays_cast: rays,
-        }
+        };
+        (scan, mirrored)
     }
 
     /// Samples the footprint of a beam at a depth edge with four sub-rays and blends the
@@ -295,6 +351,8 @@ impl Lidar {
                     dir_of(bearing + f * DIVERGENCE_RAD),
                     rng,
                     rays,
+                    None,
+                    &mut false,
                 )
             })
             .collect();

@@ -75,7 +75,7 @@ pub fn run(args: &SlamArgs) -> anyhow::Result<ExitCode> {
     }
     let read_faults = faults
         .as_ref()
-        .map(|f| f.filtered(|e| !e.fault.layer.is_measured()))
+        .map(|f| f.filtered(|e| !e.fault.is_measured()))
         .filter(|f| !f.is_empty());
     let (input, record) = match &read_faults {
         Some(spec) => {

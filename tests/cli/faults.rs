@@ -135,7 +135,11 @@ fn stress_writes_its_report_resumes_and_skips_what_is_done() {
         let coloured = pixels
             .iter()
             .filter(|p| {
-                let (r, g, b) = (i32::from(p.red()), i32::from(p.green()), i32::from(p.blue()));
+                let (r, g, b) = (
+                    i32::from(p.red()),
+                    i32::from(p.green()),
+                    i32::from(p.blue()),
+                );
                 (r - g).abs().max((g - b).abs()).max((r - b).abs()) > 80
             })
             .count();

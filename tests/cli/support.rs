@@ -128,7 +128,12 @@ pub fn chromium() -> Option<std::path::PathBuf> {
 /// `page` rendered by headless Chromium: the DOM it parsed, and a 1200 px wide screenshot.
 pub fn render(chromium: &Path, page: &Path) -> (String, tiny_skia::Pixmap) {
     let url = format!("file://{}", page.canonicalize().expect("page").display());
-    let headless = ["--headless", "--no-sandbox", "--disable-gpu", "--hide-scrollbars"];
+    let headless = [
+        "--headless",
+        "--no-sandbox",
+        "--disable-gpu",
+        "--hide-scrollbars",
+    ];
     let dom = Command::new(chromium)
         .args(headless)
         .args(["--dump-dom", &url])

@@ -96,6 +96,16 @@ pub struct CorpusConfig {
     pub faults: String,
 }
 
+/// The sensor a fault layer's faults act in, for the sensors' own layers.
+fn modality_of(layer: Layer) -> Option<Modality> {
+    match layer {
+        Layer::Lidar => Some(Modality::Lidar),
+        Layer::Radar => Some(Modality::Radar),
+        Layer::Sonar => Some(Modality::Sonar),
+        Layer::Odometry | Layer::Timing | Layer::Mounting => None,
+    }
+}
+
 /// Longest a sequence may run when it runs to the end of its task, nanoseconds (30 min).
 pub const MAX_SEQUENCE_NS: i64 = 30 * 60 * 1_000_000_000;
 
@@ -253,15 +263,13 @@ impl CorpusConfig {
 
     /// Whether the corpus records faults on modality `m`'s measurements.
     pub fn faulted(&self, m: Modality) -> bool {
-        let layer = match m {
-            Modality::Radar => Layer::Radar,
-            Modality::Sonar => Layer::Sonar,
-            Modality::Lidar => return false,
-        };
         self.has(m)
-            && self
-                .fault_spec()
-                .is_ok_and(|s| s.entries().iter().any(|e| e.fault.layer == layer))
+            && self.fault_spec().is_ok_and(|s| {
+                s.measured()
+                    .entries()
+                    .iter()
+                    .any(|e| modality_of(e.fault.layer) == Some(m))
+            })
     }
 
     /// Checks the configuration; the error names the bad field.
@@ -297,20 +305,16 @@ impl CorpusConfig {
             return Err(FieldError::new("val_every", "must be at least 1"));
         }
         for e in self.fault_spec()?.entries() {
-            let recorded = match e.fault.layer {
-                Layer::Radar => self.has(Modality::Radar),
-                Layer::Sonar => self.has(Modality::Sonar),
-                _ => {
-                    return Err(FieldError::new(
-                        "faults",
-                        format!(
-                            "{}: a corpus injects radar.* and sonar.* faults; LiDAR, odometry, timing and mounting faults apply to what the SLAM reads (`bindsim slam --faults`, `bindsim stress`)",
-                            e.fault.name
-                        ),
-                    ));
-                }
+            let Some(m) = modality_of(e.fault.layer).filter(|_| e.fault.is_measured()) else {
+                return Err(FieldError::new(
+                    "faults",
+                    format!(
+                        "{}: a corpus injects the faults that act inside a measurement (radar.*, sonar.*, lidar.glass); the others apply to what the SLAM reads, from any corpus or log (`bindsim slam --faults`, `bindsim stress`)",
+                        e.fault.name
+                    ),
+                ));
             };
-            if !recorded {
+            if !self.has(m) {
                 return Err(FieldError::new(
                     "faults",
                     format!(

@@ -9,6 +9,7 @@
 
 use super::CorpusError;
 use super::config::{CorpusConfig, MAX_SEQUENCE_NS, Modality, Recording, SequencePlan};
+use crate::faults::glass::LidarFaults;
 use crate::faults::radar::RadarFaults;
 use crate::faults::sonar::SonarFaults;
 use crate::lidar::Lidar;
@@ -17,9 +18,9 @@ use crate::record::manifest::SequenceRecord;
 use crate::record::messages::{self, FaultMask, Pairing};
 use crate::record::writer::ShardWriter;
 use crate::record::{
-    TOPIC_FAULTS_RADAR, TOPIC_FAULTS_SONAR, TOPIC_GROUND_TRUTH, TOPIC_LIDAR_HEATMAP,
-    TOPIC_LIDAR_SCAN, TOPIC_ODOMETRY, TOPIC_PAIRING, TOPIC_RADAR_HEATMAP, TOPIC_SONAR_HEATMAP,
-    TOPIC_TF, log_time_ns,
+    TOPIC_FAULTS_LIDAR, TOPIC_FAULTS_RADAR, TOPIC_FAULTS_SONAR, TOPIC_GROUND_TRUTH,
+    TOPIC_LIDAR_HEATMAP, TOPIC_LIDAR_SCAN, TOPIC_ODOMETRY, TOPIC_PAIRING, TOPIC_RADAR_HEATMAP,
+    TOPIC_SONAR_HEATMAP, TOPIC_TF, log_time_ns,
 };
 use crate::sonar::Sonar;
 use crate::sonar::echoes::Disc;
@@ -89,7 +90,8 @@ struct Recorder<'a> {
     sim: Simulator,
     surfaces: Surfaces,
     rngs: [ChaCha8Rng; 3],
-    /// The radar's and the sonar's injected faults (empty without `faults`).
+    /// Each sensor's injected faults (empty without `faults`).
+    lidar_faults: LidarFaults,
     radar_faults: RadarFaults,
     sonar_faults: SonarFaults,
     index: u64,
@@ -130,6 +132,7 @@ impl<'a> Recorder<'a> {
                 rng_of(Modality::Radar),
                 rng_of(Modality::Sonar),
             ],
+            lidar_faults: LidarFaults::new(&spec, fault_seed),
             radar_faults: RadarFaults::new(&spec, fault_seed),
             sonar_faults: SonarFaults::new(&spec, fault_seed),
             index: plan.index,
@@ -162,7 +165,23 @@ impl<'a> Recorder<'a> {
         let rng = &mut self.rngs[slot(m)];
         let rays = match m {
             Modality::Lidar => {
-                let scan = self.sensors.lidar.measure(&scene, world_from_sensor, rng);
+                let faults = &mut self.lidar_faults;
+                let (scan, touches) = if faults.is_empty() {
+                    (
+                        self.sensors.lidar.measure(&scene, world_from_sensor, rng),
+                        None,
+                    )
+                } else {
+                    faults.begin(t_ns as f64 * 1e-9);
+                    let (scan, touches) =
+                        self.sensors
+                            .lidar
+                            .measure_faulted(&scene, world_from_sensor, rng, faults);
+                    (scan, Some((faults.frame(), touches)))
+                };
+                if let Some((k, touches)) = touches {
+                    writer.write(TOPIC_FAULTS_LIDAR, t, &FaultMask::of(k as u64, &touches))?;
+                }
                 let heatmap = Lidar::heatmap(&scan, grid);
                 writer.write(
                     TOPIC_LIDAR_SCAN,

@@ -57,6 +57,7 @@ pub enum FaultId {
     LidarSmoke,
     LidarStale,
     LidarMotionSkew,
+    LidarGlass,
     OdometrySlip,
     OdometryScale,
     OdometryHeadingDrift,
@@ -103,6 +104,13 @@ pub struct Fault {
 }
 
 impl Fault {
+    /// Whether it acts inside a measurement (the radar's, the sonar's, the LiDAR's ray
+    /// casting), so only while a world is measured: a corpus being generated, a world driven
+    /// by `slam` or `stress`; never on recorded scans.
+    pub fn is_measured(&self) -> bool {
+        self.layer.is_measured() || self.id == FaultId::LidarGlass
+    }
+
     /// The parameter at `severity` (1–5).
     pub fn parameter_at(&self, severity: u8) -> f64 {
         self.severities[usize::from(severity.clamp(1, 5)) - 1]
@@ -116,7 +124,7 @@ const BURSTS: Process = Process::Bursts {
 };
 
 /// The catalogue, in the order `bindsim faults list` prints it.
-pub const CATALOGUE: [Fault; 31] = [
+pub const CATALOGUE: [Fault; 32] = [
     Fault {
         id: FaultId::LidarDropout,
         name: "lidar.dropout",
@@ -186,6 +194,16 @@ pub const CATALOGUE: [Fault; 31] = [
         severities: [5.0, 10.0, 25.0, 50.0, 100.0],
         process: Process::Always,
         source: "intra-scan motion distortion, which deskewing removes (Vizzo et al., KISS-ICP, RA-L 2023)",
+    },
+    Fault {
+        id: FaultId::LidarGlass,
+        name: "lidar.glass",
+        layer: Layer::Lidar,
+        parameter: "share of the beams meeting glass that it mirrors (a phantom of the scene in front, behind the pane)",
+        unit: "%",
+        severities: [5.0, 10.0, 20.0, 35.0, 50.0],
+        process: Process::Always,
+        source: "specular reflection off windows and glass partitions (Yang & Wang, 'Dealing with laser scanner failure: mirrors and windows', ICRA 2008): the beam reports the mirrored path's length along its own bearing",
     },
     Fault {
         id: FaultId::OdometrySlip,

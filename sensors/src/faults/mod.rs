@@ -21,6 +21,7 @@
 //! on the echoes, the microphones and the noise), one frame at a time ([`FrameFaults`]).
 
 pub mod catalogue;
+pub mod glass;
 mod lidar;
 mod odometry;
 pub mod process;

@@ -88,7 +88,7 @@ impl FaultSpec {
     /// The entries injected inside a sensor's measurement (radar, sonar): a corpus records
     /// them as it is generated, and they cannot be added to finished frames.
     pub fn measured(&self) -> FaultSpec {
-        self.filtered(|e| e.fault.layer.is_measured())
+        self.filtered(|e| e.fault.is_measured())
     }
 
     /// The entries `keep` keeps.

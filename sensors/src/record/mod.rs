@@ -57,7 +57,9 @@ pub const TOPIC_GROUND_TRUTH: &str = "/ground_truth/pose";
 pub const TOPIC_ODOMETRY: &str = "/odometry/pose";
 /// Topic of frame transforms.
 pub const TOPIC_TF: &str = "/tf";
-/// What the injected faults touched in each radar frame (`messages::FaultMask`).
+/// What the injected faults touched in each LiDAR scan (`messages::FaultMask`).
+pub const TOPIC_FAULTS_LIDAR: &str = "/faults/lidar";
+/// What the injected faults touched in each radar frame.
 pub const TOPIC_FAULTS_RADAR: &str = "/faults/radar";
 /// What the injected faults touched in each sonar frame.
 pub const TOPIC_FAULTS_SONAR: &str = "/faults/sonar";
@@ -158,6 +160,13 @@ pub const TOPICS: &[TopicInfo] = &[
         description: "world->base_link at every capture, base_link->sensors per sequence",
         recorded: Recorded::Always,
         frames: None,
+    },
+    TopicInfo {
+        topic: TOPIC_FAULTS_LIDAR,
+        schema: "bindsim.FaultMask",
+        description: "per LiDAR scan, at its log time: which injected fault touched which beams (lidar.glass: the beams it mirrored); an empty list for a clean scan (JSON)",
+        recorded: Recorded::Faulted(Modality::Lidar),
+        frames: Some("lidar"),
     },
     TopicInfo {
         topic: TOPIC_FAULTS_RADAR,

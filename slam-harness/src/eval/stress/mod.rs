@@ -184,6 +184,7 @@ pub fn applies(fault: &Fault, options: &StressOptions) -> bool {
         Layer::Lidar => {
             options.translator.is_none()
                 && matches!(options.source, Source::Lidar | Source::LidarHeatmap)
+                && (world || !fault.is_measured())
         }
         Layer::Radar => world && measures(Modality::Radar),
         Layer::Sonar => world && measures(Modality::Sonar),
@@ -195,11 +196,11 @@ pub fn applies(fault: &Fault, options: &StressOptions) -> bool {
 pub fn why_not(fault: &Fault, options: &StressOptions) -> &'static str {
     match fault.layer {
         Layer::Odometry => "the SLAM runs without odometry",
-        Layer::Lidar if options.translator.is_some() => "the scans are the model's",
-        Layer::Lidar => "the scans are not the LiDAR's",
-        Layer::Radar | Layer::Sonar if !is_world(&options.input) => {
+        _ if fault.is_measured() && !is_world(&options.input) => {
             "it acts while the sensor measures, and a corpus or log holds finished measurements"
         }
+        Layer::Lidar if options.translator.is_some() => "the scans are the model's",
+        Layer::Lidar => "the scans are not the LiDAR's",
         Layer::Radar if options.translator.is_some() => "the model does not read the radar",
         Layer::Sonar if options.translator.is_some() => "the model does not read the sonar",
         Layer::Radar => "the scans are not the radar's",
@@ -454,7 +455,7 @@ fn run_unit(options: &StressOptions, unit: &Unit, inputs: &Inputs) -> Result<(),
         let (input, translation) = loaded?;
         (Arc::new(input), translation)
     };
-    let spec = spec.filtered(|e| !e.fault.layer.is_measured());
+    let spec = spec.filtered(|e| !e.fault.is_measured());
     let slam_options = SlamOptions {
         odometry: options.odometry,
         ..SlamOptions::default()
