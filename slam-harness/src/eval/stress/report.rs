@@ -99,6 +99,13 @@ pub struct Anomaly {
     /// Per source: the area under the ROC curve of its angle, its faults' frames
     /// (`from_severity` and above) against the clean ones.
     pub auroc: BTreeMap<String, f64>,
+    /// Per source, leave one seed out (two seeds at least): each seed's frames against the
+    /// threshold calibrated on the other seeds' clean runs — the share of its faults' frames
+    /// over it, and of its clean frames.
+    #[serde(default)]
+    pub detection_rate_held_out: BTreeMap<String, f64>,
+    #[serde(default)]
+    pub false_alarm_rate_held_out: BTreeMap<String, f64>,
 }
 
 /// The calibrated threshold's false-alarm rate on the clean frames.
@@ -298,7 +305,10 @@ fn anomaly(
         calibrated_deg: BTreeMap::new(),
         detection_rate_calibrated: BTreeMap::new(),
         auroc: BTreeMap::new(),
+        detection_rate_held_out: BTreeMap::new(),
+        false_alarm_rate_held_out: BTreeMap::new(),
     };
+    let seeds: std::collections::BTreeSet<u64> = results.iter().map(|r| r.seed).collect();
     for source in sources {
         let own = |r: &&UnitResult| {
             r.severity >= DETECT_FROM_SEVERITY
@@ -317,6 +327,32 @@ fn anomaly(
         }
         if let Some(f) = mean(clean_runs().filter_map(|r| flagged(r, &source)).collect()) {
             a.false_alarm_rate.insert(source.clone(), f);
+        }
+        if seeds.len() >= 2 {
+            let (mut detected, mut faulted, mut alarms, mut clean) = (0.0, 0.0, 0.0, 0.0);
+            for &seed in &seeds {
+                let others = pooled(clean_runs().filter(|r| r.seed != seed), &source);
+                let Some(t) = upper_quantile(&others, CALIBRATED_FALSE_ALARM) else {
+                    continue;
+                };
+                let f = pooled(
+                    results.iter().filter(own).filter(|r| r.seed == seed),
+                    &source,
+                );
+                let c = pooled(clean_runs().filter(|r| r.seed == seed), &source);
+                detected += f.iter().filter(|&&v| v > t).count() as f64;
+                faulted += f.len() as f64;
+                alarms += c.iter().filter(|&&v| v > t).count() as f64;
+                clean += c.len() as f64;
+            }
+            if faulted > 0.0 {
+                a.detection_rate_held_out
+                    .insert(source.clone(), detected / faulted);
+            }
+            if clean > 0.0 {
+                a.false_alarm_rate_held_out
+                    .insert(source.clone(), alarms / clean);
+            }
         }
         let clean = pooled(clean_runs(), &source);
         let Some(threshold) = upper_quantile(&clean, CALIBRATED_FALSE_ALARM) else {
@@ -595,7 +631,7 @@ impl Report {
         if let Some(a) = &self.anomaly {
             for (source, d) in &a.detection_rate {
                 paragraphs.push(format!(
-                    "Anomaly flag on {source} faults at severity ≥ {}: at the fusion's threshold ({}°), detection rate {} of their frames, false-alarm rate {} of the clean frames; at {} (5 % of the clean frames above it), detection rate {}; AUROC {}.",
+                    "Anomaly flag on {source} faults at severity ≥ {}: at the fusion's threshold ({}°), detection rate {} of their frames, false-alarm rate {} of the clean frames; at {} (5 % of the clean frames above it), detection rate {}; calibrated on the other seeds' clean runs, each seed's detection rate {} and false-alarm rate {}; AUROC {}.",
                     a.from_severity,
                     m(a.threshold_deg),
                     pct(Some(d)),
@@ -604,6 +640,8 @@ impl Report {
                         .get(source)
                         .map_or("–".into(), |t| format!("{t:.2}°")),
                     pct(a.detection_rate_calibrated.get(source)),
+                    pct(a.detection_rate_held_out.get(source)),
+                    pct(a.false_alarm_rate_held_out.get(source)),
                     m(a.auroc.get(source).copied())
                 ));
             }
