@@ -12,8 +12,9 @@
 //! Other message types are skipped. A FLASER scan spans 180° from −90°; its resolution is
 //! 180/(n−1)° for odd beam counts (181, 361) and 180/n° for even ones (180, 360), unless a
 //! PARAM says otherwise. Times are the log's `ipc_timestamp`s, so trajectories line up with
-//! references made from the same log; where they are too coarse to order the scans (some
-//! files print them with `%g`), the scans are re-timed evenly and a note says so. Returns at
+//! references made from the same log; where a stamp does not increase (a step backwards, a
+//! run of equal coarse `%g` stamps), that scan alone is re-timed between its neighbours and a
+//! note names it. Returns at
 //! or beyond the maximum range (81.91 m in SICK logs) are no-returns.
 
 use crate::io::trajectory::{Stamped, Trajectory, parse_seconds_ns};
@@ -306,26 +307,96 @@ fn robotlaser1(f: &mut Fields<'_>) -> Result<LaserLine, CarmenError> {
     })
 }
 
-/// Coarse timestamps (scan times that do not increase): keeps the order and spaces the scans
-/// evenly over the logged span; the separate odometry lines are dropped for the scans' own.
+/// Scan times that do not increase (a stamp stepping backwards, runs of equal coarse `%g`
+/// stamps): keeps the most stamps it can — the longest strictly increasing run of them, in
+/// order — and re-times only the others, evenly between the kept stamps around them (after the
+/// last one, at the median scan interval). The scan's pose and odometry move with it.
 fn retime(log: &mut CarmenLog, scan_odometry: &mut [Stamped], file: &str) {
-    let (t0, t1) = (log.scans[0].t_ns, log.scans[log.scans.len() - 1].t_ns);
-    let dt = (t1.saturating_sub(t0) as f64 * 1e-9 / (log.scans.len() - 1).max(1) as f64).max(0.1);
-    let at = |k: usize| t0.saturating_add((k as f64 * dt * 1e9).round() as i64);
-    for (k, s) in log.scans.iter_mut().enumerate() {
-        s.t_ns = at(k);
+    let times: Vec<i64> = log.scans.iter().map(|s| s.t_ns).collect();
+    let repaired = repair_stamps(&times);
+    let changed: Vec<usize> = (0..times.len())
+        .filter(|&k| repaired[k] != times[k])
+        .collect();
+    for &k in &changed {
+        log.scans[k].t_ns = repaired[k];
+        if let Some(p) = log.scan_poses.poses.get_mut(k) {
+            p.t_ns = repaired[k];
+        }
+        if let Some(o) = scan_odometry.get_mut(k) {
+            o.t_ns = repaired[k];
+        }
     }
-    for (k, s) in log.scan_poses.poses.iter_mut().enumerate() {
-        s.t_ns = at(k);
-    }
-    for (k, s) in scan_odometry.iter_mut().enumerate() {
-        s.t_ns = at(k);
-    }
-    log.odometry.poses.clear();
+    let listed: Vec<String> = changed.iter().take(20).map(|k| k.to_string()).collect();
     log.notes.push(format!(
-        "{file}: scan timestamps do not increase (coarse %g times?); scans re-timed {dt:.3} s apart, \
-         odometry taken from the scan lines"
+        "{file}: {} of {} scan stamps did not increase and were re-timed between their neighbours (scans {}{}); every other scan keeps the log's time",
+        changed.len(),
+        times.len(),
+        listed.join(", "),
+        if changed.len() > listed.len() { ", …" } else { "" }
     ));
+}
+
+/// `times` with the fewest stamps changed so they strictly increase (module docs of
+/// [`retime`]).
+pub fn repair_stamps(times: &[i64]) -> Vec<i64> {
+    let n = times.len();
+    // Longest strictly increasing subsequence (patience sorting), kept as is.
+    let mut tails: Vec<usize> = Vec::new();
+    let mut parent = vec![usize::MAX; n];
+    for k in 0..n {
+        let at = tails.partition_point(|&j| times[j] < times[k]);
+        // Of equal stamps the first stays: a coarse run spreads forwards from it.
+        if tails.get(at).is_some_and(|&j| times[j] == times[k]) {
+            continue;
+        }
+        if at > 0 {
+            parent[k] = tails[at - 1];
+        }
+        if at == tails.len() {
+            tails.push(k);
+        } else {
+            tails[at] = k;
+        }
+    }
+    let mut keep = vec![false; n];
+    let mut k = tails.last().copied().unwrap_or(usize::MAX);
+    while k != usize::MAX {
+        keep[k] = true;
+        k = parent[k];
+    }
+    let mut gaps: Vec<i64> = times
+        .windows(2)
+        .map(|w| w[1] - w[0])
+        .filter(|&d| d > 0)
+        .collect();
+    gaps.sort_unstable();
+    let step = gaps
+        .get(gaps.len() / 2)
+        .copied()
+        .unwrap_or(100_000_000)
+        .max(1);
+    let mut out = times.to_vec();
+    let mut k = 0;
+    while k < n {
+        if keep[k] {
+            k += 1;
+            continue;
+        }
+        let end = (k..n).find(|&j| keep[j]).unwrap_or(n);
+        let before = k.checked_sub(1).map(|j| out[j]);
+        let span = end - k + 1;
+        for (i, j) in (k..end).enumerate() {
+            let i = i as i64 + 1;
+            out[j] = match (before, times.get(end).filter(|_| end < n)) {
+                (Some(a), Some(&b)) => a + (b - a) * i / span as i64,
+                (Some(a), None) => a + step * i,
+                (None, Some(&b)) => b - step * (span as i64 - i),
+                (None, None) => step * i,
+            };
+        }
+        k = end;
+    }
+    out
 }
 
 /// Adds a laser line's scan (returns between 1 cm and just short of the maximum range), its
@@ -411,6 +482,28 @@ mod tests {
     }
 
     #[test]
+    fn only_the_stamps_that_do_not_increase_are_repaired() {
+        // One stamp out of order: one of the pair moves (either is a fewest-changes repair),
+        // between its neighbours; one jumping far ahead moves alone.
+        let r = repair_stamps(&[10, 20, 30, 25, 50, 60]);
+        assert!(r.windows(2).all(|w| w[1] > w[0]), "{r:?}");
+        assert_eq!(
+            r.iter()
+                .zip([10, 20, 30, 25, 50, 60])
+                .filter(|(a, b)| **a != *b)
+                .count(),
+            1
+        );
+        assert_eq!(repair_stamps(&[10, 20, 500, 40, 50]), [10, 20, 30, 40, 50]);
+        // A run of equal coarse stamps spreads out up to the next distinct one.
+        let r = repair_stamps(&[0, 0, 0, 30, 40]);
+        assert!(r.windows(2).all(|w| w[1] > w[0]), "{r:?}");
+        assert_eq!((r[0], r[3], r[4]), (0, 30, 40));
+        // At the end, the median interval carries on.
+        assert_eq!(repair_stamps(&[10, 20, 30, 5]), [10, 20, 30, 40]);
+    }
+
+    #[test]
     fn the_real_logs_import() {
         let real = std::path::Path::new(env!("CARGO_MANIFEST_DIR")).join("../../shared/data/real");
         if !real.is_dir() {
@@ -439,5 +532,14 @@ mod tests {
                 "{file}: times"
             );
         }
+        // Intel's four stamps that step backwards are repaired alone; the others keep the
+        // log's times, so a trajectory still associates with the log's own reference.
+        let intel = read_carmen(&real.join("intel-corrected.log.gz")).expect("intel");
+        assert_eq!(intel.notes.len(), 1, "{:?}", intel.notes);
+        assert!(
+            intel.notes[0].contains("4 of 910") && intel.notes[0].contains("294, 600, 626, 724"),
+            "{:?}",
+            intel.notes
+        );
     }
 }
