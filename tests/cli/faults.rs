@@ -8,7 +8,7 @@ fn the_catalogue_lists_every_fault_with_unit_severities_and_source() {
     let o = ok(&["faults", "list", "--json"]);
     let list: Vec<serde_json::Value> = serde_json::from_slice(&o.stdout).expect("json");
     assert_eq!(list.len(), sensors::faults::CATALOGUE.len());
-    assert!(list.len() >= 18);
+    assert!(list.len() >= 24);
     for f in &list {
         assert!(f["unit"].as_str().is_some_and(|u| !u.is_empty()), "{f}");
         assert_eq!(f["severities"].as_array().map(Vec::len), Some(5), "{f}");

@@ -262,6 +262,27 @@ fn odometry_scale_and_heading_drift_have_their_size() {
 }
 
 #[test]
+fn slip_bursts_add_their_spin_over_their_share_of_the_drive() {
+    // 2,000 s at 0.5 m/s: bursts a tenth of the time, the wheels spinning 50 % beyond the body.
+    let (frames, truth) = long_drive();
+    let (out, touches) = run("odometry.slip=3", &frames, &truth);
+    let slipping: std::collections::HashSet<usize> = touches.iter().map(|t| t.frame).collect();
+    let share = slipping.len() as f64 / frames.len() as f64;
+    assert!((share - 0.10).abs() < 0.03, "share {share}");
+    // Each slipping step counts 1.5 times its travel, every other step its own.
+    let step_m = 0.5 / RATE_HZ;
+    for k in 1..out.len() {
+        let d = out[k].odometry.expect("o").x_m - out[k - 1].odometry.expect("o").x_m;
+        let want = if slipping.contains(&k) {
+            1.5 * step_m
+        } else {
+            step_m
+        };
+        assert!((d - want).abs() < 1e-9, "{k}: {d}");
+    }
+}
+
+#[test]
 fn stuck_odometry_freezes_and_then_jumps_to_the_integrated_reading() {
     let (frames, truth) = long_drive();
     let (out, touches) = run("odometry.stuck=3", &frames, &truth); // 10 %

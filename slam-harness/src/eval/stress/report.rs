@@ -53,6 +53,27 @@ pub struct Cell {
     pub detected_calibrated: BTreeMap<String, f64>,
 }
 
+/// The faults asked for that cannot change the runs, those with the same reason together
+/// (`radar.ghosts, radar.noise_figure: the scans are not the radar's`), in catalogue order.
+fn not_applicable(options: &StressOptions) -> Vec<String> {
+    let mut groups: Vec<(&str, Vec<&str>)> = Vec::new();
+    for f in options
+        .faults
+        .iter()
+        .filter(|f| !super::applies(f, options))
+    {
+        let why = super::why_not(f, options);
+        match groups.iter_mut().find(|(w, _)| *w == why) {
+            Some((_, names)) => names.push(f.name),
+            None => groups.push((why, vec![f.name])),
+        }
+    }
+    groups
+        .into_iter()
+        .map(|(why, names)| format!("{}: {why}", names.join(", ")))
+        .collect()
+}
+
 /// Appends a Markdown table.
 fn markdown_table(s: &mut String, header: &[String], rows: &[Vec<String>]) {
     s.push_str(&format!("| {} |\n|", header.join(" | ")));
@@ -469,12 +490,7 @@ impl Report {
                 .then(|| rr.iter().sum::<f64>() / rr.len() as f64),
             clean,
             faults,
-            not_applicable: options
-                .faults
-                .iter()
-                .filter(|f| !super::applies(f, options))
-                .map(|f| format!("{}: {}", f.name, super::why_not(f, options)))
-                .collect(),
+            not_applicable: not_applicable(options),
             baseline: None,
             mean_corruption_error: None,
             mean_relative_corruption_error: None,
