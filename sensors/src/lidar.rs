@@ -180,7 +180,7 @@ impl Lidar {
                     from = at + dir * 1e-4;
                     *mirrored = true;
                 } else if *mirrored {
-                    from = from + dir * (hit.range_m + 1e-4);
+                    from += dir * (hit.range_m + 1e-4);
                 } else {
                     from = origin + dir * travelled;
                 }

@@ -4,7 +4,7 @@
 //! the pane, standing behind it (Yang & Wang, ICRA 2008). It needs the scene, so it acts in
 //! [`crate::lidar::Lidar::measure_faulted`], not on recorded scans.
 
-use super::stream::FrameFaults;
+use super::stream::{FrameFaults, frame_faults};
 use super::{FaultId, FaultSpec, Layer, Touch, Touched, draw};
 
 /// The LiDAR's measured faults of a spec, on one LiDAR's scans.
@@ -12,6 +12,8 @@ use super::{FaultId, FaultSpec, Layer, Touch, Touched, draw};
 pub struct LidarFaults {
     faults: FrameFaults,
 }
+
+frame_faults!(LidarFaults);
 
 /// This scan's mirror: which beams meeting glass it reflects.
 #[derive(Debug, Clone, Copy)]
@@ -36,21 +38,6 @@ impl LidarFaults {
         LidarFaults {
             faults: FrameFaults::new(&spec.measured(), Layer::Lidar, seed),
         }
-    }
-
-    /// Whether the spec has none.
-    pub fn is_empty(&self) -> bool {
-        self.faults.is_empty()
-    }
-
-    /// Starts the next scan, captured `t_s` seconds into the run.
-    pub fn begin(&mut self, t_s: f64) {
-        self.faults.begin(t_s);
-    }
-
-    /// The current scan's index.
-    pub fn frame(&self) -> usize {
-        self.faults.frame()
     }
 
     /// The mirror of the current scan, if the glass fault is on.

@@ -11,7 +11,7 @@
 //! None of them draws from the radar's own noise stream, so the faulted frame has the same
 //! thermal noise as the clean one.
 
-use super::stream::{FrameFaults, Live, RUN, pick};
+use super::stream::{FrameFaults, Live, RUN, frame_faults, pick};
 use super::{FaultId, FaultSpec, Layer, Touch, Touched};
 use crate::radar::RadarConfig;
 use crate::radar::signal::{self, CHANNELS, Path};
@@ -37,27 +37,14 @@ pub struct RadarFaults {
     faults: FrameFaults,
 }
 
+frame_faults!(RadarFaults);
+
 impl RadarFaults {
     /// The `radar.*` entries of `spec`, seeded `seed`.
     pub fn new(spec: &FaultSpec, seed: u64) -> Self {
         RadarFaults {
             faults: FrameFaults::new(spec, Layer::Radar, seed),
         }
-    }
-
-    /// Whether the spec has no radar fault.
-    pub fn is_empty(&self) -> bool {
-        self.faults.is_empty()
-    }
-
-    /// Starts the next frame, captured `t_s` seconds into the run.
-    pub fn begin(&mut self, t_s: f64) {
-        self.faults.begin(t_s);
-    }
-
-    /// The current frame's index.
-    pub fn frame(&self) -> usize {
-        self.faults.frame()
     }
 
     /// Applies the path faults to a frame's scene paths (not its leakage).

@@ -10,7 +10,7 @@
 //! None of them draws from the sonar's own noise stream, so the faulted frame has the same
 //! noise draws as the clean one.
 
-use super::stream::{FrameFaults, Live, RUN, pick};
+use super::stream::{FrameFaults, Live, RUN, frame_faults, pick};
 use super::{FaultId, FaultSpec, Layer, Touch, Touched};
 use crate::sonar::Sonar;
 use crate::sonar::array::MICROPHONES_YZ_M;
@@ -32,27 +32,14 @@ pub struct SonarFaults {
     faults: FrameFaults,
 }
 
+frame_faults!(SonarFaults);
+
 impl SonarFaults {
     /// The `sonar.*` entries of `spec`, seeded `seed`.
     pub fn new(spec: &FaultSpec, seed: u64) -> Self {
         SonarFaults {
             faults: FrameFaults::new(spec, Layer::Sonar, seed),
         }
-    }
-
-    /// Whether the spec has no sonar fault.
-    pub fn is_empty(&self) -> bool {
-        self.faults.is_empty()
-    }
-
-    /// Starts the next frame, captured `t_s` seconds into the run.
-    pub fn begin(&mut self, t_s: f64) {
-        self.faults.begin(t_s);
-    }
-
-    /// The current frame's index.
-    pub fn frame(&self) -> usize {
-        self.faults.frame()
     }
 
     /// Applies the echo faults to a frame's echoes.

@@ -131,3 +131,24 @@ pub(crate) fn pick(live: &Live, n: usize, count: usize) -> Vec<usize> {
     order.sort_unstable();
     order
 }
+
+/// Lets a sensor's fault set (a struct with a `faults: FrameFaults` field) be used as its
+/// [`FrameFaults`]: `is_empty`, `begin`, `frame`.
+macro_rules! frame_faults {
+    ($t:ty) => {
+        impl std::ops::Deref for $t {
+            type Target = FrameFaults;
+
+            fn deref(&self) -> &FrameFaults {
+                &self.faults
+            }
+        }
+
+        impl std::ops::DerefMut for $t {
+            fn deref_mut(&mut self) -> &mut FrameFaults {
+                &mut self.faults
+            }
+        }
+    };
+}
+pub(crate) use frame_faults;

@@ -377,19 +377,16 @@ impl Radar {
         sensor_velocity: DVec2,
         rng: &mut ChaCha8Rng,
     ) -> RadarFrame {
-        let mut rays = 0;
-        let paths = self.paths(
+        let none = RadarFaults::new(&crate::faults::FaultSpec::default(), 0);
+        self.measure_faulted(
             scene,
             surfaces,
             world_from_sensor,
             sensor_velocity,
-            &mut rays,
-        );
-        RadarFrame {
-            map: self.frame(&paths, rng),
-            rays_cast: rays,
-            paths: paths.len(),
-        }
+            rng,
+            &none,
+        )
+        .0
     }
 
     /// [`Radar::measure`] with `faults` (whose frame the caller has begun): the path faults on

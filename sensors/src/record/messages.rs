@@ -27,26 +27,34 @@ pub struct Pairing {
 
 const PAIRING_SCHEMA: &str = r#"{"title":"bindsim.Pairing","type":"object","properties":{"anchor":{"type":"string"},"sample":{"type":"integer"},"frames_ns":{"type":"object","additionalProperties":{"type":"integer"}},"skew_ns":{"type":"object","additionalProperties":{"type":"integer"}}},"required":["anchor","sample","frames_ns","skew_ns"]}"#;
 
-impl foxglove::Encode for Pairing {
-    type Error = serde_json::Error;
+/// A bindsim message recorded as JSON with a JSON Schema: `json_message!(Type, "bindsim.Name",
+/// SCHEMA)`.
+macro_rules! json_message {
+    ($t:ty, $name:literal, $schema:expr) => {
+        impl foxglove::Encode for $t {
+            type Error = serde_json::Error;
 
-    fn get_schema() -> Option<foxglove::Schema> {
-        Some(foxglove::Schema::new(
-            "bindsim.Pairing",
-            "jsonschema",
-            PAIRING_SCHEMA.as_bytes(),
-        ))
-    }
+            fn get_schema() -> Option<foxglove::Schema> {
+                Some(foxglove::Schema::new(
+                    $name,
+                    "jsonschema",
+                    $schema.as_bytes(),
+                ))
+            }
 
-    fn get_message_encoding() -> String {
-        "json".to_string()
-    }
+            fn get_message_encoding() -> String {
+                "json".to_string()
+            }
 
-    fn encode(&self, buf: &mut impl BufMut) -> Result<(), Self::Error> {
-        buf.put_slice(&serde_json::to_vec(self)?);
-        Ok(())
-    }
+            fn encode(&self, buf: &mut impl BufMut) -> Result<(), Self::Error> {
+                buf.put_slice(&serde_json::to_vec(self)?);
+                Ok(())
+            }
+        }
+    };
 }
+
+json_message!(Pairing, "bindsim.Pairing", PAIRING_SCHEMA);
 
 /// What the injected faults touched in one frame (`/faults/radar`, `/faults/sonar`): schema
 /// `bindsim.FaultMask`, JSON, at the frame's log time. An empty `touched` is a clean frame.
@@ -86,26 +94,7 @@ impl FaultMask {
 
 const FAULT_MASK_SCHEMA: &str = r#"{"title":"bindsim.FaultMask","type":"object","properties":{"frame":{"type":"integer"},"touched":{"type":"array","items":{"type":"object","properties":{"fault":{"type":"string"},"what":{"type":"string","enum":["returns","scan","odometry","stamp","dropped","reordered","elements","region","level","clipped","paths"]}},"required":["fault","what"]}}},"required":["frame","touched"]}"#;
 
-impl foxglove::Encode for FaultMask {
-    type Error = serde_json::Error;
-
-    fn get_schema() -> Option<foxglove::Schema> {
-        Some(foxglove::Schema::new(
-            "bindsim.FaultMask",
-            "jsonschema",
-            FAULT_MASK_SCHEMA.as_bytes(),
-        ))
-    }
-
-    fn get_message_encoding() -> String {
-        "json".to_string()
-    }
-
-    fn encode(&self, buf: &mut impl BufMut) -> Result<(), Self::Error> {
-        buf.put_slice(&serde_json::to_vec(self)?);
-        Ok(())
-    }
-}
+json_message!(FaultMask, "bindsim.FaultMask", FAULT_MASK_SCHEMA);
 
 /// A Foxglove timestamp from nanoseconds since the Unix epoch.
 pub fn timestamp(log_time_ns: u64) -> Timestamp {

@@ -244,13 +244,9 @@ impl Sonar {
         world_from_sensor: Pose2,
         rng: &mut ChaCha8Rng,
     ) -> SonarFrame {
-        let mut rays = 0;
-        let echoes = self.echoes(scene, surfaces, discs, world_from_sensor, &mut rays);
-        SonarFrame {
-            energy: self.energyscape(&echoes, rng),
-            echoes: echoes.len(),
-            rays_cast: rays,
-        }
+        let none = SonarFaults::new(&crate::faults::FaultSpec::default(), 0);
+        self.measure_faulted(scene, surfaces, discs, world_from_sensor, rng, &none)
+            .0
     }
 
     /// [`Sonar::measure`] with `faults` (whose frame the caller has begun) on the echoes, the
