@@ -84,9 +84,9 @@ pub struct GenerateArgs {
     /// TOML overrides of the grid, LiDAR and simulator settings (tables grid, lidar, sim).
     #[arg(long, value_name = "FILE.toml")]
     pub config: Option<PathBuf>,
-    /// Faults injected into the radar's and the sonar's measurements, recorded per frame on
-    /// /faults/radar and /faults/sonar: `radar.interference=3,sonar.wind=2@bursts`, or
-    /// FILE.toml[:SCENARIO] (`bindsim faults list`).
+    /// Faults injected inside the measurements (radar.*, sonar.*, lidar.glass), recorded per
+    /// frame on /faults/lidar, /faults/radar, /faults/sonar: `radar.interference=3,sonar.wind=2`,
+    /// or `FILE.toml[:SCENARIO]` (`bindsim faults list`).
     #[arg(long, value_name = "SPEC")]
     pub faults: Option<String>,
     /// No progress bar.

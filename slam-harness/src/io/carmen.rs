@@ -336,8 +336,9 @@ fn retime(log: &mut CarmenLog, scan_odometry: &mut [Stamped], file: &str) {
     ));
 }
 
-/// `times` with the fewest stamps changed so they strictly increase (module docs of
-/// [`retime`]).
+/// `times` with the fewest stamps changed so they strictly increase: the longest strictly
+/// increasing run of them is kept (of equal stamps the first), the others spread evenly
+/// between the kept stamps around them, after the last at the median interval.
 pub fn repair_stamps(times: &[i64]) -> Vec<i64> {
     let n = times.len();
     // Longest strictly increasing subsequence (patience sorting), kept as is.
