@@ -61,6 +61,7 @@ pub enum FaultId {
     OdometrySlip,
     OdometryScale,
     OdometryHeadingDrift,
+    OdometryNoise,
     OdometryStuck,
     TimingFrameDrops,
     TimingClockOffset,
@@ -124,7 +125,7 @@ const BURSTS: Process = Process::Bursts {
 };
 
 /// The catalogue, in the order `bindsim faults list` prints it.
-pub const CATALOGUE: [Fault; 32] = [
+pub const CATALOGUE: [Fault; 33] = [
     Fault {
         id: FaultId::LidarDropout,
         name: "lidar.dropout",
@@ -234,6 +235,16 @@ pub const CATALOGUE: [Fault; 32] = [
         severities: [0.5, 1.0, 2.0, 5.0, 10.0],
         process: Process::Always,
         source: "systematic wheel-diameter error E_d curves a straight path (Borenstein & Feng 1996)",
+    },
+    Fault {
+        id: FaultId::OdometryNoise,
+        name: "odometry.noise",
+        layer: Layer::Odometry,
+        parameter: "1σ random error of each increment: that share of its distance in x and y, of its turn in heading, plus 0.01 rad/m × (share / 5 %) of its distance",
+        unit: "%",
+        severities: [1.0, 2.0, 5.0, 10.0, 20.0],
+        process: Process::Always,
+        source: "the noisy odometry of SLAM benchmarks on corrected logs (Kümmerle et al., 'On measuring the accuracy of SLAM algorithms', Auton. Robots 27(4), 2009); severity 3 is 5 % of distance, 5 % of rotation + 0.01 rad/m",
     },
     Fault {
         id: FaultId::OdometryStuck,

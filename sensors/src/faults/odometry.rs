@@ -8,6 +8,11 @@ use super::catalogue::FaultId;
 use super::{Active, Frame, Touch, Touched};
 use sim::Pose2;
 
+/// `odometry.noise`'s heading error per metre at its reference share (5 %, severity 3),
+/// rad/m: the benchmark recipe's 0.01 rad/m (catalogue source).
+const NOISE_HEADING_RAD_PER_M: f64 = 0.01;
+const NOISE_REFERENCE: f64 = 0.05;
+
 pub(super) fn apply(active: &mut [Active<'_>], frames: &mut [Frame], touches: &mut Vec<Touch>) {
     if !active
         .iter()
@@ -47,6 +52,18 @@ pub(super) fn apply(active: &mut [Active<'_>], frames: &mut [Frame], touches: &m
                 }
                 FaultId::OdometryHeadingDrift => {
                     step.theta_rad += x.to_radians() * distance;
+                }
+                FaultId::OdometryNoise => {
+                    let share = x.abs() / 100.0;
+                    let noise = |j| super::normal(a.seed, k, super::WHOLE_FRAME, j);
+                    let heading_rad_per_m = NOISE_HEADING_RAD_PER_M * share / NOISE_REFERENCE;
+                    step = Pose2::new(
+                        step.x_m + noise(0) * share * distance,
+                        step.y_m + noise(1) * share * distance,
+                        step.theta_rad
+                            + noise(2)
+                                * (share * step.theta_rad.abs() + heading_rad_per_m * distance),
+                    );
                 }
                 FaultId::OdometryStuck => {
                     stuck = a.takes_frame(k);

@@ -283,6 +283,32 @@ fn slip_bursts_add_their_spin_over_their_share_of_the_drive() {
 }
 
 #[test]
+fn odometry_noise_has_its_sigma_per_increment() {
+    // 2,000 s at 0.5 m/s, 40 Hz: 12.5 mm steps straight on; at 5 %, σ 0.625 mm in x and y
+    // and 0.01 rad/m × 12.5 mm = 0.125 mrad in heading.
+    let (frames, truth) = long_drive();
+    let (out, _) = run("odometry.noise=3", &frames, &truth);
+    let steps: Vec<Pose2> = out
+        .windows(2)
+        .map(|w| w[0].odometry.expect("o").inverse() * w[1].odometry.expect("o"))
+        .collect();
+    let sd = |f: &dyn Fn(&Pose2) -> f64, mean: f64| {
+        (steps.iter().map(|s| (f(s) - mean).powi(2)).sum::<f64>() / steps.len() as f64).sqrt()
+    };
+    let step_m = 0.5 / RATE_HZ;
+    for (what, got, want) in [
+        ("x", sd(&|s| s.x_m, step_m), 0.05 * step_m),
+        ("y", sd(&|s| s.y_m, 0.0), 0.05 * step_m),
+        ("θ", sd(&|s| s.theta_rad, 0.0), 0.01 * step_m),
+    ] {
+        assert!(
+            (got / want - 1.0).abs() < 0.03,
+            "{what}: σ {got} for {want}"
+        );
+    }
+}
+
+#[test]
 fn stuck_odometry_freezes_and_then_jumps_to_the_integrated_reading() {
     let (frames, truth) = long_drive();
     let (out, touches) = run("odometry.stuck=3", &frames, &truth); // 10 %
