@@ -259,3 +259,64 @@ fn the_mit_csail_log_with_odometry_beats_its_odometry_and_half_a_metre() {
         "SLAM {slam} m, odometry {odometry} m"
     );
 }
+
+#[test]
+fn evo_scores_a_carmen_run_against_the_logs_own_poses_as_bindsim_does() {
+    let Some(real) = shared_data() else {
+        return;
+    };
+    let evo = std::process::Command::new("python3")
+        .args(["-c", "import evo"])
+        .output()
+        .is_ok_and(|o| o.status.success());
+    if !evo {
+        assert!(
+            std::env::var_os("BINDSIM_REQUIRE_PYTHON").is_none(),
+            "BINDSIM_REQUIRE_PYTHON is set but python3 cannot import evo"
+        );
+        eprintln!("skipped: python3 with evo is not installed");
+        return;
+    }
+    // Intel's log has four stamps that step backwards: only they are re-timed, so the
+    // trajectory's stamps are the log's and evo associates all but those four.
+    let dir = tmp();
+    let out = dir.path().join("intel");
+    let log = real.join("intel-corrected.log.gz");
+    let o = ok(&[
+        "slam",
+        "--input",
+        path_str(&log),
+        "--reference",
+        "log",
+        "--odometry",
+        "weighted",
+        "--faults",
+        "odometry.noise=3",
+        "--out",
+        path_str(&out),
+    ]);
+    assert!(
+        stderr(&o).contains("4 of 910 scan stamps"),
+        "{}",
+        stderr(&o)
+    );
+    let report: serde_json::Value =
+        serde_json::from_slice(&std::fs::read(out.join("report.json")).expect("report"))
+            .expect("json");
+    let ours = report["ape"]["rmse_m"].as_f64().expect("ape");
+    let script = Path::new(env!("CARGO_MANIFEST_DIR")).join("tests/python/evo_ape_carmen.py");
+    let e = std::process::Command::new("python3")
+        .arg(&script)
+        .arg(&log)
+        .arg(out.join("trajectory.tum"))
+        .output()
+        .expect("python3 runs");
+    assert!(e.status.success(), "{}", stderr(&e));
+    let evo: serde_json::Value = serde_json::from_slice(&e.stdout).expect("json");
+    let theirs = evo["rmse_m"].as_f64().expect("rmse");
+    assert_eq!(evo["pairs"], 906, "{evo}");
+    assert!(
+        (theirs - ours).abs() <= 0.01 * ours,
+        "evo {theirs} m, bindsim {ours} m"
+    );
+}
