@@ -102,7 +102,11 @@ impl Slam {
             });
             if s.nodes >= per_submap {
                 s.finished = true;
-                s.precomputed = Some(Precomputed::new(&s.grid, global.depth));
+                // Only the loop search reads a finished submap's precomputed grids; at the
+                // default depth they hold several times the submap's own memory.
+                if self.options.loop_closure {
+                    s.precomputed = Some(Precomputed::new(&s.grid, global.depth));
+                }
             }
         }
         self.nodes.push(Node {
