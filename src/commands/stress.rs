@@ -147,11 +147,11 @@ fn translator(args: &StressArgs) -> anyhow::Result<Option<Arc<dyn Translator>>> 
     let sources = if args.fusion {
         vec![Modality::Radar, Modality::Sonar]
     } else {
-        match args.source.as_str() {
-            "radar" => vec![Modality::Radar],
-            "sonar" => vec![Modality::Sonar],
-            other => anyhow::bail!(
-                "--source {other}: with --model the source is the sensor the model translates (radar or sonar; --fusion for both)"
+        match super::train::modality(&args.source) {
+            Ok(m) if m != Modality::Lidar => vec![m],
+            _ => anyhow::bail!(
+                "--source {}: with --model the source is the sensor the model translates (radar or sonar; --fusion for both)",
+                args.source
             ),
         }
     };

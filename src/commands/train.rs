@@ -7,7 +7,8 @@ use model::train::TrainError;
 use sensors::corpus::config::Modality;
 use std::process::ExitCode;
 
-fn modality(name: &str) -> anyhow::Result<Modality> {
+/// The modality `name` names (`lidar`, `radar`, `sonar`).
+pub fn modality(name: &str) -> anyhow::Result<Modality> {
     name.parse().map_err(anyhow::Error::msg)
 }
 

@@ -5,7 +5,7 @@
 //! seeds and split, and shard `s` always holds sequences `s·k .. (s+1)·k`, whatever the
 //! thread count or the `--shard K --of N` split of the work.
 
-use crate::faults::{FaultSpec, Layer};
+use crate::faults::FaultSpec;
 use crate::grid::Grid;
 use crate::lidar::LidarConfig;
 use crate::radar::RadarConfig;
@@ -94,16 +94,6 @@ pub struct CorpusConfig {
     /// `/faults/radar` and `/faults/sonar`.
     #[serde(default, skip_serializing_if = "String::is_empty")]
     pub faults: String,
-}
-
-/// The sensor a fault layer's faults act in, for the sensors' own layers.
-fn modality_of(layer: Layer) -> Option<Modality> {
-    match layer {
-        Layer::Lidar => Some(Modality::Lidar),
-        Layer::Radar => Some(Modality::Radar),
-        Layer::Sonar => Some(Modality::Sonar),
-        Layer::Odometry | Layer::Timing | Layer::Mounting => None,
-    }
 }
 
 /// Longest a sequence may run when it runs to the end of its task, nanoseconds (30 min).
@@ -268,7 +258,7 @@ impl CorpusConfig {
                 s.measured()
                     .entries()
                     .iter()
-                    .any(|e| modality_of(e.fault.layer) == Some(m))
+                    .any(|e| e.fault.layer.sensor() == Some(m))
             })
     }
 
@@ -305,7 +295,7 @@ impl CorpusConfig {
             return Err(FieldError::new("val_every", "must be at least 1"));
         }
         for e in self.fault_spec()?.entries() {
-            let Some(m) = modality_of(e.fault.layer).filter(|_| e.fault.is_measured()) else {
+            let Some(m) = e.fault.layer.sensor().filter(|_| e.fault.is_measured()) else {
                 return Err(FieldError::new(
                     "faults",
                     format!(

@@ -12,6 +12,7 @@ use super::config::{CorpusConfig, MAX_SEQUENCE_NS, Modality, Recording, Sequence
 use crate::faults::glass::LidarFaults;
 use crate::faults::radar::RadarFaults;
 use crate::faults::sonar::SonarFaults;
+use crate::faults::{FrameFaults, Touch};
 use crate::lidar::Lidar;
 use crate::radar::Radar;
 use crate::record::manifest::SequenceRecord;
@@ -163,25 +164,17 @@ impl<'a> Recorder<'a> {
         let scene = self.sim.scene();
         let grid = &self.config.grid;
         let rng = &mut self.rngs[slot(m)];
+        // Every sensor measures through its faults (none: exactly the clean measurement).
+        let t_s = t_ns as f64 * 1e-9;
         let rays = match m {
             Modality::Lidar => {
                 let faults = &mut self.lidar_faults;
-                let (scan, touches) = if faults.is_empty() {
-                    (
-                        self.sensors.lidar.measure(&scene, world_from_sensor, rng),
-                        None,
-                    )
-                } else {
-                    faults.begin(t_ns as f64 * 1e-9);
-                    let (scan, touches) =
-                        self.sensors
-                            .lidar
-                            .measure_faulted(&scene, world_from_sensor, rng, faults);
-                    (scan, Some((faults.frame(), touches)))
-                };
-                if let Some((k, touches)) = touches {
-                    writer.write(TOPIC_FAULTS_LIDAR, t, &FaultMask::of(k as u64, &touches))?;
-                }
+                faults.begin(t_s);
+                let (scan, touches) =
+                    self.sensors
+                        .lidar
+                        .measure_faulted(&scene, world_from_sensor, rng, faults);
+                write_mask(writer, TOPIC_FAULTS_LIDAR, t, faults, &touches)?;
                 let heatmap = Lidar::heatmap(&scan, grid);
                 writer.write(
                     TOPIC_LIDAR_SCAN,
@@ -201,31 +194,22 @@ impl<'a> Recorder<'a> {
                 };
                 let velocity = sensor_velocity(&self.sim, world_from_robot, robot_from_sensor);
                 let faults = &mut self.radar_faults;
-                let (frame, touches) = if faults.is_empty() {
-                    let frame =
-                        radar.measure(&scene, &self.surfaces, world_from_sensor, velocity, rng);
-                    (frame, None)
-                } else {
-                    faults.begin(t_ns as f64 * 1e-9);
-                    let (frame, touches) = radar.measure_faulted(
-                        &scene,
-                        &self.surfaces,
-                        world_from_sensor,
-                        velocity,
-                        rng,
-                        faults,
-                    );
-                    (frame, Some((faults.frame(), touches)))
-                };
+                faults.begin(t_s);
+                let (frame, touches) = radar.measure_faulted(
+                    &scene,
+                    &self.surfaces,
+                    world_from_sensor,
+                    velocity,
+                    rng,
+                    faults,
+                );
                 let heatmap = Radar::heatmap(&frame.map, grid);
                 writer.write(
                     TOPIC_RADAR_HEATMAP,
                     t,
                     &messages::heatmap_image("radar", &heatmap, t),
                 )?;
-                if let Some((k, touches)) = touches {
-                    writer.write(TOPIC_FAULTS_RADAR, t, &FaultMask::of(k as u64, &touches))?;
-                }
+                write_mask(writer, TOPIC_FAULTS_RADAR, t, faults, &touches)?;
                 frame.rays_cast
             }
             Modality::Sonar => {
@@ -234,31 +218,22 @@ impl<'a> Recorder<'a> {
                 };
                 let discs = actor_discs(&self.sim);
                 let faults = &mut self.sonar_faults;
-                let (frame, touches) = if faults.is_empty() {
-                    let frame =
-                        sonar.measure(&scene, &self.surfaces, &discs, world_from_sensor, rng);
-                    (frame, None)
-                } else {
-                    faults.begin(t_ns as f64 * 1e-9);
-                    let (frame, touches) = sonar.measure_faulted(
-                        &scene,
-                        &self.surfaces,
-                        &discs,
-                        world_from_sensor,
-                        rng,
-                        faults,
-                    );
-                    (frame, Some((faults.frame(), touches)))
-                };
+                faults.begin(t_s);
+                let (frame, touches) = sonar.measure_faulted(
+                    &scene,
+                    &self.surfaces,
+                    &discs,
+                    world_from_sensor,
+                    rng,
+                    faults,
+                );
                 let heatmap = sonar.heatmap(&frame.energy);
                 writer.write(
                     TOPIC_SONAR_HEATMAP,
                     t,
                     &messages::heatmap_image("sonar", &heatmap, t),
                 )?;
-                if let Some((k, touches)) = touches {
-                    writer.write(TOPIC_FAULTS_SONAR, t, &FaultMask::of(k as u64, &touches))?;
-                }
+                write_mask(writer, TOPIC_FAULTS_SONAR, t, faults, &touches)?;
                 frame.rays_cast
             }
         };
@@ -269,6 +244,21 @@ impl<'a> Recorder<'a> {
         self.last = self.last.max(t);
         Ok(t)
     }
+}
+
+/// A faulted sensor's mask of its current frame on `topic` (a sensor without faults writes
+/// none: its corpus has no mask topic).
+fn write_mask(
+    writer: &mut ShardWriter,
+    topic: &str,
+    t: u64,
+    faults: &FrameFaults,
+    touches: &[Touch],
+) -> Result<(), CorpusError> {
+    if !faults.is_empty() {
+        writer.write(topic, t, &FaultMask::of(faults.frame() as u64, touches))?;
+    }
+    Ok(())
 }
 
 /// The true and odometry poses of the robot, and its transform, at log time `t`.

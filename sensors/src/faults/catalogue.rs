@@ -28,6 +28,16 @@ pub enum Layer {
 }
 
 impl Layer {
+    /// The sensor whose own faults the layer holds (none for odometry, timing, mounting).
+    pub fn sensor(self) -> Option<crate::Modality> {
+        match self {
+            Layer::Lidar => Some(crate::Modality::Lidar),
+            Layer::Radar => Some(crate::Modality::Radar),
+            Layer::Sonar => Some(crate::Modality::Sonar),
+            Layer::Odometry | Layer::Timing | Layer::Mounting => None,
+        }
+    }
+
     /// Whether its faults act inside the measurement (the radar's IF samples, the sonar's
     /// echoes), so only while a corpus is generated, not on finished scans.
     pub fn is_measured(self) -> bool {

@@ -100,7 +100,7 @@ fn mean_by_key<'a>(maps: impl Iterator<Item = &'a BTreeMap<String, f64>>) -> BTr
 }
 
 /// The fusion's anomaly flag as a fault detector (`--model` with fusion).
-#[derive(Debug, Clone, Serialize, Deserialize, PartialEq)]
+#[derive(Debug, Clone, Default, Serialize, Deserialize, PartialEq)]
 pub struct Anomaly {
     /// The lowest severity counted as a fault to detect.
     pub from_severity: u8,
@@ -321,15 +321,8 @@ fn anomaly(
     let mut a = Anomaly {
         from_severity: DETECT_FROM_SEVERITY,
         threshold_deg: options.translator.as_ref().and_then(|t| t.anomaly_deg()),
-        detection_rate: BTreeMap::new(),
-        false_alarm_rate: BTreeMap::new(),
-        calibrated_deg: BTreeMap::new(),
-        detection_rate_calibrated: BTreeMap::new(),
-        auroc: BTreeMap::new(),
-        detection_rate_held_out: BTreeMap::new(),
-        false_alarm_rate_held_out: BTreeMap::new(),
+        ..Anomaly::default()
     };
-    let seeds: std::collections::BTreeSet<u64> = results.iter().map(|r| r.seed).collect();
     for source in sources {
         let own = |r: &&UnitResult| {
             r.severity >= DETECT_FROM_SEVERITY
@@ -349,31 +342,12 @@ fn anomaly(
         if let Some(f) = mean(clean_runs().filter_map(|r| flagged(r, &source)).collect()) {
             a.false_alarm_rate.insert(source.clone(), f);
         }
-        if seeds.len() >= 2 {
-            let (mut detected, mut faulted, mut alarms, mut clean) = (0.0, 0.0, 0.0, 0.0);
-            for &seed in &seeds {
-                let others = pooled(clean_runs().filter(|r| r.seed != seed), &source);
-                let Some(t) = upper_quantile(&others, CALIBRATED_FALSE_ALARM) else {
-                    continue;
-                };
-                let f = pooled(
-                    results.iter().filter(own).filter(|r| r.seed == seed),
-                    &source,
-                );
-                let c = pooled(clean_runs().filter(|r| r.seed == seed), &source);
-                detected += f.iter().filter(|&&v| v > t).count() as f64;
-                faulted += f.len() as f64;
-                alarms += c.iter().filter(|&&v| v > t).count() as f64;
-                clean += c.len() as f64;
-            }
-            if faulted > 0.0 {
-                a.detection_rate_held_out
-                    .insert(source.clone(), detected / faulted);
-            }
-            if clean > 0.0 {
-                a.false_alarm_rate_held_out
-                    .insert(source.clone(), alarms / clean);
-            }
+        let (detected, alarms) = held_out(results, &source, &|r| own(&r));
+        if let Some(d) = detected {
+            a.detection_rate_held_out.insert(source.clone(), d);
+        }
+        if let Some(f) = alarms {
+            a.false_alarm_rate_held_out.insert(source.clone(), f);
         }
         let clean = pooled(clean_runs(), &source);
         let Some(threshold) = upper_quantile(&clean, CALIBRATED_FALSE_ALARM) else {
@@ -387,22 +361,66 @@ fn anomaly(
         if let Some(u) = auroc(&faulted, &clean) {
             a.auroc.insert(source.clone(), u);
         }
-        for row in faults.iter_mut() {
-            for c in &mut row.cells {
-                let runs = results
-                    .iter()
-                    .filter(|r| r.fault.as_deref() == Some(&row.fault) && r.severity == c.severity);
-                let cell = pooled(runs, &source);
-                if let Some(u) = auroc(&cell, &clean) {
-                    c.auroc.insert(source.clone(), u);
-                }
-                if let Some(d) = share_over(&cell, threshold) {
-                    c.detected_calibrated.insert(source.clone(), d);
-                }
+        score_cells(faults, results, &source, &clean, threshold);
+    }
+    Some(a)
+}
+
+/// Leave one seed out (two seeds at least): each seed's faulted (`own`) and clean frames of
+/// `source` against the threshold calibrated on the other seeds' clean runs; the shares over
+/// it (detections, false alarms).
+fn held_out(
+    results: &[UnitResult],
+    source: &str,
+    own: &dyn Fn(&UnitResult) -> bool,
+) -> (Option<f64>, Option<f64>) {
+    let seeds: std::collections::BTreeSet<u64> = results.iter().map(|r| r.seed).collect();
+    if seeds.len() < 2 {
+        return (None, None);
+    }
+    let clean_runs = || results.iter().filter(|r| r.fault.is_none());
+    let (mut detected, mut faulted, mut alarms, mut clean) = (0.0, 0.0, 0.0, 0.0);
+    for &seed in &seeds {
+        let others = pooled(clean_runs().filter(|r| r.seed != seed), source);
+        let Some(t) = upper_quantile(&others, CALIBRATED_FALSE_ALARM) else {
+            continue;
+        };
+        let f = pooled(results.iter().filter(|r| own(r) && r.seed == seed), source);
+        let c = pooled(clean_runs().filter(|r| r.seed == seed), source);
+        detected += f.iter().filter(|&&v| v > t).count() as f64;
+        faulted += f.len() as f64;
+        alarms += c.iter().filter(|&&v| v > t).count() as f64;
+        clean += c.len() as f64;
+    }
+    (
+        (faulted > 0.0).then(|| detected / faulted),
+        (clean > 0.0).then(|| alarms / clean),
+    )
+}
+
+/// Each fault cell's AUROC of `source`'s angle against the `clean` frames, and its share over
+/// the calibrated `threshold`.
+fn score_cells(
+    faults: &mut [FaultRow],
+    results: &[UnitResult],
+    source: &str,
+    clean: &[f64],
+    threshold: f64,
+) {
+    for row in faults.iter_mut() {
+        for c in &mut row.cells {
+            let runs = results
+                .iter()
+                .filter(|r| r.fault.as_deref() == Some(&row.fault) && r.severity == c.severity);
+            let cell = pooled(runs, source);
+            if let Some(u) = auroc(&cell, clean) {
+                c.auroc.insert(source.to_string(), u);
+            }
+            if let Some(d) = share_over(&cell, threshold) {
+                c.detected_calibrated.insert(source.to_string(), d);
             }
         }
     }
-    Some(a)
 }
 
 fn monotone(clean: &Cell, cells: &[Cell]) -> bool {
