@@ -17,8 +17,8 @@ impl Slam {
     pub(super) fn close_loops(&mut self, j: usize) {
         let node_global = self.graph.nodes[j];
         let node = &self.nodes[j];
-        let profile = self.options.profile(node.sparse);
-        let registration = self.options.registration(node.sparse);
+        let profile = self.options.profile(node.kind);
+        let registration = self.options.registration(node.kind);
         let global = &self.options.global;
         let min_score = profile.loop_min_score;
         // A scan registered by its surfaces is closed by its surfaces too.

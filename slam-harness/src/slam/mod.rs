@@ -3,14 +3,16 @@
 //! SLAM", ICRA 2016). Every setting is a field of [`SlamOptions`].
 //!
 //! Local SLAM, per scan ([`Slam::add_scan`]):
-//! 1. **preprocess**: returns beyond the range dropped; the scan is *sparse* (a heatmap's
-//!    per-column peaks) or *dense* (a LiDAR's), and handled by that [`ScanProfile`];
+//! 1. **preprocess**: returns beyond the range dropped; the scan is *dense* (a LiDAR's),
+//!    *coarse* (an older laser's 0.5° or 1° over 180°) or *sparse* (a heatmap's per-column
+//!    peaks) ([`ScanKind`]), and handled by that [`ScanProfile`];
 //! 2. **predict**: from the odometry increment, or at constant velocity
 //!    (`motion.rs`);
 //! 3. **register**: refinement against the older of the two active submaps
 //!    ([`crate::slam::refinement`]) with the prediction as prior, rescued by a branch-and-bound search
-//!    when it fits poorly ([`Rescue`]). A sparse scan without odometry is registered by its
-//!    surfaces instead (`surfaces.rs`);
+//!    when it fits poorly ([`Rescue`]). A coarse scan's odometry prediction is first moved to
+//!    the best pose of a correlative search around it ([`OdometrySearch`]); a sparse scan
+//!    without odometry is registered by its surfaces instead (`surfaces.rs`);
 //! 4. **update the motion** the next prediction is made from (`motion.rs`);
 //! 5. **maybe insert a node**: when the scan moved or turned enough, or enough time passed
 //!    ([`MotionFilter`]), it is inserted into both active submaps (`submaps.rs`).
@@ -34,8 +36,9 @@ mod submaps;
 mod surfaces;
 
 pub use options::{
-    Ambiguity, Densify, GlobalOptions, MotionFilter, OdometryFallback, OdometryMode, PoseSearch,
-    PriorWeights, Registration, Rescue, ScanProfile, SlamOptions, VoxelFilter,
+    Ambiguity, Densify, GlobalOptions, MotionFilter, OdometryFallback, OdometryMode,
+    OdometrySearch, PoseSearch, PriorWeights, Registration, Rescue, ScanKind, ScanProfile,
+    SlamOptions, VoxelFilter,
 };
 
 use crate::io::trajectory::{Stamped, Trajectory};
@@ -150,6 +153,16 @@ fn adaptive_filter(points: &[DVec2], filter: &VoxelFilter) -> Vec<DVec2> {
     best
 }
 
+/// The bearing from the first return to the last, sensor frame, radians (0 for fewer than
+/// two).
+fn bearing_span_rad(points: &[DVec2]) -> f64 {
+    let bearings = points.iter().map(|p| p.y.atan2(p.x));
+    let (lo, hi) = bearings.fold((f64::INFINITY, f64::NEG_INFINITY), |(lo, hi), b| {
+        (lo.min(b), hi.max(b))
+    });
+    if hi > lo { hi - lo } else { 0.0 }
+}
+
 impl Slam {
     /// A SLAM with `options`.
     pub fn new(options: SlamOptions) -> Self {
@@ -178,15 +191,15 @@ impl Slam {
 
     /// Processes one scan.
     pub fn add_scan(&mut self, scan: &Scan) {
-        let (points, sparse) = self.preprocess(scan);
+        let (points, kind) = self.preprocess(scan);
         let Some(last) = self.motion.last() else {
-            self.start(scan, points, sparse);
+            self.start(scan, points, kind);
             return;
         };
-        let registered = if self.registers_by_surfaces(sparse) {
-            self.register_by_surfaces(scan.t_s(), last, points, sparse)
+        let registered = if self.registers_by_surfaces(kind) {
+            self.register_by_surfaces(scan.t_s(), last, points, kind)
         } else {
-            self.register(scan, last, points, sparse)
+            self.register(scan, last, points, kind)
         };
         let pose = registered.pose;
         self.motion
@@ -196,34 +209,36 @@ impl Slam {
             submap: registered.submap,
             local: pose,
         });
-        if self.moved_enough(scan.t_s(), pose, sparse) {
+        if self.moved_enough(scan.t_s(), pose, kind) {
             let points = registered
                 .node_points
-                .unwrap_or_else(|| self.node_points(&registered.points, sparse));
-            self.insert_node(scan.t_s(), pose, points, sparse);
+                .unwrap_or_else(|| self.node_points(&registered.points, kind));
+            self.insert_node(scan.t_s(), pose, points, kind);
         }
     }
 
-    /// The scan's returns within range, and whether it is sparse.
-    fn preprocess(&self, scan: &Scan) -> (Vec<DVec2>, bool) {
+    /// The scan's returns within range, and its kind.
+    fn preprocess(&self, scan: &Scan) -> (Vec<DVec2>, ScanKind) {
         let points: Vec<DVec2> = scan
             .points
             .iter()
             .copied()
             .filter(|p| p.length() <= self.options.max_range_m)
             .collect();
-        let sparse = median_bearing_step_rad(&points) >= self.options.sparse_step_deg.to_radians();
-        (points, sparse)
+        let kind = self
+            .options
+            .kind(median_bearing_step_rad(&points), bearing_span_rad(&points));
+        (points, kind)
     }
 
     /// The first scan defines the local frame.
-    fn start(&mut self, scan: &Scan, points: Vec<DVec2>, sparse: bool) {
+    fn start(&mut self, scan: &Scan, points: Vec<DVec2>, kind: ScanKind) {
         self.submaps
             .push(Submap::new(Pose2::IDENTITY, self.options.resolution_m));
         self.graph.submaps.push(Pose2::IDENTITY);
-        let node_points = self.node_points(&points, sparse);
-        self.insert_node(scan.t_s(), Pose2::IDENTITY, node_points, sparse);
-        if self.registers_by_surfaces(sparse) {
+        let node_points = self.node_points(&points, kind);
+        self.insert_node(scan.t_s(), Pose2::IDENTITY, node_points, kind);
+        if self.registers_by_surfaces(kind) {
             self.recent_scans.push(scan.t_s(), Pose2::IDENTITY, &points);
         }
         self.scans.push(ScanPose {
@@ -236,9 +251,8 @@ impl Slam {
 
     /// Whether a scan that is `sparse` or not is registered by its surfaces (`surfaces.rs`):
     /// only without odometry.
-    fn registers_by_surfaces(&self, sparse: bool) -> bool {
-        self.options.odometry == OdometryMode::None
-            && self.options.registration(sparse).fit_surfaces
+    fn registers_by_surfaces(&self, kind: ScanKind) -> bool {
+        self.options.odometry == OdometryMode::None && self.options.registration(kind).fit_surfaces
     }
 
     /// Registers a scan from its odometry or constant-velocity prediction.
@@ -247,7 +261,7 @@ impl Slam {
         scan: &Scan,
         last: LastScan,
         points: Vec<DVec2>,
-        sparse: bool,
+        kind: ScanKind,
     ) -> Registered {
         let uses_odometry = self.options.odometry != OdometryMode::None;
         let prediction = self
@@ -258,15 +272,21 @@ impl Slam {
         let best = match prediction {
             Prediction::Odometry(predicted) => {
                 let w = self.odometry_weights();
-                let matched = self.match_scan(target, &filtered, predicted, w, sparse);
-                self.odometry_fallback(target, &filtered, predicted, w, sparse, matched)
+                let matched = if self.options.odometry == OdometryMode::Weighted
+                    && self.options.profile(kind).search_near_odometry
+                {
+                    self.match_near_odometry(target, &filtered, last.pose, predicted, w)
+                } else {
+                    self.match_scan(target, &filtered, predicted, w, kind)
+                };
+                self.odometry_fallback(target, &filtered, predicted, w, kind, matched)
             }
             Prediction::ConstantVelocity { moving, standing } => {
-                let w = self.velocity_weights(sparse);
-                let moving = self.match_scan(target, &filtered, moving, w, sparse);
+                let w = self.velocity_weights(kind);
+                let moving = self.match_scan(target, &filtered, moving, w, kind);
                 match standing {
                     Some(standing) => {
-                        let standing = self.match_scan(target, &filtered, standing, w, sparse);
+                        let standing = self.match_scan(target, &filtered, standing, w, kind);
                         if standing.score >= moving.score {
                             standing
                         } else {
@@ -306,8 +326,8 @@ impl Slam {
     }
 
     /// The prior of a prediction without odometry, for a scan that is `sparse` or not.
-    fn velocity_weights(&self, sparse: bool) -> MatchWeights {
-        let registration = self.options.registration(sparse);
+    fn velocity_weights(&self, kind: ScanKind) -> MatchWeights {
+        let registration = self.options.registration(kind);
         MatchWeights {
             translation: registration.prior_weight,
             rotation: registration.prior_weight,
@@ -325,12 +345,12 @@ impl Slam {
         points: &[DVec2],
         predicted: Pose2,
         w: MatchWeights,
-        sparse: bool,
+        kind: ScanKind,
         matched: refinement::Refined,
     ) -> refinement::Refined {
         let fallback = &self.options.odometry_fallback;
         let applies = self.options.odometry == OdometryMode::Weighted
-            && self.options.profile(sparse).odometry_fallback
+            && self.options.profile(kind).odometry_fallback
             && matched.score < fallback.score
             && matched.score < self.motion.recent_score() - fallback.drop;
         if !applies {
@@ -358,13 +378,13 @@ impl Slam {
         points: &[DVec2],
         predicted: Pose2,
         w: MatchWeights,
-        sparse: bool,
+        kind: ScanKind,
     ) -> refinement::Refined {
         let grid = &self.submaps[target].grid;
         let mut best = refinement::refine(grid, points, predicted, predicted, w);
         let rescue = self.options.rescue;
         let window = Window {
-            linear_m: self.options.registration(sparse).rescue_window_m,
+            linear_m: self.options.registration(kind).rescue_window_m,
             angular_rad: rescue.window_deg.to_radians(),
         };
         if best.score < rescue.poor_score
@@ -380,6 +400,63 @@ impl Slam {
         best
     }
 
+    /// Refines `predicted`, which moved from `last` (both in submap `target`'s frame), and
+    /// the best pose a correlative search finds in the window around it ([`OdometrySearch`]),
+    /// both with the prediction as prior, and keeps the prediction's unless the other fits
+    /// better by [`OdometrySearch::margin`].
+    fn match_near_odometry(
+        &mut self,
+        target: usize,
+        points: &[DVec2],
+        last: Pose2,
+        predicted: Pose2,
+        w: MatchWeights,
+    ) -> refinement::Refined {
+        let o = self.options.odometry_search;
+        let increment = last.inverse() * predicted;
+        let (linear_m, angular_rad) =
+            o.window_for(increment.translation().length(), increment.theta_rad);
+        let window = Window {
+            linear_m,
+            angular_rad,
+        };
+        let penalty = search::Penalty {
+            translation_per_m: o.translation_cost,
+            rotation_per_rad: o.rotation_cost,
+        };
+        let grid = &self.submaps[target].grid;
+        // The search reads cells within the window's shift and turn of the predicted
+        // returns: a return d from the sensor moves at most d · turn.
+        let placed: Vec<DVec2> = points
+            .iter()
+            .map(|&p| predicted.transform_point(p))
+            .collect();
+        let reach_m = points.iter().map(|p| p.length()).fold(0.0, f64::max);
+        let margin = DVec2::splat(linear_m + reach_m * angular_rad + grid.resolution_m());
+        let lo = placed
+            .iter()
+            .copied()
+            .fold(predicted.translation(), DVec2::min)
+            - margin;
+        let hi = placed
+            .iter()
+            .copied()
+            .fold(predicted.translation(), DVec2::max)
+            + margin;
+        let grids = Precomputed::of_region(grid, o.depth, lo, hi);
+        let kept = refinement::refine(grid, points, predicted, predicted, w);
+        let Some(found) = search::search_near(&grids, points, predicted, window, 0.0, penalty)
+        else {
+            return kept;
+        };
+        let moved = refinement::refine(grid, points, found.pose, predicted, w);
+        if moved.score > kept.score + o.margin {
+            moved
+        } else {
+            kept
+        }
+    }
+
     /// A branch-and-bound seed within `window` of `predicted` for a poorly fitting scan.
     fn rescue(
         &mut self,
@@ -388,6 +465,14 @@ impl Slam {
         predicted: Pose2,
         window: Window,
     ) -> Option<Pose2> {
+        let min_score = self.options.rescue.min_score;
+        let grids = self.search_grids(target);
+        search::search(grids, points, predicted, window, min_score).map(|m| m.pose)
+    }
+
+    /// The precomputed grids of submap `target` as it is now, made again only when it has
+    /// changed since the last search.
+    fn search_grids(&mut self, target: usize) -> &Precomputed {
         let nodes = self.submaps[target].nodes;
         let fresh = matches!(&self.rescue_grids, Some(r) if r.submap == target && r.nodes == nodes);
         if !fresh {
@@ -397,20 +482,16 @@ impl Slam {
                 grids: Precomputed::new(&self.submaps[target].grid, self.options.rescue.depth),
             });
         }
-        let grids = &self.rescue_grids.as_ref()?.grids;
-        search::search(
-            grids,
-            points,
-            predicted,
-            window,
-            self.options.rescue.min_score,
-        )
-        .map(|m| m.pose)
+        &self
+            .rescue_grids
+            .as_ref()
+            .unwrap_or_else(|| unreachable!("set above"))
+            .grids
     }
 
     /// Whether a scan at `t_s` matched at `pose` is far enough from the last node to become
     /// one.
-    fn moved_enough(&self, t_s: f64, pose: Pose2, sparse: bool) -> bool {
+    fn moved_enough(&self, t_s: f64, pose: Pose2, kind: ScanKind) -> bool {
         let Some(last) = self.last_node else {
             return true;
         };
@@ -418,14 +499,14 @@ impl Slam {
         let d = last.pose.inverse() * pose;
         d.translation().length() > filter.distance_m
             || d.theta_rad.abs() > filter.angle_deg.to_radians()
-            || t_s - last.t_s > self.options.registration(sparse).node_every_s
+            || t_s - last.t_s > self.options.registration(kind).node_every_s
     }
 
     /// A node's points from a scan's returns: thinned, and for a profile with
     /// [`ScanProfile::join_surfaces`] first joined along each surface.
-    fn node_points(&self, points: &[DVec2], sparse: bool) -> Vec<DVec2> {
+    fn node_points(&self, points: &[DVec2], kind: ScanKind) -> Vec<DVec2> {
         let voxel_m = self.options.voxel_filter.voxel_m;
-        if self.options.profile(sparse).join_surfaces {
+        if self.options.profile(kind).join_surfaces {
             let densify_options = &self.options.densify;
             let joined = densify(
                 points,

@@ -45,6 +45,11 @@ pub struct SlamOptions {
     /// Nodes per submap; a new submap starts when the newest is half full, so each node
     /// lands in two. (default: 90, Cartographer's `num_range_data`)
     pub nodes_per_submap: usize,
+    /// A submap also ends when its nodes have moved this far from one to the next, metres:
+    /// a log whose scans lie a metre apart would otherwise put 90 m of path, and its drift,
+    /// into one rigid submap. (default: 18, Cartographer's 90 nodes at its motion filter's
+    /// 0.2 m)
+    pub submap_path_m: f64,
     /// Returns farther than this are dropped, metres. (default: 25)
     pub max_range_m: f64,
     /// Odometry reliance. (default: none)
@@ -59,17 +64,25 @@ pub struct SlamOptions {
     pub prior: PriorWeights,
     /// The branch-and-bound search that rescues a poorly fitting scan.
     pub rescue: Rescue,
+    /// The correlative search around each odometry prediction in `weighted` mode.
+    pub odometry_search: OdometrySearch,
     /// Matched poses the constant-velocity prediction averages over (a quarter second at
     /// 40 Hz: differencing consecutive noisy poses feeds their noise back). (default: 10)
     pub velocity_window: usize,
     /// Weight of the newest score in the running mean of match scores (a ten-scan memory).
     /// (default: 0.1)
     pub score_smoothing: f64,
-    /// Scans whose returns are at least this far apart in bearing (median) are sparse, as a
-    /// heatmap's per-column peaks are; a 0.25° LiDAR is dense, degrees. (default: 0.5)
+    /// Scans whose returns are at least this far apart in bearing (median) are coarse or
+    /// sparse; a 0.25° LiDAR is dense, degrees. (default: 0.4)
     pub sparse_step_deg: f64,
+    /// Of those, the ones whose returns span at most this much bearing are sparse, as a
+    /// heatmap's per-column peaks over its 100° are; the wider ones (a 0.5° or 1° laser's
+    /// 180°) are coarse, degrees. (default: 135)
+    pub sparse_max_fov_deg: f64,
     /// How dense scans are handled.
     pub dense: ScanProfile,
+    /// How coarse scans are handled.
+    pub coarse: ScanProfile,
     /// How sparse scans are handled.
     pub sparse: ScanProfile,
     /// The sparse profile's joining of returns along surfaces ([`ScanProfile::join_surfaces`]).
@@ -92,6 +105,7 @@ impl Default for SlamOptions {
         SlamOptions {
             resolution_m: 0.05,
             nodes_per_submap: 90,
+            submap_path_m: 18.0,
             max_range_m: 25.0,
             odometry: OdometryMode::None,
             loop_closure: true,
@@ -99,10 +113,13 @@ impl Default for SlamOptions {
             motion_filter: MotionFilter::default(),
             prior: PriorWeights::default(),
             rescue: Rescue::default(),
+            odometry_search: OdometrySearch::default(),
             velocity_window: 10,
             score_smoothing: 0.1,
-            sparse_step_deg: 0.5,
+            sparse_step_deg: 0.4,
+            sparse_max_fov_deg: 135.0,
             dense: ScanProfile::DENSE,
+            coarse: ScanProfile::COARSE,
             sparse: ScanProfile::SPARSE,
             densify: Densify::default(),
             ambiguity: Ambiguity::default(),
@@ -146,6 +163,11 @@ impl SlamOptions {
             ),
             (self.max_range_m > 0.0, "max_range_m", "must be positive"),
             (
+                self.submap_path_m > 0.0,
+                "submap_path_m",
+                "must be positive",
+            ),
+            (
                 self.velocity_window >= 1,
                 "velocity_window",
                 "must be at least 1",
@@ -168,6 +190,11 @@ impl SlamOptions {
             (
                 (1..=12).contains(&self.rescue.depth),
                 "rescue.depth",
+                "must be 1 to 12",
+            ),
+            (
+                (1..=12).contains(&self.odometry_search.depth),
+                "odometry_search.depth",
                 "must be 1 to 12",
             ),
             (
@@ -198,16 +225,32 @@ impl SlamOptions {
         ])
     }
 
-    /// The profile of a scan that is `sparse` or not.
-    pub fn profile(&self, sparse: bool) -> &ScanProfile {
-        if sparse { &self.sparse } else { &self.dense }
+    /// The kind of a scan whose returns lie `step_rad` apart in bearing (median) over
+    /// `fov_rad`.
+    pub fn kind(&self, step_rad: f64, fov_rad: f64) -> ScanKind {
+        if step_rad < self.sparse_step_deg.to_radians() {
+            ScanKind::Dense
+        } else if fov_rad > self.sparse_max_fov_deg.to_radians() {
+            ScanKind::Coarse
+        } else {
+            ScanKind::Sparse
+        }
     }
 
-    /// How a scan that is `sparse` or not is registered: its profile's way without
-    /// odometry, the dense profile's with it (the odometry then does the sparse way's work).
-    pub fn registration(&self, sparse: bool) -> &Registration {
+    /// The profile of a scan of `kind`.
+    pub fn profile(&self, kind: ScanKind) -> &ScanProfile {
+        match kind {
+            ScanKind::Dense => &self.dense,
+            ScanKind::Coarse => &self.coarse,
+            ScanKind::Sparse => &self.sparse,
+        }
+    }
+
+    /// How a scan of `kind` is registered: its profile's way without odometry, the dense
+    /// profile's with it (the odometry then does the sparse way's work).
+    pub fn registration(&self, kind: ScanKind) -> &Registration {
         match self.odometry {
-            OdometryMode::None => &self.profile(sparse).registration,
+            OdometryMode::None => &self.profile(kind).registration,
             OdometryMode::Weighted | OdometryMode::Full => &self.dense.registration,
         }
     }
@@ -232,7 +275,20 @@ fn non_negative_numbers(tree: &serde_json::Value, path: &str) -> Result<(), Fiel
     }
 }
 
-/// What differs between dense scans (a LiDAR's) and sparse ones (a heatmap's hundred peaks).
+/// What a scan is, from its returns alone ([`SlamOptions::kind`]).
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub enum ScanKind {
+    /// A LiDAR's, finer than [`SlamOptions::sparse_step_deg`].
+    Dense,
+    /// A coarser laser's over a wide field of view: the 0.5° and 1° scans of the classic
+    /// real logs.
+    Coarse,
+    /// A heatmap's per-column peaks: a hundred returns over its 100°.
+    Sparse,
+}
+
+/// What differs between dense scans (a LiDAR's), coarse ones (an older laser's) and sparse
+/// ones (a heatmap's hundred peaks).
 #[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
 #[serde(deny_unknown_fields)]
 pub struct ScanProfile {
@@ -249,6 +305,11 @@ pub struct ScanProfile {
     /// In `weighted` mode, refine a poorly fitting scan again with a stronger odometry prior
     /// ([`OdometryFallback`]). Off for dense scans: real odometry stalls and jumps.
     pub odometry_fallback: bool,
+    /// In `weighted` mode, place the scan by a correlative search around its odometry
+    /// prediction before refinement ([`OdometrySearch`]). A coarse laser's logs need it: their
+    /// odometry errs by degrees over a turn. A heatmap's hundred returns alias in the window,
+    /// and a dense LiDAR's refinement already holds its pose on the shipped worlds.
+    pub search_near_odometry: bool,
     /// How scans of this kind are registered without odometry (see
     /// [`SlamOptions::registration`]).
     pub registration: Registration,
@@ -261,6 +322,7 @@ impl ScanProfile {
         loop_min_score: 0.55,
         reject_ambiguous_closures: false,
         odometry_fallback: false,
+        search_near_odometry: false,
         registration: Registration {
             fit_surfaces: false,
             prior_weight: 0.3,
@@ -270,12 +332,21 @@ impl ScanProfile {
         },
     };
 
+    /// Coarse scans: Cartographer's way, with the returns joined along surfaces (at 1° and
+    /// 10 m they lie 17 cm apart) and the search around each odometry prediction.
+    pub const COARSE: ScanProfile = ScanProfile {
+        join_surfaces: true,
+        search_near_odometry: true,
+        ..ScanProfile::DENSE
+    };
+
     /// Sparse scans.
     pub const SPARSE: ScanProfile = ScanProfile {
         join_surfaces: true,
         loop_min_score: 0.65,
         reject_ambiguous_closures: true,
         odometry_fallback: true,
+        search_near_odometry: false,
         registration: Registration {
             fit_surfaces: true,
             prior_weight: 1.0,
@@ -411,6 +482,75 @@ impl Default for Rescue {
             min_score: 0.3,
             depth: 4,
         }
+    }
+}
+
+/// In `weighted` mode each scan is first placed by a correlative search (branch and bound on
+/// the matching submap, [`crate::slam::search::search_near`]) in a window around its
+/// odometry prediction, then refined from there: Cartographer's
+/// `use_online_correlative_scan_matching`, with the window sized from an assumed odometry
+/// error per step rather than fixed. A real log's odometry errs by degrees over a turn, which
+/// at 10 m puts the returns tens of centimetres off, far beyond the few cells within which
+/// refinement on the bicubic grid converges. The assumed error is the benchmark recipe's
+/// (Kümmerle et al., "On measuring the accuracy of SLAM algorithms", Auton. Robots 2009: 5 %
+/// of distance, 5 % of rotation + 0.01 rad/m of heading, 1σ), looser than most wheel
+/// odometry.
+#[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct OdometrySearch {
+    /// Assumed translation error per metre travelled, 1σ. (default: 0.05)
+    pub translation_share: f64,
+    /// Assumed rotation error per radian turned, 1σ. (default: 0.05)
+    pub rotation_share: f64,
+    /// Assumed heading error per metre travelled, 1σ, rad/m. (default: 0.01)
+    pub heading_rad_per_m: f64,
+    /// Half-width of the window in σ. (default: 4)
+    pub sigmas: f64,
+    /// The least half-width in translation, metres. (default: 0.1, Cartographer's
+    /// `linear_search_window`)
+    pub min_linear_m: f64,
+    /// The least half-width in rotation, degrees. (default: 2)
+    pub min_angular_deg: f64,
+    /// Cartographer's `translation_delta_cost_weight`, 1/m. (default: 0.1)
+    pub translation_cost: f64,
+    /// Cartographer's `rotation_delta_cost_weight`, 1/rad. (default: 0.1)
+    pub rotation_cost: f64,
+    /// The searched pose, refined, replaces the refined prediction only when it fits better
+    /// (mean probability) by this. (default: 0: the better fit wins)
+    pub margin: f64,
+    /// Levels of the search's precomputed grids (the answer is the same at any depth; this
+    /// one is the fastest on the shipped logs). (default: 2)
+    pub depth: usize,
+}
+
+impl Default for OdometrySearch {
+    fn default() -> Self {
+        OdometrySearch {
+            translation_share: 0.05,
+            rotation_share: 0.05,
+            heading_rad_per_m: 0.01,
+            sigmas: 4.0,
+            min_linear_m: 0.1,
+            min_angular_deg: 2.0,
+            translation_cost: 0.1,
+            rotation_cost: 0.1,
+            margin: 0.0,
+            depth: 2,
+        }
+    }
+}
+
+impl OdometrySearch {
+    /// The window around a prediction that moved `distance_m` and turned `turn_rad` since
+    /// the last scan: (half-width in metres, in radians).
+    pub fn window_for(&self, distance_m: f64, turn_rad: f64) -> (f64, f64) {
+        let linear_m = self.sigmas * self.translation_share * distance_m;
+        let angular_rad = self.sigmas
+            * (self.rotation_share * turn_rad.abs() + self.heading_rad_per_m * distance_m);
+        (
+            linear_m.max(self.min_linear_m),
+            angular_rad.max(self.min_angular_deg.to_radians()),
+        )
     }
 }
 
@@ -633,11 +773,29 @@ mod tests {
     #[test]
     fn with_odometry_a_sparse_scan_is_registered_as_a_dense_one() {
         let mut options = SlamOptions::default();
-        assert!(options.registration(true).fit_surfaces);
-        assert!(!options.registration(false).fit_surfaces);
+        assert!(options.registration(ScanKind::Sparse).fit_surfaces);
+        assert!(!options.registration(ScanKind::Dense).fit_surfaces);
+        assert!(!options.registration(ScanKind::Coarse).fit_surfaces);
         options.odometry = OdometryMode::Weighted;
-        assert_eq!(*options.registration(true), ScanProfile::DENSE.registration);
+        assert_eq!(
+            *options.registration(ScanKind::Sparse),
+            ScanProfile::DENSE.registration
+        );
         // ... but keeps the rest of its profile.
-        assert_eq!(options.profile(true).loop_min_score, 0.65);
+        assert_eq!(options.profile(ScanKind::Sparse).loop_min_score, 0.65);
+    }
+
+    #[test]
+    fn a_scan_is_classified_by_its_bearing_step_and_field_of_view() {
+        let options = SlamOptions::default();
+        let kind =
+            |step_deg: f64, fov_deg: f64| options.kind(step_deg.to_radians(), fov_deg.to_radians());
+        // The simulated UST-20LX (0.25° over 270°), the real logs' lasers (0.5° and 1° over
+        // 180°), a 128-column and a 64-column heatmap (0.78° and 1.56° over 100°).
+        assert_eq!(kind(0.25, 270.0), ScanKind::Dense);
+        assert_eq!(kind(0.5, 180.0), ScanKind::Coarse);
+        assert_eq!(kind(1.0, 180.0), ScanKind::Coarse);
+        assert_eq!(kind(0.78, 100.0), ScanKind::Sparse);
+        assert_eq!(kind(1.56, 100.0), ScanKind::Sparse);
     }
 }

@@ -1,9 +1,10 @@
 //! Submaps and nodes: a node is a scan kept for the map, inserted into both active submaps;
 //! a submap takes [`SlamOptions::nodes_per_submap`](super::SlamOptions::nodes_per_submap)
-//! nodes and a new one starts when the newest is half full.
+//! nodes or nodes over [`SlamOptions::submap_path_m`](super::SlamOptions::submap_path_m) of
+//! path, whichever comes first, and a new one starts when the newest is half full.
 
-use super::Slam;
 use super::motion::Timed;
+use super::{ScanKind, Slam};
 use crate::slam::pose_graph::Constraint;
 use crate::slam::probability_grid::ProbabilityGrid;
 use crate::slam::search::Precomputed;
@@ -16,6 +17,10 @@ pub(super) struct Submap {
     pub local: Pose2,
     pub grid: ProbabilityGrid,
     pub nodes: usize,
+    /// How far its nodes have moved from one to the next, metres.
+    pub path_m: f64,
+    /// Where its last node was (local frame).
+    last_node: Option<DVec2>,
     pub finished: bool,
     /// The branch-and-bound grids, made when it is finished.
     pub precomputed: Option<Precomputed>,
@@ -28,6 +33,8 @@ impl Submap {
             local,
             grid: ProbabilityGrid::new(resolution_m, local.translation()),
             nodes: 0,
+            path_m: 0.0,
+            last_node: None,
             finished: false,
             precomputed: None,
         }
@@ -41,7 +48,7 @@ pub(super) struct Node {
     /// The submaps it was inserted into.
     pub submaps: Vec<usize>,
     /// Made from a sparse scan.
-    pub sparse: bool,
+    pub kind: ScanKind,
 }
 
 impl Slam {
@@ -72,13 +79,23 @@ impl Slam {
 
     /// Inserts the scan at `t_s` matched at `pose` (local frame) as a node of `points`
     /// (sensor frame), then closes loops and optimises when it is time.
-    pub(super) fn insert_node(&mut self, t_s: f64, pose: Pose2, points: Vec<DVec2>, sparse: bool) {
+    pub(super) fn insert_node(
+        &mut self,
+        t_s: f64,
+        pose: Pose2,
+        points: Vec<DVec2>,
+        kind: ScanKind,
+    ) {
         let j = self.nodes.len();
         let world: Vec<DVec2> = points.iter().map(|&p| pose.transform_point(p)).collect();
         let per_submap = self.options.nodes_per_submap;
         let global = self.options.global;
+        let max_path_m = self.options.submap_path_m;
+        let full = |s: &Submap, share: f64| {
+            s.nodes as f64 >= per_submap as f64 * share || s.path_m >= max_path_m * share
+        };
         let newest = self.submaps.len() - 1;
-        if self.submaps[newest].nodes >= per_submap / 2 && self.active().len() < 2 {
+        if full(&self.submaps[newest], 0.5) && self.active().len() < 2 {
             self.submaps
                 .push(Submap::new(pose, self.options.resolution_m));
             let correction = self.correction(newest);
@@ -91,6 +108,10 @@ impl Slam {
             let s = &mut self.submaps[k];
             s.grid.insert(pose.translation(), &world);
             s.nodes += 1;
+            if let Some(last) = s.last_node {
+                s.path_m += last.distance(pose.translation());
+            }
+            s.last_node = Some(pose.translation());
             inserted.push(k);
             self.graph.constraints.push(Constraint {
                 submap: k,
@@ -100,7 +121,7 @@ impl Slam {
                 rotation_weight: global.intra_rotation_weight,
                 huber: None,
             });
-            if s.nodes >= per_submap {
+            if full(s, 1.0) {
                 s.finished = true;
                 // Only the loop search reads a finished submap's precomputed grids; at the
                 // default depth they hold several times the submap's own memory.
@@ -112,7 +133,7 @@ impl Slam {
         self.nodes.push(Node {
             points,
             submaps: inserted,
-            sparse,
+            kind,
         });
         self.last_node = Some(Timed { t_s, pose });
         if self.options.loop_closure {

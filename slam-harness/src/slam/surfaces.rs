@@ -15,7 +15,7 @@
 //!    unknown ground read alike, so neither the map's frontier nor a person's old place pulls
 //!    the scan back to where the map was built.
 
-use super::{LastScan, Registered, Slam};
+use super::{LastScan, Registered, ScanKind, Slam};
 use crate::scan::fixed_direction;
 use crate::slam::probability_grid::ProbabilityGrid;
 use crate::slam::search::{self, Line};
@@ -29,7 +29,7 @@ impl Slam {
         t_s: f64,
         last: LastScan,
         points: Vec<DVec2>,
-        sparse: bool,
+        kind: ScanKind,
     ) -> Registered {
         let arc = self
             .motion
@@ -44,14 +44,14 @@ impl Slam {
         let filtered = super::adaptive_filter(&kept, &self.options.voxel_filter);
         // The scan-to-scan match is made in a grid of the scan's own joined returns, which,
         // should it become a node, are its points.
-        let joined = self.node_points(&kept, sparse);
+        let joined = self.node_points(&kept, kind);
         let mut own_grid = ProbabilityGrid::new(self.options.resolution_m, DVec2::ZERO);
         own_grid.insert(DVec2::ZERO, &joined);
-        let w = self.velocity_weights(sparse);
+        let w = self.velocity_weights(kind);
         let predicted = self.scan_to_scan.predict(arc, &filtered, &own_grid, w);
         let target = self.matching_submap();
         let searched = self.search_pose(target, &filtered, predicted);
-        let best = self.match_scan(target, &filtered, searched, w, sparse);
+        let best = self.match_scan(target, &filtered, searched, w, kind);
         // All returns are kept to test the next scans against.
         self.recent_scans.push(t_s, best.pose, &points);
         self.scan_to_scan.push(best.pose, filtered, own_grid);

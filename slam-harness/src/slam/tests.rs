@@ -148,3 +148,54 @@ fn a_stalled_odometry_stream_is_not_counted_twice() {
     assert_eq!(error.pairs, truth.len());
     assert!(error.stats.max < 0.05, "{:?}", error.stats);
 }
+
+#[test]
+fn a_submap_ends_after_its_path_as_well_as_after_its_nodes() {
+    // Twenty scans a metre apart along a 24 m corridor: each one a node.
+    let corridor = [
+        (DVec2::new(-2.0, -1.0), DVec2::new(22.0, -1.0)),
+        (DVec2::new(-2.0, 1.0), DVec2::new(22.0, 1.0)),
+    ];
+    let submaps_with = |submap_path_m: f64| {
+        let mut slam = Slam::new(SlamOptions {
+            odometry: OdometryMode::Full,
+            loop_closure: false,
+            submap_path_m,
+            ..SlamOptions::default()
+        });
+        for k in 0..20 {
+            let pose = Pose2::new(k as f64, 0.0, 0.0);
+            slam.add_scan(&Scan {
+                t_ns: k * 1_000_000_000,
+                points: scan_of(&corridor, pose),
+                odometry: Some(pose),
+            });
+        }
+        let result = slam.finish();
+        assert_eq!(result.nodes, 20);
+        result.submaps
+    };
+    // 18 m: the second submap starts once the first holds 9 m (node 10), the first ends
+    // at 18 m (node 18), and the second is not yet half full at the last node.
+    assert_eq!(submaps_with(18.0), 2);
+    // 4 m: the next one starts once the newest holds 2 m and the older has ended, every
+    // third node or so.
+    assert_eq!(submaps_with(4.0), 6);
+    // Without the cap 20 nodes are one submap, not yet half of 90.
+    assert_eq!(submaps_with(1e6), 1);
+}
+
+#[test]
+fn the_simulated_test_scans_are_coarse_and_the_real_logs_lasers_would_be_too() {
+    // `scan_of`'s 0.5° over 360° is a coarse laser's scan, as the MIT CSAIL log's 0.5° over
+    // 180° is.
+    let points = scan_of(&room(), Pose2::IDENTITY);
+    let options = SlamOptions::default();
+    let kind = options.kind(
+        crate::scan::median_bearing_step_rad(&points),
+        bearing_span_rad(&points),
+    );
+    assert_eq!(kind, ScanKind::Coarse);
+    let half: Vec<DVec2> = points.iter().copied().filter(|p| p.x > 0.0).collect();
+    assert!((bearing_span_rad(&half) - std::f64::consts::PI).abs() < 0.02);
+}

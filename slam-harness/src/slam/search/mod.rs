@@ -23,7 +23,10 @@ pub struct Precomputed {
     maxima: Vec<f32>,
     width: usize,
     height: usize,
+    /// The grid's origin, and the grid's cell that is this one's (0, 0): cells are found
+    /// from the grid's origin, so that a region's are the whole grid's to the bit.
     origin: DVec2,
+    first_cell: (i64, i64),
     resolution_m: f64,
 }
 
@@ -31,10 +34,37 @@ impl Precomputed {
     /// Precomputes `depth` levels of `grid`.
     pub fn new(grid: &ProbabilityGrid, depth: usize) -> Self {
         let (w, h) = grid.size();
-        let base: Vec<f32> = (0..h as i64)
-            .flat_map(|y| (0..w as i64).map(move |x| (x, y)))
-            .map(|(x, y)| grid.probability(x, y))
-            .collect();
+        Self::of_cells(grid, depth, (0, 0), (w, h))
+    }
+
+    /// Precomputes `depth` levels of the part of `grid` a search reaching from `lo` to `hi`
+    /// (world frame, metres) reads. Searched there it finds what [`Precomputed::new`] finds:
+    /// the part is padded by a coarsest cell on every side, so each max-pooled value it
+    /// holds is the whole grid's. A scan's search on a submap much larger than the scan
+    /// then costs the scan's area, not the submap's.
+    pub fn of_region(grid: &ProbabilityGrid, depth: usize, lo: DVec2, hi: DVec2) -> Self {
+        let (w, h) = grid.size();
+        let pad = 1i64 << depth.max(1);
+        let (x0, y0) = grid.cell_of(lo);
+        let (x1, y1) = grid.cell_of(hi);
+        let clamp = |v: i64, n: usize| v.clamp(0, n as i64) as usize;
+        let (x0, y0) = (clamp(x0 - pad, w), clamp(y0 - pad, h));
+        let (x1, y1) = (clamp(x1 + pad + 1, w), clamp(y1 + pad + 1, h));
+        Self::of_cells(grid, depth, (x0, y0), (x1.max(x0), y1.max(y0)))
+    }
+
+    /// Precomputes `depth` levels of `grid`'s cells from `lo` up to (not including) `hi`.
+    fn of_cells(
+        grid: &ProbabilityGrid,
+        depth: usize,
+        lo: (usize, usize),
+        hi: (usize, usize),
+    ) -> Self {
+        let (w, h) = (hi.0 - lo.0, hi.1 - lo.1);
+        let mut base = Vec::with_capacity(w * h);
+        for y in lo.1..hi.1 {
+            base.extend((lo.0..hi.0).map(|x| grid.probability(x as i64, y as i64)));
+        }
         let mut levels = vec![base];
         for k in 1..depth.max(1) {
             let half = 1usize << (k - 1);
@@ -65,6 +95,7 @@ impl Precomputed {
             width: w,
             height: h,
             origin: grid.origin(),
+            first_cell: (lo.0 as i64, lo.1 as i64),
             resolution_m: grid.resolution_m(),
         }
     }
@@ -100,6 +131,33 @@ pub struct Match {
     pub score: f64,
 }
 
+/// How far a candidate may stray from the search's initial pose before its score suffers:
+/// Cartographer's real-time correlative scan matcher multiplies each candidate's score by
+/// exp(−(w_t ‖Δt‖ + w_r |Δθ|)²) (`translation_delta_cost_weight`,
+/// `rotation_delta_cost_weight`), so of poses that fit alike the one nearer the prediction
+/// wins.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct Penalty {
+    /// w_t, 1/m.
+    pub translation_per_m: f64,
+    /// w_r, 1/rad.
+    pub rotation_per_rad: f64,
+}
+
+impl Penalty {
+    /// No penalty: the best fit in the window wins.
+    pub const NONE: Penalty = Penalty {
+        translation_per_m: 0.0,
+        rotation_per_rad: 0.0,
+    };
+
+    /// The factor of a candidate `offset_m` and `turn_rad` from the initial pose (0–1).
+    fn factor(&self, offset_m: f64, turn_rad: f64) -> f32 {
+        let x = self.translation_per_m * offset_m + self.rotation_per_rad * turn_rad.abs();
+        (-x * x).exp() as f32
+    }
+}
+
 /// Searches around `initial` for the pose scoring best, above `min_score`.
 pub fn search(
     pre: &Precomputed,
@@ -107,6 +165,20 @@ pub fn search(
     initial: Pose2,
     window: Window,
     min_score: f64,
+) -> Option<Match> {
+    search_near(pre, points, initial, window, min_score, Penalty::NONE)
+}
+
+/// [`search`] with each candidate's score scaled down by its `penalty` for straying from
+/// `initial`. The unscaled score still bounds every scaled one below it, so branch and bound
+/// stays exact; the returned score is the scaled one.
+pub fn search_near(
+    pre: &Precomputed,
+    points: &[DVec2],
+    initial: Pose2,
+    window: Window,
+    min_score: f64,
+    penalty: Penalty,
 ) -> Option<Match> {
     if points.is_empty() {
         return None;
@@ -123,12 +195,17 @@ pub fn search(
         .map(|k| Rotation::of(pre, points, initial, initial.theta_rad + k as f64 * dtheta))
         .collect();
     let n_lin = (window.linear_m / r).ceil() as i64;
+    let factor = |c: &Candidate| {
+        let offset_m = (((c.dx * c.dx + c.dy * c.dy) as f64).sqrt()) * r;
+        penalty.factor(offset_m, rotations[c.angle].theta_rad - initial.theta_rad)
+    };
     let best = branch_and_bound(
         pre,
         &rotations,
         n_lin,
         min_score as f32,
         points.len() as f32,
+        factor,
     );
     best.map(|c| {
         let t = initial.translation() + DVec2::new(c.dx as f64, c.dy as f64) * r;
@@ -153,7 +230,10 @@ impl Rotation {
             .iter()
             .map(|&p| {
                 let q = (rot.rotate(p) + initial.translation() - pre.origin) / pre.resolution_m;
-                (q.x.floor() as i64, q.y.floor() as i64)
+                (
+                    q.x.floor() as i64 - pre.first_cell.0,
+                    q.y.floor() as i64 - pre.first_cell.1,
+                )
             })
             .collect();
         Rotation { theta_rad, cells }
@@ -171,8 +251,8 @@ struct Candidate {
     score: f32,
 }
 
-/// The best offset in `±n_lin` cells over every rotation with a score above `min_score`,
-/// depth first from the coarsest level, pruning every subtree whose bound is not above the
+/// The best offset in `±n_lin` cells over every rotation with a score (times its
+/// `factor`, at most 1) above `min_score`, depth first from the coarsest level, pruning every subtree whose bound is not above the
 /// best found (Hess et al. 2016, Algorithm 3).
 fn branch_and_bound(
     pre: &Precomputed,
@@ -180,6 +260,7 @@ fn branch_and_bound(
     n_lin: i64,
     min_score: f32,
     n_points: f32,
+    factor: impl Fn(&Candidate) -> f32,
 ) -> Option<Candidate> {
     let score = |level: usize, cells: &[(i64, i64)], dx: i64, dy: i64| -> f32 {
         cells
@@ -217,8 +298,11 @@ fn branch_and_bound(
             continue;
         }
         if c.level == 0 {
-            best_score = c.score;
-            best = Some(c);
+            let score = c.score * factor(&c);
+            if score > best_score {
+                best_score = score;
+                best = Some(Candidate { score, ..c });
+            }
             continue;
         }
         let half = 1i64 << (c.level - 1);

@@ -258,3 +258,73 @@ fn branch_and_bound_finds_a_large_offset_exhaustive_search_would() {
         .is_none()
     );
 }
+
+#[test]
+fn a_search_on_the_region_it_reads_finds_what_the_whole_grid_finds() {
+    // The room, and a second one 20 m away that makes the grid far larger than the scan.
+    let (mut g, pts) = crate::slam::refinement::tests::room();
+    let far: Vec<DVec2> = pts.iter().map(|&p| p + DVec2::new(20.0, 8.0)).collect();
+    for _ in 0..30 {
+        g.insert(DVec2::new(20.0, 8.0), &far);
+    }
+    let window = Window {
+        linear_m: 0.3,
+        angular_rad: 0.1,
+    };
+    let penalty = Penalty {
+        translation_per_m: 0.1,
+        rotation_per_rad: 0.1,
+    };
+    for depth in 1..=4 {
+        for guess in [
+            Pose2::new(0.12, -0.08, 0.05),
+            Pose2::new(-0.2, 0.25, -0.08),
+            Pose2::new(0.0, 0.0, 0.0),
+        ] {
+            let reach_m = pts.iter().map(|p| p.length()).fold(0.0, f64::max);
+            let margin = DVec2::splat(window.linear_m + reach_m * window.angular_rad + 0.05);
+            let placed = pts.iter().map(|&p| guess.transform_point(p));
+            let lo = placed.clone().fold(guess.translation(), DVec2::min) - margin;
+            let hi = placed.fold(guess.translation(), DVec2::max) + margin;
+            let region = Precomputed::of_region(&g, depth, lo, hi);
+            let whole = Precomputed::new(&g, depth);
+            assert!(region.width * region.height * 4 < whole.width * whole.height);
+            let a = search_near(&region, &pts, guess, window, 0.0, penalty);
+            let b = search_near(&whole, &pts, guess, window, 0.0, penalty);
+            assert_eq!(a, b, "depth {depth}, guess {guess:?}");
+            assert!(a.expect("found").pose.translation().length() < 0.06);
+        }
+    }
+}
+
+#[test]
+fn of_poses_that_fit_alike_the_penalty_picks_the_nearest() {
+    assert_eq!(Penalty::NONE.factor(3.0, 1.0), 1.0);
+    let penalty = Penalty {
+        translation_per_m: 0.1,
+        rotation_per_rad: 0.1,
+    };
+    assert!(penalty.factor(0.1, 0.0) < 1.0);
+    assert!(penalty.factor(0.2, 0.0) < penalty.factor(0.1, 0.0));
+    // Two long walls: along them every offset fits alike.
+    let wall: Vec<DVec2> = (0..400)
+        .flat_map(|i| {
+            let x = -10.0 + i as f64 * 0.05;
+            [DVec2::new(x, 1.0), DVec2::new(x, -1.0)]
+        })
+        .collect();
+    let mut g = ProbabilityGrid::new(0.05, DVec2::ZERO);
+    for _ in 0..30 {
+        g.insert(DVec2::ZERO, &wall);
+    }
+    let scan: Vec<DVec2> = wall.iter().copied().filter(|p| p.x.abs() < 3.0).collect();
+    let guess = Pose2::new(0.3, 0.0, 0.0);
+    let window = Window {
+        linear_m: 0.5,
+        angular_rad: 0.02,
+    };
+    let pre = Precomputed::new(&g, 3);
+    let m = search_near(&pre, &scan, guess, window, 0.0, penalty).expect("found");
+    assert!((m.pose.x_m - guess.x_m).abs() < 1e-9, "{m:?}");
+    assert!(m.pose.y_m.abs() < 0.05, "{m:?}");
+}
