@@ -31,41 +31,45 @@ impl Slam {
             angular_rad: global.window_deg.to_radians(),
         };
         let points = adaptive_filter(&node.points, &self.options.voxel_filter);
-        let mut found = Vec::new();
-        for (k, s) in self.submaps.iter().enumerate() {
-            let Some(pre) = &s.precomputed else { continue };
-            if node.submaps.contains(&k) {
-                continue;
-            }
-            let submap_global = self.graph.submaps[k];
-            if submap_global
-                .translation()
-                .distance(node_global.translation())
-                > global.max_distance_m
-            {
-                continue;
-            }
-            // The node's pose guessed in the submap grid's (local) coordinates.
-            let guess = s.local * (submap_global.inverse() * node_global);
-            let Some(m) = search::search(pre, &points, guess, window, min_score) else {
-                continue;
-            };
+        // The finished submaps near the node, with its pose guessed in each one's grid
+        // (local) coordinates.
+        let candidates: Vec<(usize, Pose2)> = self
+            .submaps
+            .iter()
+            .enumerate()
+            .filter(|(k, s)| s.precomputed.is_some() && !node.submaps.contains(k))
+            .filter_map(|(k, s)| {
+                let submap_global = self.graph.submaps[k];
+                let near = submap_global
+                    .translation()
+                    .distance(node_global.translation())
+                    <= global.max_distance_m;
+                near.then(|| (k, s.local * (submap_global.inverse() * node_global)))
+            })
+            .collect();
+        let attempt = |&(k, guess): &(usize, Pose2)| -> Option<Constraint> {
+            let s = &self.submaps[k];
+            let m = search::search(s.precomputed.as_ref()?, &points, guess, window, min_score)?;
             let refined = refinement::refine(&s.grid, &points, m.pose, m.pose, free);
             if refined.score < min_score
                 || (profile.reject_ambiguous_closures
                     && is_ambiguous(&s.grid, &points, refined, free, &self.options.ambiguity))
             {
-                continue;
+                return None;
             }
-            found.push(Constraint {
+            Some(Constraint {
                 submap: k,
                 node: j,
                 relative: s.local.inverse() * refined.pose,
                 translation_weight: global.loop_translation_weight,
                 rotation_weight: global.loop_rotation_weight,
                 huber: Some(global.loop_huber),
-            });
-        }
+            })
+        };
+        let found: Vec<Constraint> = in_parallel(&candidates, attempt)
+            .into_iter()
+            .flatten()
+            .collect();
         self.loop_closures += found.len();
         self.graph.constraints.extend(found);
     }
@@ -96,4 +100,44 @@ pub(super) fn is_ambiguous(
         let shift_m = r.pose.translation().distance(matched.pose.translation());
         shift_m >= ambiguity.min_shift_m && r.score >= matched.score - ambiguity.margin
     })
+}
+
+/// `f` of every item, in the items' order, the items split into contiguous runs over the
+/// machine's cores: each loop-closure search reads the map alone, so the result is the same
+/// as one thread's, to the bit, on any number of cores.
+fn in_parallel<T: Sync, R: Send>(items: &[T], f: impl Fn(&T) -> R + Sync) -> Vec<R> {
+    let threads = std::thread::available_parallelism().map_or(1, |n| n.get());
+    if threads < 2 || items.len() < 2 {
+        return items.iter().map(f).collect();
+    }
+    let run = items.len().div_ceil(threads);
+    std::thread::scope(|scope| {
+        let f = &f;
+        let handles: Vec<_> = items
+            .chunks(run)
+            .map(|chunk| scope.spawn(move || chunk.iter().map(f).collect::<Vec<R>>()))
+            .collect();
+        handles
+            .into_iter()
+            .flat_map(|h| {
+                h.join()
+                    .unwrap_or_else(|panic| std::panic::resume_unwind(panic))
+            })
+            .collect()
+    })
+}
+
+#[cfg(test)]
+mod tests {
+    #[test]
+    fn the_parallel_map_keeps_the_items_order() {
+        for n in [0, 1, 2, 3, 7, 100] {
+            let items: Vec<u64> = (0..n).collect();
+            let square = |x: &u64| x * x + 1;
+            assert_eq!(
+                super::in_parallel(&items, square),
+                items.iter().map(square).collect::<Vec<_>>()
+            );
+        }
+    }
 }
