@@ -93,6 +93,16 @@ pub fn median_bearing_step_rad(points: &[DVec2]) -> f64 {
     *steps.select_nth_unstable_by(mid, f64::total_cmp).1
 }
 
+/// The bearing from the leftmost return to the rightmost, sensor frame, radians (0 for fewer
+/// than two): a scan's field of view as its returns show it.
+pub fn bearing_span_rad(points: &[DVec2]) -> f64 {
+    let bearings = points.iter().map(|p| p.y.atan2(p.x));
+    let (lo, hi) = bearings.fold((f64::INFINITY, f64::NEG_INFINITY), |(lo, hi), b| {
+        (lo.min(b), hi.max(b))
+    });
+    if hi > lo { hi - lo } else { 0.0 }
+}
+
 /// Fills the gap between consecutive returns (sensor frame, in beam order) that lie on one
 /// surface with points every `step_m` or closer, so that a sparse scan marks the whole
 /// surface when it is inserted into a map.

@@ -42,7 +42,7 @@ pub use options::{
 };
 
 use crate::io::trajectory::{Stamped, Trajectory};
-use crate::scan::{Scan, densify, median_bearing_step_rad, voxel_filter};
+use crate::scan::{Scan, bearing_span_rad, densify, median_bearing_step_rad, voxel_filter};
 use crate::slam::moving_objects::RecentScans;
 use crate::slam::pose_graph::PoseGraph;
 use crate::slam::probability_grid::ProbabilityGrid;
@@ -153,16 +153,6 @@ fn adaptive_filter(points: &[DVec2], filter: &VoxelFilter) -> Vec<DVec2> {
     best
 }
 
-/// The bearing from the first return to the last, sensor frame, radians (0 for fewer than
-/// two).
-fn bearing_span_rad(points: &[DVec2]) -> f64 {
-    let bearings = points.iter().map(|p| p.y.atan2(p.x));
-    let (lo, hi) = bearings.fold((f64::INFINITY, f64::NEG_INFINITY), |(lo, hi), b| {
-        (lo.min(b), hi.max(b))
-    });
-    if hi > lo { hi - lo } else { 0.0 }
-}
-
 impl Slam {
     /// A SLAM with `options`.
     pub fn new(options: SlamOptions) -> Self {
@@ -249,8 +239,8 @@ impl Slam {
         self.motion.start(scan.t_s(), scan.odometry);
     }
 
-    /// Whether a scan that is `sparse` or not is registered by its surfaces (`surfaces.rs`):
-    /// only without odometry.
+    /// Whether a scan of `kind` is registered by its surfaces (`surfaces.rs`): only without
+    /// odometry.
     fn registers_by_surfaces(&self, kind: ScanKind) -> bool {
         self.options.odometry == OdometryMode::None && self.options.registration(kind).fit_surfaces
     }
@@ -325,7 +315,7 @@ impl Slam {
         }
     }
 
-    /// The prior of a prediction without odometry, for a scan that is `sparse` or not.
+    /// The prior of a prediction without odometry, for a scan of `kind`.
     fn velocity_weights(&self, kind: ScanKind) -> MatchWeights {
         let registration = self.options.registration(kind);
         MatchWeights {
@@ -405,7 +395,7 @@ impl Slam {
     /// both with the prediction as prior, and keeps the prediction's unless the other fits
     /// better by [`OdometrySearch::margin`].
     fn match_near_odometry(
-        &mut self,
+        &self,
         target: usize,
         points: &[DVec2],
         last: Pose2,
@@ -413,37 +403,13 @@ impl Slam {
         w: MatchWeights,
     ) -> refinement::Refined {
         let o = self.options.odometry_search;
-        let increment = last.inverse() * predicted;
-        let (linear_m, angular_rad) =
-            o.window_for(increment.translation().length(), increment.theta_rad);
-        let window = Window {
-            linear_m,
-            angular_rad,
-        };
+        let window = o.window_for(last.inverse() * predicted);
         let penalty = search::Penalty {
             translation_per_m: o.translation_cost,
             rotation_per_rad: o.rotation_cost,
         };
         let grid = &self.submaps[target].grid;
-        // The search reads cells within the window's shift and turn of the predicted
-        // returns: a return d from the sensor moves at most d · turn.
-        let placed: Vec<DVec2> = points
-            .iter()
-            .map(|&p| predicted.transform_point(p))
-            .collect();
-        let reach_m = points.iter().map(|p| p.length()).fold(0.0, f64::max);
-        let margin = DVec2::splat(linear_m + reach_m * angular_rad + grid.resolution_m());
-        let lo = placed
-            .iter()
-            .copied()
-            .fold(predicted.translation(), DVec2::min)
-            - margin;
-        let hi = placed
-            .iter()
-            .copied()
-            .fold(predicted.translation(), DVec2::max)
-            + margin;
-        let grids = Precomputed::of_region(grid, o.depth, lo, hi);
+        let grids = Precomputed::for_search(grid, o.depth, points, predicted, window);
         let kept = refinement::refine(grid, points, predicted, predicted, w);
         let Some(found) = search::search_near(&grids, points, predicted, window, 0.0, penalty)
         else {
@@ -465,14 +431,6 @@ impl Slam {
         predicted: Pose2,
         window: Window,
     ) -> Option<Pose2> {
-        let min_score = self.options.rescue.min_score;
-        let grids = self.search_grids(target);
-        search::search(grids, points, predicted, window, min_score).map(|m| m.pose)
-    }
-
-    /// The precomputed grids of submap `target` as it is now, made again only when it has
-    /// changed since the last search.
-    fn search_grids(&mut self, target: usize) -> &Precomputed {
         let nodes = self.submaps[target].nodes;
         let fresh = matches!(&self.rescue_grids, Some(r) if r.submap == target && r.nodes == nodes);
         if !fresh {
@@ -482,11 +440,15 @@ impl Slam {
                 grids: Precomputed::new(&self.submaps[target].grid, self.options.rescue.depth),
             });
         }
-        &self
-            .rescue_grids
-            .as_ref()
-            .unwrap_or_else(|| unreachable!("set above"))
-            .grids
+        let grids = &self.rescue_grids.as_ref()?.grids;
+        search::search(
+            grids,
+            points,
+            predicted,
+            window,
+            self.options.rescue.min_score,
+        )
+        .map(|m| m.pose)
     }
 
     /// Whether a scan at `t_s` matched at `pose` is far enough from the last node to become

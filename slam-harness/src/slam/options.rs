@@ -541,16 +541,17 @@ impl Default for OdometrySearch {
 }
 
 impl OdometrySearch {
-    /// The window around a prediction that moved `distance_m` and turned `turn_rad` since
-    /// the last scan: (half-width in metres, in radians).
-    pub fn window_for(&self, distance_m: f64, turn_rad: f64) -> (f64, f64) {
+    /// The window around a prediction `increment` (sensor frame) from the last scan.
+    pub fn window_for(&self, increment: sim::Pose2) -> crate::slam::search::Window {
+        let distance_m = increment.translation().length();
         let linear_m = self.sigmas * self.translation_share * distance_m;
         let angular_rad = self.sigmas
-            * (self.rotation_share * turn_rad.abs() + self.heading_rad_per_m * distance_m);
-        (
-            linear_m.max(self.min_linear_m),
-            angular_rad.max(self.min_angular_deg.to_radians()),
-        )
+            * (self.rotation_share * increment.theta_rad.abs()
+                + self.heading_rad_per_m * distance_m);
+        crate::slam::search::Window {
+            linear_m: linear_m.max(self.min_linear_m),
+            angular_rad: angular_rad.max(self.min_angular_deg.to_radians()),
+        }
     }
 }
 

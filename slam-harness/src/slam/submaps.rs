@@ -47,7 +47,7 @@ pub(super) struct Node {
     pub points: Vec<DVec2>,
     /// The submaps it was inserted into.
     pub submaps: Vec<usize>,
-    /// Made from a sparse scan.
+    /// The kind of scan it was made from.
     pub kind: ScanKind,
 }
 
@@ -90,12 +90,11 @@ impl Slam {
         let world: Vec<DVec2> = points.iter().map(|&p| pose.transform_point(p)).collect();
         let per_submap = self.options.nodes_per_submap;
         let global = self.options.global;
-        let max_path_m = self.options.submap_path_m;
-        let full = |s: &Submap, share: f64| {
-            s.nodes as f64 >= per_submap as f64 * share || s.path_m >= max_path_m * share
-        };
+        let path_m = self.options.submap_path_m;
+        let half_full = |s: &Submap| s.nodes >= per_submap / 2 || s.path_m >= path_m / 2.0;
+        let full = |s: &Submap| s.nodes >= per_submap || s.path_m >= path_m;
         let newest = self.submaps.len() - 1;
-        if full(&self.submaps[newest], 0.5) && self.active().len() < 2 {
+        if half_full(&self.submaps[newest]) && self.active().len() < 2 {
             self.submaps
                 .push(Submap::new(pose, self.options.resolution_m));
             let correction = self.correction(newest);
@@ -121,7 +120,7 @@ impl Slam {
                 rotation_weight: global.intra_rotation_weight,
                 huber: None,
             });
-            if full(s, 1.0) {
+            if full(s) {
                 s.finished = true;
                 // Only the loop search reads a finished submap's precomputed grids; at the
                 // default depth they hold several times the submap's own memory.

@@ -193,9 +193,9 @@ fn the_simulated_test_scans_are_coarse_and_the_real_logs_lasers_would_be_too() {
     let options = SlamOptions::default();
     let kind = options.kind(
         crate::scan::median_bearing_step_rad(&points),
-        bearing_span_rad(&points),
+        crate::scan::bearing_span_rad(&points),
     );
     assert_eq!(kind, ScanKind::Coarse);
     let half: Vec<DVec2> = points.iter().copied().filter(|p| p.x > 0.0).collect();
-    assert!((bearing_span_rad(&half) - std::f64::consts::PI).abs() < 0.02);
+    assert!((crate::scan::bearing_span_rad(&half) - std::f64::consts::PI).abs() < 0.02);
 }

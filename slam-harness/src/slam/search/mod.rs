@@ -42,7 +42,7 @@ impl Precomputed {
     /// the part is padded by a coarsest cell on every side, so each max-pooled value it
     /// holds is the whole grid's. A scan's search on a submap much larger than the scan
     /// then costs the scan's area, not the submap's.
-    pub fn of_region(grid: &ProbabilityGrid, depth: usize, lo: DVec2, hi: DVec2) -> Self {
+    fn of_region(grid: &ProbabilityGrid, depth: usize, lo: DVec2, hi: DVec2) -> Self {
         let (w, h) = grid.size();
         let pad = 1i64 << depth.max(1);
         let (x0, y0) = grid.cell_of(lo);
@@ -51,6 +51,27 @@ impl Precomputed {
         let (x0, y0) = (clamp(x0 - pad, w), clamp(y0 - pad, h));
         let (x1, y1) = (clamp(x1 + pad + 1, w), clamp(y1 + pad + 1, h));
         Self::of_cells(grid, depth, (x0, y0), (x1.max(x0), y1.max(y0)))
+    }
+
+    /// The precomputed grids of just the cells a search of `points` (sensor frame) within
+    /// `window` of `initial` reads — the returns placed at `initial`, grown by the window's
+    /// shift and by its turn (a return d from the sensor moves at most d · turn) — with the
+    /// same values there as [`Precomputed::new`]'s.
+    pub fn for_search(
+        grid: &ProbabilityGrid,
+        depth: usize,
+        points: &[DVec2],
+        initial: Pose2,
+        window: Window,
+    ) -> Self {
+        let reach_m = points.iter().map(|p| p.length()).fold(0.0, f64::max);
+        let margin = window.linear_m + reach_m * window.angular_rad + grid.resolution_m();
+        let at = initial.translation();
+        let (lo, hi) = points
+            .iter()
+            .map(|&p| initial.transform_point(p))
+            .fold((at, at), |(lo, hi), q| (lo.min(q), hi.max(q)));
+        Self::of_region(grid, depth, lo - margin, hi + margin)
     }
 
     /// Precomputes `depth` levels of `grid`'s cells from `lo` up to (not including) `hi`.
@@ -251,9 +272,9 @@ struct Candidate {
     score: f32,
 }
 
-/// The best offset in `±n_lin` cells over every rotation with a score (times its
-/// `factor`, at most 1) above `min_score`, depth first from the coarsest level, pruning every subtree whose bound is not above the
-/// best found (Hess et al. 2016, Algorithm 3).
+/// The best offset in `±n_lin` cells over every rotation with a score (times its `factor`,
+/// at most 1) above `min_score`, depth first from the coarsest level, pruning every subtree
+/// whose bound is not above the best found (Hess et al. 2016, Algorithm 3).
 fn branch_and_bound(
     pre: &Precomputed,
     rotations: &[Rotation],

@@ -281,12 +281,7 @@ fn a_search_on_the_region_it_reads_finds_what_the_whole_grid_finds() {
             Pose2::new(-0.2, 0.25, -0.08),
             Pose2::new(0.0, 0.0, 0.0),
         ] {
-            let reach_m = pts.iter().map(|p| p.length()).fold(0.0, f64::max);
-            let margin = DVec2::splat(window.linear_m + reach_m * window.angular_rad + 0.05);
-            let placed = pts.iter().map(|&p| guess.transform_point(p));
-            let lo = placed.clone().fold(guess.translation(), DVec2::min) - margin;
-            let hi = placed.fold(guess.translation(), DVec2::max) + margin;
-            let region = Precomputed::of_region(&g, depth, lo, hi);
+            let region = Precomputed::for_search(&g, depth, &pts, guess, window);
             let whole = Precomputed::new(&g, depth);
             assert!(region.width * region.height * 4 < whole.width * whole.height);
             let a = search_near(&region, &pts, guess, window, 0.0, penalty);
