@@ -93,6 +93,21 @@ impl ProbabilityGrid {
         self.cells[y as usize * self.width + x as usize]
     }
 
+    /// The cells that were ever hit or crossed: the lower-left one and one past the
+    /// upper-right, or `None` before the first scan.
+    pub fn known_bounds(&self) -> Option<((usize, usize), (usize, usize))> {
+        let mut bounds: Option<((usize, usize), (usize, usize))> = None;
+        for (y, row) in self.cells.chunks(self.width.max(1)).enumerate() {
+            let Some(first) = row.iter().position(|&p| p != 0.0) else {
+                continue;
+            };
+            let last = row.iter().rposition(|&p| p != 0.0).unwrap_or(first);
+            let ((x0, y0), (x1, _)) = bounds.unwrap_or(((first, y), (last + 1, y + 1)));
+            bounds = Some(((x0.min(first), y0), (x1.max(last + 1), y + 1)));
+        }
+        bounds
+    }
+
     /// Probability of a cell as the matcher sees it (unknown → [`P_UNKNOWN`]).
     pub fn probability(&self, x: i64, y: i64) -> f32 {
         let p = self.raw(x, y);

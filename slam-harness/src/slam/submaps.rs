@@ -125,7 +125,7 @@ impl Slam {
                 // Only the loop search reads a finished submap's precomputed grids; at the
                 // default depth they hold several times the submap's own memory.
                 if self.options.loop_closure {
-                    s.precomputed = Some(Precomputed::new(&s.grid, global.depth));
+                    s.precomputed = Some(Precomputed::of_known(&s.grid, global.depth));
                 }
             }
         }

@@ -15,12 +15,13 @@ use sim::Pose2;
 /// Max-pooled copies of a grid for branch and bound.
 #[derive(Debug, Clone)]
 pub struct Precomputed {
-    /// M_h for h = 0 … depth − 1, each `width × height`, `[y][x]`.
-    levels: Vec<Vec<f32>>,
-    /// The largest value each level can read, [`P_UNKNOWN`] outside the grid included.
-    ///
-    /// [`P_UNKNOWN`]: crate::slam::probability_grid::P_UNKNOWN
-    maxima: Vec<f32>,
+    /// M_h for h = 0 … depth − 1, each `width × height`, `[y][x]`, [`quantized`] to
+    /// 16 bits: half the memory of `f32`s, which is what a search's scattered reads wait on.
+    /// (Cartographer's 8 bits are too coarse here: the search's best poses change, and the
+    /// ACES log's seeds 0–9 go from 0.24 to 0.57 m median APE.)
+    levels: Vec<Vec<Cell>>,
+    /// The largest value each level can read, [`UNKNOWN`] outside the grid included.
+    maxima: Vec<Cell>,
     width: usize,
     height: usize,
     /// The grid's origin, and the grid's cell that is this one's (0, 0): cells are found
@@ -35,6 +36,22 @@ impl Precomputed {
     pub fn new(grid: &ProbabilityGrid, depth: usize) -> Self {
         let (w, h) = grid.size();
         Self::of_cells(grid, depth, (0, 0), (w, h))
+    }
+
+    /// [`Precomputed::new`]'s levels, stored for the part of `grid` that holds anything: a
+    /// finished submap's grid has grown by halves past what its scans reached, and outside
+    /// its known cells every level reads [`P_UNKNOWN`] either way. The part reaches
+    /// 2^(depth − 1) − 1 cells below and left of the known cells, the farthest a coarse cell's
+    /// window looks back from; searched, it finds what the whole grid's levels find.
+    ///
+    /// [`P_UNKNOWN`]: crate::slam::probability_grid::P_UNKNOWN
+    pub fn of_known(grid: &ProbabilityGrid, depth: usize) -> Self {
+        let Some((lo, hi)) = grid.known_bounds() else {
+            return Self::of_cells(grid, depth, (0, 0), (0, 0));
+        };
+        let reach = (1usize << (depth.max(1) - 1)) - 1;
+        let lo = (lo.0.saturating_sub(reach), lo.1.saturating_sub(reach));
+        Self::of_cells(grid, depth, lo, hi)
     }
 
     /// Precomputes `depth` levels of the part of `grid` a search reaching from `lo` to `hi`
@@ -84,31 +101,15 @@ impl Precomputed {
         let (w, h) = (hi.0 - lo.0, hi.1 - lo.1);
         let mut base = Vec::with_capacity(w * h);
         for y in lo.1..hi.1 {
-            base.extend((lo.0..hi.0).map(|x| grid.probability(x as i64, y as i64)));
+            base.extend((lo.0..hi.0).map(|x| quantized(grid.probability(x as i64, y as i64))));
         }
         let mut levels = vec![base];
         for k in 1..depth.max(1) {
-            let half = 1usize << (k - 1);
-            let prev = &levels[k - 1];
-            let at = |x: usize, y: usize| if x < w && y < h { prev[y * w + x] } else { 0.0 };
-            let mut next = vec![0.0f32; w * h];
-            for y in 0..h {
-                for x in 0..w {
-                    next[y * w + x] = at(x, y)
-                        .max(at(x + half, y))
-                        .max(at(x, y + half))
-                        .max(at(x + half, y + half));
-                }
-            }
-            levels.push(next);
+            levels.push(max_pooled(&levels[k - 1], w, 1 << (k - 1)));
         }
         let maxima = levels
             .iter()
-            .map(|l| {
-                l.iter()
-                    .copied()
-                    .fold(crate::slam::probability_grid::P_UNKNOWN, f32::max)
-            })
+            .map(|l| l.iter().copied().fold(UNKNOWN, Cell::max))
             .collect();
         Precomputed {
             levels,
@@ -121,9 +122,9 @@ impl Precomputed {
         }
     }
 
-    fn value(&self, level: usize, x: i64, y: i64) -> f32 {
+    fn value(&self, level: usize, x: i64, y: i64) -> Cell {
         if x < 0 || y < 0 || x >= self.width as i64 || y >= self.height as i64 {
-            return crate::slam::probability_grid::P_UNKNOWN;
+            return UNKNOWN;
         }
         self.levels[level][y as usize * self.width + x as usize]
     }
@@ -132,6 +133,47 @@ impl Precomputed {
     pub fn depth(&self) -> usize {
         self.levels.len()
     }
+}
+
+/// A quantized probability.
+type Cell = u16;
+
+/// Steps of a quantized probability from 0 to 1.
+const STEPS: f32 = 65535.0;
+
+/// A probability (0–1) in steps of 1/[`STEPS`], rounded: max-pooling commutes with it, so
+/// each level is the rounded max-pool of the grid, and at this grain a search finds the same
+/// poses as on the `f32` probabilities.
+fn quantized(p: f32) -> Cell {
+    (p * STEPS).round() as Cell
+}
+
+/// What a cell outside the grid reads: [`P_UNKNOWN`], [`quantized`].
+///
+/// [`P_UNKNOWN`]: crate::slam::probability_grid::P_UNKNOWN
+const UNKNOWN: Cell = 6554;
+
+/// The next level of `level` (rows of `width`): each cell the maximum of the 2 × 2 cells
+/// `half` apart from it, a cell past the edge counting as 0 — the rows' pairs first, then
+/// the columns'.
+fn max_pooled(level: &[Cell], width: usize, half: usize) -> Vec<Cell> {
+    let mut rows = level.to_vec();
+    for (row, out) in level
+        .chunks(width.max(1))
+        .zip(rows.chunks_mut(width.max(1)))
+    {
+        for (o, &r) in out.iter_mut().zip(row.get(half..).unwrap_or_default()) {
+            *o = (*o).max(r);
+        }
+    }
+    let mut next = rows.clone();
+    for (o, &r) in next
+        .iter_mut()
+        .zip(rows.get(half * width..).unwrap_or_default())
+    {
+        *o = (*o).max(r);
+    }
+    next
 }
 
 /// Where to search.
@@ -283,12 +325,14 @@ fn branch_and_bound(
     n_points: f32,
     factor: impl Fn(&Candidate) -> f32,
 ) -> Option<Candidate> {
+    // Sums of quantized values, exact in integers; a score is a sum over STEPS per point.
+    let full_score = STEPS * n_points;
     let score = |level: usize, cells: &[(i64, i64)], dx: i64, dy: i64| -> f32 {
-        cells
+        let sum: u64 = cells
             .iter()
-            .map(|&(x, y)| pre.value(level, x + dx, y + dy))
-            .sum::<f32>()
-            / n_points
+            .map(|&(x, y)| u64::from(pre.value(level, x + dx, y + dy)))
+            .sum();
+        sum as f32 / full_score
     };
     let top = pre.depth() - 1;
     let step = 1i64 << top;
@@ -334,13 +378,13 @@ fn branch_and_bound(
             .map(|&(ox, oy)| (c.dx + ox, c.dy + oy))
             .filter(|&(dx, dy)| dx <= n_lin && dy <= n_lin)
             .filter_map(|(dx, dy)| {
-                let sum = bounded_sum(pre, level, cells, dx, dy, best_score * n_points)?;
+                let sum = bounded_sum(pre, level, cells, dx, dy, best_score * full_score)?;
                 Some(Candidate {
                     angle: c.angle,
                     dx,
                     dy,
                     level,
-                    score: sum / n_points,
+                    score: sum as f32 / full_score,
                 })
             })
             .collect();
@@ -354,12 +398,11 @@ fn branch_and_bound(
 const CHUNK: usize = 16;
 
 /// The sum [`branch_and_bound`] scores a candidate by (level `level`'s values at `cells`
-/// shifted by `dx`, `dy`, added in the cells' order), or `None` as soon as it is certain to
-/// come to less than `floor`: the sum so far plus the level's largest value for every cell
-/// left is below it, with room for the rounding of an f32 sum of n terms of at most 1
-/// (n² · 2⁻²⁴, doubled). Such a candidate could never beat the best found, which only
-/// rises, so leaving it out changes nothing the search returns — it is only not scored in
-/// full; every sum that is returned is the same to the bit as the plain one.
+/// shifted by `dx`, `dy`), or `None` as soon as it is certain to come to less than `floor`:
+/// the sum so far plus the level's largest value for every cell left is below it, with room
+/// for the rounding of `floor`, an `f32` product (a relative 10⁻⁶). Such a candidate could
+/// never beat the best found, which only rises, so leaving it out changes nothing the search
+/// returns — it is only not scored in full.
 fn bounded_sum(
     pre: &Precomputed,
     level: usize,
@@ -367,26 +410,25 @@ fn bounded_sum(
     dx: i64,
     dy: i64,
     floor: f32,
-) -> Option<f32> {
-    let n = cells.len() as f32;
-    let floor = floor - n * n * f32::EPSILON;
-    let max = pre.maxima[level];
+) -> Option<u64> {
+    let floor = f64::from(floor) * (1.0 - 1e-6);
+    let max = u64::from(pre.maxima[level]);
     let grid = &pre.levels[level];
     let (w, h) = (pre.width as u64, pre.height as u64);
-    let mut sum = 0.0f32;
-    let mut left = cells.len();
+    let mut sum = 0u64;
+    let mut left = cells.len() as u64;
     for chunk in cells.chunks(CHUNK) {
         for &(x, y) in chunk {
             // A negative coordinate wraps past the width or height: one test per axis.
             let (x, y) = ((x + dx) as u64, (y + dy) as u64);
-            sum += if x < w && y < h {
+            sum += u64::from(if x < w && y < h {
                 grid[(y * w + x) as usize]
             } else {
-                crate::slam::probability_grid::P_UNKNOWN
-            };
+                UNKNOWN
+            });
         }
-        left -= chunk.len();
-        if sum + left as f32 * max < floor {
+        left -= chunk.len() as u64;
+        if ((sum + left * max) as f64) < floor {
             return None;
         }
     }

@@ -323,3 +323,79 @@ fn of_poses_that_fit_alike_the_penalty_picks_the_nearest() {
     assert!((m.pose.x_m - guess.x_m).abs() < 1e-9, "{m:?}");
     assert!(m.pose.y_m.abs() < 0.05, "{m:?}");
 }
+
+#[test]
+fn the_known_part_of_a_grid_holds_the_whole_grids_levels() {
+    // The room, seen again 12 m away: the grid has grown by halves well past both.
+    let (mut g, pts) = crate::slam::refinement::tests::room();
+    let far: Vec<DVec2> = pts.iter().map(|&p| p + DVec2::new(12.0, 5.0)).collect();
+    for _ in 0..30 {
+        g.insert(DVec2::new(12.0, 5.0), &far);
+    }
+    let (w, h) = g.size();
+    for depth in [1, 3, 5, 8] {
+        let known = Precomputed::of_known(&g, depth);
+        let whole = Precomputed::new(&g, depth);
+        assert!(known.width * known.height < whole.width * whole.height);
+        assert_eq!(known.maxima, whole.maxima);
+        let at = |pre: &Precomputed, level: usize, x: i64, y: i64| {
+            pre.value(level, x - pre.first_cell.0, y - pre.first_cell.1)
+        };
+        for level in 0..depth {
+            for y in -20..h as i64 + 20 {
+                for x in -20..w as i64 + 20 {
+                    assert_eq!(
+                        at(&known, level, x, y),
+                        at(&whole, level, x, y),
+                        "depth {depth}, level {level}, cell ({x}, {y})"
+                    );
+                }
+            }
+        }
+    }
+    let empty = ProbabilityGrid::new(0.05, DVec2::ZERO);
+    assert_eq!(
+        Precomputed::of_known(&empty, 4).maxima,
+        Precomputed::new(&empty, 4).maxima
+    );
+}
+
+#[test]
+fn the_quantized_levels_are_the_rounded_max_pool_of_the_grid() {
+    use crate::slam::probability_grid::P_UNKNOWN;
+    assert_eq!(super::UNKNOWN, super::quantized(P_UNKNOWN));
+    let (g, _) = crate::slam::refinement::tests::room();
+    let pre = Precomputed::new(&g, 4);
+    let (w, h) = g.size();
+    for level in 0..4 {
+        let reach = (1i64 << level) - 1;
+        for y in (0..h as i64).step_by(3) {
+            for x in (0..w as i64).step_by(3) {
+                let pooled = (x..=x + reach)
+                    .flat_map(|wx| (y..=y + reach).map(move |wy| (wx, wy)))
+                    .filter(|&(wx, wy)| wx < w as i64 && wy < h as i64)
+                    .map(|(wx, wy)| g.probability(wx, wy))
+                    .fold(0.0f32, f32::max);
+                assert_eq!(
+                    pre.value(level, x, y),
+                    super::quantized(pooled),
+                    "({x}, {y})"
+                );
+            }
+        }
+    }
+    // A part narrower and lower than the coarsest window.
+    let pre = Precomputed::of_cells(&g, 6, (40, 40), (43, 42));
+    for level in 0..6 {
+        for (x, y) in [(0, 0), (2, 1), (1, 0)] {
+            let pooled = (x..3)
+                .flat_map(|wx| (y..2).map(move |wy| (wx, wy)))
+                .map(|(wx, wy)| g.probability(40 + wx, 40 + wy))
+                .fold(0.0f32, f32::max);
+            let reach = 1 << level;
+            if x + reach >= 3 && y + reach >= 2 {
+                assert_eq!(pre.value(level, x, y), super::quantized(pooled), "{level}");
+            }
+        }
+    }
+}
