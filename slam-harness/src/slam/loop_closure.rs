@@ -30,7 +30,7 @@ impl Slam {
             linear_m: registration.loop_window_m,
             angular_rad: global.window_deg.to_radians(),
         };
-        let points = adaptive_filter(&node.points, &self.options.voxel_filter);
+        let points = adaptive_filter(&node.points, &profile.loop_points);
         // The finished submaps near the node, with its pose guessed in each one's grid
         // (local) coordinates.
         let candidates: Vec<(usize, Pose2)> = self

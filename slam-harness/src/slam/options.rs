@@ -310,6 +310,9 @@ pub struct ScanProfile {
     /// odometry errs by degrees over a turn. A heatmap's hundred returns alias in the window,
     /// and a dense LiDAR's refinement already holds its pose on the shipped worlds.
     pub search_near_odometry: bool,
+    /// The node's points a loop-closure search scores and refines (Cartographer's
+    /// `loop_closure_adaptive_voxel_filter`).
+    pub loop_points: VoxelFilter,
     /// How scans of this kind are registered without odometry (see
     /// [`SlamOptions::registration`]).
     pub registration: Registration,
@@ -323,6 +326,7 @@ impl ScanProfile {
         reject_ambiguous_closures: false,
         odometry_fallback: false,
         search_near_odometry: false,
+        loop_points: VoxelFilter::LOOP_CLOSURE,
         registration: Registration {
             fit_surfaces: false,
             prior_weight: 0.3,
@@ -347,6 +351,7 @@ impl ScanProfile {
         reject_ambiguous_closures: true,
         odometry_fallback: true,
         search_near_odometry: false,
+        loop_points: VoxelFilter::LOCAL,
         registration: Registration {
             fit_surfaces: true,
             prior_weight: 1.0,
@@ -399,13 +404,28 @@ pub struct VoxelFilter {
     pub max_voxel_m: f64,
 }
 
+impl VoxelFilter {
+    /// Local SLAM's (the default).
+    pub const LOCAL: VoxelFilter = VoxelFilter {
+        voxel_m: 0.025,
+        min_points: 200,
+        max_voxel_m: 0.5,
+    };
+
+    /// Cartographer's `loop_closure_adaptive_voxel_filter`: half the points, so half the
+    /// search, of [`VoxelFilter::LOCAL`]. A heatmap's node (its peaks joined along
+    /// surfaces) keeps local SLAM's: thinned to a hundred, its loop closures on the shipped
+    /// worlds err more (lab, weighted: 5.2 → 6.8 cm APE).
+    pub const LOOP_CLOSURE: VoxelFilter = VoxelFilter {
+        voxel_m: 0.025,
+        min_points: 100,
+        max_voxel_m: 0.9,
+    };
+}
+
 impl Default for VoxelFilter {
     fn default() -> Self {
-        VoxelFilter {
-            voxel_m: 0.025,
-            min_points: 200,
-            max_voxel_m: 0.5,
-        }
+        VoxelFilter::LOCAL
     }
 }
 

@@ -93,6 +93,13 @@ impl ProbabilityGrid {
         self.cells[y as usize * self.width + x as usize]
     }
 
+    /// Raw probabilities of row `y`'s cells `xs` (0 unknown, as [`ProbabilityGrid::raw`]);
+    /// both must lie inside the grid.
+    pub fn raw_row(&self, y: usize, xs: std::ops::Range<usize>) -> &[f32] {
+        let start = y * self.width;
+        &self.cells[start + xs.start..start + xs.end]
+    }
+
     /// The cells that were ever hit or crossed: the lower-left one and one past the
     /// upper-right, or `None` before the first scan.
     pub fn known_bounds(&self) -> Option<((usize, usize), (usize, usize))> {

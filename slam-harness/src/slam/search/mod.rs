@@ -101,7 +101,11 @@ impl Precomputed {
         let (w, h) = (hi.0 - lo.0, hi.1 - lo.1);
         let mut base = Vec::with_capacity(w * h);
         for y in lo.1..hi.1 {
-            base.extend((lo.0..hi.0).map(|x| quantized(grid.probability(x as i64, y as i64))));
+            base.extend(
+                grid.raw_row(y, lo.0..hi.0)
+                    .iter()
+                    .map(|&p| if p == 0.0 { UNKNOWN } else { quantized(p) }),
+            );
         }
         let mut levels = vec![base];
         for k in 1..depth.max(1) {
@@ -145,7 +149,8 @@ const STEPS: f32 = 65535.0;
 /// each level is the rounded max-pool of the grid, and at this grain a search finds the same
 /// poses as on the `f32` probabilities.
 fn quantized(p: f32) -> Cell {
-    (p * STEPS).round() as Cell
+    // Half up by truncation (p ≥ 0): `round` is a library call, this a vector instruction.
+    (p * STEPS + 0.5) as Cell
 }
 
 /// What a cell outside the grid reads: [`P_UNKNOWN`], [`quantized`].
