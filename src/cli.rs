@@ -420,11 +420,29 @@ pub enum BenchCommand {
         #[arg(long, default_value_t = 1, value_name = "N")]
         rounds: usize,
     },
-    /// Time the SLAM on one core: local SLAM (scan matching and submaps) and with loop closure.
+    /// Time the SLAM: local SLAM (scan matching and submaps) and with loop closure, over the
+    /// whole run and each half of it, and peak memory.
     Slam {
-        /// World whose drive is recorded first (shipped name, procedural:KIND:SEED or a file).
-        #[arg(long, default_value = "lab")]
-        world: String,
+        /// What the SLAM runs on, as `bindsim slam --input`: a world whose drive is recorded
+        /// first (its raw LiDAR) or a log.
+        #[arg(long, alias = "world", default_value = "lab")]
+        input: String,
+        /// Odometry mode: none, weighted or full.
+        #[arg(long, default_value = "none")]
+        odometry: String,
+        /// Faults to inject, as `bindsim slam --faults` (e.g. odometry.noise=3).
+        #[arg(long, value_name = "SPEC")]
+        faults: Option<String>,
+        /// Seed of the faults and of a world's drive.
+        #[arg(long, default_value_t = 0)]
+        seed: u64,
+        /// Drive the scans this many times, every other pass backwards (a long run over a
+        /// map that does not grow: the second half should run as fast as the first).
+        #[arg(long, default_value_t = 1, value_name = "N")]
+        passes: usize,
+        /// A SLAM setting, as `bindsim slam --set` (repeatable).
+        #[arg(long, value_name = "FIELD=VALUE")]
+        set: Vec<String>,
     },
     /// Time each sensor model alone on one core: frames/s and rays/s per sensor.
     Sensors {

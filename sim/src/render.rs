@@ -78,6 +78,32 @@ impl Canvas {
         }
     }
 
+    /// Paints the axis-aligned box `lo..hi` (metres) in opaque `color`: every pixel whose
+    /// centre lies inside it, without anti-aliasing, so a grid's cells tile without seams
+    /// and a map of a million cells costs what copying its pixels does.
+    pub fn fill_box(&mut self, lo: DVec2, hi: DVec2, color: Rgba) {
+        let (x0, y1) = self.px(lo);
+        let (x1, y0) = self.px(hi);
+        let (w, h) = (self.pixmap.width() as i64, self.pixmap.height() as i64);
+        // Pixel i covers [i, i + 1): its centre is inside [a, b) when ⌈a − ½⌉ ≤ i < ⌈b − ½⌉.
+        let span = |a: f32, b: f32, n: i64| {
+            let first = ((a - 0.5).ceil() as i64).clamp(0, n);
+            let end = ((b - 0.5).ceil() as i64).clamp(0, n);
+            first..end.max(first)
+        };
+        let Some(pixel) =
+            tiny_skia::PremultipliedColorU8::from_rgba(color[0], color[1], color[2], 255)
+        else {
+            return;
+        };
+        let xs = span(x0, x1, w);
+        let pixels = self.pixmap.pixels_mut();
+        for y in span(y0, y1, h) {
+            let row = (y * w) as usize;
+            pixels[row + xs.start as usize..row + xs.end as usize].fill(pixel);
+        }
+    }
+
     /// Fills a disc of radius `radius_m`.
     pub fn fill_circle(&mut self, center: DVec2, radius_m: f64, color: Rgba) {
         let (x, y) = self.px(center);
@@ -195,4 +221,31 @@ pub fn render_world(world: &World, driven: &[DVec2], px_per_m: f64) -> Canvas {
         [0, 100, 50, 255],
     );
     canvas
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn a_box_paints_the_pixels_whose_centres_it_holds() {
+        let mut canvas = Canvas::new(DVec2::ZERO, DVec2::ONE, 0.0, 10.0);
+        assert_eq!(canvas.size(), (10, 10));
+        canvas.fill_box(DVec2::new(0.2, 0.0), DVec2::new(0.5, 0.3), [0, 0, 0, 255]);
+        // Off the canvas, partly and wholly: clipped, nothing panics.
+        canvas.fill_box(
+            DVec2::new(0.95, -3.0),
+            DVec2::new(5.0, 0.05),
+            [0, 0, 0, 255],
+        );
+        canvas.fill_box(DVec2::new(3.0, 3.0), DVec2::new(4.0, 4.0), [0, 0, 0, 255]);
+        let black: Vec<(u32, u32)> = (0..10)
+            .flat_map(|y| (0..10).map(move |x| (x, y)))
+            .filter(|&(x, y)| canvas.pixmap.pixel(x, y).is_some_and(|p| p.red() == 0))
+            .collect();
+        let mut want: Vec<(u32, u32)> = (7..10).flat_map(|y| (2..5).map(move |x| (x, y))).collect();
+        want.push((9, 9));
+        want.sort_by_key(|&(x, y)| (y, x));
+        assert_eq!(black, want);
+    }
 }

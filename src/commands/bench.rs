@@ -110,15 +110,48 @@ pub fn sensors(world: &str, frames: usize) -> anyhow::Result<ExitCode> {
     Ok(ExitCode::SUCCESS)
 }
 
-/// Scans per second of the SLAM on the raw LiDAR of one recorded drive, on this thread.
-pub fn slam(world: &str) -> anyhow::Result<ExitCode> {
+/// Scans per second of the SLAM on `input` (a world's recorded drive, its raw LiDAR, or a
+/// log) driven `passes` times, with `odometry`, `--faults` and `--set`, and this process's
+/// peak memory.
+pub fn slam(
+    input: &str,
+    odometry: &str,
+    faults: Option<&str>,
+    seed: u64,
+    passes: usize,
+    set: &[String],
+) -> anyhow::Result<ExitCode> {
     use slam_harness::io::input::Source;
+    use slam_harness::slam::{OdometryMode, SlamOptions};
+    if passes == 0 {
+        anyhow::bail!("--passes must be at least 1");
+    }
+    let odometry: OdometryMode = odometry.parse().map_err(anyhow::Error::msg)?;
     let temp = std::env::temp_dir().join(format!("bindsim-bench-slam-{}", std::process::id()));
-    let spec = super::slam::input_spec(world, Source::Lidar, 0, None, 0);
-    let input = slam_harness::io::input::open(&spec, &temp, super::threads(None)?);
+    let spec = super::slam::input_spec(input, Source::Lidar, 0, None, seed);
+    let opened = super::slam::open_with_faults(spec, faults, &temp);
     let _ = std::fs::remove_dir_all(&temp);
-    let beams = sensors::lidar::Lidar::new(Default::default()).beams();
-    let report = slam_harness::eval::bench::slam(&input?, world, beams);
+    let (opened, _) = opened?;
+    if odometry != OdometryMode::None && opened.odometry.is_none() {
+        anyhow::bail!("{input}: no odometry recorded; use --odometry none");
+    }
+    let options = SlamOptions {
+        odometry,
+        ..SlamOptions::default()
+    }
+    .with_overrides(set)
+    .map_err(|e| anyhow::anyhow!("--set {e}"))?;
+    let report = slam_harness::eval::bench::slam(&opened, &options, input, passes);
+    #[derive(serde::Serialize)]
+    struct WithMemory {
+        #[serde(flatten)]
+        report: slam_harness::eval::bench::SlamBench,
+        peak_rss_mib: Option<f64>,
+    }
+    let report = WithMemory {
+        report,
+        peak_rss_mib: peak_rss_bytes().map(|b| (b as f64 / 1048576.0 * 10.0).round() / 10.0),
+    };
     println!("{}", serde_json::to_string_pretty(&report)?);
     Ok(ExitCode::SUCCESS)
 }

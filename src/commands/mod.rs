@@ -37,7 +37,14 @@ pub fn run(cli: Cli) -> anyhow::Result<ExitCode> {
                 rounds,
             } => bench::train(steps, &device, against.as_deref(), rounds),
             BenchCommand::Sensors { world, frames } => bench::sensors(&world, frames),
-            BenchCommand::Slam { world } => bench::slam(&world),
+            BenchCommand::Slam {
+                input,
+                odometry,
+                faults,
+                seed,
+                passes,
+                set,
+            } => bench::slam(&input, &odometry, faults.as_deref(), seed, passes, &set),
             BenchCommand::Generate {
                 preset,
                 threads,

@@ -3,6 +3,7 @@
 use crate::cli::SlamArgs;
 use anyhow::Context;
 use sensors::faults::FaultSpec;
+use slam_harness::io::faults::FaultRecord;
 use slam_harness::io::input::{self, InputSpec, Reference, Source};
 use slam_harness::slam::{OdometryMode, SlamOptions};
 use std::process::ExitCode;
@@ -30,6 +31,33 @@ pub fn input_spec(
     }
 }
 
+/// Opens `spec`'s input (recording a world's drive under `out`) with `--faults`: radar and
+/// sonar faults act while a world's sensors measure, the rest on what is read, seeded by
+/// the spec's seed; with the record of what was injected.
+pub fn open_with_faults(
+    mut spec: InputSpec,
+    faults: Option<&str>,
+    out: &std::path::Path,
+) -> anyhow::Result<(input::Input, Option<FaultRecord>)> {
+    let faults = faults
+        .map(FaultSpec::parse)
+        .transpose()
+        .map_err(|e| anyhow::anyhow!("--faults {e}"))?;
+    spec.faults = faults.as_ref().map(FaultSpec::measured).unwrap_or_default();
+    let input = input::open(&spec, out, super::threads(None)?)?;
+    let read_faults = faults
+        .as_ref()
+        .map(|f| f.filtered(|e| !e.fault.is_measured()))
+        .filter(|f| !f.is_empty());
+    Ok(match &read_faults {
+        Some(read) => {
+            let (faulted, record) = slam_harness::io::faults::inject(&input, read, spec.seed);
+            (faulted, Some(record))
+        }
+        None => (input, None),
+    })
+}
+
 pub fn run(args: &SlamArgs) -> anyhow::Result<ExitCode> {
     if let Some(path) = &args.rerun {
         if cfg!(not(feature = "rerun")) {
@@ -54,36 +82,17 @@ pub fn run(args: &SlamArgs) -> anyhow::Result<ExitCode> {
     }
     .with_overrides(&args.set)
     .map_err(|e| anyhow::anyhow!("--set {e}"))?;
-    let faults = args
-        .faults
-        .as_deref()
-        .map(sensors::faults::FaultSpec::parse)
-        .transpose()
-        .map_err(|e| anyhow::anyhow!("--faults {e}"))?;
-    let mut spec = input_spec(
+    let spec = input_spec(
         &args.input,
         source.clone(),
         args.sequence,
         args.reference.as_deref(),
         args.seed,
     );
-    // Radar and sonar faults act while a world's sensors measure; the rest on what is read.
-    spec.faults = faults.as_ref().map(FaultSpec::measured).unwrap_or_default();
-    let input = input::open(&spec, &args.out, super::threads(None)?)?;
+    let (input, record) = open_with_faults(spec, args.faults.as_deref(), &args.out)?;
     if options.odometry != OdometryMode::None && input.odometry.is_none() {
         anyhow::bail!("{}: no odometry recorded; use --odometry none", args.input);
     }
-    let read_faults = faults
-        .as_ref()
-        .map(|f| f.filtered(|e| !e.fault.is_measured()))
-        .filter(|f| !f.is_empty());
-    let (input, record) = match &read_faults {
-        Some(spec) => {
-            let (faulted, record) = slam_harness::io::faults::inject(&input, spec, args.seed);
-            (faulted, Some(record))
-        }
-        None => (input, None),
-    };
     let run = slam_harness::eval::run::run(&input, options, &args.input, &source.name());
     slam_harness::eval::run::write(&run, &args.out)
         .with_context(|| format!("writing {}", args.out.display()))?;

@@ -88,7 +88,9 @@ fn to_base(t: &Trajectory, robot_from_sensor: Option<Pose2>) -> Trajectory {
 /// equals the one before's: a repeated reading (a driver re-sending its last scan), since a
 /// real sensor's noise never repeats a scan to the last bit, moving or still, and matched it
 /// would say the robot had not moved. With the counts of late and of repeated scans.
-fn delivery_order(scans: &[crate::scan::Scan]) -> (Vec<&crate::scan::Scan>, usize, usize) {
+pub(crate) fn delivery_order(
+    scans: &[crate::scan::Scan],
+) -> (Vec<&crate::scan::Scan>, usize, usize) {
     let mut sorted: Vec<&crate::scan::Scan> = scans.iter().collect();
     let late = sorted.windows(2).filter(|w| w[1].t_ns < w[0].t_ns).count();
     sorted.sort_by_key(|s| s.t_ns);
@@ -247,15 +249,7 @@ fn map_png(run: &Run) -> Result<Vec<u8>, String> {
         let c = map.centre_of(x, y);
         let shade = (255.0 * (1.0 - p)).round() as u8;
         let half = DVec2::splat(0.5 * r);
-        canvas.fill_polygon(
-            &[
-                c - half,
-                c + DVec2::new(half.x, -half.y),
-                c + half,
-                c + DVec2::new(-half.x, half.y),
-            ],
-            [shade, shade, shade, 255],
-        );
+        canvas.fill_box(c - half, c + half, [shade, shade, shade, 255]);
     }
     // Ground truth into the map frame: the inverse of the APE alignment (of base poses).
     if let (Some(g), Some(a)) = (&run.ground_truth, &run.report.ape) {

@@ -31,20 +31,32 @@ impl Slam {
             angular_rad: global.window_deg.to_radians(),
         };
         let points = adaptive_filter(&node.points, &profile.loop_points);
-        // The finished submaps near the node, with its pose guessed in each one's grid
-        // (local) coordinates.
-        let candidates: Vec<(usize, Pose2)> = self
+        // The nearest finished submaps, with the node's pose guessed in each one's grid
+        // (local) coordinates, in submap order.
+        let mut near: Vec<(f64, usize)> = self
             .submaps
             .iter()
             .enumerate()
             .filter(|(k, s)| s.precomputed.is_some() && !node.submaps.contains(k))
-            .filter_map(|(k, s)| {
-                let submap_global = self.graph.submaps[k];
-                let near = submap_global
+            .map(|(k, _)| {
+                let distance_m = self.graph.submaps[k]
                     .translation()
-                    .distance(node_global.translation())
-                    <= global.max_distance_m;
-                near.then(|| (k, s.local * (submap_global.inverse() * node_global)))
+                    .distance(node_global.translation());
+                (distance_m, k)
+            })
+            .filter(|&(distance_m, _)| distance_m <= global.max_distance_m)
+            .collect();
+        near.sort_by(|a, b| a.0.total_cmp(&b.0).then(a.1.cmp(&b.1)));
+        near.truncate(global.max_submaps);
+        near.sort_by_key(|&(_, k)| k);
+        let candidates: Vec<(usize, Pose2)> = near
+            .into_iter()
+            .map(|(_, k)| {
+                let submap_global = self.graph.submaps[k];
+                (
+                    k,
+                    self.submaps[k].local * (submap_global.inverse() * node_global),
+                )
             })
             .collect();
         let attempt = |&(k, guess): &(usize, Pose2)| -> Option<Constraint> {

@@ -29,6 +29,7 @@ pub mod refinement;
 pub mod scan_to_scan;
 pub mod search;
 
+mod block_cholesky;
 mod loop_closure;
 mod motion;
 mod options;

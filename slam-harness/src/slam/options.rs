@@ -694,6 +694,10 @@ pub struct GlobalOptions {
     /// Finished submaps farther than this from the node are not searched, metres.
     /// (default: 10)
     pub max_distance_m: f64,
+    /// Of those, only the nearest this many are searched for a node: a drive that comes
+    /// back adds submaps over the places it passed, and the search must not grow with
+    /// them. (default: 8)
+    pub max_submaps: usize,
     /// Half-width of the search in rotation, degrees (Cartographer: 30). (default: 25)
     pub window_deg: f64,
     /// Levels of a finished submap's precomputed grids. (default: 8)
@@ -723,6 +727,7 @@ impl Default for GlobalOptions {
         GlobalOptions {
             closure_every_nodes: 3,
             max_distance_m: 10.0,
+            max_submaps: 8,
             window_deg: 25.0,
             depth: 8,
             optimize_every_nodes: 30,

@@ -6,12 +6,14 @@
 //! E = [R(−θᵢ)(tⱼ − tᵢ) − t_z, θⱼ − θᵢ − θ_z] scaled by translation and rotation weights, and a
 //! Huber loss on loop closures. Because no constraint joins two nodes, the node blocks of the
 //! normal equations are 3 × 3 and independent: they are eliminated by the Schur complement,
-//! leaving a dense system over the submaps, solved by Cholesky with Levenberg–Marquardt
-//! damping. Submap 0 is held fixed (the gauge).
+//! leaving a sparse system over the submaps (two share a block where a node is constrained to
+//! both), solved by block Cholesky in minimum-degree order (`block_cholesky.rs`) with
+//! Levenberg–Marquardt damping. Submap 0 is held fixed (the gauge).
 
 // Index loops below mirror the matrix algebra they implement.
 #![allow(clippy::needless_range_loop)]
 
+use crate::slam::block_cholesky::{BlockMatrix, M3};
 use glam::DVec2;
 use sim::Pose2;
 use sim::pose::wrap_angle;
@@ -43,8 +45,6 @@ pub struct PoseGraph {
     /// Constraints.
     pub constraints: Vec<Constraint>,
 }
-
-type M3 = [[f64; 3]; 3];
 
 /// The node's position in the submap frame, R(−θ_s)(t_n − t_s).
 fn in_submap(s: Pose2, n: Pose2) -> DVec2 {
@@ -147,10 +147,13 @@ impl PoseGraph {
         }
         let mut lambda = 1e-4;
         let mut cost = self.cost(&self.submaps, &self.nodes);
+        // The reduced system's sparsity is the constraints', the same every iteration.
+        let mut order = None;
         for _ in 0..iterations {
             let normal = self.normal_equations();
             let schur = normal.schur(lambda);
-            let Some(ds) = schur.solve(lambda) else {
+            let order = order.get_or_insert_with(|| schur.matrix.min_degree_order());
+            let Some(ds) = schur.solve(lambda, order) else {
                 lambda *= 10.0;
                 continue;
             };
@@ -194,7 +197,7 @@ impl PoseGraph {
         let (ks, kn) = (self.submaps.len(), self.nodes.len());
         let mut eq = NormalEquations {
             submaps: ks,
-            hss: vec![0.0f64; 9 * ks * ks],
+            hss: vec![[[0.0f64; 3]; 3]; ks],
             bs: vec![0.0f64; 3 * ks],
             hnn: vec![[[0.0f64; 3]; 3]; kn],
             bn: vec![[0.0f64; 3]; kn],
@@ -224,7 +227,7 @@ impl PoseGraph {
                 eq.bs[3 * k + a] += w * (0..3).map(|r| js[r][a] * e[r]).sum::<f64>();
                 eq.bn[j][a] += w * (0..3).map(|r| jn[r][a] * e[r]).sum::<f64>();
                 for b in 0..3 {
-                    eq.hss[(3 * k + a) * 3 * ks + 3 * k + b] += hss_c[a][b];
+                    eq.hss[k][a][b] += hss_c[a][b];
                     eq.hnn[j][a][b] += hnn_c[a][b];
                 }
             }
@@ -243,13 +246,13 @@ impl PoseGraph {
     }
 }
 
-/// `H δ = −b` over submaps `s` and nodes `n`, as blocks: `H_ss` dense, `H_nn` block-diagonal,
-/// `H_sn` sparse per node.
+/// `H δ = −b` over submaps `s` and nodes `n`, as blocks: `H_ss` and `H_nn` block-diagonal
+/// (every constraint joins one submap and one node), `H_sn` sparse per node.
 struct NormalEquations {
     /// Submaps.
     submaps: usize,
-    /// `H_ss`, row-major `3k × 3k`.
-    hss: Vec<f64>,
+    /// `H_kk` per submap.
+    hss: Vec<M3>,
     /// `b_s`.
     bs: Vec<f64>,
     /// `H_jj` per node.
@@ -260,14 +263,14 @@ struct NormalEquations {
     hsn: Vec<Vec<(usize, M3)>>,
 }
 
-/// The reduced system on the submaps after eliminating the nodes.
+/// The reduced system on the submaps after eliminating the nodes, submap 0 (held fixed) left
+/// out: block k − 1 is submap k.
 struct Schur {
-    /// Submaps.
-    submaps: usize,
-    /// `H_ss − Σ_j H_sj H_jj⁻¹ H_js`, row-major `3k × 3k`.
-    matrix: Vec<f64>,
+    /// `H_ss − Σ_j H_sj H_jj⁻¹ H_js`, sparse: submaps k and l share a block where some node
+    /// is constrained to both.
+    matrix: BlockMatrix,
     /// `b_s − Σ_j H_sj H_jj⁻¹ b_j`.
-    rhs: Vec<f64>,
+    rhs: Vec<[f64; 3]>,
     /// The damped `H_jj⁻¹` per node (zero where singular).
     hnn_inv: Vec<M3>,
 }
@@ -277,8 +280,13 @@ impl NormalEquations {
     fn schur(&self, lambda: f64) -> Schur {
         let ks = self.submaps;
         let kn = self.hnn.len();
-        let mut s_mat = self.hss.clone();
-        let mut s_b = self.bs.clone();
+        let mut matrix = BlockMatrix::new(ks - 1);
+        for k in 1..ks {
+            matrix.add(k - 1, k - 1, &self.hss[k], 1.0);
+        }
+        let mut rhs: Vec<[f64; 3]> = (1..ks)
+            .map(|k| [self.bs[3 * k], self.bs[3 * k + 1], self.bs[3 * k + 2]])
+            .collect();
         let mut hnn_inv = vec![[[0.0f64; 3]; 3]; kn];
         for j in 0..kn {
             let mut h = self.hnn[j];
@@ -287,26 +295,23 @@ impl NormalEquations {
             }
             let Some(inv) = inv3(&h) else { continue };
             hnn_inv[j] = inv;
-            for &(k, ref hkj) in &self.hsn[j] {
+            for &(k, ref hkj) in self.hsn[j].iter().filter(|(k, _)| *k > 0) {
                 let hkj_inv = mul(hkj, &inv);
                 for a in 0..3 {
-                    s_b[3 * k + a] -= (0..3).map(|b| hkj_inv[a][b] * self.bn[j][b]).sum::<f64>();
+                    rhs[k - 1][a] -= (0..3).map(|b| hkj_inv[a][b] * self.bn[j][b]).sum::<f64>();
                 }
-                for &(l, ref hlj) in &self.hsn[j] {
-                    for a in 0..3 {
-                        for b in 0..3 {
-                            // H_kj H_jj⁻¹ H_jl, H_jl = H_ljᵀ.
-                            let v: f64 = (0..3).map(|m| hkj_inv[a][m] * hlj[b][m]).sum();
-                            s_mat[(3 * k + a) * 3 * ks + 3 * l + b] -= v;
-                        }
-                    }
+                for &(l, ref hlj) in self.hsn[j].iter().filter(|(l, _)| *l > 0) {
+                    // H_kj H_jj⁻¹ H_jl, H_jl = H_ljᵀ.
+                    let block: M3 = std::array::from_fn(|a| {
+                        std::array::from_fn(|b| (0..3).map(|m| hkj_inv[a][m] * hlj[b][m]).sum())
+                    });
+                    matrix.add(k - 1, l - 1, &block, -1.0);
                 }
             }
         }
         Schur {
-            submaps: ks,
-            matrix: s_mat,
-            rhs: s_b,
+            matrix,
+            rhs,
             hnn_inv,
         }
     }
@@ -328,58 +333,28 @@ impl NormalEquations {
 }
 
 impl Schur {
-    /// The submaps' step with submap 0 fixed (its rows and columns dropped), damped by
-    /// `lambda`; `None` if the system is not positive definite.
-    fn solve(&self, lambda: f64) -> Option<Vec<f64>> {
-        let ks = self.submaps;
-        let dim = 3 * (ks - 1);
-        let mut a = vec![0.0f64; dim * dim];
-        let mut rhs = vec![0.0f64; dim];
-        for i in 0..dim {
-            rhs[i] = -self.rhs[i + 3];
-            for j in 0..dim {
-                a[i * dim + j] = self.matrix[(i + 3) * 3 * ks + j + 3];
-            }
-            a[i * dim + i] += lambda * a[i * dim + i].max(1e-9) + 1e-12;
+    /// The submaps' step with submap 0 fixed (its rows and columns left out), damped by
+    /// `lambda`, the blocks eliminated in `order`; `None` if the system is not positive
+    /// definite.
+    fn solve(&self, lambda: f64, order: &[usize]) -> Option<Vec<f64>> {
+        let mut damped = self.matrix.clone();
+        for i in 0..damped.len() {
+            let d = damped.get(i, i);
+            let add: M3 = std::array::from_fn(|a| {
+                std::array::from_fn(|b| {
+                    if a == b {
+                        lambda * d[a][a].max(1e-9) + 1e-12
+                    } else {
+                        0.0
+                    }
+                })
+            });
+            damped.add(i, i, &add, 1.0);
         }
-        cholesky_solve(&mut a, &rhs, dim)
+        let rhs: Vec<[f64; 3]> = self.rhs.iter().map(|r| r.map(|v| -v)).collect();
+        let x = damped.solve(order, &rhs)?;
+        Some(x.into_iter().flatten().collect())
     }
-}
-
-/// Solves A x = b for symmetric positive-definite A (row-major `n × n`, overwritten).
-fn cholesky_solve(a: &mut [f64], b: &[f64], n: usize) -> Option<Vec<f64>> {
-    for j in 0..n {
-        let mut d = a[j * n + j];
-        for k in 0..j {
-            d -= a[j * n + k] * a[j * n + k];
-        }
-        if d <= 0.0 {
-            return None;
-        }
-        let d = d.sqrt();
-        a[j * n + j] = d;
-        for i in j + 1..n {
-            let mut s = a[i * n + j];
-            for k in 0..j {
-                s -= a[i * n + k] * a[j * n + k];
-            }
-            a[i * n + j] = s / d;
-        }
-    }
-    let mut y = b.to_vec();
-    for i in 0..n {
-        for k in 0..i {
-            y[i] -= a[i * n + k] * y[k];
-        }
-        y[i] /= a[i * n + i];
-    }
-    for i in (0..n).rev() {
-        for k in i + 1..n {
-            y[i] -= a[k * n + i] * y[k];
-        }
-        y[i] /= a[i * n + i];
-    }
-    Some(y)
 }
 
 #[cfg(test)]
@@ -479,12 +454,5 @@ mod tests {
                 "{j}: {n:?}"
             );
         }
-    }
-
-    #[test]
-    fn cholesky_solves_spd_systems() {
-        let mut a = vec![4.0, 1.0, 1.0, 3.0];
-        let x = cholesky_solve(&mut a, &[1.0, 2.0], 2).expect("spd");
-        assert!((4.0 * x[0] + x[1] - 1.0).abs() < 1e-12 && (x[0] + 3.0 * x[1] - 2.0).abs() < 1e-12);
     }
 }

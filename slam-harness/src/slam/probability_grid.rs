@@ -261,11 +261,23 @@ impl ProbabilityGrid {
         let (fx, fy) = (q.x - x0 as f64, q.y - y0 as f64);
         let (wx, dwx) = cubic_weights(fx);
         let (wy, dwy) = cubic_weights(fy);
+        // The 4 × 4 cells around p, read row by row where they all lie inside the grid.
+        let inside =
+            x0 >= 1 && y0 >= 1 && x0 + 2 < self.width as i64 && y0 + 2 < self.height as i64;
         let (mut v, mut gx, mut gy) = (0.0, 0.0, 0.0);
         for (j, (wyj, dwyj)) in wy.iter().zip(&dwy).enumerate() {
+            let y = y0 - 1 + j as i64;
+            let cells: [f32; 4] = if inside {
+                let start = y as usize * self.width + (x0 - 1) as usize;
+                let mut cells = [0.0; 4];
+                cells.copy_from_slice(&self.cells[start..start + 4]);
+                cells
+            } else {
+                std::array::from_fn(|i| self.raw(x0 - 1 + i as i64, y))
+            };
             let (mut row, mut drow) = (0.0, 0.0);
-            for (i, (wxi, dwxi)) in wx.iter().zip(&dwx).enumerate() {
-                let c = read(self.raw(x0 - 1 + i as i64, y0 - 1 + j as i64)) as f64;
+            for ((wxi, dwxi), &raw) in wx.iter().zip(&dwx).zip(&cells) {
+                let c = read(raw) as f64;
                 row += wxi * c;
                 drow += dwxi * c;
             }

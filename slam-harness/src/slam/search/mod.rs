@@ -160,23 +160,16 @@ const UNKNOWN: Cell = 6554;
 
 /// The next level of `level` (rows of `width`): each cell the maximum of the 2 × 2 cells
 /// `half` apart from it, a cell past the edge counting as 0 — the rows' pairs first, then
-/// the columns'.
+/// the columns', in place (each cell reads one not yet overwritten).
 fn max_pooled(level: &[Cell], width: usize, half: usize) -> Vec<Cell> {
-    let mut rows = level.to_vec();
-    for (row, out) in level
-        .chunks(width.max(1))
-        .zip(rows.chunks_mut(width.max(1)))
-    {
-        for (o, &r) in out.iter_mut().zip(row.get(half..).unwrap_or_default()) {
-            *o = (*o).max(r);
+    let mut next = level.to_vec();
+    for row in next.chunks_mut(width.max(1)) {
+        for x in 0..row.len().saturating_sub(half) {
+            row[x] = row[x].max(row[x + half]);
         }
     }
-    let mut next = rows.clone();
-    for (o, &r) in next
-        .iter_mut()
-        .zip(rows.get(half * width..).unwrap_or_default())
-    {
-        *o = (*o).max(r);
+    for i in 0..next.len().saturating_sub(half * width) {
+        next[i] = next[i].max(next[i + half * width]);
     }
     next
 }
