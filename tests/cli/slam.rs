@@ -320,3 +320,52 @@ fn evo_scores_a_carmen_run_against_the_logs_own_poses_as_bindsim_does() {
         "evo {theirs} m, bindsim {ours} m"
     );
 }
+
+#[test]
+fn bench_slam_drives_a_log_twice_and_times_each_half() {
+    let o = run(&["bench", "slam", "--passes", "0"]);
+    assert_eq!(o.status.code(), Some(2));
+    assert_eq!(stderr(&o).lines().count(), 1, "{}", stderr(&o));
+    assert!(stderr(&o).contains("--passes"), "{}", stderr(&o));
+    let Some(real) = shared_data() else {
+        return;
+    };
+    let log = real.join("aces-corrected.log.gz");
+    let one: serde_json::Value = serde_json::from_slice(
+        &ok(&["bench", "slam", "--input", path_str(&log), "--passes", "1"]).stdout,
+    )
+    .expect("json");
+    let o = ok(&[
+        "bench",
+        "slam",
+        "--input",
+        path_str(&log),
+        "--odometry",
+        "weighted",
+        "--faults",
+        "odometry.noise=3",
+        "--passes",
+        "2",
+    ]);
+    let two: serde_json::Value = serde_json::from_slice(&o.stdout).expect("json");
+    assert_eq!(two["passes"], 2);
+    // The turn at the far end repeats its scan, which the SLAM drops as a repeated reading.
+    let (n1, n2) = (
+        one["scans"].as_u64().expect("n"),
+        two["scans"].as_u64().expect("n"),
+    );
+    assert_eq!(n2, 2 * n1 - 1, "{n1} scans once, {n2} twice");
+    let full = &two["slam"]["with_loop_closure"];
+    let halves = full["halves_scans_per_s"].as_array().expect("halves");
+    assert_eq!(halves.len(), 2);
+    assert!(
+        halves.iter().all(|h| h.as_f64().expect("rate") > 0.0),
+        "{full}"
+    );
+    // Driven back over its own map, the SLAM closes loops all the way.
+    assert!(
+        full["loop_closures"].as_u64().expect("closures") > 100,
+        "{full}"
+    );
+    assert!(two["peak_rss_mib"].as_f64().expect("rss") > 0.0);
+}
