@@ -26,8 +26,15 @@ impl Slam {
             surfaces_only: registration.fit_surfaces,
             ..MatchWeights::WITHOUT_PRIOR
         };
+        // Drift grows with the path since a loop last closed: past `widen_after_m`, the
+        // search reaches twice as far.
+        let widen = if self.path_since_closure_m > global.widen_after_m {
+            2.0
+        } else {
+            1.0
+        };
         let window = Window {
-            linear_m: registration.loop_window_m,
+            linear_m: registration.loop_window_m * widen,
             angular_rad: global.window_deg.to_radians(),
         };
         let points = adaptive_filter(&node.points, &profile.loop_points);
@@ -82,6 +89,9 @@ impl Slam {
             .into_iter()
             .flatten()
             .collect();
+        if !found.is_empty() {
+            self.path_since_closure_m = 0.0;
+        }
         self.loop_closures += found.len();
         self.graph.constraints.extend(found);
     }

@@ -108,6 +108,8 @@ pub struct Slam {
     motion: Motion,
     last_node: Option<motion::Timed>,
     loop_closures: usize,
+    /// Metres the nodes' global estimates travelled since a loop last closed.
+    path_since_closure_m: f64,
     rescue_grids: Option<RescueGrids>,
     /// Where the sensor sits on the base (for the unicycle prediction).
     robot_from_sensor: Pose2,
@@ -166,6 +168,7 @@ impl Slam {
             scans: Vec::new(),
             last_node: None,
             loop_closures: 0,
+            path_since_closure_m: 0.0,
             rescue_grids: None,
             robot_from_sensor: Pose2::IDENTITY,
             recent_scans: RecentScans::default(),

@@ -698,6 +698,11 @@ pub struct GlobalOptions {
     /// back adds submaps over the places it passed, and the search must not grow with
     /// them. (default: 8)
     pub max_submaps: usize,
+    /// After this much path without a loop closure, metres, the loop search's window
+    /// doubles in translation until one closes: the drift a first loop must absorb grows
+    /// with the path before it (ACES with noisy odometry: three seeds of ten missed theirs at
+    /// 2 m). (default: 60)
+    pub widen_after_m: f64,
     /// Half-width of the search in rotation, degrees (Cartographer: 30). (default: 25)
     pub window_deg: f64,
     /// Levels of a finished submap's precomputed grids. (default: 8)
@@ -728,6 +733,7 @@ impl Default for GlobalOptions {
             closure_every_nodes: 3,
             max_distance_m: 10.0,
             max_submaps: 8,
+            widen_after_m: 60.0,
             window_deg: 25.0,
             depth: 8,
             optimize_every_nodes: 30,

@@ -102,6 +102,9 @@ impl Slam {
         }
         let correction = self.correction(self.submaps.len() - 1);
         self.graph.nodes.push(correction * pose);
+        if let [.., before, now] = self.graph.nodes[..] {
+            self.path_since_closure_m += before.translation().distance(now.translation());
+        }
         let mut inserted = Vec::new();
         for k in self.active() {
             let s = &mut self.submaps[k];

@@ -186,6 +186,43 @@ fn a_submap_ends_after_its_path_as_well_as_after_its_nodes() {
 }
 
 #[test]
+fn the_path_since_a_loop_closed_grows_with_the_nodes_and_a_closure_resets_it() {
+    // Along a corridor and back: 12 scans out a metre apart, 12 back over the same ground.
+    let corridor = [
+        (DVec2::new(-2.0, -1.0), DVec2::new(16.0, -1.0)),
+        (DVec2::new(-2.0, 1.0), DVec2::new(16.0, 1.0)),
+        (DVec2::new(-2.0, -1.0), DVec2::new(-2.0, 1.0)),
+        (DVec2::new(6.5, -1.0), DVec2::new(6.5, -0.4)),
+        (DVec2::new(3.5, 1.0), DVec2::new(3.5, 0.3)),
+    ];
+    let run = |loop_closure: bool| {
+        let mut slam = Slam::new(SlamOptions {
+            odometry: OdometryMode::Full,
+            loop_closure,
+            submap_path_m: 4.0,
+            ..SlamOptions::default()
+        });
+        let xs = (0..12).chain((0..12).rev());
+        for (k, x) in xs.enumerate() {
+            let pose = Pose2::new(x as f64, 0.0, 0.0);
+            slam.add_scan(&Scan {
+                t_ns: k as i64 * 1_000_000_000,
+                points: scan_of(&corridor, pose),
+                odometry: Some(pose),
+            });
+        }
+        (slam.path_since_closure_m, slam.loop_closures)
+    };
+    let (path_m, closures) = run(false);
+    // 11 m out, 0 at the turn (the same pose twice), 11 m back.
+    assert!((path_m - 22.0).abs() < 1e-6, "{path_m}");
+    assert_eq!(closures, 0);
+    let (path_m, closures) = run(true);
+    assert!(closures > 0);
+    assert!(path_m < 11.0, "{path_m} m since the last closure");
+}
+
+#[test]
 fn the_simulated_test_scans_are_coarse_and_the_real_logs_lasers_would_be_too() {
     // `scan_of`'s 0.5° over 360° is a coarse laser's scan, as the MIT CSAIL log's 0.5° over
     // 180° is.
