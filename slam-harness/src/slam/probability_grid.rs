@@ -187,8 +187,19 @@ impl ProbabilityGrid {
         self.cells[i] = (new as f32).clamp(P_MIN, P_MAX);
     }
 
+    /// Frees the record of which scan last updated each cell (4 bytes a cell), kept so that
+    /// a scan updates a cell once: a grid that takes no more scans, a finished submap, needs
+    /// it no longer. A later insert starts a fresh one.
+    pub fn finish_updates(&mut self) {
+        self.stamp = Vec::new();
+    }
+
     /// Inserts one scan: `points` (world frame) seen from `origin`.
     pub fn insert(&mut self, origin: DVec2, points: &[DVec2]) {
+        if self.stamp.len() != self.cells.len() {
+            // Every stamp below the next scan's number: no cell counts as updated yet.
+            self.stamp = vec![0; self.cells.len()];
+        }
         self.ensure(origin);
         for &p in points {
             self.ensure(p);
@@ -320,6 +331,26 @@ fn cubic_weights(t: f64) -> ([f64; 4], [f64; 4]) {
 #[cfg(test)]
 mod tests {
     use super::*;
+
+    #[test]
+    fn a_grid_whose_update_record_was_freed_takes_scans_as_before() {
+        let scan = [
+            DVec2::new(1.0, 0.0),
+            DVec2::new(0.0, 2.0),
+            DVec2::new(-30.0, 4.0),
+        ];
+        let mut kept = ProbabilityGrid::new(0.05, DVec2::ZERO);
+        kept.insert(DVec2::ZERO, &scan);
+        let mut freed = kept.clone();
+        freed.finish_updates();
+        assert!(freed.stamp.is_empty());
+        for g in [&mut kept, &mut freed] {
+            g.insert(DVec2::new(0.1, 0.0), &scan);
+            g.insert(DVec2::new(0.1, 0.0), &scan);
+        }
+        assert_eq!(freed.cells, kept.cells);
+        assert_eq!((freed.origin, freed.size()), (kept.origin, kept.size()));
+    }
 
     #[test]
     fn hits_raise_and_misses_lower_probability() {

@@ -125,6 +125,7 @@ impl Slam {
             });
             if full(s) {
                 s.finished = true;
+                s.grid.finish_updates();
                 // Only the loop search reads a finished submap's precomputed grids; at the
                 // default depth they hold several times the submap's own memory.
                 if self.options.loop_closure {
