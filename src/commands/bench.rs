@@ -10,12 +10,12 @@ use std::path::Path;
 use std::process::ExitCode;
 use std::time::Instant;
 
-/// Peak resident set size of this process, bytes (Linux `VmHWM`), if known.
-fn peak_rss_bytes() -> Option<u64> {
+/// Peak resident set size of this process, MiB to a tenth (Linux `VmHWM`), if known.
+fn peak_rss_mib() -> Option<f64> {
     let status = std::fs::read_to_string("/proc/self/status").ok()?;
     let line = status.lines().find(|l| l.starts_with("VmHWM:"))?;
     let kb: u64 = line.split_whitespace().nth(1)?.parse().ok()?;
-    Some(kb * 1024)
+    Some((kb as f64 / 1024.0 * 10.0).round() / 10.0)
 }
 
 /// What `bindsim bench generate` reports.
@@ -90,7 +90,7 @@ pub fn generate(
         rays_cast: report.rays_cast,
         bytes_written: report.bytes_written,
         mb_per_s: (report.bytes_written as f64 / wall_s / 1e4).round() / 100.0,
-        peak_rss_mib: peak_rss_bytes().map(|b| (b as f64 / 1048576.0 * 10.0).round() / 10.0),
+        peak_rss_mib: peak_rss_mib(),
         frames: frames().collect(),
         frames_per_s_per_core: frames()
             .map(|(m, n)| (m, (n as f64 / wall_s / threads as f64).round()))
@@ -150,7 +150,7 @@ pub fn slam(
     }
     let report = WithMemory {
         report,
-        peak_rss_mib: peak_rss_bytes().map(|b| (b as f64 / 1048576.0 * 10.0).round() / 10.0),
+        peak_rss_mib: peak_rss_mib(),
     };
     println!("{}", serde_json::to_string_pretty(&report)?);
     Ok(ExitCode::SUCCESS)

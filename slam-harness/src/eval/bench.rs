@@ -4,7 +4,7 @@
 
 use crate::io::input::Input;
 use crate::scan::Scan;
-use crate::slam::{Slam, SlamOptions};
+use crate::slam::SlamOptions;
 use serde::Serialize;
 use std::collections::BTreeMap;
 use std::time::{Duration, Instant};
@@ -53,26 +53,22 @@ pub fn replayed(scans: &[Scan], passes: usize) -> Vec<Scan> {
         return Vec::new();
     };
     let span_ns = last.t_ns - first.t_ns;
+    // The turn at each end takes one step of the log's mean interval.
+    let step_ns = span_ns / (scans.len() as i64 - 1).max(1);
     let mut out = Vec::with_capacity(scans.len() * passes);
     for pass in 0..passes as i64 {
-        // The turn at each end takes one step of the log's mean interval.
-        let step_ns = span_ns / (scans.len() as i64 - 1).max(1);
         let start_ns = first.t_ns + pass * (span_ns + step_ns);
-        let mirrored = pass % 2 == 1;
-        let order: Box<dyn Iterator<Item = &Scan>> = if mirrored {
-            Box::new(scans.iter().rev())
+        if pass % 2 == 0 {
+            out.extend(scans.iter().map(|s| Scan {
+                t_ns: start_ns + (s.t_ns - first.t_ns),
+                ..s.clone()
+            }));
         } else {
-            Box::new(scans.iter())
-        };
-        out.extend(order.map(|s| Scan {
-            t_ns: start_ns
-                + if mirrored {
-                    last.t_ns - s.t_ns
-                } else {
-                    s.t_ns - first.t_ns
-                },
-            ..s.clone()
-        }));
+            out.extend(scans.iter().rev().map(|s| Scan {
+                t_ns: start_ns + (last.t_ns - s.t_ns),
+                ..s.clone()
+            }));
+        }
     }
     out
 }
@@ -87,13 +83,13 @@ pub fn slam(input: &Input, options: &SlamOptions, label: &str, passes: usize) ->
     let mut rates = BTreeMap::new();
     for (name, loop_closure) in [("local", false), ("with_loop_closure", true)] {
         let start = Instant::now();
-        let mut slam = Slam::new(SlamOptions {
-            loop_closure,
-            ..options.clone()
-        });
-        if let Some(robot_from_sensor) = input.robot_from_sensor {
-            slam = slam.with_robot_from_sensor(robot_from_sensor);
-        }
+        let mut slam = crate::eval::run::slam_for(
+            input,
+            SlamOptions {
+                loop_closure,
+                ..options.clone()
+            },
+        );
         let mut halves = [Duration::ZERO; 2];
         for (i, s) in ordered.iter().enumerate() {
             let scan_start = Instant::now();

@@ -108,13 +108,19 @@ pub(crate) fn delivery_order(
     (kept, late, repeated)
 }
 
+/// A SLAM with `options` for `input`'s sensor mount.
+pub(crate) fn slam_for(input: &Input, options: SlamOptions) -> Slam {
+    let slam = Slam::new(options);
+    match input.robot_from_sensor {
+        Some(robot_from_sensor) => slam.with_robot_from_sensor(robot_from_sensor),
+        None => slam,
+    }
+}
+
 /// Runs the SLAM on `input` and measures it; `label` names the input in the report.
 pub fn run(input: &Input, options: SlamOptions, label: &str, source: &str) -> Run {
     let start = Instant::now();
-    let mut slam = Slam::new(options.clone());
-    if let Some(robot_from_sensor) = input.robot_from_sensor {
-        slam = slam.with_robot_from_sensor(robot_from_sensor);
-    }
+    let mut slam = slam_for(input, options.clone());
     let (scans, late, repeated) = delivery_order(&input.scans);
     for s in scans {
         slam.add_scan(s);

@@ -80,10 +80,11 @@ impl BlockMatrix {
     }
 
     /// Solves `self · x = b` (one 3-vector per block) by Cholesky factorisation in `order`
-    /// (a permutation of the blocks); `None` if the matrix is not positive definite.
-    pub fn solve(&self, order: &[usize], b: &[[f64; 3]]) -> Option<Vec<[f64; 3]>> {
+    /// (a permutation of the blocks), factorising in place; `None` if the matrix is not
+    /// positive definite.
+    pub fn solve(self, order: &[usize], b: &[[f64; 3]]) -> Option<Vec<[f64; 3]>> {
         let n = self.rows.len();
-        let mut a = self.rows.clone();
+        let mut a = self.rows;
         let mut eliminated = vec![false; n];
         // Column v of the factor: its diagonal block and (row u, block L_uv) below it.
         let mut diagonal = vec![[[0.0; 3]; 3]; n];
@@ -228,7 +229,7 @@ mod tests {
         sorted.sort_unstable();
         assert_eq!(sorted, natural, "a permutation");
         for order in [&natural, &reversed, &min_degree] {
-            let x = m.solve(order, &b).expect("positive definite");
+            let x = m.clone().solve(order, &b).expect("positive definite");
             for (got, want) in times(&m, &x).iter().zip(&b) {
                 for k in 0..3 {
                     assert!(
@@ -272,7 +273,8 @@ mod tests {
         m.add(1, 1, &id, 1.0);
         m.add(0, 1, &id, 2.0);
         m.add(1, 0, &id, 2.0);
-        assert!(m.solve(&m.min_degree_order(), &[[1.0; 3]; 2]).is_none());
+        let order = m.min_degree_order();
+        assert!(m.solve(&order, &[[1.0; 3]; 2]).is_none());
         // A block with nothing on its diagonal, too.
         let empty = BlockMatrix::new(1);
         assert!(empty.solve(&[0], &[[1.0; 3]]).is_none());

@@ -8,7 +8,7 @@
 //! point), expanding the best candidates first and pruning any whose bound cannot beat the
 //! best leaf found.
 
-use crate::slam::probability_grid::ProbabilityGrid;
+use crate::slam::probability_grid::{P_UNKNOWN, ProbabilityGrid};
 use glam::DVec2;
 use sim::Pose2;
 
@@ -43,8 +43,6 @@ impl Precomputed {
     /// its known cells every level reads [`P_UNKNOWN`] either way. The part reaches
     /// 2^(depth − 1) − 1 cells below and left of the known cells, the farthest a coarse cell's
     /// window looks back from; searched, it finds what the whole grid's levels find.
-    ///
-    /// [`P_UNKNOWN`]: crate::slam::probability_grid::P_UNKNOWN
     pub fn of_known(grid: &ProbabilityGrid, depth: usize) -> Self {
         let Some((lo, hi)) = grid.known_bounds() else {
             return Self::of_cells(grid, depth, (0, 0), (0, 0));
@@ -126,6 +124,7 @@ impl Precomputed {
         }
     }
 
+    #[cfg(test)]
     fn value(&self, level: usize, x: i64, y: i64) -> Cell {
         if x < 0 || y < 0 || x >= self.width as i64 || y >= self.height as i64 {
             return UNKNOWN;
@@ -148,15 +147,13 @@ const STEPS: f32 = 65535.0;
 /// A probability (0–1) in steps of 1/[`STEPS`], rounded: max-pooling commutes with it, so
 /// each level is the rounded max-pool of the grid, and at this grain a search finds the same
 /// poses as on the `f32` probabilities.
-fn quantized(p: f32) -> Cell {
+const fn quantized(p: f32) -> Cell {
     // Half up by truncation (p ≥ 0): `round` is a library call, this a vector instruction.
     (p * STEPS + 0.5) as Cell
 }
 
-/// What a cell outside the grid reads: [`P_UNKNOWN`], [`quantized`].
-///
-/// [`P_UNKNOWN`]: crate::slam::probability_grid::P_UNKNOWN
-const UNKNOWN: Cell = 6554;
+/// What an unknown cell, or one outside the grid, reads: [`P_UNKNOWN`], [`quantized`].
+const UNKNOWN: Cell = quantized(P_UNKNOWN);
 
 /// The next level of `level` (rows of `width`): each cell the maximum of the 2 × 2 cells
 /// `half` apart from it, a cell past the edge counting as 0 — the rows' pairs first, then
@@ -325,28 +322,27 @@ fn branch_and_bound(
 ) -> Option<Candidate> {
     // Sums of quantized values, exact in integers; a score is a sum over STEPS per point.
     let full_score = STEPS * n_points;
-    let score = |level: usize, cells: &[(i64, i64)], dx: i64, dy: i64| -> f32 {
-        let sum: u64 = cells
-            .iter()
-            .map(|&(x, y)| u64::from(pre.value(level, x + dx, y + dy)))
-            .sum();
-        sum as f32 / full_score
-    };
     let top = pre.depth() - 1;
     let step = 1i64 << top;
+    // The coarsest candidates; one below `min_score` is never expanded, so it is not scored
+    // in full.
     let mut stack: Vec<Candidate> = Vec::new();
     for (a, rotation) in rotations.iter().enumerate() {
         let mut dy = -n_lin;
         while dy <= n_lin {
             let mut dx = -n_lin;
             while dx <= n_lin {
-                stack.push(Candidate {
-                    angle: a,
-                    dx,
-                    dy,
-                    level: top,
-                    score: score(top, &rotation.cells, dx, dy),
-                });
+                if let Some(sum) =
+                    bounded_sum(pre, top, &rotation.cells, dx, dy, min_score * full_score)
+                {
+                    stack.push(Candidate {
+                        angle: a,
+                        dx,
+                        dy,
+                        level: top,
+                        score: sum as f32 / full_score,
+                    });
+                }
                 dx += step;
             }
             dy += step;

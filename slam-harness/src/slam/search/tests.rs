@@ -362,8 +362,6 @@ fn the_known_part_of_a_grid_holds_the_whole_grids_levels() {
 
 #[test]
 fn the_quantized_levels_are_the_rounded_max_pool_of_the_grid() {
-    use crate::slam::probability_grid::P_UNKNOWN;
-    assert_eq!(super::UNKNOWN, super::quantized(P_UNKNOWN));
     let (g, _) = crate::slam::refinement::tests::room();
     let pre = Precomputed::new(&g, 4);
     let (w, h) = g.size();
