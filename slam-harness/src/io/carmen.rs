@@ -7,7 +7,8 @@
 //!   hostname logger_timestamp`
 //! - `ODOM x y θ tv rv accel ipc_timestamp hostname logger_timestamp`
 //! - `PARAM name value …` — `laser_front_laser_resolution`, `laser_front_laser_fov`,
-//!   `robot_front_laser_max` are used when present.
+//!   `robot_front_laser_max` are used when present (a field of view of 2π or less is
+//!   radians, as some logs write it; otherwise degrees, CARMEN's unit).
 //!
 //! Other message types are skipped. A FLASER scan spans 180° from −90°; its resolution is
 //! 180/(n−1)° for odd beam counts (181, 361) and 180/n° for even ones (180, 360), unless a
@@ -204,7 +205,7 @@ pub fn parse_carmen(text: &str, file: &str) -> Result<CarmenLog, CarmenError> {
 struct LaserParams {
     /// `laser_front_laser_resolution`, degrees per beam.
     resolution_deg: Option<f64>,
-    /// `laser_front_laser_fov`, degrees.
+    /// `laser_front_laser_fov`, degrees (a value of 2π or less is read as radians).
     fov_deg: Option<f64>,
     /// `robot_front_laser_max`, metres.
     max_range_m: f64,
@@ -218,7 +219,15 @@ impl LaserParams {
             (Some("laser_front_laser_resolution"), Some(v)) if v > 0.0 => {
                 self.resolution_deg = Some(v)
             }
-            (Some("laser_front_laser_fov"), Some(v)) if v > 0.0 => self.fov_deg = Some(v),
+            // CARMEN's unit is degrees (180, 100), but some logs carry radians (the corrected
+            // CSAIL log's 3.14159): no scanning laser spans 2π degrees or less.
+            (Some("laser_front_laser_fov"), Some(v)) if v > 0.0 => {
+                self.fov_deg = Some(if v <= std::f64::consts::TAU {
+                    v.to_degrees()
+                } else {
+                    v
+                })
+            }
             (Some("robot_front_laser_max"), Some(v)) if v > 0.0 => self.max_range_m = v,
             _ => {}
         }
@@ -461,6 +470,32 @@ mod tests {
         let a1 = log.scans[0].points[1].y.atan2(log.scans[0].points[1].x);
         let a0 = log.scans[0].points[0].y.atan2(log.scans[0].points[0].x);
         assert!(((a1 - a0).to_degrees() - 1.0).abs() < 1e-9);
+    }
+
+    #[test]
+    fn a_field_of_view_in_radians_is_centred_like_one_in_degrees() {
+        // The corrected CSAIL log's PARAM lines: fov in radians, resolution in degrees. Read
+        // as 3.14159°, its 361 beams started at −1.6° instead of −90°.
+        let ranges: Vec<String> = (0..361).map(|_| "2.0".to_string()).collect();
+        for fov in ["3.14159", "180"] {
+            let text = format!(
+                "PARAM laser_front_laser_resolution 0.5 1 h 1\n\
+                 PARAM laser_front_laser_fov {fov} 1 h 1\n\
+                 FLASER 361 {} 0 0 0 0 0 0 5 h 5\n",
+                ranges.join(" ")
+            );
+            let log = parse_carmen(&text, "t.log").expect("valid");
+            let points = &log.scans[0].points;
+            assert!((points[0] - DVec2::new(0.0, -2.0)).length() < 1e-4, "{fov}");
+            assert!(
+                (points[180] - DVec2::new(2.0, 0.0)).length() < 1e-4,
+                "{fov}"
+            );
+            assert!(
+                (points[360] - DVec2::new(0.0, 2.0)).length() < 1e-4,
+                "{fov}"
+            );
+        }
     }
 
     #[test]
