@@ -337,10 +337,14 @@ impl ScanProfile {
     };
 
     /// Coarse scans: Cartographer's way, with the returns joined along surfaces (at 1° and
-    /// 10 m they lie 17 cm apart) and the search around each odometry prediction.
+    /// 10 m they lie 17 cm apart), the search around each odometry prediction, and a lower
+    /// loop score: a submap of scans a metre apart sees each wall cell a few times, so its
+    /// probabilities stay lower than a dense LiDAR's, and at 0.55 most true closures on the
+    /// real logs were refused (measured in docs/slam.md, § Real logs).
     pub const COARSE: ScanProfile = ScanProfile {
         join_surfaces: true,
         search_near_odometry: true,
+        loop_min_score: 0.5,
         ..ScanProfile::DENSE
     };
 
