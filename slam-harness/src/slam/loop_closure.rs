@@ -35,7 +35,7 @@ impl Slam {
         };
         let window = Window {
             linear_m: registration.loop_window_m * widen,
-            angular_rad: global.window_deg.to_radians(),
+            angular_rad: profile.loop_window_deg.to_radians(),
         };
         let points = adaptive_filter(&node.points, &profile.loop_points);
         // The nearest finished submaps, with the node's pose guessed in each one's grid

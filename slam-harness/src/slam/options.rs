@@ -299,6 +299,11 @@ pub struct ScanProfile {
     /// Least score (mean probability, 0–1) of a loop closure: Cartographer's 0.55; sparse
     /// scans alias at that (identical desk clusters) and need 0.65.
     pub loop_min_score: f64,
+    /// Half-width of the loop-closure search in rotation, degrees (Cartographer: 30). The
+    /// search's cost is linear in it. On Intel and ACES every closure found at 25° lies
+    /// within 15° (CSAIL keeps all but 3 of 307); a heatmap's closures on the lab world fit
+    /// better at 25°.
+    pub loop_window_deg: f64,
     /// Drop a loop closure when a pose [`Ambiguity::min_shift_m`] away fits nearly as well
     /// (along a featureless corridor). Dense scans' 30 m reach rarely aliases.
     pub reject_ambiguous_closures: bool,
@@ -323,6 +328,7 @@ impl ScanProfile {
     pub const DENSE: ScanProfile = ScanProfile {
         join_surfaces: false,
         loop_min_score: 0.55,
+        loop_window_deg: 15.0,
         reject_ambiguous_closures: false,
         odometry_fallback: false,
         search_near_odometry: false,
@@ -352,6 +358,7 @@ impl ScanProfile {
     pub const SPARSE: ScanProfile = ScanProfile {
         join_surfaces: true,
         loop_min_score: 0.65,
+        loop_window_deg: 25.0,
         reject_ambiguous_closures: true,
         odometry_fallback: true,
         search_near_odometry: false,
@@ -707,8 +714,6 @@ pub struct GlobalOptions {
     /// with the path before it (ACES with noisy odometry: three seeds of ten missed theirs at
     /// 2 m). (default: 60)
     pub widen_after_m: f64,
-    /// Half-width of the search in rotation, degrees (Cartographer: 30). (default: 25)
-    pub window_deg: f64,
     /// Levels of a finished submap's precomputed grids. (default: 8)
     pub depth: usize,
     /// The graph is optimised every this many nodes. (default: 30)
@@ -738,7 +743,6 @@ impl Default for GlobalOptions {
             max_distance_m: 10.0,
             max_submaps: 8,
             widen_after_m: 60.0,
-            window_deg: 25.0,
             depth: 8,
             optimize_every_nodes: 30,
             iterations: 10,
