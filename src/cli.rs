@@ -452,6 +452,10 @@ pub enum BenchCommand {
         /// Frames per sensor.
         #[arg(long, default_value_t = 300)]
         frames: usize,
+        /// Instead of `--world`: time each sensor in a world of N random walls and in one of
+        /// 100 at the same density, and print the ratio (how the cost grows with the world).
+        #[arg(long, value_name = "N", conflicts_with = "world")]
+        walls: Option<usize>,
     },
     /// Time corpus generation: samples/s, rays/s, MB/s, peak RSS.
     Generate {

@@ -118,6 +118,16 @@ fn convex_corners(points: &[DVec2], material: MaterialId, out: &mut Vec<Edge>) {
 }
 
 impl Surfaces {
+    /// The faces some point of which lies within `radius_m` of `p`, in their order here: what
+    /// a sensor at `p` whose every echo path stays within that reach can see. One pass over
+    /// the faces, so the work a sensor does per face is bounded by what it can reach.
+    pub fn faces_within(&self, p: DVec2, radius_m: f64) -> Vec<&Face> {
+        self.faces
+            .iter()
+            .filter(|f| crate::geometry::point_segment_distance(p, f.a, f.b) <= radius_m)
+            .collect()
+    }
+
     /// The faces, edges and posts of `world`'s static obstacles.
     pub fn of(world: &World) -> Self {
         let mut s = Surfaces {

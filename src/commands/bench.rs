@@ -100,13 +100,18 @@ pub fn generate(
     Ok(ExitCode::SUCCESS)
 }
 
-/// Frames of each sensor along the world's route, each model timed alone on this thread.
-pub fn sensors(world: &str, frames: usize) -> anyhow::Result<ExitCode> {
+/// Frames of each sensor along the world's route, each model timed alone on this thread;
+/// with `walls`, in a world of that many scattered walls and in one of 100, and the ratio.
+pub fn sensors(world: &str, frames: usize, walls: Option<usize>) -> anyhow::Result<ExitCode> {
     if frames == 0 {
         anyhow::bail!("--frames must be at least 1");
     }
-    let report = sensors::bench::sensors(world, frames)?;
-    println!("{}", serde_json::to_string_pretty(&report)?);
+    let json = match walls {
+        Some(0) => anyhow::bail!("--walls must be at least 1"),
+        Some(n) => serde_json::to_string_pretty(&sensors::bench::scaling(n, frames))?,
+        None => serde_json::to_string_pretty(&sensors::bench::sensors(world, frames)?)?,
+    };
+    println!("{json}");
     Ok(ExitCode::SUCCESS)
 }
 

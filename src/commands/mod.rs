@@ -36,7 +36,11 @@ pub fn run(cli: Cli) -> anyhow::Result<ExitCode> {
                 against,
                 rounds,
             } => bench::train(steps, &device, against.as_deref(), rounds),
-            BenchCommand::Sensors { world, frames } => bench::sensors(&world, frames),
+            BenchCommand::Sensors {
+                world,
+                frames,
+                walls,
+            } => bench::sensors(&world, frames, walls),
             BenchCommand::Slam {
                 input,
                 odometry,

@@ -25,7 +25,7 @@
 //! in the reference sheet).
 
 use glam::DVec2;
-use sim::surfaces::Surfaces;
+use sim::surfaces::{Face, Surfaces};
 use sim::{Pose2, RayCaster};
 
 /// Edge diffraction below a plane at the same range, dB: SonoTraceUE's default diffraction
@@ -88,7 +88,16 @@ fn visible(scene: &dyn RayCaster, from: DVec2, to: DVec2, slack_m: f64, rays: &m
         .is_none_or(|hit| hit.range_m >= len - slack_m)
 }
 
+/// How much farther than the range a face may lie and still be searched, metres: a double
+/// bounce's points lie on their faces to within [`crossing`]'s 5 mm.
+const REACH_SLACK_M: f64 = 0.01;
+
 /// Every echo of the scene from the sensor pose, within `max_range_m` (half the path).
+///
+/// Only faces within `max_range_m` of the sensor can echo: a single bounce's path is twice
+/// the range to its point, and a double bounce's (s → b₁ → b₂ → s) is at least twice the
+/// range to either point (the triangle inequality). So the faces farther away are left out
+/// before the faces are paired, and the echoes are those of all faces, in the same order.
 pub fn echoes(
     scene: &dyn RayCaster,
     surfaces: &Surfaces,
@@ -97,9 +106,32 @@ pub fn echoes(
     max_range_m: f64,
     rays: &mut u64,
 ) -> Vec<Echo> {
+    let near = surfaces.faces_within(world_from_sensor.translation(), max_range_m + REACH_SLACK_M);
+    echoes_among(
+        scene,
+        surfaces,
+        &near,
+        discs,
+        world_from_sensor,
+        max_range_m,
+        rays,
+    )
+}
+
+/// [`echoes`] from the faces `faces` of `surfaces`.
+fn echoes_among(
+    scene: &dyn RayCaster,
+    surfaces: &Surfaces,
+    faces: &[&Face],
+    discs: &[Disc],
+    world_from_sensor: Pose2,
+    max_range_m: f64,
+    rays: &mut u64,
+) -> Vec<Echo> {
     let view = View {
         scene,
         surfaces,
+        faces,
         s: world_from_sensor.translation(),
         sensor_from_world: world_from_sensor.inverse(),
         max_range_m,
@@ -116,6 +148,8 @@ pub fn echoes(
 struct View<'a> {
     scene: &'a dyn RayCaster,
     surfaces: &'a Surfaces,
+    /// The faces that can echo.
+    faces: &'a [&'a Face],
     /// The transceiver, world frame.
     s: DVec2,
     sensor_from_world: Pose2,
@@ -137,7 +171,7 @@ impl View<'_> {
     /// Faces: the image source, or the nearest point weighted by the lobe.
     fn faces(&self, out: &mut Vec<Echo>, rays: &mut u64) {
         let (s, surfaces) = (self.s, self.surfaces);
-        for f in &surfaces.faces {
+        for &f in self.faces {
             let d = f.side(s);
             if d <= 0.0 {
                 continue;
@@ -203,12 +237,12 @@ impl View<'_> {
     /// Two bounces: image of the sensor across face 1, then face 2.
     fn double_bounces(&self, out: &mut Vec<Echo>, rays: &mut u64) {
         let (s, surfaces, scene) = (self.s, self.surfaces, self.scene);
-        for (i, f1) in surfaces.faces.iter().enumerate() {
+        for (i, &f1) in self.faces.iter().enumerate() {
             if f1.side(s) <= 0.0 {
                 continue;
             }
             let s1 = f1.mirror(s);
-            for (j, f2) in surfaces.faces.iter().enumerate() {
+            for (j, &f2) in self.faces.iter().enumerate() {
                 if i == j {
                     continue;
                 }
@@ -274,7 +308,7 @@ impl View<'_> {
 /// Where the segment `p`→`q` crosses the face, the face's ends included to within 5 mm: a
 /// point transceiver looking into a 90° corner is reached only by the double bounce through
 /// the corner itself (its second-order image is the sensor mirrored through the corner point).
-fn crossing(f: &sim::surfaces::Face, p: DVec2, q: DVec2) -> Option<DVec2> {
+fn crossing(f: &Face, p: DVec2, q: DVec2) -> Option<DVec2> {
     let (dp, dq) = (f.side(p), f.side(q));
     let x = if dp.abs() < 1e-9 {
         // `p` lies on the face's line (the corner point itself).
@@ -306,4 +340,49 @@ fn merge_coincident(mut echoes: Vec<Echo>) -> Vec<Echo> {
         out.push(e);
     }
     out
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    /// The echoes from the faces within reach equal those from every face — points,
+    /// amplitudes, order and rays cast — along the routes of the shipped worlds, a
+    /// procedural one, and a world of scattered walls wider than the range.
+    #[test]
+    fn leaving_out_the_faces_out_of_reach_changes_no_echo() {
+        let mut worlds: Vec<sim::World> = ["lab", "office", "hallway", "flat", "loop"]
+            .iter()
+            .map(|name| sim::world_file::load_world(name).expect("shipped"))
+            .collect();
+        worlds.push(sim::world_file::load_world("procedural:office:3").expect("procedural"));
+        worlds.push(crate::bench::scattered_walls(600, 1));
+        let range_m = crate::sonar::SonarConfig::default().max_range_m;
+        let mut pruned_somewhere = false;
+        for w in worlds {
+            let surfaces = Surfaces::of(&w);
+            let all: Vec<&Face> = surfaces.faces.iter().collect();
+            let mut simulator = sim::Simulator::new(w, sim::SimConfig::default(), 0);
+            let robot_from_sensor = simulator.config().robot.robot_from_sensor;
+            for k in 0..12 {
+                simulator.advance_to(k * 1_500_000_000);
+                let pose = simulator.world_from_robot() * robot_from_sensor;
+                let scene = simulator.scene();
+                let (mut rays_near, mut rays_all) = (0, 0);
+                let near = echoes(&scene, &surfaces, &[], pose, range_m, &mut rays_near);
+                let every =
+                    echoes_among(&scene, &surfaces, &all, &[], pose, range_m, &mut rays_all);
+                assert_eq!(near, every);
+                assert_eq!(rays_near, rays_all);
+                pruned_somewhere |= surfaces
+                    .faces_within(pose.translation(), range_m + REACH_SLACK_M)
+                    .len()
+                    < all.len();
+            }
+        }
+        assert!(
+            pruned_somewhere,
+            "no view left a face out: the test tests nothing"
+        );
+    }
 }
