@@ -29,6 +29,7 @@ pub mod render;
 pub mod robot;
 pub mod seed;
 pub mod shipped;
+pub mod sight;
 pub mod simulator;
 pub mod surfaces;
 pub mod world;

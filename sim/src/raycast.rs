@@ -135,7 +135,7 @@ impl SegmentScene {
                 s.edges.push(crate::surfaces::Edge { point, material });
             }
         }
-        s
+        s.indexed()
     }
 }
 

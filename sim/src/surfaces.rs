@@ -8,6 +8,7 @@
 
 use crate::geometry::{polygon_area, rectangle_corners};
 use crate::material::{MaterialId, MaterialTable};
+use crate::sight::FaceGrid;
 use crate::world::{Shape, World};
 use glam::DVec2;
 
@@ -55,6 +56,9 @@ pub struct Surfaces {
     pub posts: Vec<Post>,
     /// The materials the ids refer to.
     pub materials: MaterialTable,
+    /// The faces' grid, for [`Surfaces::faces_within`] and [`Surfaces::faces_in_sight`]; built
+    /// by [`Surfaces::indexed`] (a grid over other faces than `faces` is not used).
+    pub grid: FaceGrid,
 }
 
 impl Face {
@@ -118,14 +122,27 @@ fn convex_corners(points: &[DVec2], material: MaterialId, out: &mut Vec<Edge>) {
 }
 
 impl Surfaces {
-    /// The faces some point of which lies within `radius_m` of `p`, in their order here: what
-    /// a sensor at `p` whose every echo path stays within that reach can see. One pass over
-    /// the faces, so the work a sensor does per face is bounded by what it can reach.
+    /// The faces some point of which lies within `radius_m` of `p`, in their order here: all
+    /// that a sensor at `p` whose every echo path stays within that reach can use.
     pub fn faces_within(&self, p: DVec2, radius_m: f64) -> Vec<&Face> {
-        self.faces
-            .iter()
-            .filter(|f| crate::geometry::point_segment_distance(p, f.a, f.b) <= radius_m)
+        crate::sight::faces_within(&self.grid, &self.faces, p, radius_m)
+            .into_iter()
+            .map(|i| &self.faces[i])
             .collect()
+    }
+
+    /// The faces that a line of sight from `p` reaches within `slack_m` of where it ends, in
+    /// their order here, when the faces close the view within `cap_m`; `None` when they do not
+    /// (or the grid is not built). Only faces stop sight here: posts and people only hide more.
+    pub fn faces_in_sight(&self, p: DVec2, cap_m: f64, slack_m: f64) -> Option<Vec<&Face>> {
+        let seen = crate::sight::in_sight(&self.grid, &self.faces, p, cap_m, slack_m)?;
+        Some(seen.into_iter().map(|i| &self.faces[i]).collect())
+    }
+
+    /// Builds the faces' grid (after the faces change).
+    pub fn indexed(mut self) -> Self {
+        self.grid = FaceGrid::new(&self.faces);
+        self
     }
 
     /// The faces, edges and posts of `world`'s static obstacles.
@@ -189,7 +206,7 @@ impl Surfaces {
                 }),
             }
         }
-        s
+        s.indexed()
     }
 }
 

@@ -273,12 +273,17 @@ impl Radar {
             rays,
         );
         let mut paths = Vec::with_capacity(scatterers.len() * 2 + 1);
+        let mirrors = if self.config.multipath {
+            multipath::mirrors(surfaces, origin)
+        } else {
+            Vec::new()
+        };
         for (k, s) in scatterers.iter().enumerate() {
             let near = s.point.distance(origin) < MULTIPATH_RANGE_M;
             if self.config.multipath && near && k % MULTIPATH_DECIMATION == 0 {
                 // This scatterer stands for the decimated ones around it: its direct path
                 // keeps its own power, its multipath carries theirs too.
-                let legs = multipath::legs(scene, surfaces, origin, s, rays);
+                let legs = multipath::legs(scene, surfaces, &mirrors, origin, s, rays);
                 let start = paths.len();
                 multipath::paths(
                     s,

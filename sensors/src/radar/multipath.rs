@@ -22,7 +22,7 @@ use super::scatter::Scatterer;
 use super::signal::Path;
 use glam::DVec2;
 use sim::RayCaster;
-use sim::surfaces::Surfaces;
+use sim::surfaces::{Face, Surfaces};
 
 /// One way between the sensor and a scatterer.
 #[derive(Debug, Clone, Copy, PartialEq)]
@@ -51,10 +51,35 @@ fn clear(scene: &dyn RayCaster, from: DVec2, to: DVec2, slack_m: f64, rays: &mut
     }
 }
 
-/// The direct leg and every single-bounce leg between `sensor` and `p`.
+/// The faces of `surfaces` that can mirror a leg from `sensor`, in their order: those that
+/// face it ([`legs`] asks that first) and that it sees. A leg's bounce must be seen from the
+/// sensor (its first segment is checked clear, to 1 cm), so it lies on a face some line of
+/// sight reaches ([`Surfaces::faces_in_sight`]; [`SIGHT_SLACK_M`] covers the clear test's
+/// 1 cm and the colliders' f32). Where the view is open, every face that faces it.
+pub fn mirrors(surfaces: &Surfaces, sensor: DVec2) -> Vec<&Face> {
+    let mut faces = surfaces
+        .faces_in_sight(sensor, SIGHT_CAP_M, SIGHT_SLACK_M)
+        .unwrap_or_else(|| surfaces.faces.iter().collect());
+    faces.retain(|f| f.side(sensor) > FACING_M);
+    faces
+}
+
+/// How far in front of a face the sensor must be for it to mirror, metres.
+const FACING_M: f64 = 1e-3;
+
+/// Farthest sight [`mirrors`] looks for, metres: a view still open there leaves every face
+/// in.
+const SIGHT_CAP_M: f64 = 64.0;
+
+/// Margin past where a line of sight ends, metres.
+const SIGHT_SLACK_M: f64 = 0.05;
+
+/// The direct leg and every single-bounce leg between `sensor` and `p`, by the faces
+/// `mirrors` (of `surfaces`, in their order).
 pub fn legs(
     scene: &dyn RayCaster,
     surfaces: &Surfaces,
+    mirrors: &[&Face],
     sensor: DVec2,
     p: &Scatterer,
     rays: &mut u64,
@@ -67,10 +92,10 @@ pub fn legs(
         gain: 1.0,
         cos_incidence: (-(to_p / r).dot(p.normal)).abs(),
     }];
-    for face in &surfaces.faces {
+    for &face in mirrors {
         // Both the sensor and the scatterer in front of the face, the scatterer not on it.
         let (ds, dp) = (face.side(sensor), face.side(p.point));
-        if ds <= 1e-3 || dp <= 0.01 {
+        if ds <= FACING_M || dp <= 0.01 {
             continue;
         }
         let image = face.mirror(p.point);

@@ -1,0 +1,551 @@
+//! Lines of sight among a world's faces: a uniform grid over them, the faces near a point,
+//! and how far any line of sight from a point can run before a face stops it.
+//!
+//! A sensor that finds its echoes by pairing a scatterer with every mirror would do work
+//! that grows with the world; with these queries it pairs only the faces it can reach, so
+//! its work follows its view.
+
+use crate::geometry::{point_segment_distance, segment_segment_distance};
+use crate::surfaces::Face;
+use glam::DVec2;
+
+/// Cells per face at most: the grid's memory stays linear in the faces however far apart
+/// they lie.
+const CELLS_PER_FACE: f64 = 4.0;
+
+/// The finest cell, metres: about a room's clutter per cell.
+const MIN_CELL_M: f64 = 1.0;
+
+/// How far past a cell a face still counts as in it, metres: a line through a cell corner
+/// finds the faces of all four cells.
+const CELL_SLACK_M: f64 = 1e-6;
+
+/// The first radius tried by [`FaceGrid::sight_radius`], metres; it doubles from there.
+const FIRST_SIGHT_M: f64 = 4.0;
+
+/// A uniform grid over faces: each cell lists the faces that pass within
+/// [`CELL_SLACK_M`] of it.
+#[derive(Debug, Clone, Default, PartialEq)]
+pub struct FaceGrid {
+    origin: DVec2,
+    cell_m: f64,
+    width: usize,
+    height: usize,
+    /// Faces of cell `k` (row-major) are `items[starts[k]..starts[k + 1]]`.
+    starts: Vec<u32>,
+    items: Vec<u32>,
+    /// How many faces it was built over.
+    faces: usize,
+}
+
+impl FaceGrid {
+    /// The grid over `faces`.
+    pub fn new(faces: &[Face]) -> Self {
+        let Some((lo, hi)) = bounds(faces) else {
+            return FaceGrid::default();
+        };
+        let size = (hi - lo).max(DVec2::splat(MIN_CELL_M));
+        let cell_m = (size.x * size.y / (CELLS_PER_FACE * faces.len() as f64))
+            .sqrt()
+            .max(MIN_CELL_M);
+        let mut grid = FaceGrid {
+            origin: lo,
+            cell_m,
+            width: (size.x / cell_m).floor() as usize + 1,
+            height: (size.y / cell_m).floor() as usize + 1,
+            starts: Vec::new(),
+            items: Vec::new(),
+            faces: faces.len(),
+        };
+        let mut pairs: Vec<(u32, u32)> = Vec::new();
+        for (i, f) in faces.iter().enumerate() {
+            grid.cells_of_segment(f.a, f.b, CELL_SLACK_M, |k| pairs.push((k as u32, i as u32)));
+        }
+        pairs.sort_unstable();
+        pairs.dedup();
+        let mut starts = vec![0u32; grid.width * grid.height + 1];
+        for &(k, _) in &pairs {
+            starts[k as usize + 1] += 1;
+        }
+        for k in 1..starts.len() {
+            starts[k] += starts[k - 1];
+        }
+        grid.starts = starts;
+        grid.items = pairs.into_iter().map(|(_, i)| i).collect();
+        grid
+    }
+
+    /// Whether it indexes exactly `faces` (by count: a grid is built once per face list).
+    fn covers(&self, faces: &[Face]) -> bool {
+        self.faces == faces.len()
+    }
+
+    fn cell_of(&self, p: DVec2) -> (i64, i64) {
+        let q = (p - self.origin) / self.cell_m;
+        (q.x.floor() as i64, q.y.floor() as i64)
+    }
+
+    fn cell(&self, cx: i64, cy: i64) -> Option<usize> {
+        (cx >= 0 && cy >= 0 && (cx as usize) < self.width && (cy as usize) < self.height)
+            .then(|| cy as usize * self.width + cx as usize)
+    }
+
+    fn faces_in(&self, k: usize) -> &[u32] {
+        &self.items[self.starts[k] as usize..self.starts[k + 1] as usize]
+    }
+
+    /// Every cell the segment passes within `e` metres of, column by column.
+    fn cells_of_segment(&self, a: DVec2, b: DVec2, e: f64, mut f: impl FnMut(usize)) {
+        let (x_lo, x_hi) = (a.x.min(b.x) - e, a.x.max(b.x) + e);
+        let (c0, _) = self.cell_of(DVec2::new(x_lo, a.y));
+        let (c1, _) = self.cell_of(DVec2::new(x_hi, a.y));
+        let y_at = |x: f64| {
+            if (b.x - a.x).abs() < 1e-12 {
+                (a.y.min(b.y), a.y.max(b.y))
+            } else {
+                let t = ((x - a.x) / (b.x - a.x)).clamp(0.0, 1.0);
+                let y = a.y + (b.y - a.y) * t;
+                (y, y)
+            }
+        };
+        for cx in c0..=c1 {
+            let left = (self.origin.x + cx as f64 * self.cell_m).max(x_lo);
+            let right = (self.origin.x + (cx + 1) as f64 * self.cell_m).min(x_hi);
+            let (l0, l1) = y_at(left);
+            let (r0, r1) = y_at(right);
+            let (y_lo, y_hi) = (l0.min(r0) - e, l1.max(r1) + e);
+            let (_, r_lo) = self.cell_of(DVec2::new(left, y_lo));
+            let (_, r_hi) = self.cell_of(DVec2::new(left, y_hi));
+            for cy in r_lo..=r_hi {
+                if let Some(k) = self.cell(cx, cy) {
+                    f(k);
+                }
+            }
+        }
+    }
+
+    /// The cells of the square about `p` of half-side `radius_m`.
+    fn cells_near(&self, p: DVec2, radius_m: f64) -> impl Iterator<Item = usize> + '_ {
+        let (x0, y0) = self.cell_of(p - DVec2::splat(radius_m));
+        let (x1, y1) = self.cell_of(p + DVec2::splat(radius_m));
+        let (x0, x1) = (x0.max(0), x1.min(self.width as i64 - 1));
+        (y0.max(0)..=y1.min(self.height as i64 - 1))
+            .flat_map(move |cy| (x0..=x1).map(move |cx| cy as usize * self.width + cx as usize))
+    }
+
+    /// The indices of the faces within `radius_m` of `p`, ascending.
+    fn within(&self, faces: &[Face], p: DVec2, radius_m: f64) -> Vec<usize> {
+        let mut out: Vec<usize> = self
+            .cells_near(p, radius_m)
+            .flat_map(|k| self.faces_in(k).iter().map(|&i| i as usize))
+            .collect();
+        out.sort_unstable();
+        out.dedup();
+        out.retain(|&i| point_segment_distance(p, faces[i].a, faces[i].b) <= radius_m);
+        out
+    }
+
+    /// Distance along the ray from `p` in unit direction `dir` to the first face it meets,
+    /// or `max_m` if none within it (Amanatides & Woo's cell walk).
+    #[cfg(test)]
+    fn first_hit(&self, faces: &[Face], p: DVec2, dir: DVec2, max_m: f64) -> f64 {
+        self.first_face(faces, p, dir, max_m).0
+    }
+
+    /// The distance along the ray from `p` in unit direction `dir` to the first face it
+    /// meets, and that face; `max_m` and none if none within it (Amanatides & Woo's cell walk).
+    fn first_face(&self, faces: &[Face], p: DVec2, dir: DVec2, max_m: f64) -> (f64, Option<usize>) {
+        let (mut cx, mut cy) = self.cell_of(p);
+        let step = |d: f64| if d > 0.0 { 1 } else { -1 };
+        let (sx, sy) = (step(dir.x), step(dir.y));
+        let boundary = |c: i64, s: i64, o: f64| o + (c + i64::from(s > 0)) as f64 * self.cell_m;
+        let next = |c: i64, s: i64, o: f64, pc: f64, d: f64| {
+            if d.abs() < 1e-300 {
+                f64::INFINITY
+            } else {
+                (boundary(c, s, o) - pc) / d
+            }
+        };
+        let mut t_x = next(cx, sx, self.origin.x, p.x, dir.x);
+        let mut t_y = next(cy, sy, self.origin.y, p.y, dir.y);
+        let (dt_x, dt_y) = (self.cell_m / dir.x.abs(), self.cell_m / dir.y.abs());
+        let mut best = (max_m, None);
+        loop {
+            let t_exit = t_x.min(t_y);
+            if let Some(k) = self.cell(cx, cy) {
+                for &i in self.faces_in(k) {
+                    let f = &faces[i as usize];
+                    if let Some(t) = ray_segment(p, dir, f.a, f.b)
+                        && t < best.0
+                    {
+                        best = (t, Some(i as usize));
+                    }
+                }
+            }
+            // Every face met later in the walk is met past this cell.
+            if best.0 <= t_exit || t_exit > max_m {
+                return best;
+            }
+            let leaving = (cx < 0 && sx < 0)
+                || (cy < 0 && sy < 0)
+                || (cx >= self.width as i64 && sx > 0)
+                || (cy >= self.height as i64 && sy > 0);
+            if leaving {
+                return best;
+            }
+            if t_x < t_y {
+                cx += sx;
+                t_x += dt_x;
+            } else {
+                cy += sy;
+                t_y += dt_y;
+            }
+        }
+    }
+
+    /// How far any line of sight from `p` runs before some face stops it, metres, if that is
+    /// less than `cap_m`; `None` if the faces within `cap_m` leave the view open.
+    #[cfg(test)]
+    fn sight_radius(&self, faces: &[Face], p: DVec2, cap_m: f64) -> Option<f64> {
+        self.view(faces, p, cap_m).map(|v| v.sight_m)
+    }
+
+    /// What `p` sees when the faces close its view within `cap_m`.
+    ///
+    /// Between two consecutive critical bearings — the ends of the faces (clipped to the
+    /// radius tried) and the points where faces cross — one face is nearest, found by a walk
+    /// along the interval's middle bearing; its distance along the bearing (d / cos) is
+    /// largest at the interval's ends, so the sight's supremum is the largest of those. The
+    /// radius tried doubles from [`FIRST_SIGHT_M`] until every interval's face lies within it.
+    /// Only faces stop sight here: posts, people and wall ends let it through, so a sensor's
+    /// true sight is never longer.
+    fn view(&self, faces: &[Face], p: DVec2, cap_m: f64) -> Option<View> {
+        let mut radius_m = FIRST_SIGHT_M.min(cap_m);
+        loop {
+            if let Some(view) = self.view_within(faces, p, radius_m) {
+                return Some(view);
+            }
+            if radius_m >= cap_m {
+                return None;
+            }
+            radius_m = (2.0 * radius_m).min(cap_m);
+        }
+    }
+
+    /// [`FaceGrid::view`] at one radius: `None` if some bearing sees no face within it.
+    fn view_within(&self, faces: &[Face], p: DVec2, radius_m: f64) -> Option<View> {
+        let mut bearings: Vec<f64> = Vec::new();
+        for i in self.within(faces, p, radius_m) {
+            let f = &faces[i];
+            let (a, b) = clip_to_disc(f.a, f.b, p, radius_m);
+            bearings.extend([a, b].map(|q| (q - p).to_angle()));
+        }
+        for k in self.cells_near(p, radius_m) {
+            let here = self.faces_in(k);
+            for (m, &i) in here.iter().enumerate() {
+                for &j in &here[m + 1..] {
+                    let (f, g) = (&faces[i as usize], &faces[j as usize]);
+                    if let Some(x) = segment_crossing(f.a, f.b, g.a, g.b)
+                        && x.distance(p) < radius_m
+                    {
+                        bearings.push((x - p).to_angle());
+                    }
+                }
+            }
+        }
+        if bearings.is_empty() {
+            return None;
+        }
+        bearings.sort_unstable_by(f64::total_cmp);
+        let open = radius_m * (1.0 - 1e-12);
+        let mut view = View {
+            sight_m: 0.0,
+            nearest: Vec::new(),
+        };
+        let n = bearings.len();
+        for k in 0..n {
+            let (from, to) = if k + 1 < n {
+                (bearings[k], bearings[k + 1])
+            } else {
+                (bearings[k], bearings[0] + std::f64::consts::TAU)
+            };
+            let (_, face) =
+                self.first_face(faces, p, DVec2::from_angle(0.5 * (from + to)), radius_m);
+            let f = &faces[face?];
+            for end in [from, to] {
+                let reach_m =
+                    ray_line(p, DVec2::from_angle(end), f.a, f.b).unwrap_or(f64::INFINITY);
+                view.sight_m = view.sight_m.max(reach_m);
+            }
+            if view.sight_m >= open {
+                return None;
+            }
+            view.nearest.push(face?);
+        }
+        view.nearest.sort_unstable();
+        view.nearest.dedup();
+        Some(view)
+    }
+
+    /// The faces a line of sight from `p` reaches within `slack_m` of where it ends,
+    /// ascending, when the view closes within `cap_m`; `None` when it does not. A point of a
+    /// face at most `slack_m` past where a line of sight ends lies within `slack_m` of the
+    /// face nearest along that bearing ([`FaceGrid::view`]).
+    fn in_sight(&self, faces: &[Face], p: DVec2, cap_m: f64, slack_m: f64) -> Option<Vec<usize>> {
+        let view = self.view(faces, p, cap_m)?;
+        let mut out = view.nearest.clone();
+        for &i in &view.nearest {
+            let f = &faces[i];
+            self.cells_of_segment(f.a, f.b, slack_m, |k| {
+                out.extend(self.faces_in(k).iter().map(|&j| j as usize).filter(|&j| {
+                    segment_segment_distance(f.a, f.b, faces[j].a, faces[j].b) <= slack_m
+                }));
+            });
+        }
+        out.sort_unstable();
+        out.dedup();
+        Some(out)
+    }
+}
+
+/// What a point sees ([`FaceGrid::view`]).
+struct View {
+    /// The longest line of sight, metres.
+    sight_m: f64,
+    /// The faces nearest along some bearing, ascending.
+    nearest: Vec<usize>,
+}
+
+/// Where the ray from `p` in unit direction `dir` meets the line through `a` and `b`, as a
+/// distance (`None` if parallel or behind).
+fn ray_line(p: DVec2, dir: DVec2, a: DVec2, b: DVec2) -> Option<f64> {
+    let e = b - a;
+    let denom = dir.perp_dot(e);
+    if denom.abs() < 1e-15 {
+        return None;
+    }
+    let t = (a - p).perp_dot(e) / denom;
+    (t >= 0.0).then_some(t)
+}
+
+/// The faces' bounding box.
+fn bounds(faces: &[Face]) -> Option<(DVec2, DVec2)> {
+    let mut it = faces.iter().flat_map(|f| [f.a, f.b]);
+    let first = it.next()?;
+    Some(it.fold((first, first), |(lo, hi), q| (lo.min(q), hi.max(q))))
+}
+
+/// Where the ray from `p` in unit direction `dir` meets the segment [a, b], as a distance.
+fn ray_segment(p: DVec2, dir: DVec2, a: DVec2, b: DVec2) -> Option<f64> {
+    let e = b - a;
+    let denom = dir.perp_dot(e);
+    if denom.abs() < 1e-15 {
+        return None;
+    }
+    let w = a - p;
+    let t = w.perp_dot(e) / denom;
+    let s = w.perp_dot(dir) / denom;
+    (t >= 0.0 && (0.0..=1.0).contains(&s)).then_some(t)
+}
+
+/// Where the segments [a, b] and [c, d] cross, if they do.
+fn segment_crossing(a: DVec2, b: DVec2, c: DVec2, d: DVec2) -> Option<DVec2> {
+    let (e, g) = (b - a, d - c);
+    let denom = e.perp_dot(g);
+    if denom.abs() < 1e-15 {
+        return None;
+    }
+    let w = c - a;
+    let t = w.perp_dot(g) / denom;
+    let s = w.perp_dot(e) / denom;
+    ((0.0..=1.0).contains(&t) && (0.0..=1.0).contains(&s)).then(|| a + e * t)
+}
+
+/// The part of [a, b] inside the disc of `radius_m` about `p`, as its two ends (the segment
+/// must come within the radius).
+fn clip_to_disc(a: DVec2, b: DVec2, p: DVec2, radius_m: f64) -> (DVec2, DVec2) {
+    let d = b - a;
+    let (fa, r2) = (a - p, radius_m * radius_m);
+    let (qa, qb, qc) = (d.dot(d), 2.0 * fa.dot(d), fa.dot(fa) - r2);
+    if qa < 1e-24 {
+        return (a, b);
+    }
+    let root = (qb * qb - 4.0 * qa * qc).max(0.0).sqrt();
+    let t0 = ((-qb - root) / (2.0 * qa)).clamp(0.0, 1.0);
+    let t1 = ((-qb + root) / (2.0 * qa)).clamp(0.0, 1.0);
+    (a + d * t0, a + d * t1)
+}
+
+/// The faces of `faces` within `radius_m` of `p`, ascending, through `grid` when it was
+/// built over them, else by one pass over all.
+pub(crate) fn faces_within(grid: &FaceGrid, faces: &[Face], p: DVec2, radius_m: f64) -> Vec<usize> {
+    if grid.covers(faces) && !faces.is_empty() {
+        grid.within(faces, p, radius_m)
+    } else {
+        (0..faces.len())
+            .filter(|&i| point_segment_distance(p, faces[i].a, faces[i].b) <= radius_m)
+            .collect()
+    }
+}
+
+/// [`FaceGrid::in_sight`] when `grid` was built over `faces`; `None` (no bound) when not.
+pub(crate) fn in_sight(
+    grid: &FaceGrid,
+    faces: &[Face],
+    p: DVec2,
+    cap_m: f64,
+    slack_m: f64,
+) -> Option<Vec<usize>> {
+    (grid.covers(faces) && !faces.is_empty())
+        .then(|| grid.in_sight(faces, p, cap_m, slack_m))
+        .flatten()
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::material::MaterialId;
+    use rand::{RngExt, SeedableRng};
+
+    /// Both faces of `n` random sticks in a square of half-side `half_m`, inside a closed
+    /// square room of half-side `half_m + 1`.
+    fn cluttered_room(n: usize, half_m: f64, seed: u64) -> Vec<Face> {
+        let mut rng = rand_chacha::ChaCha8Rng::seed_from_u64(seed);
+        let mut segments = Vec::new();
+        for _ in 0..n {
+            let a = DVec2::new(
+                rng.random_range(-half_m..half_m),
+                rng.random_range(-half_m..half_m),
+            );
+            let b = a + DVec2::from_angle(rng.random_range(0.0..6.3)) * rng.random_range(0.3..2.0);
+            segments.push((a, b));
+        }
+        let r = half_m + 1.0;
+        let corners = [(-r, -r), (r, -r), (r, r), (-r, r)].map(|(x, y)| DVec2::new(x, y));
+        for k in 0..4 {
+            segments.push((corners[k], corners[(k + 1) % 4]));
+        }
+        segments
+            .into_iter()
+            .flat_map(|(a, b)| {
+                let n = (b - a).normalize().perp();
+                [1.0, -1.0].map(|side| Face {
+                    a,
+                    b,
+                    normal: n * side,
+                    material: MaterialId(0),
+                })
+            })
+            .collect()
+    }
+
+    fn brute_first_hit(faces: &[Face], p: DVec2, dir: DVec2, max_m: f64) -> f64 {
+        faces
+            .iter()
+            .filter_map(|f| ray_segment(p, dir, f.a, f.b))
+            .fold(max_m, f64::min)
+    }
+
+    #[test]
+    fn the_grid_finds_the_faces_and_first_hits_one_pass_finds() {
+        let faces = cluttered_room(300, 12.0, 1);
+        let grid = FaceGrid::new(&faces);
+        let mut rng = rand_chacha::ChaCha8Rng::seed_from_u64(2);
+        for _ in 0..200 {
+            let p = DVec2::new(rng.random_range(-16.0..16.0), rng.random_range(-16.0..16.0));
+            let r = rng.random_range(0.1..9.0);
+            let slow: Vec<usize> = (0..faces.len())
+                .filter(|&i| point_segment_distance(p, faces[i].a, faces[i].b) <= r)
+                .collect();
+            assert_eq!(grid.within(&faces, p, r), slow);
+            let dir = DVec2::from_angle(rng.random_range(0.0..6.3));
+            let max_m = rng.random_range(1.0..40.0);
+            let (fast, slow) = (
+                grid.first_hit(&faces, p, dir, max_m),
+                brute_first_hit(&faces, p, dir, max_m),
+            );
+            assert_eq!(fast, slow, "{p} {dir}");
+        }
+        // Axis-aligned rays along cell boundaries, and from outside the grid.
+        for (p, dir) in [
+            (DVec2::new(0.0, 0.0), DVec2::X),
+            (DVec2::new(-13.0, 0.5), DVec2::Y),
+            (DVec2::new(-40.0, 0.25), DVec2::X),
+        ] {
+            assert_eq!(
+                grid.first_hit(&faces, p, dir, 60.0),
+                brute_first_hit(&faces, p, dir, 60.0)
+            );
+        }
+    }
+
+    #[test]
+    fn no_line_of_sight_runs_past_the_sight_radius_and_one_nearly_reaches_it() {
+        let faces = cluttered_room(150, 10.0, 3);
+        let grid = FaceGrid::new(&faces);
+        let mut rng = rand_chacha::ChaCha8Rng::seed_from_u64(4);
+        for _ in 0..20 {
+            let p = DVec2::new(rng.random_range(-9.0..9.0), rng.random_range(-9.0..9.0));
+            let sight = grid.sight_radius(&faces, p, 64.0).expect("a closed room");
+            let longest = (0..20_000)
+                .map(|k| {
+                    let dir = DVec2::from_angle(k as f64 * std::f64::consts::TAU / 20_000.0);
+                    brute_first_hit(&faces, p, dir, 100.0)
+                })
+                .fold(0.0, f64::max);
+            assert!(
+                longest <= sight + 1e-9,
+                "{p}: a ray runs {longest} > {sight}"
+            );
+            // And some line of sight reaches it: just past a face's end, or a crossing.
+            let mut critical: Vec<DVec2> = faces.iter().flat_map(|f| [f.a, f.b]).collect();
+            for (i, f) in faces.iter().enumerate() {
+                critical.extend(
+                    faces[i + 1..]
+                        .iter()
+                        .filter_map(|g| segment_crossing(f.a, f.b, g.a, g.b)),
+                );
+            }
+            let attained = critical
+                .iter()
+                .flat_map(|q| [-1e-9, 1e-9].map(|e| (*q - p).to_angle() + e))
+                .map(|theta| brute_first_hit(&faces, p, DVec2::from_angle(theta), 100.0))
+                .fold(0.0, f64::max);
+            // (the rays pass 1e-9 rad beside the critical bearing; the sight is the limit)
+            assert!(
+                (attained - sight).abs() < 1e-6,
+                "{p}: {attained} against {sight}"
+            );
+        }
+        // Every face a line of sight ends on is in sight, and faces hidden behind are not.
+        for _ in 0..10 {
+            let p = DVec2::new(rng.random_range(-9.0..9.0), rng.random_range(-9.0..9.0));
+            let seen = grid.in_sight(&faces, p, 64.0, 0.05).expect("a closed room");
+            for k in 0..20_000 {
+                let dir = DVec2::from_angle(k as f64 * std::f64::consts::TAU / 20_000.0);
+                let nearest = (0..faces.len())
+                    .filter_map(|i| ray_segment(p, dir, faces[i].a, faces[i].b).map(|t| (t, i)))
+                    .min_by(|a, b| a.0.total_cmp(&b.0))
+                    .expect("a closed room");
+                assert!(
+                    seen.binary_search(&nearest.1).is_ok(),
+                    "{p}: face {}",
+                    nearest.1
+                );
+            }
+            assert!(
+                seen.len() < faces.len() / 2,
+                "{p}: {} of {}",
+                seen.len(),
+                faces.len()
+            );
+        }
+        // A room larger than the cap, and a single wall, leave the view open.
+        assert_eq!(grid.sight_radius(&faces, DVec2::ZERO, 1.0), None);
+        let wall = &faces[..2];
+        assert_eq!(
+            FaceGrid::new(wall).sight_radius(wall, DVec2::ZERO, 64.0),
+            None
+        );
+    }
+}
