@@ -1,4 +1,4 @@
-//! World files and `bindsim worlds`.
+//! World files, `bindsim worlds`, and how the sensors' cost grows with a world.
 
 use crate::support::*;
 use std::path::PathBuf;
@@ -76,4 +76,33 @@ fn worlds_are_listed_shown_and_rendered() {
     ]);
     let bytes = std::fs::read(&png).expect("png written");
     assert_eq!(&bytes[..8], b"\x89PNG\r\n\x1a\n");
+}
+
+#[test]
+fn bench_sensors_walls_times_both_worlds_and_prints_the_ratio() {
+    one_line_error(&run(&["bench", "sensors", "--walls", "0"]), &["--walls"]);
+    let o = run(&["bench", "sensors", "--walls", "300", "--world", "lab"]);
+    assert_eq!(o.status.code(), Some(2), "{}", stderr(&o));
+    let report: serde_json::Value = serde_json::from_slice(
+        &ok(&["bench", "sensors", "--walls", "300", "--frames", "2"]).stdout,
+    )
+    .expect("json");
+    assert_eq!(report["small"]["world"], "scattered-walls:100:0");
+    assert_eq!(report["large"]["world"], "scattered-walls:300:0");
+    for model in ["lidar", "radar", "sonar"] {
+        let (small, large) = (
+            report["small"]["sensors"][model]["ms_per_frame"]
+                .as_f64()
+                .expect("small"),
+            report["large"]["sensors"][model]["ms_per_frame"]
+                .as_f64()
+                .expect("large"),
+        );
+        let ratio = report["ratio"][model].as_f64().expect("ratio");
+        assert!(small > 0.0 && large > 0.0, "{model}");
+        assert!(
+            (ratio - large / small).abs() <= 0.01 + 0.01 * ratio,
+            "{model}: {ratio}"
+        );
+    }
 }
