@@ -97,7 +97,7 @@ const SCATTERED_WALLS_PER_M2: f64 = 0.5;
 const CLEARING_M: f64 = 3.0;
 
 /// A world of `count` straight drywall walls 0.5–1.5 m long at random angles, scattered
-/// uniformly at [`SCATTERED_WALLS_PER_M2`] over a square centred on a clear disc where the
+/// uniformly at 0.5 per m² over a square centred on a clear disc where the
 /// robot drives a 2 m square, inside a boundary wall: the square's area grows with the count,
 /// so what the sensors see nearby is alike in every such world and only the world's size
 /// differs.

@@ -1,5 +1,5 @@
 //! Lines of sight among a world's faces: a uniform grid over them, the faces near a point,
-//! and how far any line of sight from a point can run before a face stops it.
+//! and which faces a point sees.
 //!
 //! A sensor that finds its echoes by pairing a scatterer with every mirror would do work
 //! that grows with the world; with these queries it pairs only the faces it can reach, so
@@ -23,8 +23,8 @@ const CELL_SLACK_M: f64 = 1e-6;
 /// The first radius tried by [`FaceGrid::sight_radius`], metres; it doubles from there.
 const FIRST_SIGHT_M: f64 = 4.0;
 
-/// A uniform grid over faces: each cell lists the faces that pass within
-/// [`CELL_SLACK_M`] of it.
+/// A uniform grid over faces: each cell lists the faces that pass within a micrometre of it.
+/// At most four cells a face, each face listed in every cell it crosses.
 #[derive(Debug, Clone, Default, PartialEq)]
 pub struct FaceGrid {
     origin: DVec2,
@@ -111,8 +111,10 @@ impl FaceGrid {
         for cx in c0..=c1 {
             let left = (self.origin.x + cx as f64 * self.cell_m).max(x_lo);
             let right = (self.origin.x + (cx + 1) as f64 * self.cell_m).min(x_hi);
-            let (l0, l1) = y_at(left);
-            let (r0, r1) = y_at(right);
+            // The segment's y over the column widened by `e` each side, so that a steep
+            // segment's cells reach `e` from it across the column's edges too.
+            let (l0, l1) = y_at(left - e);
+            let (r0, r1) = y_at(right + e);
             let (y_lo, y_hi) = (l0.min(r0) - e, l1.max(r1) + e);
             let (_, r_lo) = self.cell_of(DVec2::new(left, y_lo));
             let (_, r_hi) = self.cell_of(DVec2::new(left, y_hi));

@@ -54,7 +54,7 @@ fn clear(scene: &dyn RayCaster, from: DVec2, to: DVec2, slack_m: f64, rays: &mut
 /// The faces of `surfaces` that can mirror a leg from `sensor`, in their order: those that
 /// face it ([`legs`] asks that first) and that it sees. A leg's bounce must be seen from the
 /// sensor (its first segment is checked clear, to 1 cm), so it lies on a face some line of
-/// sight reaches ([`Surfaces::faces_in_sight`]; [`SIGHT_SLACK_M`] covers the clear test's
+/// sight reaches ([`Surfaces::faces_in_sight`]; a 5 cm slack covers the clear test's
 /// 1 cm and the colliders' f32). Where the view is open, every face that faces it.
 pub fn mirrors(surfaces: &Surfaces, sensor: DVec2) -> Vec<&Face> {
     let mut faces = surfaces

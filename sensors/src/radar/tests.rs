@@ -430,8 +430,8 @@ fn noise_alone_maps_to_a_dark_heatmap_and_a_wall_to_a_bright_band() {
     let _ = C_MPS;
 }
 
-/// The legs by the faces in sight equal those by every face — order, lengths, gains and
-/// rays cast — for the multipath scatterers along the routes of the shipped worlds, a
+/// The legs by the faces in sight equal those by every face — order, lengths, gains — with
+/// no more rays cast, for the multipath scatterers along the routes of the shipped worlds, a
 /// procedural one and two of scattered walls.
 #[test]
 fn leaving_out_the_faces_out_of_sight_changes_no_leg() {
@@ -455,7 +455,8 @@ fn leaving_out_the_faces_out_of_sight_changes_no_leg() {
             let scene = simulator.scene();
             let origin = pose.translation();
             let mirrors = multipath::mirrors(&surfaces, origin);
-            pruned_somewhere |= mirrors.len() < all.len();
+            let facing = all.iter().filter(|f| f.side(origin) > 1e-3).count();
+            pruned_somewhere |= mirrors.len() < facing;
             let mut rays = 0;
             let scatterers = scatter::cast(
                 &scene,
