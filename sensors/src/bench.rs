@@ -223,3 +223,28 @@ pub fn sensors_in(w: sim::World, world: &str, frames: usize) -> SensorBench {
         sensors: rates,
     }
 }
+
+/// Calls `f` with the surfaces, the scene and the sensor pose at twelve views 1.5 s apart
+/// along the route of each shipped world, two procedural ones and two of scattered walls (600
+/// and 3,000): where a sensor's shortcuts are checked against its full computation.
+#[cfg(test)]
+pub(crate) fn for_each_test_view(
+    mut f: impl FnMut(&sim::surfaces::Surfaces, &dyn sim::RayCaster, Pose2),
+) {
+    let mut worlds: Vec<sim::World> = ["lab", "office", "hallway", "flat", "loop"]
+        .iter()
+        .chain(&["procedural:office:3", "procedural:hallway:2"])
+        .map(|name| sim::world_file::load_world(name).expect("a shipped or procedural world"))
+        .collect();
+    worlds.extend([scattered_walls(600, 1), scattered_walls(3000, 2)]);
+    for w in worlds {
+        let surfaces = sim::surfaces::Surfaces::of(&w);
+        let mut simulator = sim::Simulator::new(w, sim::SimConfig::default(), 0);
+        let robot_from_sensor = simulator.config().robot.robot_from_sensor;
+        for k in 0..12 {
+            simulator.advance_to(k * 1_500_000_000);
+            let pose = simulator.world_from_robot() * robot_from_sensor;
+            f(&surfaces, &simulator.scene(), pose);
+        }
+    }
+}

@@ -431,51 +431,36 @@ fn noise_alone_maps_to_a_dark_heatmap_and_a_wall_to_a_bright_band() {
 }
 
 /// The legs by the faces in sight equal those by every face — order, lengths, gains — with
-/// no more rays cast, for the multipath scatterers along the routes of the shipped worlds, a
-/// procedural one and two of scattered walls.
+/// no more rays cast, for every seventh scatterer at the views of
+/// [`crate::bench::for_each_test_view`].
 #[test]
 fn leaving_out_the_faces_out_of_sight_changes_no_leg() {
-    let mut worlds: Vec<sim::World> = ["lab", "office", "hallway", "flat", "loop"]
-        .iter()
-        .map(|name| sim::world_file::load_world(name).expect("shipped"))
-        .collect();
-    worlds.push(sim::world_file::load_world("procedural:hallway:2").expect("procedural"));
-    worlds.push(crate::bench::scattered_walls(600, 1));
-    worlds.push(crate::bench::scattered_walls(3000, 2));
     let config = RadarConfig::default();
     let mut pruned_somewhere = false;
-    for w in worlds {
-        let surfaces = sim::surfaces::Surfaces::of(&w);
+    crate::bench::for_each_test_view(|surfaces, scene, pose| {
         let all: Vec<&sim::surfaces::Face> = surfaces.faces.iter().collect();
-        let mut simulator = sim::Simulator::new(w, sim::SimConfig::default(), 0);
-        let robot_from_sensor = simulator.config().robot.robot_from_sensor;
-        for k in 0..12 {
-            simulator.advance_to(k * 1_500_000_000);
-            let pose = simulator.world_from_robot() * robot_from_sensor;
-            let scene = simulator.scene();
-            let origin = pose.translation();
-            let mirrors = multipath::mirrors(&surfaces, origin);
-            let facing = all.iter().filter(|f| f.side(origin) > 1e-3).count();
-            pruned_somewhere |= mirrors.len() < facing;
-            let mut rays = 0;
-            let scatterers = scatter::cast(
-                &scene,
-                pose,
-                std::f64::consts::FRAC_PI_2,
-                config.rays,
-                config.max_range_m,
-                &mut rays,
-            );
-            for s in scatterers.iter().step_by(7) {
-                let (mut rays_mirrors, mut rays_all) = (0, 0);
-                let by_mirrors =
-                    multipath::legs(&scene, &surfaces, &mirrors, origin, s, &mut rays_mirrors);
-                let by_all = multipath::legs(&scene, &surfaces, &all, origin, s, &mut rays_all);
-                assert_eq!(by_mirrors, by_all);
-                assert!(rays_mirrors <= rays_all);
-            }
+        let origin = pose.translation();
+        let mirrors = multipath::mirrors(surfaces, origin);
+        let facing = all.iter().filter(|f| f.side(origin) > 1e-3).count();
+        pruned_somewhere |= mirrors.len() < facing;
+        let mut rays = 0;
+        let scatterers = scatter::cast(
+            scene,
+            pose,
+            std::f64::consts::FRAC_PI_2,
+            config.rays,
+            config.max_range_m,
+            &mut rays,
+        );
+        for s in scatterers.iter().step_by(7) {
+            let (mut rays_mirrors, mut rays_all) = (0, 0);
+            let by_mirrors =
+                multipath::legs(scene, surfaces, &mirrors, origin, s, &mut rays_mirrors);
+            let by_all = multipath::legs(scene, surfaces, &all, origin, s, &mut rays_all);
+            assert_eq!(by_mirrors, by_all);
+            assert!(rays_mirrors <= rays_all);
         }
-    }
+    });
     assert!(
         pruned_somewhere,
         "no view left a face out: the test tests nothing"

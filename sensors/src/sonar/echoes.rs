@@ -347,39 +347,23 @@ mod tests {
     use super::*;
 
     /// The echoes from the faces within reach equal those from every face — points,
-    /// amplitudes, order and rays cast — along the routes of the shipped worlds, a
-    /// procedural one, and a world of scattered walls wider than the range.
+    /// amplitudes, order and rays cast — at the views of [`crate::bench::for_each_test_view`].
     #[test]
     fn leaving_out_the_faces_out_of_reach_changes_no_echo() {
-        let mut worlds: Vec<sim::World> = ["lab", "office", "hallway", "flat", "loop"]
-            .iter()
-            .map(|name| sim::world_file::load_world(name).expect("shipped"))
-            .collect();
-        worlds.push(sim::world_file::load_world("procedural:office:3").expect("procedural"));
-        worlds.push(crate::bench::scattered_walls(600, 1));
         let range_m = crate::sonar::SonarConfig::default().max_range_m;
         let mut pruned_somewhere = false;
-        for w in worlds {
-            let surfaces = Surfaces::of(&w);
+        crate::bench::for_each_test_view(|surfaces, scene, pose| {
             let all: Vec<&Face> = surfaces.faces.iter().collect();
-            let mut simulator = sim::Simulator::new(w, sim::SimConfig::default(), 0);
-            let robot_from_sensor = simulator.config().robot.robot_from_sensor;
-            for k in 0..12 {
-                simulator.advance_to(k * 1_500_000_000);
-                let pose = simulator.world_from_robot() * robot_from_sensor;
-                let scene = simulator.scene();
-                let (mut rays_near, mut rays_all) = (0, 0);
-                let near = echoes(&scene, &surfaces, &[], pose, range_m, &mut rays_near);
-                let every =
-                    echoes_among(&scene, &surfaces, &all, &[], pose, range_m, &mut rays_all);
-                assert_eq!(near, every);
-                assert_eq!(rays_near, rays_all);
-                pruned_somewhere |= surfaces
-                    .faces_within(pose.translation(), range_m + REACH_SLACK_M)
-                    .len()
-                    < all.len();
-            }
-        }
+            let (mut rays_near, mut rays_all) = (0, 0);
+            let near = echoes(scene, surfaces, &[], pose, range_m, &mut rays_near);
+            let every = echoes_among(scene, surfaces, &all, &[], pose, range_m, &mut rays_all);
+            assert_eq!(near, every);
+            assert_eq!(rays_near, rays_all);
+            pruned_somewhere |= surfaces
+                .faces_within(pose.translation(), range_m + REACH_SLACK_M)
+                .len()
+                < all.len();
+        });
         assert!(
             pruned_somewhere,
             "no view left a face out: the test tests nothing"
