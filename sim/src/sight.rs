@@ -236,11 +236,18 @@ impl FaceGrid {
 
     /// [`FaceGrid::view`] at one radius: `None` if some bearing sees no face within it.
     fn view_within(&self, faces: &[Face], p: DVec2, radius_m: f64) -> Option<View> {
-        let mut bearings: Vec<f64> = Vec::new();
+        // Critical bearings: angle and unit vector.
+        let mut bearings: Vec<(f64, DVec2)> = Vec::new();
+        let mut bear = |q: DVec2| {
+            if let Some(u) = (q - p).try_normalize() {
+                bearings.push((u.to_angle(), u));
+            }
+        };
         for i in self.within(faces, p, radius_m) {
             let f = &faces[i];
             let (a, b) = clip_to_disc(f.a, f.b, p, radius_m);
-            bearings.extend([a, b].map(|q| (q - p).to_angle()));
+            bear(a);
+            bear(b);
         }
         for k in self.cells_near(p, radius_m) {
             let here = self.faces_in(k);
@@ -250,7 +257,7 @@ impl FaceGrid {
                     if let Some(x) = segment_crossing(f.a, f.b, g.a, g.b)
                         && x.distance(p) < radius_m
                     {
-                        bearings.push((x - p).to_angle());
+                        bear(x);
                     }
                 }
             }
@@ -258,7 +265,7 @@ impl FaceGrid {
         if bearings.is_empty() {
             return None;
         }
-        bearings.sort_unstable_by(f64::total_cmp);
+        bearings.sort_unstable_by(|a, b| a.0.total_cmp(&b.0));
         let open = radius_m * (1.0 - 1e-12);
         let mut view = View {
             sight_m: 0.0,
@@ -266,17 +273,22 @@ impl FaceGrid {
         };
         let n = bearings.len();
         for k in 0..n {
-            let (from, to) = if k + 1 < n {
+            let ((from, u_from), (to, u_to)) = if k + 1 < n {
                 (bearings[k], bearings[k + 1])
             } else {
-                (bearings[k], bearings[0] + std::f64::consts::TAU)
+                let (first, u_first) = bearings[0];
+                (bearings[k], (first + std::f64::consts::TAU, u_first))
             };
-            let (_, face) =
-                self.first_face(faces, p, DVec2::from_angle(0.5 * (from + to)), radius_m);
+            // The middle bearing: the bisector, unless the interval is too wide for one.
+            let middle = if to - from < 3.0 {
+                (u_from + u_to).normalize()
+            } else {
+                DVec2::from_angle(0.5 * (from + to))
+            };
+            let (_, face) = self.first_face(faces, p, middle, radius_m);
             let f = &faces[face?];
-            for end in [from, to] {
-                let reach_m =
-                    ray_line(p, DVec2::from_angle(end), f.a, f.b).unwrap_or(f64::INFINITY);
+            for end in [u_from, u_to] {
+                let reach_m = ray_line(p, end, f.a, f.b).unwrap_or(f64::INFINITY);
                 view.sight_m = view.sight_m.max(reach_m);
             }
             if view.sight_m >= open {
