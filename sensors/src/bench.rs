@@ -225,8 +225,9 @@ pub fn sensors_in(w: sim::World, world: &str, frames: usize) -> SensorBench {
 }
 
 /// Calls `f` with the surfaces, the scene and the sensor pose at twelve views 1.5 s apart
-/// along the route of each shipped world, two procedural ones and two of scattered walls (600
-/// and 3,000): where a sensor's shortcuts are checked against its full computation.
+/// along the route of each shipped world, two procedural ones and three of scattered walls
+/// (600 and 3,000 inside a boundary, 600 with none, whose views stay open): where a sensor's
+/// shortcuts are checked against its full computation.
 #[cfg(test)]
 pub(crate) fn for_each_test_view(
     mut f: impl FnMut(&sim::surfaces::Surfaces, &dyn sim::RayCaster, Pose2),
@@ -236,7 +237,10 @@ pub(crate) fn for_each_test_view(
         .chain(&["procedural:office:3", "procedural:hallway:2"])
         .map(|name| sim::world_file::load_world(name).expect("a shipped or procedural world"))
         .collect();
-    worlds.extend([scattered_walls(600, 1), scattered_walls(3000, 2)]);
+    // And one with no boundary, whose views stay open.
+    let mut open = scattered_walls(600, 3);
+    open.obstacles.pop();
+    worlds.extend([scattered_walls(600, 1), scattered_walls(3000, 2), open]);
     for w in worlds {
         let surfaces = sim::surfaces::Surfaces::of(&w);
         let mut simulator = sim::Simulator::new(w, sim::SimConfig::default(), 0);

@@ -21,6 +21,7 @@ pub mod controller;
 pub mod field;
 pub mod geometry;
 pub mod material;
+pub mod occupancy_map;
 pub mod odometry;
 pub mod pose;
 pub mod procedural;

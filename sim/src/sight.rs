@@ -209,7 +209,7 @@ impl FaceGrid {
     /// less than `cap_m`; `None` if the faces within `cap_m` leave the view open.
     #[cfg(test)]
     fn sight_radius(&self, faces: &[Face], p: DVec2, cap_m: f64) -> Option<f64> {
-        self.view(faces, p, cap_m).map(|v| v.sight_m)
+        self.view(faces, p, cap_m, false).map(|v| v.sight_m)
     }
 
     /// What `p` sees when the faces close its view within `cap_m`.
@@ -221,10 +221,14 @@ impl FaceGrid {
     /// radius tried doubles from [`FIRST_SIGHT_M`] until every interval's face lies within it.
     /// Only faces stop sight here: posts, people and wall ends let it through, so a sensor's
     /// true sight is never longer.
-    fn view(&self, faces: &[Face], p: DVec2, cap_m: f64) -> Option<View> {
+    ///
+    /// With `open_at_cap`, a view still open at `cap_m` is returned too, marked open, with the
+    /// nearest faces of the bearings that are closed within it.
+    fn view(&self, faces: &[Face], p: DVec2, cap_m: f64, open_at_cap: bool) -> Option<View> {
         let mut radius_m = FIRST_SIGHT_M.min(cap_m);
         loop {
-            if let Some(view) = self.view_within(faces, p, radius_m) {
+            let partial = open_at_cap && radius_m >= cap_m;
+            if let Some(view) = self.view_within(faces, p, radius_m, partial) {
                 return Some(view);
             }
             if radius_m >= cap_m {
@@ -234,8 +238,9 @@ impl FaceGrid {
         }
     }
 
-    /// [`FaceGrid::view`] at one radius: `None` if some bearing sees no face within it.
-    fn view_within(&self, faces: &[Face], p: DVec2, radius_m: f64) -> Option<View> {
+    /// [`FaceGrid::view`] at one radius: `None` if some bearing sees no face within it, unless
+    /// `partial` (then open, with the bearings that do).
+    fn view_within(&self, faces: &[Face], p: DVec2, radius_m: f64, partial: bool) -> Option<View> {
         // Critical bearings: angle and unit vector.
         let mut bearings: Vec<(f64, DVec2)> = Vec::new();
         let mut bear = |q: DVec2| {
@@ -262,15 +267,17 @@ impl FaceGrid {
                 }
             }
         }
-        if bearings.is_empty() {
-            return None;
-        }
-        bearings.sort_unstable_by(|a, b| a.0.total_cmp(&b.0));
-        let open = radius_m * (1.0 - 1e-12);
         let mut view = View {
             sight_m: 0.0,
             nearest: Vec::new(),
+            open: false,
         };
+        if bearings.is_empty() {
+            view.open = true;
+            return partial.then_some(view);
+        }
+        bearings.sort_unstable_by(|a, b| a.0.total_cmp(&b.0));
+        let open = radius_m * (1.0 - 1e-12);
         let n = bearings.len();
         for k in 0..n {
             let ((from, u_from), (to, u_to)) = if k + 1 < n {
@@ -286,28 +293,51 @@ impl FaceGrid {
                 DVec2::from_angle(0.5 * (from + to))
             };
             let (_, face) = self.first_face(faces, p, middle, radius_m);
-            let f = &faces[face?];
+            let Some(face) = face else {
+                // Nothing within the radius along the whole interval.
+                view.open = true;
+                if partial {
+                    continue;
+                }
+                return None;
+            };
+            let f = &faces[face];
             for end in [u_from, u_to] {
                 let reach_m = ray_line(p, end, f.a, f.b).unwrap_or(f64::INFINITY);
                 view.sight_m = view.sight_m.max(reach_m);
             }
             if view.sight_m >= open {
-                return None;
+                // The face reaches the radius at an end of the interval: still the nearest
+                // along it, but the view is not closed within the radius.
+                view.open = true;
+                if !partial {
+                    return None;
+                }
             }
-            view.nearest.push(face?);
+            view.nearest.push(face);
         }
         view.nearest.sort_unstable();
         view.nearest.dedup();
         Some(view)
     }
 
-    /// The faces a line of sight from `p` reaches within `slack_m` of where it ends,
-    /// ascending, when the view closes within `cap_m`; `None` when it does not. A point of a
-    /// face at most `slack_m` past where a line of sight ends lies within `slack_m` of the
-    /// face nearest along that bearing ([`FaceGrid::view`]).
-    fn in_sight(&self, faces: &[Face], p: DVec2, cap_m: f64, slack_m: f64) -> Option<Vec<usize>> {
-        let view = self.view(faces, p, cap_m)?;
+    /// The faces a line of sight from `p` might reach within `slack_m` of where it ends,
+    /// ascending. A point of a face at most `slack_m` past where a line of sight ends lies
+    /// within `slack_m` of the face nearest along that bearing ([`FaceGrid::view`]). Where the
+    /// view is still open at `cap_m`, a line of sight along an open bearing leaves the disc,
+    /// so every face reaching within `slack_m` of beyond it is in too.
+    fn in_sight(&self, faces: &[Face], p: DVec2, cap_m: f64, slack_m: f64) -> Vec<usize> {
+        let Some(view) = self.view(faces, p, cap_m, true) else {
+            unreachable!("a view open at the cap is returned")
+        };
         let mut out = view.nearest.clone();
+        if view.open {
+            let reach_m = cap_m - slack_m;
+            out.extend(
+                (0..faces.len())
+                    .filter(|&i| faces[i].a.distance(p).max(faces[i].b.distance(p)) >= reach_m),
+            );
+        }
         for &i in &view.nearest {
             let f = &faces[i];
             self.cells_of_segment(f.a, f.b, slack_m, |k| {
@@ -318,7 +348,7 @@ impl FaceGrid {
         }
         out.sort_unstable();
         out.dedup();
-        Some(out)
+        out
     }
 }
 
@@ -328,6 +358,8 @@ struct View {
     sight_m: f64,
     /// The faces nearest along some bearing, ascending.
     nearest: Vec<usize>,
+    /// Some bearing sees no face within the radius.
+    open: bool,
 }
 
 /// Where the ray from `p` in unit direction `dir` meets the line through `a` and `b`, as a
@@ -410,9 +442,7 @@ pub(crate) fn in_sight(
     cap_m: f64,
     slack_m: f64,
 ) -> Option<Vec<usize>> {
-    (grid.covers(faces) && !faces.is_empty())
-        .then(|| grid.in_sight(faces, p, cap_m, slack_m))
-        .flatten()
+    (grid.covers(faces) && !faces.is_empty()).then(|| grid.in_sight(faces, p, cap_m, slack_m))
 }
 
 #[cfg(test)]
@@ -534,7 +564,7 @@ mod tests {
         // Every face a line of sight ends on is in sight, and faces hidden behind are not.
         for _ in 0..10 {
             let p = DVec2::new(rng.random_range(-9.0..9.0), rng.random_range(-9.0..9.0));
-            let seen = grid.in_sight(&faces, p, 64.0, 0.05).expect("a closed room");
+            let seen = grid.in_sight(&faces, p, 64.0, 0.05);
             for k in 0..20_000 {
                 let dir = DVec2::from_angle(k as f64 * std::f64::consts::TAU / 20_000.0);
                 let nearest = (0..faces.len())
@@ -554,6 +584,35 @@ mod tests {
                 faces.len()
             );
         }
+        // A cap shorter than the sight leaves the view open: the faces along the bearings
+        // closed within it are in, and so is every face reaching past it; the hidden ones
+        // within it are not.
+        let mut hidden_within = 0;
+        for _ in 0..10 {
+            let p = DVec2::new(rng.random_range(-6.0..6.0), rng.random_range(-6.0..6.0));
+            let cap_m = 4.0;
+            let seen = grid.in_sight(&faces, p, cap_m, 0.05);
+            for k in 0..20_000 {
+                let dir = DVec2::from_angle(k as f64 * std::f64::consts::TAU / 20_000.0);
+                let nearest = (0..faces.len())
+                    .filter_map(|i| ray_segment(p, dir, faces[i].a, faces[i].b).map(|t| (t, i)))
+                    .min_by(|a, b| a.0.total_cmp(&b.0))
+                    .expect("a closed room");
+                assert!(
+                    seen.binary_search(&nearest.1).is_ok(),
+                    "{p}: face {}",
+                    nearest.1
+                );
+            }
+            hidden_within += (0..faces.len())
+                .filter(|&i| {
+                    let f = &faces[i];
+                    f.a.distance(p).max(f.b.distance(p)) < cap_m - 0.05
+                        && seen.binary_search(&i).is_err()
+                })
+                .count();
+        }
+        assert!(hidden_within > 0, "no face within the cap is left out");
         // A room larger than the cap, and a single wall, leave the view open.
         assert_eq!(grid.sight_radius(&faces, DVec2::ZERO, 1.0), None);
         let wall = &faces[..2];

@@ -6,7 +6,7 @@
 //! half the thickness), box and polygon, the convex corners where an edge can diffract, and
 //! the circular posts.
 
-use crate::geometry::{polygon_area, rectangle_corners};
+use crate::geometry::{point_segment_distance, polygon_area, rectangle_corners};
 use crate::material::{MaterialId, MaterialTable};
 use crate::sight::FaceGrid;
 use crate::world::{Shape, World};
@@ -131,12 +131,26 @@ impl Surfaces {
             .collect()
     }
 
-    /// The faces that a line of sight from `p` reaches within `slack_m` of where it ends, in
-    /// their order here, when the faces close the view within `cap_m`; `None` when they do not
-    /// (or the grid is not built). Only faces stop sight here: posts and people only hide more.
+    /// The faces that a line of sight from `p` may reach within `slack_m` of where it ends, in
+    /// their order here: those nearest along some bearing closed within `cap_m`, and where the
+    /// view is open at `cap_m` every face reaching beyond it; `None` when the grid is not
+    /// built. Only faces stop sight here: posts and people only hide more.
     pub fn faces_in_sight(&self, p: DVec2, cap_m: f64, slack_m: f64) -> Option<Vec<&Face>> {
         let seen = crate::sight::in_sight(&self.grid, &self.faces, p, cap_m, slack_m)?;
         Some(seen.into_iter().map(|i| &self.faces[i]).collect())
+    }
+
+    /// [`Surfaces::faces_within`] `radius_m` that are also [in sight](Surfaces::faces_in_sight)
+    /// with the cap at `radius_m`, in their order here.
+    pub fn faces_in_sight_within(&self, p: DVec2, radius_m: f64, slack_m: f64) -> Vec<&Face> {
+        match crate::sight::in_sight(&self.grid, &self.faces, p, radius_m, slack_m) {
+            Some(seen) => seen
+                .into_iter()
+                .map(|i| &self.faces[i])
+                .filter(|f| point_segment_distance(p, f.a, f.b) <= radius_m)
+                .collect(),
+            None => self.faces_within(p, radius_m),
+        }
     }
 
     /// Builds the faces' grid (after the faces change).

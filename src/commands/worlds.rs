@@ -108,6 +108,13 @@ fn show(w: &sim::World) {
         "materials    {}",
         join(materials.iter().map(|(k, n)| format!("{k} ×{n}")).collect())
     );
+    let surfaces = sim::surfaces::Surfaces::of(&w);
+    println!(
+        "surfaces     {} faces, {} edges, {} posts (what radar and sonar reflect off)",
+        surfaces.faces.len(),
+        surfaces.edges.len(),
+        surfaces.posts.len()
+    );
     println!("actors       {}", w.actors.len());
     let s = w.robot.start;
     println!(

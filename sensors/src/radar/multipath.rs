@@ -55,7 +55,8 @@ fn clear(scene: &dyn RayCaster, from: DVec2, to: DVec2, slack_m: f64, rays: &mut
 /// face it ([`legs`] asks that first) and that it sees. A leg's bounce must be seen from the
 /// sensor (its first segment is checked clear, to 1 cm), so it lies on a face some line of
 /// sight reaches ([`Surfaces::faces_in_sight`]; a 5 cm slack covers the clear test's
-/// 1 cm and the colliders' f32). Where the view is open, every face that faces it.
+/// 1 cm and the colliders' f32). Where the view is still open at the 64 m cap, the faces
+/// beyond it are in too.
 pub fn mirrors(surfaces: &Surfaces, sensor: DVec2) -> Vec<&Face> {
     let mut faces = surfaces
         .faces_in_sight(sensor, SIGHT_CAP_M, SIGHT_SLACK_M)
@@ -67,8 +68,7 @@ pub fn mirrors(surfaces: &Surfaces, sensor: DVec2) -> Vec<&Face> {
 /// How far in front of a face the sensor must be for it to mirror, metres.
 const FACING_M: f64 = 1e-3;
 
-/// Farthest sight [`mirrors`] looks for, metres: a view still open there leaves every face
-/// in.
+/// Farthest sight [`mirrors`] resolves, metres: faces reaching beyond it count as seen.
 const SIGHT_CAP_M: f64 = 64.0;
 
 /// Margin past where a line of sight ends, metres.

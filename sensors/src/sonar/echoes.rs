@@ -92,11 +92,17 @@ fn visible(scene: &dyn RayCaster, from: DVec2, to: DVec2, slack_m: f64, rays: &m
 /// bounce's points lie on their faces to within [`crossing`]'s 5 mm.
 const REACH_SLACK_M: f64 = 0.01;
 
+/// Margin past where a line of sight ends within which a face counts as seen, metres: an
+/// echo's points are checked visible to 1 cm, 1 mm off their face, and lie on it to within
+/// [`crossing`]'s 5 mm; the rest covers the colliders' f32.
+const SIGHT_SLACK_M: f64 = 0.05;
+
 /// Every echo of the scene from the sensor pose, within `max_range_m` (half the path).
 ///
 /// Only faces within `max_range_m` of the sensor can echo: a single bounce's path is twice
 /// the range to its point, and a double bounce's (s → b₁ → b₂ → s) is at least twice the
-/// range to either point (the triangle inequality). So the faces farther away are left out
+/// range to either point (the triangle inequality). And only faces the sensor sees: every
+/// point an echo bounces off must be visible from it. So the other faces are left out
 /// before the faces are paired, and the echoes are those of all faces, in the same order.
 pub fn echoes(
     scene: &dyn RayCaster,
@@ -106,7 +112,11 @@ pub fn echoes(
     max_range_m: f64,
     rays: &mut u64,
 ) -> Vec<Echo> {
-    let near = surfaces.faces_within(world_from_sensor.translation(), max_range_m + REACH_SLACK_M);
+    let near = surfaces.faces_in_sight_within(
+        world_from_sensor.translation(),
+        max_range_m + REACH_SLACK_M,
+        SIGHT_SLACK_M,
+    );
     echoes_among(
         scene,
         surfaces,
@@ -346,27 +356,31 @@ fn merge_coincident(mut echoes: Vec<Echo>) -> Vec<Echo> {
 mod tests {
     use super::*;
 
-    /// The echoes from the faces within reach equal those from every face — points,
-    /// amplitudes, order and rays cast — at the views of [`crate::bench::for_each_test_view`].
+    /// The echoes from the faces within reach and in sight equal those from every face —
+    /// points, amplitudes and order, for no more rays cast — at the views of
+    /// [`crate::bench::for_each_test_view`].
     #[test]
-    fn leaving_out_the_faces_out_of_reach_changes_no_echo() {
+    fn leaving_out_the_faces_out_of_reach_or_sight_changes_no_echo() {
         let range_m = crate::sonar::SonarConfig::default().max_range_m;
-        let mut pruned_somewhere = false;
+        let (mut pruned_somewhere, mut hidden_somewhere) = (false, false);
         crate::bench::for_each_test_view(|surfaces, scene, pose| {
             let all: Vec<&Face> = surfaces.faces.iter().collect();
             let (mut rays_near, mut rays_all) = (0, 0);
             let near = echoes(scene, surfaces, &[], pose, range_m, &mut rays_near);
             let every = echoes_among(scene, surfaces, &all, &[], pose, range_m, &mut rays_all);
             assert_eq!(near, every);
-            assert_eq!(rays_near, rays_all);
-            pruned_somewhere |= surfaces
-                .faces_within(pose.translation(), range_m + REACH_SLACK_M)
+            assert!(rays_near <= rays_all);
+            let (p, reach_m) = (pose.translation(), range_m + REACH_SLACK_M);
+            let within = surfaces.faces_within(p, reach_m).len();
+            pruned_somewhere |= within < all.len();
+            hidden_somewhere |= surfaces
+                .faces_in_sight_within(p, reach_m, SIGHT_SLACK_M)
                 .len()
-                < all.len();
+                < within;
         });
         assert!(
-            pruned_somewhere,
-            "no view left a face out: the test tests nothing"
+            pruned_somewhere && hidden_somewhere,
+            "no view left a face out of reach, or none out of sight: the test tests nothing"
         );
     }
 }

@@ -2,13 +2,17 @@
 //! each field's span recorded for the error that names it.
 
 use super::{
-    DEFAULT_ACTOR_RADIUS_M, DEFAULT_WALL_THICKNESS_M, Point, Spans, TrajectorySpec, WorldSpec,
+    DEFAULT_ACTOR_RADIUS_M, DEFAULT_WALL_THICKNESS_M, MapSpec, Point, Spans, TrajectorySpec,
+    WorldSpec,
 };
 use crate::material::{LidarProperties, Material, MaterialTable, RadarProperties, SonarProperties};
+use crate::occupancy_map::{self, OccupancyMap, WallSpec, map_server};
 use crate::pose::Pose2;
 use crate::world::{Actor, ActorMotion, Obstacle, RobotTask, Shape, Trajectory, World};
 use glam::DVec2;
 use serde_spanned::Spanned;
+use std::collections::BTreeMap;
+use std::path::Path;
 
 /// A field path and what is wrong with it.
 pub(super) type FieldError = (String, String);
@@ -79,12 +83,43 @@ fn material_id(
 }
 
 impl WorldSpec {
-    pub(super) fn into_world(self, spans: &mut Spans) -> Result<World, FieldError> {
+    /// The world; `folder` anchors the relative paths of a `[map]`.
+    pub(super) fn into_world(self, spans: &mut Spans, folder: &Path) -> Result<World, FieldError> {
         spans.put("name", &self.name);
         let materials = self.materials(spans);
-        let obstacles = self.obstacles(spans, &materials)?;
+        let mut obstacles = self.obstacles(spans, &materials)?;
+        let mut map = None;
+        if let Some(spec) = &self.map {
+            spans.put("map", spec);
+            let (m, walls) = map_walls(spec.get_ref(), spans, &materials, folder)?;
+            obstacles.extend(walls);
+            map = Some(m);
+        }
         let actors = self.actors(spans, &materials)?;
-        let robot = self.robot(spans)?;
+        let robot = match (&self.robot, &map) {
+            (Some(_), _) => self.robot(spans)?,
+            (None, Some(m)) => {
+                let (start, _) = m.clearest_free_point().ok_or_else(|| {
+                    (
+                        "map".to_string(),
+                        "no free cell to start the robot on".to_string(),
+                    )
+                })?;
+                RobotTask {
+                    start: Pose2::new(start.x, start.y, 0.0),
+                    trajectory: Trajectory::Explore {
+                        duration_s: occupancy_map::DEFAULT_EXPLORE_S,
+                        speed_mps: occupancy_map::DEFAULT_EXPLORE_MPS,
+                    },
+                }
+            }
+            (None, None) => {
+                return Err((
+                    "robot".into(),
+                    "missing: a world needs a [robot] table (optional only with a [map])".into(),
+                ));
+            }
+        };
         Ok(World {
             name: self.name.into_inner(),
             description: self.description,
@@ -248,8 +283,11 @@ impl WorldSpec {
 
     /// The robot's start and what it drives.
     fn robot(&self, spans: &mut Spans) -> Result<RobotTask, FieldError> {
-        spans.put("robot", &self.robot);
-        let robot = self.robot.get_ref();
+        let Some(robot) = &self.robot else {
+            return Err(("robot".into(), "missing".into()));
+        };
+        spans.put("robot", robot);
+        let robot = robot.get_ref();
         let start = finite_point(spans, "robot.start", &robot.start)?;
         let heading_deg = match &robot.heading_deg {
             Some(h) => finite_f(spans, "robot.heading_deg", h)?,
@@ -264,6 +302,89 @@ impl WorldSpec {
             trajectory: trajectory_of(t, speed_mps, spans)?,
         })
     }
+}
+
+/// The `[map]` table's occupancy map and its walls (labelled `map.walls[k]`).
+fn map_walls(
+    spec: &MapSpec,
+    spans: &mut Spans,
+    materials: &MaterialTable,
+    folder: &Path,
+) -> Result<(OccupancyMap, Vec<Obstacle>), FieldError> {
+    let file_error =
+        |field: &str, e: crate::world_file::WorldFileError| (field.to_string(), e.to_string());
+    spans.put("map.yaml", &spec.yaml);
+    let map = map_server::read_map(&folder.join(spec.yaml.get_ref()))
+        .map_err(|e| file_error("map.yaml", e))?;
+    let material = match &spec.material {
+        Some(m) => material_id(spans, materials, "map.material", m)?,
+        None => materials
+            .id(occupancy_map::DEFAULT_MAP_MATERIAL)
+            .ok_or_else(|| {
+                (
+                    "map.material".to_string(),
+                    "no built-in drywall".to_string(),
+                )
+            })?,
+    };
+    let tolerance_m = match &spec.tolerance_m {
+        Some(t) => {
+            let t = finite_f(spans, "map.tolerance_m", t)?;
+            if !(0.0..=1.0).contains(&t) {
+                return Err((
+                    "map.tolerance_m".into(),
+                    format!("must be in [0, 1] m, got {t}"),
+                ));
+            }
+            Some(t)
+        }
+        None => None,
+    };
+    let material_image = match &spec.material_image {
+        None if !spec.material_values.is_empty() => {
+            return Err((
+                "map.material_values".into(),
+                "needs a material_image to look the values up in".into(),
+            ));
+        }
+        None => None,
+        Some(path) => {
+            spans.put("map.material_image", path);
+            let image = map_server::read_grey_image(&folder.join(path.get_ref()))
+                .map_err(|e| file_error("map.material_image", e))?;
+            if (image.width, image.height) != (map.width, map.height) {
+                return Err((
+                    "map.material_image".into(),
+                    format!(
+                        "is {} × {} pixels, the map {} × {}",
+                        image.width, image.height, map.width, map.height
+                    ),
+                ));
+            }
+            let mut values = BTreeMap::new();
+            for (grey, name) in &spec.material_values {
+                let field = format!("map.material_values.{grey}");
+                spans.put(&field, name);
+                let grey: u8 = grey.parse().map_err(|_| {
+                    (
+                        field.clone(),
+                        format!("\"{grey}\" is not a grey value 0-255"),
+                    )
+                })?;
+                values.insert(grey, material_id(spans, materials, &field, name)?);
+            }
+            Some((image, values))
+        }
+    };
+    let walls = map.walls(
+        &WallSpec {
+            material,
+            tolerance_m,
+            material_image,
+        },
+        "map.walls",
+    );
+    Ok((map, walls))
 }
 
 /// A `[robot.trajectory]` table of kind `waypoints` or `explore`.

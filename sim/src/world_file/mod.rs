@@ -32,7 +32,14 @@
 //! speed_mps = 1.0
 //! motion = "ping-pong"                  # or "loop"; optional
 //!
-//! [robot]
+//! [map]                                 # optional: walls from a ROS map_server map
+//! yaml = "lab/map.yaml"                 # relative to this file
+//! material = "drywall"                  # optional (default drywall)
+//! tolerance_m = 0.025                   # optional simplification (default half a cell)
+//! material_image = "lab/materials.pgm"  # optional, the map image's size: grey value ...
+//! material_values = { 0 = "concrete", 128 = "glass" }  # ... → material
+//!
+//! [robot]                               # optional with a [map]: explore from its clearest cell
 //! start = [1, 1]
 //! heading_deg = 0
 //!
@@ -84,7 +91,8 @@ impl WorldFileError {
 }
 
 /// Resolves a world named on a command line: a shipped name (`hallway`), a procedural name
-/// (`procedural:office:7`), or the path of a world file.
+/// (`procedural:office:7`), the path of a world file, or the path of a map_server map
+/// (`.yaml`, see [`crate::occupancy_map`]).
 pub fn load_world(spec: &str) -> Result<World, WorldFileError> {
     let fail = |field: &str, message: String| WorldFileError {
         file: spec.to_string(),
@@ -100,6 +108,12 @@ pub fn load_world(spec: &str) -> Result<World, WorldFileError> {
         return crate::procedural::generate(kind, seed).map_err(|e| fail("(name)", e.to_string()));
     }
     let path = Path::new(spec);
+    let map_server = path
+        .extension()
+        .is_some_and(|e| e.eq_ignore_ascii_case("yaml") || e.eq_ignore_ascii_case("yml"));
+    if map_server && path.exists() {
+        return crate::occupancy_map::read_map_world(path);
+    }
     if !path.exists() {
         return Err(fail(
             "(file)",
@@ -138,15 +152,18 @@ pub fn parse_world(text: &str, file: &str) -> Result<World, WorldFileError> {
         }
     })?;
     let mut spans = Spans::default();
-    let world = spec.into_world(&mut spans).map_err(|(field, message)| {
-        let span = spans.find(&field);
-        WorldFileError {
-            file: file.to_string(),
-            line: line_of(text, span.start),
-            field,
-            message,
-        }
-    })?;
+    let folder = Path::new(file).parent().unwrap_or(Path::new(""));
+    let world = spec
+        .into_world(&mut spans, folder)
+        .map_err(|(field, message)| {
+            let span = spans.find(&field);
+            WorldFileError {
+                file: file.to_string(),
+                line: line_of(text, span.start),
+                field,
+                message,
+            }
+        })?;
     if let Some(issue) = world.validate().into_iter().next() {
         let span = spans.find(&issue.field);
         return Err(WorldFileError {
@@ -247,7 +264,19 @@ struct WorldSpec {
     polygons: Vec<Spanned<PolygonSpec>>,
     #[serde(default)]
     actors: Vec<Spanned<ActorSpec>>,
-    robot: Spanned<RobotSpec>,
+    map: Option<Spanned<MapSpec>>,
+    robot: Option<Spanned<RobotSpec>>,
+}
+
+#[derive(Deserialize)]
+#[serde(deny_unknown_fields)]
+struct MapSpec {
+    yaml: Spanned<String>,
+    material: Option<Spanned<String>>,
+    tolerance_m: Option<Spanned<f64>>,
+    material_image: Option<Spanned<String>>,
+    #[serde(default)]
+    material_values: BTreeMap<String, Spanned<String>>,
 }
 
 #[derive(Deserialize)]

@@ -1,0 +1,414 @@
+//! Worlds from occupancy-grid maps: the ROS map_server format that slam_toolbox, Cartographer,
+//! GMapping and `bindsim slam` write.
+//!
+//! The occupied cells' contours ([`contour`]) become closed walls, simplified to a stated
+//! tolerance, so a building mapped by any 2D SLAM drives like a hand-written world. Unknown
+//! cells are open space (a map's unknown is mostly beyond its outer walls); a robot placed by
+//! default starts on the free cell farthest from anything not free.
+
+pub mod contour;
+pub mod map_server;
+
+use crate::material::{MaterialId, MaterialTable};
+use crate::pose::Pose2;
+use crate::world::{Obstacle, RobotTask, Shape, Trajectory, World};
+use crate::world_file::WorldFileError;
+use glam::DVec2;
+use map_server::GreyImage;
+use std::collections::BTreeMap;
+use std::path::Path;
+
+/// Most cells a map may have (a 350 m square at 5 cm): beyond this an image is refused before
+/// it is decoded into a grid.
+pub const MAX_MAP_CELLS: usize = 50_000_000;
+
+/// Thickness of an imported wall, metres. The wall runs along the contour, so its free-side
+/// face lies half this (1 cm) off the occupied cells' boundary: well inside a map cell.
+pub const MAP_WALL_THICKNESS_M: f64 = 0.02;
+
+/// Material of imported walls unless a material image says otherwise.
+pub const DEFAULT_MAP_MATERIAL: &str = "drywall";
+
+/// A robot placed in a bare map explores it for this long, seconds, ...
+pub const DEFAULT_EXPLORE_S: f64 = 600.0;
+/// ... at this cruise speed, m/s.
+pub const DEFAULT_EXPLORE_MPS: f64 = 0.5;
+
+/// What a map cell holds.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub enum Cell {
+    /// Occupancy above the map's `occupied_thresh`.
+    Occupied,
+    /// Occupancy below its `free_thresh`.
+    Free,
+    /// In between, or never seen.
+    Unknown,
+}
+
+/// An occupancy grid in the world frame.
+#[derive(Debug, Clone, PartialEq)]
+pub struct OccupancyMap {
+    /// Cells per row.
+    pub width: usize,
+    /// Rows.
+    pub height: usize,
+    /// Cell side, metres.
+    pub resolution_m: f64,
+    /// World position of cell (0, 0)'s lower-left corner, metres.
+    pub origin_m: DVec2,
+    /// Rotation of the grid about `origin_m`, radians.
+    pub yaw_rad: f64,
+    /// Cells row-major from the bottom row (+y up), `width` per row.
+    pub cells: Vec<Cell>,
+}
+
+impl OccupancyMap {
+    /// The cell at column `i`, row `j` (row 0 at the bottom); `None` outside the grid.
+    pub fn cell(&self, i: i64, j: i64) -> Option<Cell> {
+        (i >= 0 && j >= 0 && (i as usize) < self.width && (j as usize) < self.height)
+            .then(|| self.cells[j as usize * self.width + i as usize])
+    }
+
+    /// A point in cell units (cell (i, j) spans [i, i+1] × [j, j+1]) in the world frame.
+    pub fn world_from_cells(&self, p: DVec2) -> DVec2 {
+        self.origin_m + DVec2::from_angle(self.yaw_rad).rotate(p * self.resolution_m)
+    }
+
+    /// The cell holding world point `p`: inverse of [`OccupancyMap::world_from_cells`].
+    pub fn cell_at(&self, p: DVec2) -> (i64, i64) {
+        let q = DVec2::from_angle(-self.yaw_rad).rotate(p - self.origin_m) / self.resolution_m;
+        (q.x.floor() as i64, q.y.floor() as i64)
+    }
+
+    /// The occupied cells' contours in the world frame, each simplified to within
+    /// `tolerance_m` of the traced one (occupied side on the left, first vertex not repeated).
+    pub fn contours_m(&self, tolerance_m: f64) -> Vec<Vec<DVec2>> {
+        let tolerance = tolerance_m / self.resolution_m;
+        contour::trace(self.width, self.height, |i, j| {
+            self.cell(i, j) == Some(Cell::Occupied)
+        })
+        .iter()
+        .map(|c| {
+            contour::simplify(c, tolerance)
+                .into_iter()
+                .map(|p| self.world_from_cells(p))
+                .collect()
+        })
+        .collect()
+    }
+
+    /// The centre of the free cell farthest from every cell that is not free, and that
+    /// distance in metres; `None` if no cell is free.
+    pub fn clearest_free_point(&self) -> Option<(DVec2, f64)> {
+        let (w, h) = (self.width, self.height);
+        // Two-pass 3-4 chamfer distance transform (Borgefors 1986), in thirds of a cell: within
+        // 8% of the Euclidean distance, enough to pick a start.
+        let far = u32::MAX / 2;
+        let mut d: Vec<u32> = self
+            .cells
+            .iter()
+            .map(|&c| if c == Cell::Free { far } else { 0 })
+            .collect();
+        let at = |i: usize, j: usize| j * w + i;
+        for j in 0..h {
+            for i in 0..w {
+                let mut v = d[at(i, j)];
+                if v == 0 {
+                    continue;
+                }
+                // Beyond the grid is not free.
+                let edge = i == 0 || j == 0 || i + 1 == w;
+                if edge {
+                    v = v.min(3);
+                } else {
+                    v = v
+                        .min(d[at(i - 1, j)] + 3)
+                        .min(d[at(i, j - 1)] + 3)
+                        .min(d[at(i - 1, j - 1)] + 4)
+                        .min(d[at(i + 1, j - 1)] + 4);
+                }
+                d[at(i, j)] = v;
+            }
+        }
+        for j in (0..h).rev() {
+            for i in (0..w).rev() {
+                let mut v = d[at(i, j)];
+                if v == 0 {
+                    continue;
+                }
+                let edge = j + 1 == h || i == 0 || i + 1 == w;
+                if edge {
+                    v = v.min(3);
+                } else {
+                    v = v
+                        .min(d[at(i + 1, j)] + 3)
+                        .min(d[at(i, j + 1)] + 3)
+                        .min(d[at(i + 1, j + 1)] + 4)
+                        .min(d[at(i - 1, j + 1)] + 4);
+                }
+                d[at(i, j)] = v;
+            }
+        }
+        let (k, &best) = d
+            .iter()
+            .enumerate()
+            .max_by_key(|&(k, &v)| (v, usize::MAX - k))?;
+        (best > 0).then(|| {
+            let centre = DVec2::new((k % w) as f64 + 0.5, (k / w) as f64 + 0.5);
+            (
+                self.world_from_cells(centre),
+                best as f64 / 3.0 * self.resolution_m,
+            )
+        })
+    }
+}
+
+/// How a map's walls are made.
+#[derive(Debug, Clone)]
+pub struct WallSpec {
+    /// Material of every wall the material image does not name.
+    pub material: MaterialId,
+    /// Simplification tolerance, metres; `None`: half a cell.
+    pub tolerance_m: Option<f64>,
+    /// A grey image the size of the map's, and the material of each listed grey value.
+    pub material_image: Option<(GreyImage, BTreeMap<u8, MaterialId>)>,
+}
+
+impl OccupancyMap {
+    /// The map's walls, labelled `{label}[k]`.
+    pub fn walls(&self, spec: &WallSpec, label: &str) -> Vec<Obstacle> {
+        let tolerance_m = spec.tolerance_m.unwrap_or(0.5 * self.resolution_m);
+        let material_at = |p: DVec2| {
+            let Some((image, values)) = &spec.material_image else {
+                return spec.material;
+            };
+            let (i, j) = self.cell_at(p);
+            if i < 0 || j < 0 || i as usize >= image.width || j as usize >= image.height {
+                return spec.material;
+            }
+            // Image rows run from the top; map rows from the bottom.
+            let v = image.pixels[(image.height - 1 - j as usize) * image.width + i as usize];
+            values.get(&v).copied().unwrap_or(spec.material)
+        };
+        walls(
+            &self.contours_m(tolerance_m),
+            label,
+            0.5 * self.resolution_m,
+            material_at,
+        )
+    }
+}
+
+/// A world from a map_server YAML file alone: its walls in [`DEFAULT_MAP_MATERIAL`], the
+/// robot exploring from the clearest free cell.
+pub fn read_map_world(yaml_path: &Path) -> Result<World, WorldFileError> {
+    let file = yaml_path.display().to_string();
+    let fail = |field: &str, message: String| WorldFileError {
+        file: file.clone(),
+        line: 0,
+        field: field.to_string(),
+        message,
+    };
+    let map = map_server::read_map(yaml_path)?;
+    let materials = MaterialTable::builtin();
+    let material = materials
+        .id(DEFAULT_MAP_MATERIAL)
+        .ok_or_else(|| fail("(material)", format!("no {DEFAULT_MAP_MATERIAL}")))?;
+    let spec = WallSpec {
+        material,
+        tolerance_m: None,
+        material_image: None,
+    };
+    let obstacles = map.walls(&spec, "walls");
+    let (start, _) = map
+        .clearest_free_point()
+        .ok_or_else(|| fail("(image)", "no free cell to start the robot on".into()))?;
+    let world = World {
+        name: yaml_path
+            .file_stem()
+            .map_or("map".into(), |s| s.to_string_lossy().into_owned()),
+        description: format!("imported from {file}"),
+        materials,
+        obstacles,
+        actors: Vec::new(),
+        robot: RobotTask {
+            start: Pose2::new(start.x, start.y, 0.0),
+            trajectory: Trajectory::Explore {
+                duration_s: DEFAULT_EXPLORE_S,
+                speed_mps: DEFAULT_EXPLORE_MPS,
+            },
+        },
+    };
+    match world.validate().into_iter().next() {
+        Some(issue) => Err(fail(&issue.field, issue.message)),
+        None => Ok(world),
+    }
+}
+
+/// Walls along `contours` (as [`OccupancyMap::contours_m`] gives them), labelled
+/// `{label}[k]`. `material_at` names the material of the occupied side of each contour
+/// segment, from a point half a cell inside it; a contour of one material becomes one closed
+/// wall, one of several becomes an open wall per run.
+pub fn walls(
+    contours: &[Vec<DVec2>],
+    label: &str,
+    inside_m: f64,
+    material_at: impl Fn(DVec2) -> MaterialId,
+) -> Vec<Obstacle> {
+    let mut out = Vec::new();
+    let mut push = |points: Vec<DVec2>, material: MaterialId| {
+        out.push(Obstacle {
+            label: format!("{label}[{}]", out.len()),
+            shape: Shape::Wall {
+                points,
+                thickness_m: MAP_WALL_THICKNESS_M,
+            },
+            material,
+        })
+    };
+    for c in contours {
+        let n = c.len();
+        let material: Vec<MaterialId> = (0..n)
+            .map(|k| {
+                let (a, b) = (c[k], c[(k + 1) % n]);
+                let left = (b - a).perp().normalize_or_zero();
+                material_at((a + b) * 0.5 + left * inside_m)
+            })
+            .collect();
+        // Start at a change of material, if there is one.
+        let Some(first) = (0..n).find(|&k| material[k] != material[(k + n - 1) % n]) else {
+            let mut ring = c.clone();
+            ring.push(c[0]);
+            push(ring, material[0]);
+            continue;
+        };
+        let mut run = vec![c[first]];
+        for s in 0..n {
+            let k = (first + s) % n;
+            run.push(c[(k + 1) % n]);
+            if material[(k + 1) % n] != material[k] || s + 1 == n {
+                push(
+                    std::mem::replace(&mut run, vec![c[(k + 1) % n]]),
+                    material[k],
+                );
+            }
+        }
+    }
+    out
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    fn map(rows: &[&str], resolution_m: f64, origin_m: DVec2, yaw_rad: f64) -> OccupancyMap {
+        let cells = rows
+            .iter()
+            .rev()
+            .flat_map(|r| {
+                r.bytes().map(|b| match b {
+                    b'#' => Cell::Occupied,
+                    b'.' => Cell::Free,
+                    _ => Cell::Unknown,
+                })
+            })
+            .collect();
+        OccupancyMap {
+            width: rows[0].len(),
+            height: rows.len(),
+            resolution_m,
+            origin_m,
+            yaw_rad,
+            cells,
+        }
+    }
+
+    #[test]
+    fn contours_land_in_the_world_frame_through_resolution_origin_and_yaw() {
+        let m = map(&["###", "#.#", "###"], 0.1, DVec2::new(2.0, -1.0), 0.0);
+        let contours = m.contours_m(0.0);
+        assert_eq!(contours.len(), 2);
+        // The room's contour runs on the inner faces: x in [2.1, 2.2], y in [-0.9, -0.8].
+        let hole = contours
+            .iter()
+            .find(|c| c.iter().all(|p| p.x > 2.05 && p.x < 2.25))
+            .expect("the hole's contour");
+        assert!(hole.iter().all(|p| p.y > -0.95 && p.y < -0.75), "{hole:?}");
+        let turned = map(
+            &["###", "#.#", "###"],
+            0.1,
+            DVec2::ZERO,
+            std::f64::consts::FRAC_PI_2,
+        );
+        // A quarter turn maps cell-frame +x onto world +y.
+        for p in turned.contours_m(0.0).concat() {
+            assert!(p.x <= 1e-12 && p.x >= -0.3 - 1e-12 && p.y >= 0.0, "{p}");
+        }
+    }
+
+    #[test]
+    fn the_clearest_free_point_is_the_middle_of_the_largest_room() {
+        let m = map(
+            &[
+                "############",
+                "#...#......#",
+                "#...#......#",
+                "#..........#",
+                "#...#......#",
+                "#...#......#",
+                "#...#......#",
+                "############",
+            ],
+            1.0,
+            DVec2::ZERO,
+            0.0,
+        );
+        let (p, d) = m.clearest_free_point().expect("free cells");
+        // The right room (x 5-11, y 1-7) has cells 3 from every wall; the left one none.
+        assert!(
+            (7.0..=9.0).contains(&p.x) && (3.0..=5.0).contains(&p.y),
+            "{p}"
+        );
+        assert_eq!(d, 3.0);
+        assert!(
+            map(&["###"], 1.0, DVec2::ZERO, 0.0)
+                .clearest_free_point()
+                .is_none()
+        );
+    }
+
+    #[test]
+    fn a_contour_of_two_materials_splits_into_runs_that_share_their_ends() {
+        let m = map(&["####", "#..#", "#..#", "####"], 1.0, DVec2::ZERO, 0.0);
+        let contours = m.contours_m(0.0);
+        let (glass, brick) = (MaterialId(1), MaterialId(2));
+        let split = walls(&contours, "map.walls", 0.5, |p| {
+            if p.x > 2.0 { glass } else { brick }
+        });
+        let runs: Vec<_> = split.iter().filter(|o| o.material == glass).collect();
+        assert!(!runs.is_empty() && split.len() > contours.len());
+        for o in &split {
+            let Shape::Wall { points, .. } = &o.shape else {
+                panic!("walls");
+            };
+            assert!(points.len() >= 2);
+            // Each run starts where some other run ends: the contour stays closed.
+            let ends: Vec<DVec2> = split
+                .iter()
+                .filter_map(|q| match &q.shape {
+                    Shape::Wall { points, .. } => points.last().copied(),
+                    _ => None,
+                })
+                .collect();
+            assert!(ends.contains(&points[0]), "{} starts at a gap", o.label);
+        }
+        let one = walls(&contours, "map.walls", 0.5, |_| brick);
+        assert_eq!(one.len(), contours.len());
+        for o in &one {
+            let Shape::Wall { points, .. } = &o.shape else {
+                panic!("walls");
+            };
+            assert_eq!(points.first(), points.last(), "one material: a closed wall");
+        }
+    }
+}
