@@ -195,6 +195,7 @@ pub fn render_world(world: &World, driven: &[DVec2], px_per_m: f64) -> Canvas {
             } => canvas.fill_polygon(&rectangle_corners(*center, *size_m, *angle_rad), color),
             Shape::Circle { center, radius_m } => canvas.fill_circle(*center, *radius_m, color),
             Shape::Polygon { points } => canvas.fill_polygon(points, color),
+            Shape::Outline { points } => canvas.polyline(points, 0.04, color),
         }
     }
     for a in &world.actors {

@@ -302,6 +302,10 @@ fn colliders_of(shape: &Shape) -> Vec<ColliderBuilder> {
             let indices = (0..n).map(|i| [i, (i + 1) % n]).collect();
             vec![ColliderBuilder::polyline(vertices, Some(indices))]
         }
+        Shape::Outline { points } => {
+            let vertices: Vec<Vector> = points.iter().map(|&p| v32(p)).collect();
+            vec![ColliderBuilder::polyline(vertices, None)]
+        }
     }
 }
 

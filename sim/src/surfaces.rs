@@ -213,6 +213,19 @@ impl Surfaces {
                     faces_of_ring(points, o.material, &mut s.faces);
                     convex_corners(points, o.material, &mut s.edges);
                 }
+                // One face per segment, on the open (right) side; its corners are a raster's
+                // steps as often as a building's, so none diffracts.
+                Shape::Outline { points } => {
+                    for w in points.windows(2) {
+                        let t = (w[1] - w[0]).normalize();
+                        s.faces.push(Face {
+                            a: w[0],
+                            b: w[1],
+                            normal: DVec2::new(t.y, -t.x),
+                            material: o.material,
+                        });
+                    }
+                }
                 Shape::Circle { center, radius_m } => s.posts.push(Post {
                     center: *center,
                     radius_m: *radius_m,

@@ -93,6 +93,7 @@ fn show(w: &sim::World) {
             Shape::Box { .. } => "boxes",
             Shape::Circle { .. } => "circles",
             Shape::Polygon { .. } => "polygons",
+            Shape::Outline { .. } => "outlines",
         };
         *kinds.entry(k).or_default() += 1;
         *materials

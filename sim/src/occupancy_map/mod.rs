@@ -1,8 +1,9 @@
 //! Worlds from occupancy-grid maps: the ROS map_server format that slam_toolbox, Cartographer,
 //! GMapping and `bindsim slam` write.
 //!
-//! The occupied cells' contours ([`contour`]) become closed walls, simplified to a stated
-//! tolerance, so a building mapped by any 2D SLAM drives like a hand-written world. Unknown
+//! The occupied cells' contours ([`contour`]), simplified to a stated tolerance, become
+//! outlines ([`Shape::Outline`]: one face each segment, on the free side), so a building
+//! mapped by any 2D SLAM drives like a hand-written world. Unknown
 //! cells are open space (a map's unknown is mostly beyond its outer walls); a robot placed by
 //! default starts on the free cell farthest from anything not free.
 
@@ -21,10 +22,6 @@ use std::path::Path;
 /// Most cells a map may have (a 350 m square at 5 cm): beyond this an image is refused before
 /// it is decoded into a grid.
 pub const MAX_MAP_CELLS: usize = 50_000_000;
-
-/// Thickness of an imported wall, metres. The wall runs along the contour, so its free-side
-/// face lies half this (1 cm) off the occupied cells' boundary: well inside a map cell.
-pub const MAP_WALL_THICKNESS_M: f64 = 0.02;
 
 /// Material of imported walls unless a material image says otherwise.
 pub const DEFAULT_MAP_MATERIAL: &str = "drywall";
@@ -175,7 +172,7 @@ pub struct WallSpec {
 }
 
 impl OccupancyMap {
-    /// The map's walls, labelled `{label}[k]`.
+    /// The map's outlines, labelled `{label}[k]`.
     pub fn walls(&self, spec: &WallSpec, label: &str) -> Vec<Obstacle> {
         let tolerance_m = spec.tolerance_m.unwrap_or(0.5 * self.resolution_m);
         let material_at = |p: DVec2| {
@@ -219,7 +216,7 @@ pub fn read_map_world(yaml_path: &Path) -> Result<World, WorldFileError> {
         tolerance_m: None,
         material_image: None,
     };
-    let obstacles = map.walls(&spec, "walls");
+    let obstacles = map.walls(&spec, "outlines");
     let (start, _) = map
         .clearest_free_point()
         .ok_or_else(|| fail("(image)", "no free cell to start the robot on".into()))?;
@@ -245,10 +242,10 @@ pub fn read_map_world(yaml_path: &Path) -> Result<World, WorldFileError> {
     }
 }
 
-/// Walls along `contours` (as [`OccupancyMap::contours_m`] gives them), labelled
+/// Outlines along `contours` (as [`OccupancyMap::contours_m`] gives them), labelled
 /// `{label}[k]`. `material_at` names the material of the occupied side of each contour
-/// segment, from a point half a cell inside it; a contour of one material becomes one closed
-/// wall, one of several becomes an open wall per run.
+/// segment, from a point `inside_m` inside it; a contour of one material becomes one closed
+/// outline, one of several an open outline per run.
 pub fn walls(
     contours: &[Vec<DVec2>],
     label: &str,
@@ -259,10 +256,7 @@ pub fn walls(
     let mut push = |points: Vec<DVec2>, material: MaterialId| {
         out.push(Obstacle {
             label: format!("{label}[{}]", out.len()),
-            shape: Shape::Wall {
-                points,
-                thickness_m: MAP_WALL_THICKNESS_M,
-            },
+            shape: Shape::Outline { points },
             material,
         })
     };
@@ -377,38 +371,102 @@ mod tests {
         );
     }
 
+    /// A shipped world rasterised at 5 cm, written as map_server files and read back: the
+    /// ranges a LiDAR measures from the same poses agree to about a cell.
+    #[test]
+    fn a_rasterised_world_imports_back_to_the_same_ranges() {
+        use crate::raycast::RayCaster;
+        use crate::simulator::{SimConfig, Simulator};
+        let world = crate::world_file::load_world("lab").expect("shipped");
+        let res = 0.05;
+        let (lo, hi) = world.bounds();
+        let (lo, hi) = (lo - 0.5, hi + 0.5);
+        let (w, h) = (
+            ((hi.x - lo.x) / res).ceil() as usize,
+            ((hi.y - lo.y) / res).ceil() as usize,
+        );
+        let mut pgm = format!("P5\n{w} {h}\n255\n").into_bytes();
+        for j in (0..h).rev() {
+            for i in 0..w {
+                let c = lo + DVec2::new(i as f64 + 0.5, j as f64 + 0.5) * res;
+                let solid = world
+                    .obstacles
+                    .iter()
+                    .any(|o| o.shape.distance(c) < 0.5 * res);
+                pgm.push(if solid { 0 } else { 254 });
+            }
+        }
+        let dir = std::env::temp_dir().join(format!("bindsim-roundtrip-{}", std::process::id()));
+        std::fs::create_dir_all(&dir).expect("temp dir");
+        std::fs::write(dir.join("lab.pgm"), pgm).expect("write");
+        let yaml = format!(
+            "image: lab.pgm\nresolution: {res}\norigin: [{}, {}, 0.0]\nnegate: 0\n\
+             occupied_thresh: 0.65\nfree_thresh: 0.196\n",
+            lo.x, lo.y
+        );
+        std::fs::write(dir.join("lab.yaml"), yaml).expect("write");
+        let imported = read_map_world(&dir.join("lab.yaml")).expect("imports");
+        std::fs::remove_dir_all(&dir).ok();
+        assert!(imported.obstacles.len() > 5);
+        let original = Simulator::new(world.clone(), SimConfig::default(), 0);
+        let copy = Simulator::new(imported, SimConfig::default(), 0);
+        let (a, b) = (original.scene(), copy.scene());
+        let mut errors = Vec::new();
+        for k in 0..6 {
+            let p = world.robot.start.translation() + DVec2::new(0.3 * k as f64, 0.1);
+            for r in 0..720 {
+                let d = DVec2::from_angle(r as f64 * std::f64::consts::TAU / 720.0);
+                if let (Some(x), Some(y)) = (a.cast_ray(p, d, 20.0), b.cast_ray(p, d, 20.0)) {
+                    errors.push((x.range_m - y.range_m).abs());
+                }
+            }
+        }
+        errors.sort_by(f64::total_cmp);
+        let median = errors[errors.len() / 2];
+        let p90 = errors[errors.len() * 9 / 10];
+        assert!(errors.len() > 3000, "{} rays hit both", errors.len());
+        assert!(
+            median < 0.03 && p90 < 0.1,
+            "median {median} m, 90th {p90} m"
+        );
+    }
+
     #[test]
     fn a_contour_of_two_materials_splits_into_runs_that_share_their_ends() {
         let m = map(&["####", "#..#", "#..#", "####"], 1.0, DVec2::ZERO, 0.0);
         let contours = m.contours_m(0.0);
         let (glass, brick) = (MaterialId(1), MaterialId(2));
-        let split = walls(&contours, "map.walls", 0.5, |p| {
+        let split = walls(&contours, "map.outlines", 0.5, |p| {
             if p.x > 2.0 { glass } else { brick }
         });
         let runs: Vec<_> = split.iter().filter(|o| o.material == glass).collect();
         assert!(!runs.is_empty() && split.len() > contours.len());
         for o in &split {
-            let Shape::Wall { points, .. } = &o.shape else {
-                panic!("walls");
+            let Shape::Outline { points } = &o.shape else {
+                panic!("outlines");
             };
             assert!(points.len() >= 2);
             // Each run starts where some other run ends: the contour stays closed.
             let ends: Vec<DVec2> = split
                 .iter()
                 .filter_map(|q| match &q.shape {
-                    Shape::Wall { points, .. } => points.last().copied(),
+                    Shape::Outline { points } => points.last().copied(),
                     _ => None,
                 })
                 .collect();
             assert!(ends.contains(&points[0]), "{} starts at a gap", o.label);
         }
-        let one = walls(&contours, "map.walls", 0.5, |_| brick);
+        let one = walls(&contours, "map.outlines", 0.5, |_| brick);
         assert_eq!(one.len(), contours.len());
         for o in &one {
-            let Shape::Wall { points, .. } = &o.shape else {
-                panic!("walls");
+            let Shape::Outline { points } = &o.shape else {
+                panic!("outlines");
             };
-            assert_eq!(points.first(), points.last(), "one material: a closed wall");
+            assert_eq!(
+                points.first(),
+                points.last(),
+                "one material: a closed outline"
+            );
         }
     }
 }

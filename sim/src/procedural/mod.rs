@@ -163,7 +163,7 @@ struct Builder {
     obstacles: Vec<Obstacle>,
     actors: Vec<Actor>,
     route: Vec<DVec2>,
-    counts: [usize; 4],
+    counts: [usize; 5],
 }
 
 impl Builder {
@@ -173,7 +173,7 @@ impl Builder {
             obstacles: Vec::new(),
             actors: Vec::new(),
             route: Vec::new(),
-            counts: [0; 4],
+            counts: [0; 5],
         }
     }
 
@@ -190,10 +190,11 @@ impl Builder {
             Shape::Box { .. } => 1,
             Shape::Circle { .. } => 2,
             Shape::Polygon { .. } => 3,
+            Shape::Outline { .. } => 4,
         };
         let label = format!(
             "{}[{}]",
-            ["walls", "boxes", "circles", "polygons"][kind],
+            ["walls", "boxes", "circles", "polygons", "outlines"][kind],
             self.counts[kind]
         );
         self.counts[kind] += 1;

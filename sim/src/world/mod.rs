@@ -44,6 +44,13 @@ pub enum Shape {
         /// Vertices, metres, either winding.
         points: Vec<DVec2>,
     },
+    /// A one-sided surface along a polyline: solid on its left, open space on its right (as
+    /// an occupancy map's contours are); closed when its last point is its first. It has no
+    /// thickness and only its right side reflects.
+    Outline {
+        /// Vertices, metres.
+        points: Vec<DVec2>,
+    },
 }
 
 /// A static obstacle: a shape made of a material.
@@ -168,6 +175,12 @@ impl Shape {
             }
             Shape::Circle { center, radius_m } => (p.distance(*center) - radius_m).max(0.0),
             Shape::Polygon { points } => polygon_distance(p, points),
+            // Which side is solid is known only locally (a hole's outline has solid all
+            // around it), so only the distance to the line.
+            Shape::Outline { points } => points
+                .windows(2)
+                .map(|w| point_segment_distance(p, w[0], w[1]))
+                .fold(f64::INFINITY, f64::min),
         }
     }
 
@@ -193,7 +206,7 @@ impl Shape {
                 angle_rad,
             } => of(&rectangle_corners(*center, *size_m, *angle_rad), 0.0),
             Shape::Circle { center, radius_m } => (*center - *radius_m, *center + *radius_m),
-            Shape::Polygon { points } => of(points, 0.0),
+            Shape::Polygon { points } | Shape::Outline { points } => of(points, 0.0),
         }
     }
 
@@ -214,13 +227,31 @@ impl Shape {
                 angle_rad,
             } => vec![center.x, center.y, size_m.x, size_m.y, *angle_rad],
             Shape::Circle { center, radius_m } => vec![center.x, center.y, *radius_m],
-            Shape::Polygon { points } => flat(points),
+            Shape::Polygon { points } | Shape::Outline { points } => flat(points),
         }
     }
 }
 
 fn push(issues: &mut Vec<WorldIssue>, field: String, message: String) {
     issues.push(WorldIssue { field, message });
+}
+
+/// At least 2 points, no two consecutive ones equal, no crossing (a closed one may end where
+/// it starts).
+fn validate_polyline(what: &str, points: &[DVec2], o: &Obstacle, issues: &mut Vec<WorldIssue>) {
+    let field = format!("{}.points", o.label);
+    if points.len() < 2 {
+        push(issues, field, format!("{what} needs at least 2 points"));
+    } else if let Some(i) = points.windows(2).position(|w| w[0] == w[1]) {
+        push(issues, field, format!("points {i} and {} coincide", i + 1));
+    } else if let Some((i, j)) = polyline_self_intersection(points) {
+        let name = what.split(' ').nth(1).unwrap_or(what);
+        push(
+            issues,
+            field,
+            format!("the {name} crosses itself (segments {i} and {j})"),
+        );
+    }
 }
 
 fn polygon_distance(p: DVec2, points: &[DVec2]) -> f64 {
@@ -354,29 +385,12 @@ impl World {
     /// The problems of one obstacle's shape.
     fn validate_shape(&self, o: &Obstacle, issues: &mut Vec<WorldIssue>) {
         match &o.shape {
+            Shape::Outline { points } => validate_polyline("an outline", points, o, issues),
             Shape::Wall {
                 points,
                 thickness_m,
             } => {
-                if points.len() < 2 {
-                    push(
-                        issues,
-                        format!("{}.points", o.label),
-                        "a wall needs at least 2 points".into(),
-                    );
-                } else if let Some(i) = points.windows(2).position(|w| w[0] == w[1]) {
-                    push(
-                        issues,
-                        format!("{}.points", o.label),
-                        format!("points {i} and {} coincide", i + 1),
-                    );
-                } else if let Some((i, j)) = polyline_self_intersection(points) {
-                    push(
-                        issues,
-                        format!("{}.points", o.label),
-                        format!("the wall crosses itself (segments {i} and {j})"),
-                    );
-                }
+                validate_polyline("a wall", points, o, issues);
                 if *thickness_m <= 0.0 {
                     push(
                         issues,

@@ -223,6 +223,18 @@ impl WorldSpec {
                 label,
             });
         }
+        for (i, p) in self.outlines.iter().enumerate() {
+            let label = format!("outlines[{i}]");
+            spans.put(&label, p);
+            let p = p.get_ref();
+            obstacles.push(Obstacle {
+                shape: Shape::Outline {
+                    points: finite_points(spans, &format!("{label}.points"), &p.points)?,
+                },
+                material: material_id(spans, materials, &format!("{label}.material"), &p.material)?,
+                label,
+            });
+        }
         Ok(obstacles)
     }
 
@@ -304,7 +316,7 @@ impl WorldSpec {
     }
 }
 
-/// The `[map]` table's occupancy map and its walls (labelled `map.walls[k]`).
+/// The `[map]` table's occupancy map and its outlines (labelled `map.outlines[k]`).
 fn map_walls(
     spec: &MapSpec,
     spans: &mut Spans,
@@ -382,7 +394,7 @@ fn map_walls(
             tolerance_m,
             material_image,
         },
-        "map.walls",
+        "map.outlines",
     );
     Ok((map, walls))
 }

@@ -27,6 +27,10 @@
 //! points = [[7, 0.2], [8, 0.2], [7.5, 0.8]]
 //! material = "plastic"
 //!
+//! [[outlines]]                          # one-sided: solid on the left of travel, open on
+//! points = [[9, 0], [9, 2], [10, 2]]    # the right; no thickness (closed if it ends where
+//! material = "concrete"                 # it starts)
+//!
 //! [[actors]]                            # a person walking a path
 //! path = [[1, 1.5], [8, 1.5]]
 //! speed_mps = 1.0
@@ -262,6 +266,8 @@ struct WorldSpec {
     circles: Vec<Spanned<CircleSpec>>,
     #[serde(default)]
     polygons: Vec<Spanned<PolygonSpec>>,
+    #[serde(default)]
+    outlines: Vec<Spanned<PolygonSpec>>,
     #[serde(default)]
     actors: Vec<Spanned<ActorSpec>>,
     map: Option<Spanned<MapSpec>>,

@@ -44,3 +44,22 @@ fn unknown_field_is_named() {
     assert_eq!(e.field, "colour");
     assert_eq!(e.line, 11);
 }
+
+#[test]
+fn an_outline_faces_one_way_and_a_crossing_one_is_refused() {
+    let with = |points: &str| {
+        GOOD.replace(
+            "[robot]",
+            &format!("[[outlines]]\npoints = {points}\nmaterial = \"concrete\"\n\n[robot]"),
+        )
+    };
+    let w = parse_world(&with("[[0, 3], [6, 3]]"), "o.toml").expect("valid");
+    let s = crate::surfaces::Surfaces::of(&w);
+    let faces: Vec<_> = s.faces.iter().filter(|f| f.a.y == 3.0).collect();
+    // Solid on the left of travel (+x): the one face looks down, towards the robot.
+    assert_eq!(faces.len(), 1);
+    assert_eq!(faces[0].normal, glam::DVec2::new(0.0, -1.0));
+    let e = parse_world(&with("[[0, 3], [6, 3], [6, 4], [3, 2]]"), "o.toml").expect_err("crosses");
+    assert_eq!(e.field, "outlines[0].points");
+    assert!(e.message.contains("the outline crosses itself"), "{e}");
+}
