@@ -218,30 +218,124 @@ impl FaceGrid {
     /// radius tried) and the points where faces cross — one face is nearest, found by a walk
     /// along the interval's middle bearing; its distance along the bearing (d / cos) is
     /// largest at the interval's ends, so the sight's supremum is the largest of those. The
-    /// radius tried doubles from [`FIRST_SIGHT_M`] until every interval's face lies within it.
+    /// radius tried doubles from [`FIRST_SIGHT_M`]; an interval closed within one radius is
+    /// closed for good (a face farther out cannot be nearer), so each larger radius revisits
+    /// only the sectors still open, split by the critical bearings that fall inside them.
     /// Only faces stop sight here: posts, people and wall ends let it through, so a sensor's
     /// true sight is never longer.
     ///
     /// With `open_at_cap`, a view still open at `cap_m` is returned too, marked open, with the
     /// nearest faces of the bearings that are closed within it.
     fn view(&self, faces: &[Face], p: DVec2, cap_m: f64, open_at_cap: bool) -> Option<View> {
+        let mut view = View {
+            sight_m: 0.0,
+            nearest: Vec::new(),
+            open: false,
+        };
         let mut radius_m = FIRST_SIGHT_M.min(cap_m);
+        // The sectors still open; `None`: the whole circle, not yet looked at.
+        let mut open: Option<Vec<Sector>> = None;
         loop {
-            let partial = open_at_cap && radius_m >= cap_m;
-            if let Some(view) = self.view_within(faces, p, radius_m, partial) {
-                return Some(view);
+            let still_open = self.close_sectors(faces, p, radius_m, open.as_deref(), &mut view);
+            if still_open.is_empty() {
+                break;
             }
             if radius_m >= cap_m {
-                return None;
+                if !open_at_cap {
+                    return None;
+                }
+                view.open = true;
+                break;
             }
+            open = Some(still_open);
             radius_m = (2.0 * radius_m).min(cap_m);
         }
+        view.nearest.sort_unstable();
+        view.nearest.dedup();
+        Some(view)
     }
 
-    /// [`FaceGrid::view`] at one radius: `None` if some bearing sees no face within it, unless
-    /// `partial` (then open, with the bearings that do).
-    fn view_within(&self, faces: &[Face], p: DVec2, radius_m: f64, partial: bool) -> Option<View> {
-        // Critical bearings: angle and unit vector.
+    /// Looks along the bearings of `sectors` (every bearing if `None`) as far as `radius_m`:
+    /// adds to `view` the nearest face of each interval between critical bearings, and
+    /// returns the intervals not closed within the radius, in angular order.
+    fn close_sectors(
+        &self,
+        faces: &[Face],
+        p: DVec2,
+        radius_m: f64,
+        sectors: Option<&[Sector]>,
+        view: &mut View,
+    ) -> Vec<Sector> {
+        let bearings = self.critical_bearings(faces, p, radius_m);
+        // The intervals to look along: between consecutive critical bearings around the
+        // circle, or inside each open sector between its ends and the bearings within it.
+        let mut intervals: Vec<Sector> = Vec::new();
+        match sectors {
+            None => {
+                if bearings.is_empty() {
+                    // No face within the radius: open all round.
+                    return vec![Sector::FULL];
+                }
+                let n = bearings.len();
+                for k in 0..n {
+                    let (to, u_to) = if k + 1 < n {
+                        bearings[k + 1]
+                    } else {
+                        (bearings[0].0 + std::f64::consts::TAU, bearings[0].1)
+                    };
+                    intervals.push(Sector {
+                        from: bearings[k].0,
+                        u_from: bearings[k].1,
+                        to,
+                        u_to,
+                    });
+                }
+            }
+            Some(sectors) => {
+                for s in sectors {
+                    let mut last = (s.from, s.u_from);
+                    for &(a, u) in s.inside(&bearings) {
+                        intervals.push(Sector::between(last, (a, u)));
+                        last = (a, u);
+                    }
+                    for &(a, u) in s.inside_wrapped(&bearings) {
+                        let a = a + std::f64::consts::TAU;
+                        intervals.push(Sector::between(last, (a, u)));
+                        last = (a, u);
+                    }
+                    intervals.push(Sector::between(last, (s.to, s.u_to)));
+                }
+            }
+        }
+        let open_m = radius_m * (1.0 - 1e-12);
+        let mut still_open = Vec::new();
+        for interval in intervals {
+            let (_, face) = self.first_face(faces, p, interval.middle(), radius_m);
+            let Some(face) = face else {
+                // Nothing within the radius along the whole interval.
+                still_open.push(interval);
+                continue;
+            };
+            let f = &faces[face];
+            let mut reach_m: f64 = 0.0;
+            for end in [interval.u_from, interval.u_to] {
+                reach_m = reach_m.max(ray_line(p, end, f.a, f.b).unwrap_or(f64::INFINITY));
+            }
+            view.nearest.push(face);
+            if reach_m >= open_m {
+                // The face reaches the radius at an end of the interval: the nearest along
+                // its middle, but the interval is not closed within the radius.
+                still_open.push(interval);
+            } else {
+                view.sight_m = view.sight_m.max(reach_m);
+            }
+        }
+        still_open
+    }
+
+    /// The critical bearings within `radius_m` of `p` — the ends of the faces clipped to the
+    /// disc, and the points where faces cross — as angle and unit vector, by angle.
+    fn critical_bearings(&self, faces: &[Face], p: DVec2, radius_m: f64) -> Vec<(f64, DVec2)> {
         let mut bearings: Vec<(f64, DVec2)> = Vec::new();
         let mut bear = |q: DVec2| {
             if let Some(u) = (q - p).try_normalize() {
@@ -267,58 +361,8 @@ impl FaceGrid {
                 }
             }
         }
-        let mut view = View {
-            sight_m: 0.0,
-            nearest: Vec::new(),
-            open: false,
-        };
-        if bearings.is_empty() {
-            view.open = true;
-            return partial.then_some(view);
-        }
         bearings.sort_unstable_by(|a, b| a.0.total_cmp(&b.0));
-        let open = radius_m * (1.0 - 1e-12);
-        let n = bearings.len();
-        for k in 0..n {
-            let ((from, u_from), (to, u_to)) = if k + 1 < n {
-                (bearings[k], bearings[k + 1])
-            } else {
-                let (first, u_first) = bearings[0];
-                (bearings[k], (first + std::f64::consts::TAU, u_first))
-            };
-            // The middle bearing: the bisector, unless the interval is too wide for one.
-            let middle = if to - from < 3.0 {
-                (u_from + u_to).normalize()
-            } else {
-                DVec2::from_angle(0.5 * (from + to))
-            };
-            let (_, face) = self.first_face(faces, p, middle, radius_m);
-            let Some(face) = face else {
-                // Nothing within the radius along the whole interval.
-                view.open = true;
-                if partial {
-                    continue;
-                }
-                return None;
-            };
-            let f = &faces[face];
-            for end in [u_from, u_to] {
-                let reach_m = ray_line(p, end, f.a, f.b).unwrap_or(f64::INFINITY);
-                view.sight_m = view.sight_m.max(reach_m);
-            }
-            if view.sight_m >= open {
-                // The face reaches the radius at an end of the interval: still the nearest
-                // along it, but the view is not closed within the radius.
-                view.open = true;
-                if !partial {
-                    return None;
-                }
-            }
-            view.nearest.push(face);
-        }
-        view.nearest.sort_unstable();
-        view.nearest.dedup();
-        Some(view)
+        bearings
     }
 
     /// The faces a line of sight from `p` might reach within `slack_m` of where it ends,
@@ -349,6 +393,61 @@ impl FaceGrid {
         out.sort_unstable();
         out.dedup();
         out
+    }
+}
+
+/// An interval of bearings from `from` to `to` (radians, `from` in (−π, π], `to` above it
+/// by at most a turn), with their unit vectors.
+#[derive(Debug, Clone, Copy)]
+struct Sector {
+    from: f64,
+    u_from: DVec2,
+    to: f64,
+    u_to: DVec2,
+}
+
+impl Sector {
+    /// Every bearing.
+    const FULL: Sector = Sector {
+        from: -std::f64::consts::PI,
+        u_from: DVec2::NEG_X,
+        to: std::f64::consts::PI,
+        u_to: DVec2::NEG_X,
+    };
+
+    fn between(from: (f64, DVec2), to: (f64, DVec2)) -> Sector {
+        Sector {
+            from: from.0,
+            u_from: from.1,
+            to: to.0,
+            u_to: to.1,
+        }
+    }
+
+    /// A bearing between the ends: the bisector, unless the interval is too wide for one.
+    fn middle(&self) -> DVec2 {
+        if self.to - self.from < 3.0 {
+            (self.u_from + self.u_to).normalize()
+        } else {
+            DVec2::from_angle(0.5 * (self.from + self.to))
+        }
+    }
+
+    /// The bearings (sorted by angle in (−π, π]) strictly inside, without wrapping.
+    fn inside<'a>(&self, bearings: &'a [(f64, DVec2)]) -> &'a [(f64, DVec2)] {
+        let lo = bearings.partition_point(|b| b.0 <= self.from);
+        let hi = bearings.partition_point(|b| b.0 < self.to);
+        &bearings[lo..hi.max(lo)]
+    }
+
+    /// The bearings inside once a turn is added to them (a sector past +π).
+    fn inside_wrapped<'a>(&self, bearings: &'a [(f64, DVec2)]) -> &'a [(f64, DVec2)] {
+        let tau = std::f64::consts::TAU;
+        if self.to <= std::f64::consts::PI {
+            return &[];
+        }
+        let hi = bearings.partition_point(|b| b.0 + tau < self.to);
+        &bearings[..hi]
     }
 }
 

@@ -351,7 +351,8 @@ impl CorpusConfig {
         let unit = |tag: &[u8]| (mix(seed, index, tag) >> 11) as f64 / (1u64 << 53) as f64;
         let (world, start_fraction) = match &self.worlds {
             WorldSource::Procedural => {
-                let kind = Kind::ALL[(mix(seed, index, b"kind") % Kind::ALL.len() as u64) as usize];
+                let kind =
+                    Kind::PAPER[(mix(seed, index, b"kind") % Kind::PAPER.len() as u64) as usize];
                 let world_seed = mix(seed, index, b"world") % 1_000_000_000;
                 (
                     format!("procedural:{kind}:{world_seed}"),

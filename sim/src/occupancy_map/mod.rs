@@ -165,7 +165,8 @@ impl OccupancyMap {
 pub struct WallSpec {
     /// Material of every wall the material image does not name.
     pub material: MaterialId,
-    /// Simplification tolerance, metres; `None`: half a cell.
+    /// Simplification tolerance, metres; `None`: one cell (the map places a wall only to
+    /// within its cell).
     pub tolerance_m: Option<f64>,
     /// A grey image the size of the map's, and the material of each listed grey value.
     pub material_image: Option<(GreyImage, BTreeMap<u8, MaterialId>)>,
@@ -174,7 +175,7 @@ pub struct WallSpec {
 impl OccupancyMap {
     /// The map's outlines, labelled `{label}[k]`.
     pub fn walls(&self, spec: &WallSpec, label: &str) -> Vec<Obstacle> {
-        let tolerance_m = spec.tolerance_m.unwrap_or(0.5 * self.resolution_m);
+        let tolerance_m = spec.tolerance_m.unwrap_or(self.resolution_m);
         let material_at = |p: DVec2| {
             let Some((image, values)) = &spec.material_image else {
                 return spec.material;

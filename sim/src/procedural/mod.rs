@@ -1,13 +1,16 @@
-//! Procedural worlds: unlimited valid hallways, offices and residential flats from a seed.
+//! Procedural worlds: unlimited valid hallways, offices, residential flats and building floors
+//! from a seed.
 //!
 //! Each generator lays out the architecture first, then the robot's route through it, then
 //! furniture and clutter placed only where it keeps the route clear (every obstacle at least
 //! [`PATH_CLEARANCE_M`] from the route), so every generated world is drivable. The paper's
 //! data were recorded in exactly these three kinds of environment (§IV, "hallways, offices
-//! and residential rooms").
+//! and residential rooms"), and corpora draw from those three ([`Kind::PAPER`]); a building
+//! floor of some fifty rooms is for measuring large worlds.
 //!
 //! A world is named `procedural:KIND:SEED`; the same name always gives the same world.
 
+mod building;
 mod hallway;
 mod office;
 mod residential;
@@ -35,11 +38,22 @@ pub enum Kind {
     Office,
     /// Flats of connected rooms with furniture.
     Residential,
+    /// A floor of 48–60 furnished rooms along two corridors joined into a loop.
+    Building,
 }
 
 impl Kind {
     /// All kinds, in a fixed order.
-    pub const ALL: [Kind; 3] = [Kind::Hallway, Kind::Office, Kind::Residential];
+    pub const ALL: [Kind; 4] = [
+        Kind::Hallway,
+        Kind::Office,
+        Kind::Residential,
+        Kind::Building,
+    ];
+
+    /// The kinds of environment the paper's data were recorded in (§IV), in a fixed order:
+    /// the kinds a procedural corpus draws from.
+    pub const PAPER: [Kind; 3] = [Kind::Hallway, Kind::Office, Kind::Residential];
 
     /// The kind's name in world names.
     pub fn name(self) -> &'static str {
@@ -47,6 +61,7 @@ impl Kind {
             Kind::Hallway => "hallway",
             Kind::Office => "office",
             Kind::Residential => "residential",
+            Kind::Building => "building",
         }
     }
 }
@@ -64,7 +79,7 @@ pub enum ProceduralError {
     #[error("\"{0}\": expected procedural:KIND:SEED, e.g. procedural:office:7")]
     Form(String),
     /// An unknown kind.
-    #[error("unknown procedural kind \"{0}\" (hallway, office, residential)")]
+    #[error("unknown procedural kind \"{0}\" (hallway, office, residential, building)")]
     Kind(String),
     /// A seed that is not a `u64`.
     #[error("\"{name}\": the seed \"{seed}\" is not a non-negative integer")]
@@ -123,6 +138,7 @@ pub fn generate(kind: Kind, seed: u64) -> Result<World, ProceduralError> {
             Kind::Hallway => hallway::generate(&mut rng),
             Kind::Office => office::generate(&mut rng),
             Kind::Residential => residential::generate(&mut rng),
+            Kind::Building => building::generate(&mut rng),
         };
         if let Some(mut world) = world
             && world.validate().is_empty()
@@ -356,19 +372,55 @@ mod tests {
     #[test]
     fn robot_drives_generated_routes_to_the_end() {
         for kind in Kind::ALL {
-            for seed in 0..4 {
+            // A building's lap is some 150 m of corridor and rooms.
+            let (seeds, limit_s) = match kind {
+                Kind::Building => (0..2, 900),
+                _ => (0..4, 240),
+            };
+            for seed in seeds {
                 let world = generate(kind, seed).expect("valid");
                 let name = world.name.clone();
                 let mut sim = Simulator::new(world, SimConfig::default(), seed);
-                while !sim.is_done() && sim.t_ns() < 240_000_000_000 {
+                while !sim.is_done() && sim.t_ns() < limit_s * 1_000_000_000 {
                     sim.step();
                 }
                 assert!(
                     sim.is_done(),
-                    "{name}: not done in 240 s, at {:?}",
+                    "{name}: not done in {limit_s} s, at {:?}",
                     sim.world_from_robot()
                 );
             }
+        }
+    }
+
+    #[test]
+    fn a_building_floor_has_fifty_rooms_or_so() {
+        for seed in 0..10 {
+            let w = generate(Kind::Building, seed).expect("valid");
+            // Every room has a west partition, and each of the four rows one more at its
+            // east end: full-depth north-south drywall walls.
+            let partitions = w
+                .obstacles
+                .iter()
+                .filter(|o| {
+                    let Shape::Wall { points, .. } = &o.shape else {
+                        return false;
+                    };
+                    let d = points[1] - points[0];
+                    o.material == w.materials.id("drywall").expect("built in")
+                        && d.x == 0.0
+                        && d.y.abs() >= 4.0
+                })
+                .count();
+            let rooms = partitions - 4;
+            assert!((48..=60).contains(&rooms), "{}: {rooms} rooms", w.name);
+            let (lo, hi) = w
+                .obstacles
+                .iter()
+                .map(|o| o.shape.bounds())
+                .reduce(|(a, b), (c, d)| (a.min(c), b.max(d)))
+                .expect("walls");
+            assert!(hi.x - lo.x > 50.0 && hi.y - lo.y > 19.0, "{}", w.name);
         }
     }
 

@@ -39,7 +39,7 @@
 //! [map]                                 # optional: walls from a ROS map_server map
 //! yaml = "lab/map.yaml"                 # relative to this file
 //! material = "drywall"                  # optional (default drywall)
-//! tolerance_m = 0.025                   # optional simplification (default half a cell)
+//! tolerance_m = 0.05                    # optional simplification (default one cell)
 //! material_image = "lab/materials.pgm"  # optional, the map image's size: grey value ...
 //! material_values = { 0 = "concrete", 128 = "glass" }  # ... → material
 //!
