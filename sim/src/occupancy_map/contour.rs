@@ -7,7 +7,7 @@
 //! two occupied cells touch only diagonally, the contour joins them (8-connected walls), so a
 //! wall rasterised along a diagonal stays closed to rays.
 
-use crate::geometry::{point_segment_distance, polygon_self_intersection};
+use crate::geometry::{point_segment_distance, polygon_area, polygon_self_intersection};
 use glam::DVec2;
 use std::collections::HashMap;
 
@@ -120,12 +120,16 @@ fn douglas_peucker(contour: &[DVec2], tolerance: f64) -> Vec<DVec2> {
 }
 
 /// `contour` simplified to within `tolerance` (cells) where that keeps it simple with at least
-/// three vertices; else at half, a quarter of it, and at last with only collinear vertices
-/// dropped (always simple: the traced contour is).
+/// three vertices and, around free space (a clockwise ring), at least half the space; else at
+/// half, a quarter of it, and at last with only collinear vertices dropped (always simple:
+/// the traced contour is). A narrow room or corridor thus keeps its floor, where a thin wall
+/// may thin to a line.
 pub fn simplify(contour: &[DVec2], tolerance: f64) -> Vec<DVec2> {
+    let traced_area = polygon_area(contour);
     for t in [tolerance, tolerance * 0.5, tolerance * 0.25] {
         let s = douglas_peucker(contour, t);
-        if s.len() >= 3 && polygon_self_intersection(&s).is_none() {
+        let keeps_free_space = traced_area >= 0.0 || polygon_area(&s) <= 0.5 * traced_area;
+        if s.len() >= 3 && polygon_self_intersection(&s).is_none() && keeps_free_space {
             return s;
         }
     }
@@ -135,7 +139,6 @@ pub fn simplify(contour: &[DVec2], tolerance: f64) -> Vec<DVec2> {
 #[cfg(test)]
 mod tests {
     use super::*;
-    use crate::geometry::polygon_area;
 
     fn grid(rows: &[&str]) -> (usize, usize, impl Fn(i64, i64) -> bool) {
         let h = rows.len();
@@ -208,5 +211,26 @@ mod tests {
                 "t = {t}"
             );
         }
+    }
+
+    #[test]
+    fn a_narrow_room_keeps_its_floor_at_a_coarse_tolerance() {
+        // Free cells two wide inside a wall: at one cell's tolerance the room's ring could
+        // fold to a line down its middle.
+        let (w, h, occ) = grid(&["##########", "#........#", "#........#", "##########"]);
+        let contours = trace(w, h, occ);
+        let room = contours
+            .iter()
+            .find(|c| polygon_area(c) < 0.0)
+            .expect("the room's clockwise ring");
+        let traced = polygon_area(room);
+        for t in [0.5, 1.0, 2.0] {
+            let s = simplify(room, t);
+            assert!(polygon_area(&s) <= 0.5 * traced, "t = {t}: {s:?}");
+        }
+        // A wall alone may thin: the block's ring simplifies at the tolerance asked.
+        let (w, h, occ) = grid(&["##########", "##########"]);
+        let block = &trace(w, h, occ)[0];
+        assert!(simplify(block, 1.0).len() < block.len());
     }
 }

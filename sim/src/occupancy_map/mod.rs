@@ -1,10 +1,12 @@
 //! Worlds from occupancy-grid maps: the ROS map_server format that slam_toolbox, Cartographer,
 //! GMapping and `bindsim slam` write.
 //!
-//! The occupied cells' contours ([`contour`]), simplified to a stated tolerance, become
-//! outlines ([`Shape::Outline`]: one face each segment, on the free side), so a building
-//! mapped by any 2D SLAM drives like a hand-written world. Unknown
-//! cells are open space (a map's unknown is mostly beyond its outer walls); a robot placed by
+//! The contours of the cells that are not free ([`contour`]), simplified to a stated
+//! tolerance, become outlines ([`Shape::Outline`]: one face each segment, on the free side), so
+//! a building mapped by any 2D SLAM drives like a hand-written world. Unknown cells, and
+//! everything beyond the image, are solid by default: the robot and its sensors stay in the
+//! space the map saw, however many gaps its walls have (glass, doors left open, beams that
+//! never returned); [`Unknown::Open`] makes them open space instead. A robot placed by
 //! default starts on the free cell farthest from anything not free.
 
 pub mod contour;
@@ -42,6 +44,16 @@ pub enum Cell {
     Unknown,
 }
 
+/// What a map's unknown cells (and the space beyond its image) are in the world.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Default)]
+pub enum Unknown {
+    /// Solid: only the free cells are open space.
+    #[default]
+    Wall,
+    /// Open space: only the occupied cells are solid.
+    Open,
+}
+
 /// An occupancy grid in the world frame.
 #[derive(Debug, Clone, PartialEq)]
 pub struct OccupancyMap {
@@ -77,21 +89,28 @@ impl OccupancyMap {
         (q.x.floor() as i64, q.y.floor() as i64)
     }
 
-    /// The occupied cells' contours in the world frame, each simplified to within
-    /// `tolerance_m` of the traced one (occupied side on the left, first vertex not repeated).
-    pub fn contours_m(&self, tolerance_m: f64) -> Vec<Vec<DVec2>> {
+    /// The solid cells' contours in the world frame, each simplified to within `tolerance_m`
+    /// of the traced one (solid side on the left, first vertex not repeated). Solid are the
+    /// occupied cells, and with [`Unknown::Wall`] every cell not free, out to a ring of cells
+    /// around the image.
+    pub fn contours_m(&self, tolerance_m: f64, unknown: Unknown) -> Vec<Vec<DVec2>> {
         let tolerance = tolerance_m / self.resolution_m;
-        contour::trace(self.width, self.height, |i, j| {
-            self.cell(i, j) == Some(Cell::Occupied)
-        })
-        .iter()
-        .map(|c| {
-            contour::simplify(c, tolerance)
-                .into_iter()
-                .map(|p| self.world_from_cells(p))
-                .collect()
-        })
-        .collect()
+        // Traced on the grid grown by a ring of cells (solid unless unknown is open), so the
+        // free space stays closed where it meets the image's edge.
+        let solid = |i: i64, j: i64| match (self.cell(i - 1, j - 1), unknown) {
+            (Some(Cell::Occupied), _) => true,
+            (Some(Cell::Free), _) | (_, Unknown::Open) => false,
+            (_, Unknown::Wall) => true,
+        };
+        contour::trace(self.width + 2, self.height + 2, solid)
+            .iter()
+            .map(|c| {
+                contour::simplify(c, tolerance)
+                    .into_iter()
+                    .map(|p| self.world_from_cells(p - DVec2::ONE))
+                    .collect()
+            })
+            .collect()
     }
 
     /// The centre of the free cell farthest from every cell that is not free, and that
@@ -170,6 +189,8 @@ pub struct WallSpec {
     pub tolerance_m: Option<f64>,
     /// A grey image the size of the map's, and the material of each listed grey value.
     pub material_image: Option<(GreyImage, BTreeMap<u8, MaterialId>)>,
+    /// What the unknown cells are.
+    pub unknown: Unknown,
 }
 
 impl OccupancyMap {
@@ -189,7 +210,7 @@ impl OccupancyMap {
             values.get(&v).copied().unwrap_or(spec.material)
         };
         walls(
-            &self.contours_m(tolerance_m),
+            &self.contours_m(tolerance_m, spec.unknown),
             label,
             0.5 * self.resolution_m,
             material_at,
@@ -216,6 +237,7 @@ pub fn read_map_world(yaml_path: &Path) -> Result<World, WorldFileError> {
         material,
         tolerance_m: None,
         material_image: None,
+        unknown: Unknown::default(),
     };
     let obstacles = map.walls(&spec, "outlines");
     let (start, _) = map
@@ -321,7 +343,7 @@ mod tests {
     #[test]
     fn contours_land_in_the_world_frame_through_resolution_origin_and_yaw() {
         let m = map(&["###", "#.#", "###"], 0.1, DVec2::new(2.0, -1.0), 0.0);
-        let contours = m.contours_m(0.0);
+        let contours = m.contours_m(0.0, Unknown::Open);
         assert_eq!(contours.len(), 2);
         // The room's contour runs on the inner faces: x in [2.1, 2.2], y in [-0.9, -0.8].
         let hole = contours
@@ -336,7 +358,7 @@ mod tests {
             std::f64::consts::FRAC_PI_2,
         );
         // A quarter turn maps cell-frame +x onto world +y.
-        for p in turned.contours_m(0.0).concat() {
+        for p in turned.contours_m(0.0, Unknown::Open).concat() {
             assert!(p.x <= 1e-12 && p.x >= -0.3 - 1e-12 && p.y >= 0.0, "{p}");
         }
     }
@@ -432,10 +454,68 @@ mod tests {
         );
     }
 
+    /// The nearest crossing of the ray from `p` along `dir` with any contour segment.
+    fn first_crossing(contours: &[Vec<DVec2>], p: DVec2, dir: DVec2) -> Option<f64> {
+        contours
+            .iter()
+            .flat_map(|c| (0..c.len()).map(move |k| (c[k], c[(k + 1) % c.len()])))
+            .filter_map(|(a, b)| {
+                let e = b - a;
+                let denom = dir.perp_dot(e);
+                if denom.abs() < 1e-12 {
+                    return None;
+                }
+                let t = (a - p).perp_dot(e) / denom;
+                let s = (a - p).perp_dot(dir) / denom;
+                (t > 0.0 && (0.0..=1.0).contains(&s)).then_some(t)
+            })
+            .min_by(f64::total_cmp)
+    }
+
+    #[test]
+    fn unknown_cells_and_the_edge_of_the_image_close_the_free_space_unless_open() {
+        // A room whose top wall has a doorway onto free cells that reach the image's edge,
+        // and unknown cells below it.
+        let m = map(
+            &[
+                "..........",
+                ".####..##.",
+                ".#......#.",
+                ".#......#.",
+                ".########.",
+                "??????????",
+            ],
+            1.0,
+            DVec2::ZERO,
+            0.0,
+        );
+        let centre = DVec2::new(4.5, 3.0);
+        let rays = (0..360).map(|k| DVec2::from_angle(k as f64 * std::f64::consts::TAU / 360.0));
+        let walled = m.contours_m(0.0, Unknown::Wall);
+        for dir in rays.clone() {
+            let t = first_crossing(&walled, centre, dir);
+            assert!(t.is_some_and(|t| t < 12.0), "{dir}: {t:?}");
+        }
+        let open = m.contours_m(0.0, Unknown::Open);
+        assert!(
+            rays.clone()
+                .any(|d| first_crossing(&open, centre, d).is_none())
+        );
+        // The free cells' boundary is the same either way inside the image.
+        let room_side = |c: &[Vec<DVec2>]| {
+            c.iter()
+                .flatten()
+                .filter(|p| p.y > 1.2 && p.y < 4.8 && p.x > 1.2 && p.x < 8.8)
+                .count()
+        };
+        assert!(room_side(&walled) > 0);
+        assert_eq!(room_side(&walled), room_side(&open));
+    }
+
     #[test]
     fn a_contour_of_two_materials_splits_into_runs_that_share_their_ends() {
         let m = map(&["####", "#..#", "#..#", "####"], 1.0, DVec2::ZERO, 0.0);
-        let contours = m.contours_m(0.0);
+        let contours = m.contours_m(0.0, Unknown::Open);
         let (glass, brick) = (MaterialId(1), MaterialId(2));
         let split = walls(&contours, "map.outlines", 0.5, |p| {
             if p.x > 2.0 { glass } else { brick }

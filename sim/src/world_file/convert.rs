@@ -388,11 +388,25 @@ fn map_walls(
             Some((image, values))
         }
     };
+    if let Some(u) = &spec.unknown {
+        spans.put("map.unknown", u);
+    }
+    let unknown = match spec.unknown.as_ref().map(|u| u.get_ref().as_str()) {
+        None | Some("wall") => occupancy_map::Unknown::Wall,
+        Some("open") => occupancy_map::Unknown::Open,
+        Some(other) => {
+            return Err((
+                "map.unknown".into(),
+                format!("\"{other}\": expected \"wall\" or \"open\""),
+            ));
+        }
+    };
     let walls = map.walls(
         &WallSpec {
             material,
             tolerance_m,
             material_image,
+            unknown,
         },
         "map.outlines",
     );

@@ -42,6 +42,7 @@
 //! tolerance_m = 0.05                    # optional simplification (default one cell)
 //! material_image = "lab/materials.pgm"  # optional, the map image's size: grey value ...
 //! material_values = { 0 = "concrete", 128 = "glass" }  # ... → material
+//! unknown = "wall"                      # optional: unknown cells solid (default), or "open"
 //!
 //! [robot]                               # optional with a [map]: explore from its clearest cell
 //! start = [1, 1]
@@ -283,6 +284,7 @@ struct MapSpec {
     material_image: Option<Spanned<String>>,
     #[serde(default)]
     material_values: BTreeMap<String, Spanned<String>>,
+    unknown: Option<Spanned<String>>,
 }
 
 #[derive(Deserialize)]

@@ -63,3 +63,46 @@ fn an_outline_faces_one_way_and_a_crossing_one_is_refused() {
     assert_eq!(e.field, "outlines[0].points");
     assert!(e.message.contains("the outline crosses itself"), "{e}");
 }
+
+#[test]
+fn a_map_table_imports_its_map_and_names_a_bad_setting_by_line() {
+    // A 2 × 1.5 m room at 5 cm: a wall two cells thick around free cells.
+    let dir = std::env::temp_dir().join(format!("bindsim-map-table-{}", std::process::id()));
+    std::fs::create_dir_all(&dir).expect("temp dir");
+    let (w, h) = (44, 34);
+    let mut pgm = format!("P5\n{w} {h}\n255\n").into_bytes();
+    for j in 0..h {
+        for i in 0..w {
+            let wall = i < 2 || j < 2 || i >= w - 2 || j >= h - 2;
+            pgm.push(if wall { 0 } else { 254 });
+        }
+    }
+    std::fs::write(dir.join("room.pgm"), pgm).expect("write");
+    std::fs::write(
+        dir.join("room.yaml"),
+        "image: room.pgm\nresolution: 0.05\norigin: [0.0, 0.0, 0.0]\nnegate: 0\n\
+         occupied_thresh: 0.65\nfree_thresh: 0.196\n",
+    )
+    .expect("write");
+    let file = dir.join("w.toml").display().to_string();
+    let with = |extra: &str| format!("name = \"room\"\n\n[map]\nyaml = \"room.yaml\"\n{extra}");
+    let w = parse_world(&with(""), &file).expect("valid");
+    assert!(
+        w.obstacles
+            .iter()
+            .all(|o| o.label.starts_with("map.outlines["))
+    );
+    assert!(matches!(
+        w.robot.trajectory,
+        crate::world::Trajectory::Explore { .. }
+    ));
+    let e = parse_world(&with("material = \"brick\"\nunknown = \"castle\"\n"), &file)
+        .expect_err("bad unknown");
+    assert_eq!((e.field.as_str(), e.line), ("map.unknown", 6), "{e}");
+    let e = parse_world(&with("material_values = { 0 = \"glass\" }\n"), &file)
+        .expect_err("values without an image");
+    assert_eq!(e.field, "map.material_values", "{e}");
+    let e = parse_world(&with("tolerance_m = 3\n"), &file).expect_err("tolerance");
+    assert_eq!((e.field.as_str(), e.line), ("map.tolerance_m", 5), "{e}");
+    std::fs::remove_dir_all(&dir).ok();
+}
