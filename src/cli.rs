@@ -59,7 +59,8 @@ pub struct GenerateArgs {
     /// Corpus preset: pretrain, quick, paired, paired-radar, paired-sonar, quick-paired, eval.
     #[arg(long, value_name = "NAME")]
     pub preset: Option<String>,
-    /// One world instead of a preset: a shipped name, procedural:KIND:SEED, or a TOML file.
+    /// One world instead of a preset: a shipped name, procedural:KIND:SEED, a TOML file, or a
+    /// map_server map.yaml.
     #[arg(long, value_name = "FILE_OR_NAME")]
     pub world: Option<String>,
     /// Output folder (created if missing; a rerun resumes it).
@@ -97,7 +98,7 @@ pub struct GenerateArgs {
 #[derive(Debug, Args)]
 pub struct SlamArgs {
     /// A corpus folder, a CARMEN log (.clf, .log, .log.gz), or a world (shipped name,
-    /// procedural:KIND:SEED, or a TOML file) to simulate on the fly.
+    /// procedural:KIND:SEED, a TOML file or a map_server map.yaml) to simulate on the fly.
     #[arg(long, value_name = "CORPUS_OR_LOG")]
     pub input: String,
     /// Output folder: trajectory.tum, ground_truth.tum, map.pgm/.yaml/.png, report.json.
@@ -172,7 +173,7 @@ pub struct RegressArgs {
 
 #[derive(Debug, Args)]
 pub struct StressArgs {
-    /// A world (shipped name, procedural:KIND:SEED, TOML file) driven once per seed, or a
+    /// A world (shipped name, procedural:KIND:SEED, TOML file, map.yaml) driven once per seed, or a
     /// corpus folder or CARMEN log (with --reference), the same scans under every seed.
     #[arg(
         long,
@@ -277,7 +278,7 @@ pub enum WorldsCommand {
     List,
     /// Describe a world: geometry, materials, actors, the robot's task.
     Show {
-        /// Shipped name, procedural:KIND:SEED, or a TOML file.
+        /// Shipped name, procedural:KIND:SEED, a TOML file, or a map_server map.yaml.
         name: String,
         /// Print the world's TOML source instead (shipped worlds and files).
         #[arg(long)]
@@ -285,7 +286,7 @@ pub enum WorldsCommand {
     },
     /// Draw a world and the path the robot drives through it.
     Render {
-        /// Shipped name, procedural:KIND:SEED, or a TOML file.
+        /// Shipped name, procedural:KIND:SEED, a TOML file, or a map_server map.yaml.
         name: String,
         /// Output PNG.
         #[arg(long, value_name = "FILE.png")]
@@ -446,7 +447,8 @@ pub enum BenchCommand {
     },
     /// Time each sensor model alone on one core: frames/s and rays/s per sensor.
     Sensors {
-        /// World to drive through (shipped name, procedural:KIND:SEED or a file).
+        /// World to drive through (shipped name, procedural:KIND:SEED, a TOML file or a
+        /// map.yaml).
         #[arg(long, default_value = "lab")]
         world: String,
         /// Frames per sensor.

@@ -155,7 +155,7 @@ pub enum InputError {
 #[derive(Debug, Clone, PartialEq)]
 pub struct InputSpec {
     /// A corpus folder, a CARMEN log (`.clf`, `.log`, optionally `.gz`), or a world (a shipped
-    /// name, `procedural:KIND:SEED`, or a TOML file) to drive through.
+    /// name, `procedural:KIND:SEED`, a TOML file or a map_server `map.yaml`) to drive through.
     pub input: String,
     /// Which measurements become scans.
     pub source: Source,

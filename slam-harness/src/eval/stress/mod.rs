@@ -30,8 +30,9 @@ pub const LOST_APE_M: f64 = 0.5;
 /// What to stress.
 #[derive(Debug, Clone)]
 pub struct StressOptions {
-    /// A world (shipped name, `procedural:KIND:SEED`, TOML file) driven once per seed, or a
-    /// corpus folder or CARMEN log (the same scans for every seed; the seed draws the faults).
+    /// A world (shipped name, `procedural:KIND:SEED`, TOML file, `map.yaml`) driven once per
+    /// seed, or a corpus folder or CARMEN log (the same scans for every seed; the seed draws
+    /// the faults).
     pub input: String,
     pub source: Source,
     pub odometry: OdometryMode,
