@@ -283,12 +283,7 @@ impl FaceGrid {
                     } else {
                         (bearings[0].0 + std::f64::consts::TAU, bearings[0].1)
                     };
-                    intervals.push(Sector {
-                        from: bearings[k].0,
-                        u_from: bearings[k].1,
-                        to,
-                        u_to,
-                    });
+                    intervals.push(Sector::between(bearings[k], (to, u_to)));
                 }
             }
             Some(sectors) => {
@@ -440,14 +435,16 @@ impl Sector {
         &bearings[lo..hi.max(lo)]
     }
 
-    /// The bearings inside once a turn is added to them (a sector past +π).
+    /// The bearings strictly inside once a turn is added to them (a sector past +π; one
+    /// that begins past +π has none [`Sector::inside`] finds).
     fn inside_wrapped<'a>(&self, bearings: &'a [(f64, DVec2)]) -> &'a [(f64, DVec2)] {
         let tau = std::f64::consts::TAU;
         if self.to <= std::f64::consts::PI {
             return &[];
         }
+        let lo = bearings.partition_point(|b| b.0 + tau <= self.from);
         let hi = bearings.partition_point(|b| b.0 + tau < self.to);
-        &bearings[..hi]
+        &bearings[lo..hi.max(lo)]
     }
 }
 
@@ -719,5 +716,89 @@ mod tests {
             FaceGrid::new(wall).sight_radius(wall, DVec2::ZERO, 64.0),
             None
         );
+    }
+
+    #[test]
+    fn a_view_that_takes_many_radii_closes_where_its_lines_of_sight_end() {
+        // Lines of sight slip between sticks for 24-40 m here (the bench's scattered walls,
+        // no boundary): the view takes five or six radii, and sectors split past ±π are
+        // split again.
+        let mut rng = rand_chacha::ChaCha8Rng::seed_from_u64(3);
+        let half_m = 70.7;
+        let mut faces = Vec::new();
+        while faces.len() < 20_000 {
+            let a = DVec2::new(
+                rng.random_range(-half_m..half_m),
+                rng.random_range(-half_m..half_m),
+            );
+            if a.length() < 3.5 {
+                continue;
+            }
+            let b = a + DVec2::from_angle(rng.random_range(0.0..6.3)) * rng.random_range(0.5..1.5);
+            let n = (b - a).normalize().perp();
+            faces.extend([1.0, -1.0].map(|side| Face {
+                a,
+                b,
+                normal: n * side,
+                material: MaterialId(0),
+            }));
+        }
+        let grid = FaceGrid::new(&faces);
+        for _ in 0..6 {
+            let p = DVec2::new(rng.random_range(-2.0..2.0), rng.random_range(-2.0..2.0));
+            let sight = grid
+                .sight_radius(&faces, p, 64.0)
+                .expect("closed within 64 m");
+            let rays: Vec<(f64, usize)> = (0..20_000)
+                .map(|k| {
+                    let dir = DVec2::from_angle(k as f64 * std::f64::consts::TAU / 20_000.0);
+                    grid.first_face(&faces, p, dir, 100.0)
+                })
+                .map(|(t, face)| (t, face.expect("closed within 64 m")))
+                .collect();
+            let longest = rays.iter().map(|r| r.0).fold(0.0, f64::max);
+            assert!(
+                longest <= sight + 1e-9,
+                "{p}: a ray runs {longest} > {sight}"
+            );
+            // Some line of sight reaches it: just past a face's end, or a crossing.
+            let near = grid.within(&faces, p, sight + 0.1);
+            let mut critical: Vec<DVec2> = near
+                .iter()
+                .flat_map(|&i| [faces[i].a, faces[i].b])
+                .collect();
+            for (m, &i) in near.iter().enumerate() {
+                let f = &faces[i];
+                critical.extend(
+                    near[m + 1..]
+                        .iter()
+                        .filter_map(|&j| segment_crossing(f.a, f.b, faces[j].a, faces[j].b)),
+                );
+            }
+            let attained = critical
+                .iter()
+                .flat_map(|q| [-1e-9, 1e-9].map(|e| (*q - p).to_angle() + e))
+                .map(|theta| grid.first_hit(&faces, p, DVec2::from_angle(theta), 100.0))
+                .fold(0.0, f64::max);
+            assert!(
+                (attained - sight).abs() < 1e-6,
+                "{p}: {attained} against {sight}"
+            );
+            // What is in sight is what the rays end on and the faces beside those: the
+            // faces reaching past the cap are not added to a view that closes.
+            let mut ended: Vec<usize> = rays.iter().map(|r| r.1).collect();
+            ended.sort_unstable();
+            ended.dedup();
+            let seen = grid.in_sight(&faces, p, 64.0, 0.05);
+            for i in &ended {
+                assert!(seen.binary_search(i).is_ok(), "{p}: face {i}");
+            }
+            assert!(
+                seen.len() <= 3 * ended.len(),
+                "{p}: {} in sight, rays end on {}",
+                seen.len(),
+                ended.len()
+            );
+        }
     }
 }

@@ -106,3 +106,90 @@ fn bench_sensors_walls_times_both_worlds_and_prints_the_ratio() {
         );
     }
 }
+
+#[test]
+fn a_ros_map_is_shown_and_generates_and_a_bad_one_is_one_line() {
+    // A 4 m × 3 m room at 5 cm a cell: a wall two cells thick all round, a free floor, and
+    // one square pillar; 0 is occupied (negate 0), 254 free.
+    let dir = tmp();
+    let (w, h) = (80usize, 60usize);
+    let mut pgm = format!("P5\n{w} {h}\n255\n").into_bytes();
+    for y in 0..h {
+        for x in 0..w {
+            let wall = x < 2 || y < 2 || x >= w - 2 || y >= h - 2;
+            let pillar = (30..36).contains(&x) && (20..26).contains(&y);
+            pgm.push(if wall || pillar { 0 } else { 254 });
+        }
+    }
+    std::fs::write(dir.path().join("room.pgm"), &pgm).expect("pgm");
+    let yaml = "image: room.pgm\nresolution: 0.05\norigin: [-2.0, -1.5, 0.0]\n\
+                negate: 0\noccupied_thresh: 0.65\nfree_thresh: 0.196\n";
+    let map = dir.path().join("map.yaml");
+    std::fs::write(&map, yaml).expect("yaml");
+
+    let shown =
+        String::from_utf8_lossy(&ok(&["worlds", "show", path_str(&map)]).stdout).into_owned();
+    // The image, plus the half cell by which the solid beyond its edge reaches in.
+    assert!(shown.contains("extent       4.1 x 3.1 m"), "{shown}");
+    assert!(shown.contains("explore for"), "{shown}");
+    // At least the room's four walls and the pillar's four sides.
+    let faces: usize = shown
+        .lines()
+        .find_map(|l| l.strip_prefix("surfaces"))
+        .and_then(|l| l.split_whitespace().next())
+        .and_then(|n| n.parse().ok())
+        .expect("a surfaces line");
+    assert!((8..=16).contains(&faces), "{shown}");
+
+    let out = dir.path().join("corpus");
+    ok(&[
+        "generate",
+        "--world",
+        path_str(&map),
+        "--samples",
+        "20",
+        "--out",
+        path_str(&out),
+        "--quiet",
+    ]);
+    assert_eq!(manifest_json(&out)["samples"], 20);
+
+    // Malformed: one line naming the file and the field, exit 2, nothing written.
+    for (name, text, needle) in [
+        (
+            "bad_resolution.yaml",
+            yaml.replace("0.05", "-1"),
+            "resolution",
+        ),
+        (
+            "no_image.yaml",
+            yaml.replace("room.pgm", "absent.pgm"),
+            "absent.pgm",
+        ),
+        (
+            "not_yaml.yaml",
+            "image: [room.pgm\n".to_owned(),
+            "not_yaml.yaml",
+        ),
+    ] {
+        let bad = dir.path().join(name);
+        std::fs::write(&bad, text).expect("write");
+        let bad_out = dir.path().join(format!("out-{name}"));
+        for args in [
+            vec!["worlds", "show", path_str(&bad)],
+            vec![
+                "generate",
+                "--world",
+                path_str(&bad),
+                "--out",
+                path_str(&bad_out),
+            ],
+        ] {
+            one_line_error(&run(&args), &[name, needle]);
+        }
+        assert!(
+            !bad_out.join("manifest.json").exists(),
+            "{name}: wrote a manifest"
+        );
+    }
+}
