@@ -51,6 +51,9 @@ pub enum Command {
         #[command(subcommand)]
         command: BenchCommand,
     },
+    /// Feed every file reader seeded mutations of real inputs (worlds, scenarios, logs, maps,
+    /// corpora, checkpoints); report panics, hangs and memory. Exit 1 on a finding.
+    Fuzz(FuzzArgs),
 }
 
 #[derive(Debug, Args)]
@@ -238,6 +241,39 @@ pub struct StressArgs {
     /// With --model: compute device.
     #[arg(long, default_value = "cpu")]
     pub device: String,
+}
+
+#[derive(Debug, Args)]
+pub struct FuzzArgs {
+    /// Stop after N inputs in all (the targets take turns).
+    #[arg(long, value_name = "N")]
+    pub inputs: Option<u64>,
+    /// Stop after S seconds.
+    #[arg(long, value_name = "S")]
+    pub seconds: Option<f64>,
+    /// Only these targets (repeatable): world, scenario, config, faults, carmen, tum,
+    /// map-yaml, image, manifest, shard, checkpoint, weights.
+    #[arg(long, value_name = "NAME")]
+    pub target: Vec<String>,
+    /// Seed of the mutations: input K of a target is the same for the same seed.
+    #[arg(long, default_value_t = 0)]
+    pub seed: u64,
+    /// Run input K of the one --target alone, as a command would (a panic shows as one).
+    #[arg(long, value_name = "K")]
+    pub replay: Option<u64>,
+    /// Folder to write each finding's input into.
+    #[arg(long, value_name = "DIR")]
+    pub out: Option<PathBuf>,
+    /// Folder of the real CARMEN and TUM files whose heads join the seeds (default:
+    /// ../shared/data/real where it exists).
+    #[arg(long, value_name = "DIR")]
+    pub real: Option<PathBuf>,
+    /// An input running longer than this is a hang, seconds.
+    #[arg(long, value_name = "S", default_value_t = 5.0)]
+    pub hang_s: f64,
+    /// Resident memory above this is a finding, MiB.
+    #[arg(long, value_name = "MIB", default_value_t = 2048)]
+    pub max_rss_mib: u64,
 }
 
 #[derive(Debug, Args)]

@@ -304,22 +304,27 @@ pub fn save(dir: &Path, model: &Bind, info: &CheckpointInfo) -> Result<(), Check
 /// Reads a run's manifest only.
 pub fn read_info(dir: &Path) -> Result<CheckpointInfo, CheckpointError> {
     let path = dir.join(CHECKPOINT_FILE);
-    let text = std::fs::read_to_string(&path).map_err(|e| {
+    let text = sim::files::read_text(&path).map_err(|e| {
         if e.kind() == std::io::ErrorKind::NotFound {
             CheckpointError::NotARun { dir: dir.into() }
         } else {
             io_error(&path)(e)
         }
     })?;
-    let info: CheckpointInfo = serde_json::from_str(&text).map_err(|e| {
+    parse_info(&text, &path)
+}
+
+/// A run's manifest from its text; `path` names it in errors.
+pub fn parse_info(text: &str, path: &Path) -> Result<CheckpointInfo, CheckpointError> {
+    let info: CheckpointInfo = serde_json::from_str(text).map_err(|e| {
         invalid(
-            &path,
+            path,
             format!("line {} column {}: {e}", e.line(), e.column()),
         )
     })?;
     if info.format != CHECKPOINT_FORMAT && info.format != CHECKPOINT_FORMAT_1 {
         return Err(invalid(
-            &path,
+            path,
             format!(
                 "format \"{}\", this bindsim reads \"{CHECKPOINT_FORMAT}\" and \"{CHECKPOINT_FORMAT_1}\"",
                 info.format
@@ -328,9 +333,9 @@ pub fn read_info(dir: &Path) -> Result<CheckpointInfo, CheckpointError> {
     }
     info.grid
         .validate()
-        .map_err(|e| invalid(&path, format!("grid: {e}")))?;
+        .map_err(|e| invalid(path, format!("grid: {e}")))?;
     if info.grid.range_bins != info.grid.azimuth_bins {
-        return Err(invalid(&path, "grid: the networks need a square grid"));
+        return Err(invalid(path, "grid: the networks need a square grid"));
     }
     Ok(info)
 }
@@ -340,10 +345,26 @@ pub fn load(dir: &Path, device: &Device) -> Result<Run, CheckpointError> {
     let info = read_info(dir)?;
     let side = info.grid.range_bins as usize;
     let weights = dir.join(WEIGHTS_FILE);
-    let bytes = std::fs::read(&weights).map_err(io_error(&weights))?;
+    let bytes = sim::files::read_bytes(&weights).map_err(io_error(&weights))?;
     let mut model = Bind::build(&info.parts, side, device);
+    load_weights(&mut model, bytes, &info.format, &weights)?;
+    Ok(Run {
+        dir: dir.to_path_buf(),
+        info,
+        model,
+    })
+}
+
+/// Loads a safetensors file's `bytes` into `model`, whose every tensor it must hold with the
+/// model's shape; `format` is the run's checkpoint format, `weights` names the file in errors.
+pub fn load_weights(
+    model: &mut Bind,
+    bytes: Vec<u8>,
+    format: &str,
+    weights: &Path,
+) -> Result<(), CheckpointError> {
     let mut store = SafetensorsStore::from_bytes(Some(bytes)).validate(true);
-    if info.format == CHECKPOINT_FORMAT_1 {
+    if format == CHECKPOINT_FORMAT_1 {
         // Applied in this order: the first rule would also rename what the later ones make
         // (`radar.temporal.…` into `radar.encoder.temporal.…`).
         store = store
@@ -353,11 +374,11 @@ pub fn load(dir: &Path, device: &Device) -> Result<Run, CheckpointError> {
     }
     let result = model
         .load_from(&mut store)
-        .map_err(|e| invalid(&weights, format!("unreadable weights: {e}")))?;
+        .map_err(|e| invalid(weights, format!("unreadable weights: {e}")))?;
     if !result.errors.is_empty() {
         let first = format!("{:?}", result.errors[0]);
         return Err(invalid(
-            &weights,
+            weights,
             format!(
                 "{} tensors do not fit the model described in {CHECKPOINT_FILE} (first: {first})",
                 result.errors.len()
@@ -366,7 +387,7 @@ pub fn load(dir: &Path, device: &Device) -> Result<Run, CheckpointError> {
     }
     if !result.missing.is_empty() {
         return Err(invalid(
-            &weights,
+            weights,
             format!(
                 "{} tensors missing (first: {}); the file does not match {CHECKPOINT_FILE}",
                 result.missing.len(),
@@ -374,11 +395,7 @@ pub fn load(dir: &Path, device: &Device) -> Result<Run, CheckpointError> {
             ),
         ));
     }
-    Ok(Run {
-        dir: dir.to_path_buf(),
-        info,
-        model,
-    })
+    Ok(())
 }
 
 #[cfg(test)]

@@ -19,6 +19,7 @@
 
 pub mod controller;
 pub mod field;
+pub mod files;
 pub mod geometry;
 pub mod material;
 pub mod occupancy_map;

@@ -2,6 +2,7 @@
 
 mod bench;
 mod faults;
+mod fuzz;
 mod generate;
 mod inspect;
 mod metrics;
@@ -29,6 +30,7 @@ pub fn run(cli: Cli) -> anyhow::Result<ExitCode> {
         Command::Train(args) => train::run_train(&args),
         Command::Predict(args) => train::run_predict(&args),
         Command::Reproduce(args) => reproduce::run(&args),
+        Command::Fuzz(args) => fuzz::run(&args),
         Command::Bench { command } => match command {
             BenchCommand::Train {
                 steps,

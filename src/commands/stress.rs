@@ -206,7 +206,7 @@ pub fn run(args: &StressArgs) -> anyhow::Result<ExitCode> {
     let baseline: Option<Report> = match &args.baseline {
         None => None,
         Some(path) => {
-            let text = std::fs::read_to_string(path)
+            let text = sim::files::read_text(path)
                 .map_err(|e| anyhow::anyhow!("--baseline {}: {e}", path.display()))?;
             let report: Report = serde_json::from_str(&text).map_err(|e| {
                 anyhow::anyhow!(

@@ -24,12 +24,13 @@ pub fn run(command: &WorldsCommand) -> anyhow::Result<ExitCode> {
         }
         WorldsCommand::Show { name, toml } => {
             if *toml {
-                let text = match sim::shipped::source(name) {
-                    Some(t) => t.to_string(),
-                    None => std::fs::read_to_string(name).with_context(|| {
-                        format!("{name}: not a shipped world or a readable file")
-                    })?,
-                };
+                let text =
+                    match sim::shipped::source(name) {
+                        Some(t) => t.to_string(),
+                        None => sim::files::read_text(std::path::Path::new(name)).with_context(
+                            || format!("{name}: not a shipped world or a readable file"),
+                        )?,
+                    };
                 load_world(name)?;
                 print!("{text}");
                 return Ok(ExitCode::SUCCESS);

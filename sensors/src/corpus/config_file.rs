@@ -73,7 +73,7 @@ pub fn apply_config_file(
     config: CorpusConfig,
     path: &Path,
 ) -> Result<CorpusConfig, ConfigFileError> {
-    let text = std::fs::read_to_string(path).map_err(|source| ConfigFileError::Read {
+    let text = sim::files::read_text(path).map_err(|source| ConfigFileError::Read {
         path: path.into(),
         source,
     })?;

@@ -161,7 +161,7 @@ impl FaultSpec {
 
     fn from_file(path: &Path, scenario: Option<&str>) -> Result<Self, SpecError> {
         let shown = path.display().to_string();
-        let text = std::fs::read_to_string(path).map_err(|e| error(&shown, e.to_string()))?;
+        let text = sim::files::read_text(path).map_err(|e| error(&shown, e.to_string()))?;
         let table: toml::Table = text
             .parse()
             .map_err(|e: toml::de::Error| error(&shown, e.message().to_string()))?;

@@ -124,7 +124,7 @@ pub struct Manifest {
 
 /// Reads a JSON file into `T`, naming the file on error.
 pub fn read_json<T: for<'de> Deserialize<'de>>(path: &Path) -> Result<T, RecordError> {
-    let text = std::fs::read_to_string(path).map_err(|e| RecordError::io(path, e))?;
+    let text = sim::files::read_text(path).map_err(|e| RecordError::io(path, e))?;
     serde_json::from_str(&text).map_err(|e| {
         RecordError::corrupt(
             path,

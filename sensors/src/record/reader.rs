@@ -28,11 +28,19 @@ pub struct ShardReader {
 impl ShardReader {
     /// Reads the whole shard.
     pub fn open(path: &Path) -> Result<Self, RecordError> {
-        let buf = std::fs::read(path).map_err(|e| RecordError::io(path, e))?;
+        let buf = sim::files::read_bytes(path).map_err(|e| RecordError::io(path, e))?;
         Ok(ShardReader {
             path: path.to_path_buf(),
             buf,
         })
+    }
+
+    /// A shard already in memory; `path` names it in errors.
+    pub fn from_bytes(path: &Path, buf: Vec<u8>) -> Self {
+        ShardReader {
+            path: path.to_path_buf(),
+            buf,
+        }
     }
 
     /// The shard's path.
@@ -82,26 +90,112 @@ impl ShardReader {
             .collect())
     }
 
-    /// Every message in file order, decompressed chunk by chunk.
+    /// Every message in file order, decompressed chunk by chunk, each chunk's CRC checked. No
+    /// record may claim more than [`MAX_RECORD_BYTES`] (or the whole file, if larger): a
+    /// damaged length cannot make the reader allocate what it names.
     pub fn messages(
         &self,
     ) -> Result<impl Iterator<Item = Result<RawMessage<'_>, RecordError>> + '_, RecordError> {
-        let stream =
-            mcap::MessageStream::new(&self.buf).map_err(|e| RecordError::corrupt(&self.path, e))?;
-        Ok(stream.map(|m| {
-            let m = m.map_err(|e| RecordError::corrupt(&self.path, e))?;
-            Ok(RawMessage {
-                topic: m.channel.topic.clone(),
-                schema: m
-                    .channel
-                    .schema
-                    .as_ref()
-                    .map(|s| s.name.clone())
-                    .unwrap_or_default(),
-                log_time_ns: m.log_time,
-                data: m.data,
-            })
-        }))
+        let options = mcap::sans_io::LinearReaderOptions::default()
+            .with_record_length_limit(self.buf.len().max(MAX_RECORD_BYTES))
+            .with_validate_chunk_crcs(true);
+        Ok(Messages {
+            shard: self,
+            reader: mcap::sans_io::MessageReader::new_with_options(options),
+            at: 0,
+        })
+    }
+}
+
+/// The longest record a shard's reader accepts, bytes: 64 MiB, 256 times a 512 × 512 heatmap.
+pub const MAX_RECORD_BYTES: usize = 64 << 20;
+
+/// [`ShardReader::messages`]: the sans-I/O reader fed from the shard in memory.
+struct Messages<'a> {
+    shard: &'a ShardReader,
+    reader: mcap::sans_io::MessageReader,
+    /// Bytes of the shard handed to the reader so far.
+    at: usize,
+}
+
+impl<'a> Iterator for Messages<'a> {
+    type Item = Result<RawMessage<'a>, RecordError>;
+
+    fn next(&mut self) -> Option<Self::Item> {
+        use mcap::sans_io::MessageReadEvent;
+        loop {
+            match self.reader.next_event()? {
+                Ok(MessageReadEvent::ReadRequest(need)) => {
+                    let rest = &self.shard.buf[self.at..];
+                    let n = need.min(rest.len());
+                    self.reader.insert(n).copy_from_slice(&rest[..n]);
+                    self.reader.notify_read(n);
+                    self.at += n;
+                }
+                Ok(MessageReadEvent::Message(m)) => {
+                    return Some(Ok(RawMessage {
+                        topic: m.channel.topic.clone(),
+                        schema: m
+                            .channel
+                            .schema
+                            .as_ref()
+                            .map(|s| s.name.clone())
+                            .unwrap_or_default(),
+                        log_time_ns: m.log_time,
+                        data: m.data,
+                    }));
+                }
+                Err(e) => return Some(Err(RecordError::corrupt(&self.shard.path, e))),
+            }
+        }
+    }
+}
+
+impl ShardReader {
+    /// Decodes every message as the readers do, by its schema — scans, heatmaps on `grid`,
+    /// poses, transforms, pairing and fault records — and returns how many there were; the
+    /// error names the first that fails.
+    pub fn check_messages(&self, grid: &crate::grid::Grid) -> Result<u64, RecordError> {
+        use super::messages::{FaultMask, Pairing, heatmap_from, scan_from};
+        use foxglove::messages::{FrameTransform, LaserScan, PoseInFrame, RawImage};
+        let path = self.path.as_path();
+        let json = |msg: &RawMessage<'_>, e: serde_json::Error| {
+            RecordError::corrupt(
+                path,
+                format!("{} at {} ns: {e}", msg.topic, msg.log_time_ns),
+            )
+        };
+        let mut n = 0;
+        for msg in self.messages()? {
+            let msg = msg?;
+            match msg.schema.as_str() {
+                "foxglove.LaserScan" => drop(scan_from(&decode::<LaserScan>(path, &msg)?)),
+                "foxglove.RawImage" => {
+                    heatmap_from(&decode::<RawImage>(path, &msg)?, grid).map_err(|e| {
+                        RecordError::corrupt(
+                            path,
+                            format!("{} at {} ns: {e}", msg.topic, msg.log_time_ns),
+                        )
+                    })?;
+                }
+                "foxglove.PoseInFrame" => drop(decode::<PoseInFrame>(path, &msg)?),
+                "foxglove.FrameTransform" => drop(decode::<FrameTransform>(path, &msg)?),
+                "bindsim.Pairing" => {
+                    drop(serde_json::from_slice::<Pairing>(&msg.data).map_err(|e| json(&msg, e))?)
+                }
+                "bindsim.FaultMask" => drop(
+                    serde_json::from_slice::<FaultMask>(&msg.data).map_err(|e| json(&msg, e))?,
+                ),
+                other => {
+                    return Err(RecordError::corrupt(
+                        path,
+                        format!("{}: unknown schema \"{other}\"", msg.topic),
+                    ));
+                }
+            }
+            n += 1;
+        }
+        Ok(n)
     }
 }
 

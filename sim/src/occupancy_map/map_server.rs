@@ -175,12 +175,17 @@ pub struct GreyImage {
 
 /// Reads a PGM (P2 or P5, 8 or 16 bit) or PNG image as grey values.
 pub fn read_grey_image(path: &Path) -> Result<GreyImage, WorldFileError> {
-    let bytes =
-        std::fs::read(path).map_err(|e| fail(path, 0, "(image)", format!("cannot read: {e}")))?;
+    let bytes = crate::files::read_bytes(path)
+        .map_err(|e| fail(path, 0, "(image)", format!("cannot read: {e}")))?;
+    decode_grey_image(&bytes, path)
+}
+
+/// [`read_grey_image`] of a file's bytes; `path` names it in errors.
+pub fn decode_grey_image(bytes: &[u8], path: &Path) -> Result<GreyImage, WorldFileError> {
     if bytes.starts_with(b"\x89PNG") {
-        png_grey(&bytes, path)
+        png_grey(bytes, path)
     } else if bytes.starts_with(b"P5") || bytes.starts_with(b"P2") {
-        pgm_grey(&bytes, path)
+        pgm_grey(bytes, path)
     } else {
         Err(fail(path, 0, "(image)", "not a PGM (P2/P5) or PNG image"))
     }
@@ -307,10 +312,19 @@ fn pgm_grey(bytes: &[u8], path: &Path) -> Result<GreyImage, WorldFileError> {
 
 /// Reads a map_server YAML file and its image.
 pub fn read_map(yaml_path: &Path) -> Result<OccupancyMap, WorldFileError> {
-    let text = std::fs::read_to_string(yaml_path)
+    let text = crate::files::read_text(yaml_path)
         .map_err(|e| fail(yaml_path, 0, "(file)", format!("cannot read: {e}")))?;
     let yaml = parse_map_yaml(&text, yaml_path)?;
-    let image = read_grey_image(&yaml.image)?;
+    // An image that cannot be read is the YAML's error; one that is malformed, the image's.
+    let line = text
+        .lines()
+        .position(|l| l.trim_start().starts_with("image"))
+        .map_or(0, |k| k + 1);
+    let bytes = crate::files::read_bytes(&yaml.image).map_err(|e| {
+        let shown = yaml.image.display();
+        fail(yaml_path, line, "image", format!("{shown}: cannot read: {e}"))
+    })?;
+    let image = decode_grey_image(&bytes, &yaml.image)?;
     Ok(classify(&yaml, &image))
 }
 

@@ -134,7 +134,7 @@ pub fn load_world(spec: &str) -> Result<World, WorldFileError> {
 /// Reads and validates a world file.
 pub fn read_world_file(path: &Path) -> Result<World, WorldFileError> {
     let file = path.display().to_string();
-    let text = std::fs::read_to_string(path).map_err(|e| WorldFileError {
+    let text = crate::files::read_text(path).map_err(|e| WorldFileError {
         file: file.clone(),
         line: 0,
         field: "(file)".into(),

@@ -177,7 +177,7 @@ pub fn read_scenarios(dir: &Path) -> Result<Vec<Scenario>, ScenarioError> {
     }
     let mut out: Vec<Scenario> = Vec::new();
     for f in files {
-        let text = std::fs::read_to_string(&f).map_err(|e| ScenarioError {
+        let text = sim::files::read_text(&f).map_err(|e| ScenarioError {
             file: f.display().to_string(),
             line: 0,
             message: format!("cannot read: {e}"),

@@ -22,7 +22,6 @@ use crate::io::trajectory::{Stamped, Trajectory, parse_seconds_ns};
 use crate::scan::Scan;
 use glam::DVec2;
 use sim::Pose2;
-use std::io::Read;
 use std::path::Path;
 
 /// Longest usable range when no PARAM gives one, metres.
@@ -124,16 +123,13 @@ pub fn read_carmen(path: &Path) -> Result<CarmenLog, CarmenError> {
         line: 0,
         message,
     };
-    let bytes = std::fs::read(path).map_err(|e| fail(format!("cannot read: {e}")))?;
-    let text = if path.extension().is_some_and(|e| e == "gz") {
-        let mut s = String::new();
-        flate2::read::GzDecoder::new(&bytes[..])
-            .read_to_string(&mut s)
+    let mut bytes = sim::files::read_bytes(path).map_err(|e| fail(format!("cannot read: {e}")))?;
+    if path.extension().is_some_and(|e| e == "gz") {
+        let gz = flate2::read::GzDecoder::new(&bytes[..]);
+        bytes = sim::files::read_to_end_within(gz, sim::files::max_file_bytes())
             .map_err(|e| fail(format!("not a readable gzip file: {e}")))?;
-        s
-    } else {
-        String::from_utf8(bytes).map_err(|_| fail("not a text file".into()))?
-    };
+    }
+    let text = String::from_utf8(bytes).map_err(|_| fail("not a text file".into()))?;
     parse_carmen(&text, &file)
 }
 
@@ -376,7 +372,7 @@ pub fn repair_stamps(times: &[i64]) -> Vec<i64> {
     }
     let mut gaps: Vec<i64> = times
         .windows(2)
-        .map(|w| w[1] - w[0])
+        .filter_map(|w| w[1].checked_sub(w[0]))
         .filter(|&d| d > 0)
         .collect();
     gaps.sort_unstable();
@@ -397,11 +393,15 @@ pub fn repair_stamps(times: &[i64]) -> Vec<i64> {
         let span = end - k + 1;
         for (i, j) in (k..end).enumerate() {
             let i = i as i64 + 1;
+            // In i128 and saturating: a log's stamps may lie anywhere in i64.
             out[j] = match (before, times.get(end).filter(|_| end < n)) {
-                (Some(a), Some(&b)) => a + (b - a) * i / span as i64,
-                (Some(a), None) => a + step * i,
-                (None, Some(&b)) => b - step * (span as i64 - i),
-                (None, None) => step * i,
+                (Some(a), Some(&b)) => {
+                    let (a, b) = (i128::from(a), i128::from(b));
+                    (a + (b - a) * i128::from(i) / span as i128) as i64
+                }
+                (Some(a), None) => a.saturating_add(step.saturating_mul(i)),
+                (None, Some(&b)) => b.saturating_sub(step.saturating_mul(span as i64 - i)),
+                (None, None) => step.saturating_mul(i),
             };
         }
         k = end;
@@ -537,6 +537,18 @@ mod tests {
         assert_eq!((r[0], r[3], r[4]), (0, 30, 40));
         // At the end, the median interval carries on.
         assert_eq!(repair_stamps(&[10, 20, 30, 5]), [10, 20, 30, 40]);
+        // Stamps at the ends of i64 (a damaged log) repair without overflow, in order.
+        let (lo, hi) = (i64::MIN + 1, i64::MAX - 1);
+        for stamps in [
+            [lo, 5, 4, 3, hi],
+            [0, hi, 5, 10, 11],
+            [hi, lo, lo + 1, 0, 1],
+        ] {
+            let r = repair_stamps(&stamps);
+            assert_eq!(r.len(), 5, "{stamps:?}");
+        }
+        let r = repair_stamps(&[0, 10, hi, 20, 30]);
+        assert!(r.windows(2).all(|w| w[1] > w[0]), "{r:?}");
     }
 
     #[test]

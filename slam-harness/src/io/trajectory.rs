@@ -191,7 +191,7 @@ impl Trajectory {
     /// Reads a TUM file.
     pub fn read_tum(path: &Path) -> Result<Self, TumError> {
         let file = path.display().to_string();
-        let text = std::fs::read_to_string(path).map_err(|e| TumError {
+        let text = sim::files::read_text(path).map_err(|e| TumError {
             file: file.clone(),
             line: 0,
             message: format!("cannot read: {e}"),

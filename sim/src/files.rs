@@ -1,0 +1,139 @@
+//! Reading other people's files whole, within a limit: a regular file of at most
+//! [`max_file_bytes`], refused before anything is allocated for it. A path to a device
+//! (`/dev/zero`), a pipe or a folder, or a file past the limit, is an error naming it.
+
+use std::io::Read;
+use std::path::Path;
+
+/// The largest file any reader takes whole unless `BINDSIM_MAX_FILE_MIB` says otherwise,
+/// bytes: 4 GiB, twice a 200,000-sample corpus's shards together and 250× a
+/// 200,000-wall world file.
+pub const DEFAULT_MAX_FILE_BYTES: u64 = 4 << 30;
+
+/// The environment variable that raises (or lowers) the limit, in MiB.
+pub const MAX_FILE_ENV: &str = "BINDSIM_MAX_FILE_MIB";
+
+/// The limit in force, bytes: [`MAX_FILE_ENV`] when it holds a whole number of MiB, else
+/// [`DEFAULT_MAX_FILE_BYTES`].
+pub fn max_file_bytes() -> u64 {
+    std::env::var(MAX_FILE_ENV)
+        .ok()
+        .and_then(|v| v.trim().parse::<u64>().ok())
+        .map(|mib| mib.saturating_mul(1 << 20))
+        .unwrap_or(DEFAULT_MAX_FILE_BYTES)
+}
+
+/// The bytes of the regular file at `path`, if it is at most `limit` bytes.
+pub fn read_bytes_within(path: &Path, limit: u64) -> std::io::Result<Vec<u8>> {
+    let meta = std::fs::metadata(path)?;
+    if !meta.is_file() {
+        return Err(std::io::Error::new(
+            std::io::ErrorKind::InvalidInput,
+            "not a regular file",
+        ));
+    }
+    if meta.len() > limit {
+        return Err(too_large(meta.len(), limit));
+    }
+    let mut bytes = Vec::with_capacity(meta.len() as usize);
+    // `take`: a file that grows while it is read stops at the limit too.
+    std::fs::File::open(path)?
+        .take(limit + 1)
+        .read_to_end(&mut bytes)?;
+    if bytes.len() as u64 > limit {
+        return Err(too_large(bytes.len() as u64, limit));
+    }
+    Ok(bytes)
+}
+
+/// [`read_bytes_within`] the limit in force.
+pub fn read_bytes(path: &Path) -> std::io::Result<Vec<u8>> {
+    read_bytes_within(path, max_file_bytes())
+}
+
+/// [`read_bytes`] as UTF-8 text.
+pub fn read_text(path: &Path) -> std::io::Result<String> {
+    String::from_utf8(read_bytes(path)?).map_err(|_| {
+        std::io::Error::new(
+            std::io::ErrorKind::InvalidData,
+            "not UTF-8 text (stream did not contain valid UTF-8)",
+        )
+    })
+}
+
+/// Reads a decompressing `reader` to its end unless it gives more than `limit` bytes (a
+/// gzip file of 4 MB can hold 4 GB of zeros).
+pub fn read_to_end_within(reader: impl Read, limit: u64) -> std::io::Result<Vec<u8>> {
+    let mut bytes = Vec::new();
+    reader.take(limit + 1).read_to_end(&mut bytes)?;
+    if bytes.len() as u64 > limit {
+        return Err(std::io::Error::new(
+            std::io::ErrorKind::InvalidData,
+            format!(
+                "decompresses to more than {} MiB, the limit ({MAX_FILE_ENV} raises it)",
+                limit >> 20
+            ),
+        ));
+    }
+    Ok(bytes)
+}
+
+fn too_large(len: u64, limit: u64) -> std::io::Error {
+    std::io::Error::new(
+        std::io::ErrorKind::InvalidData,
+        format!(
+            "{len} bytes, more than the {limit}-byte limit on a file read whole \
+             ({MAX_FILE_ENV} raises it)"
+        ),
+    )
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn devices_folders_and_files_past_the_limit_are_refused_before_reading() {
+        let dir = tempfile_dir();
+        let file = dir.join("a.toml");
+        std::fs::write(&file, b"name = \"x\"\n").expect("write");
+        assert_eq!(
+            read_bytes_within(&file, 11).expect("fits"),
+            b"name = \"x\"\n"
+        );
+        let e = read_bytes_within(&file, 10).expect_err("one byte over");
+        assert!(
+            e.to_string()
+                .contains("11 bytes, more than the 10-byte limit"),
+            "{e}"
+        );
+        assert!(e.to_string().contains(MAX_FILE_ENV), "{e}");
+        for path in [Path::new("/dev/zero"), dir.as_path()] {
+            let e = read_bytes_within(path, 1 << 30).expect_err("not a file");
+            assert!(
+                e.to_string().contains("not a regular file"),
+                "{}: {e}",
+                path.display()
+            );
+        }
+        std::fs::write(&file, b"\xff\xfe").expect("write");
+        assert!(
+            read_text(&file)
+                .expect_err("not text")
+                .to_string()
+                .contains("UTF-8")
+        );
+        // A stream past the limit stops there.
+        let zeros = std::io::repeat(0);
+        let e = read_to_end_within(zeros, 1 << 20).expect_err("endless");
+        assert!(e.to_string().contains("more than 1 MiB"), "{e}");
+        assert_eq!(read_to_end_within(&b"abc"[..], 3).expect("fits"), b"abc");
+        std::fs::remove_dir_all(&dir).expect("clean up");
+    }
+
+    fn tempfile_dir() -> std::path::PathBuf {
+        let dir = std::env::temp_dir().join(format!("bindsim-files-{}", std::process::id()));
+        std::fs::create_dir_all(&dir).expect("dir");
+        dir
+    }
+}
