@@ -35,7 +35,7 @@ pub fn run(args: &FuzzArgs) -> anyhow::Result<ExitCode> {
     if args.inputs.is_none() && args.seconds.is_none() && args.replay.is_none() {
         anyhow::bail!("give --inputs N or --seconds S (or both: whichever comes first)");
     }
-    if args.inputs == Some(0) || args.seconds.is_some_and(|s| !(s > 0.0)) {
+    if args.inputs == Some(0) || args.seconds.is_some_and(|s| s.is_nan() || s <= 0.0) {
         anyhow::bail!("--inputs and --seconds must be positive");
     }
     for name in &args.target {
@@ -379,7 +379,7 @@ fn targets(seeds_dir: &Path, real: Option<&Path>) -> anyhow::Result<Vec<Target>>
         }),
     });
     let manifest: Manifest = serde_json::from_slice(&manifest)?;
-    let grid = manifest.grid.clone();
+    let grid = manifest.grid;
     out.push(Target {
         name: "shard",
         format: Format::Binary,

@@ -110,7 +110,7 @@ fn show(w: &sim::World) {
         "materials    {}",
         join(materials.iter().map(|(k, n)| format!("{k} ×{n}")).collect())
     );
-    let surfaces = sim::surfaces::Surfaces::of(&w);
+    let surfaces = sim::surfaces::Surfaces::of(w);
     println!(
         "surfaces     {} faces, {} edges, {} posts (what radar and sonar reflect off)",
         surfaces.faces.len(),

@@ -3,6 +3,7 @@
 
 mod faults;
 mod flags;
+mod fuzz;
 mod generate;
 mod inspect;
 mod metrics;

@@ -322,7 +322,12 @@ pub fn read_map(yaml_path: &Path) -> Result<OccupancyMap, WorldFileError> {
         .map_or(0, |k| k + 1);
     let bytes = crate::files::read_bytes(&yaml.image).map_err(|e| {
         let shown = yaml.image.display();
-        fail(yaml_path, line, "image", format!("{shown}: cannot read: {e}"))
+        fail(
+            yaml_path,
+            line,
+            "image",
+            format!("{shown}: cannot read: {e}"),
+        )
     })?;
     let image = decode_grey_image(&bytes, &yaml.image)?;
     Ok(classify(&yaml, &image))
