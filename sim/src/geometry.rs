@@ -53,38 +53,71 @@ pub fn segment_segment_distance(a: DVec2, b: DVec2, c: DVec2, d: DVec2) -> f64 {
         .min(point_segment_distance(d, a, b))
 }
 
-/// The first pair of non-adjacent edges of the closed polygon that touch, if any.
+/// A pair of non-adjacent edges of the closed polygon that touch, if any: the first in
+/// order for a small polygon, some pair for a large one ([`touching_pair`]).
 ///
 /// Edge `i` joins vertex `i` to vertex `i + 1 (mod n)`.
 pub fn polygon_self_intersection(points: &[DVec2]) -> Option<(usize, usize)> {
     let n = points.len();
-    for i in 0..n {
-        for j in (i + 1)..n {
-            let adjacent = j == i + 1 || (i == 0 && j == n - 1);
-            if adjacent {
-                continue;
-            }
-            let (a, b) = (points[i], points[(i + 1) % n]);
-            let (c, d) = (points[j], points[(j + 1) % n]);
-            if segments_intersect(a, b, c, d) {
-                return Some((i, j));
-            }
-        }
-    }
-    None
+    let edges: Vec<(DVec2, DVec2)> = (0..n).map(|i| (points[i], points[(i + 1) % n])).collect();
+    touching_pair(&edges, |i, j| j == i + 1 || (i == 0 && j == n - 1))
 }
 
-/// The first pair of non-adjacent segments of the polyline that touch, if any. A closed
-/// polyline (last point equal to the first) may touch at that point.
+/// A pair of non-adjacent segments of the polyline that touch, if any (the first in order
+/// for a small polyline). A closed polyline (last point equal to the first) may touch at
+/// that point.
 pub fn polyline_self_intersection(points: &[DVec2]) -> Option<(usize, usize)> {
     let n = points.len();
     let closed = n > 3 && points[0] == points[n - 1];
-    for i in 0..n.saturating_sub(1) {
-        for j in (i + 2)..n.saturating_sub(1) {
-            if closed && i == 0 && j == n - 2 {
+    let segments: Vec<(DVec2, DVec2)> = points.windows(2).map(|w| (w[0], w[1])).collect();
+    touching_pair(&segments, |i, j| {
+        j == i + 1 || (closed && i == 0 && j == n - 2)
+    })
+}
+
+/// Below this many segments every pair is tried in order, so the pair reported is the first.
+const SWEEP_FROM: usize = 64;
+
+/// Some pair `(i, j)`, `i < j`, of `segments` that touch and that `adjacent` does not
+/// exempt. Small sets try every pair in order; larger ones sweep the segments by their
+/// lowest x and try only pairs whose x and y extents overlap, so a wall or contour of many
+/// short segments costs about n log n, not n² (segments spanning the whole width of the set
+/// still meet every other one).
+fn touching_pair(
+    segments: &[(DVec2, DVec2)],
+    adjacent: impl Fn(usize, usize) -> bool,
+) -> Option<(usize, usize)> {
+    let n = segments.len();
+    let touch = |i: usize, j: usize| {
+        let ((a, b), (c, d)) = (segments[i], segments[j]);
+        !adjacent(i, j) && segments_intersect(a, b, c, d)
+    };
+    if n < SWEEP_FROM {
+        for i in 0..n {
+            for j in (i + 1)..n {
+                if touch(i, j) {
+                    return Some((i, j));
+                }
+            }
+        }
+        return None;
+    }
+    let lo = |k: usize| segments[k].0.min(segments[k].1);
+    let hi = |k: usize| segments[k].0.max(segments[k].1);
+    let mut order: Vec<usize> = (0..n).collect();
+    order.sort_unstable_by(|&p, &q| lo(p).x.total_cmp(&lo(q).x));
+    for (k, &p) in order.iter().enumerate() {
+        let (p_lo, p_hi) = (lo(p), hi(p));
+        for &q in &order[k + 1..] {
+            let q_lo = lo(q);
+            if q_lo.x > p_hi.x {
+                break;
+            }
+            if q_lo.y > p_hi.y || hi(q).y < p_lo.y {
                 continue;
             }
-            if segments_intersect(points[i], points[i + 1], points[j], points[j + 1]) {
+            let (i, j) = (p.min(q), p.max(q));
+            if touch(i, j) {
                 return Some((i, j));
             }
         }
@@ -195,5 +228,64 @@ mod tests {
         let square = [v(0., 0.), v(2., 0.), v(2., 2.), v(0., 2.)];
         assert!(point_in_polygon(v(1., 1.), &square));
         assert!(!point_in_polygon(v(3., 1.), &square));
+    }
+
+    #[test]
+    fn the_sweep_finds_a_crossing_exactly_when_some_pair_crosses() {
+        use rand::{RngExt, SeedableRng};
+        let mut rng = rand_chacha::ChaCha8Rng::seed_from_u64(9);
+        let brute = |pts: &[DVec2]| {
+            let n = pts.len();
+            (0..n - 1).any(|i| {
+                ((i + 2)..n - 1).any(|j| segments_intersect(pts[i], pts[i + 1], pts[j], pts[j + 1]))
+            })
+        };
+        let (mut crossing, mut clear) = (0, 0);
+        for _ in 0..300 {
+            // A random walk: short steps make clear polylines, long ones crossing ones.
+            let n = rng.random_range(64..300);
+            let step = rng.random_range(0.05..3.0);
+            let mut p = DVec2::ZERO;
+            let pts: Vec<DVec2> = (0..n)
+                .map(|k| {
+                    p += DVec2::new(
+                        1.0 + rng.random_range(-0.5..0.5) * step * (k % 3) as f64,
+                        rng.random_range(-step..step),
+                    );
+                    p
+                })
+                .collect();
+            let found = polyline_self_intersection(&pts);
+            assert_eq!(found.is_some(), brute(&pts));
+            if let Some((i, j)) = found {
+                assert!(j > i + 1);
+                assert!(segments_intersect(pts[i], pts[i + 1], pts[j], pts[j + 1]));
+                crossing += 1;
+            } else {
+                clear += 1;
+            }
+        }
+        assert!(
+            crossing > 30 && clear > 30,
+            "{crossing} crossing, {clear} clear"
+        );
+        // A closed square traced by many points is not a crossing; a long zigzag wall of
+        // 200,000 points is checked (the pairwise test would try 2·10¹⁰ pairs).
+        let side = 100;
+        let mut square: Vec<DVec2> = Vec::new();
+        for (from, to) in [(0.0, 0.0), (1.0, 0.0), (1.0, 1.0), (0.0, 1.0)]
+            .iter()
+            .zip([(1.0, 0.0), (1.0, 1.0), (0.0, 1.0), (0.0, 0.0)])
+        {
+            let (a, b) = (DVec2::from(*from), DVec2::from(to));
+            square.extend((0..side).map(|k| a + (b - a) * (k as f64 / side as f64)));
+        }
+        square.push(DVec2::ZERO);
+        assert_eq!(polyline_self_intersection(&square), None);
+        assert!(polygon_self_intersection(&square[..square.len() - 1]).is_none());
+        let zigzag: Vec<DVec2> = (0..200_000)
+            .map(|k| DVec2::new(k as f64 * 0.01, if k % 2 == 0 { 0.0 } else { 0.02 }))
+            .collect();
+        assert_eq!(polyline_self_intersection(&zigzag), None);
     }
 }

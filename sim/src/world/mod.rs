@@ -151,6 +151,16 @@ pub struct WorldIssue {
 /// Fastest cruise speed a trajectory may ask for, m/s (a small indoor robot).
 pub const MAX_SPEED_MPS: f64 = 2.0;
 
+/// Most points a world may hold in all its shapes, actor paths and waypoints: 25 times a
+/// world of 200,000 walls. A world past it is refused before its geometry is checked.
+pub const MAX_WORLD_POINTS: usize = 10_000_000;
+
+/// Longest `explore` drive a world may ask for, s: a day.
+pub const MAX_DRIVE_S: f64 = 86_400.0;
+
+/// Most laps of a waypoint route.
+pub const MAX_LAPS: u32 = 10_000;
+
 impl Shape {
     /// Distance from `p` to the obstacle's surface; 0 inside it.
     pub fn distance(&self, p: DVec2) -> f64 {
@@ -324,6 +334,9 @@ impl World {
     /// Every problem with this world, in file order. Empty means valid.
     pub fn validate(&self) -> Vec<WorldIssue> {
         let mut issues = Vec::new();
+        if let Some(issue) = self.too_many_points() {
+            return vec![issue];
+        }
         self.validate_materials(&mut issues);
         self.validate_obstacles(&mut issues);
         self.validate_actors(&mut issues);
@@ -331,6 +344,37 @@ impl World {
         self.validate_start(&mut issues);
         self.validate_trajectory(&mut issues);
         issues
+    }
+
+    /// The field at which the world's points pass [`MAX_WORLD_POINTS`], if they do.
+    fn too_many_points(&self) -> Option<WorldIssue> {
+        let mut total = 0usize;
+        let shapes = self
+            .obstacles
+            .iter()
+            .map(|o| (format!("{}.points", o.label), o.shape.numbers().len() / 2));
+        let actors = self
+            .actors
+            .iter()
+            .map(|a| (format!("{}.path", a.label), a.path.len()));
+        let waypoints = match &self.robot.trajectory {
+            Trajectory::Waypoints { points, .. } => points.len(),
+            Trajectory::Explore { .. } => 0,
+        };
+        let route = std::iter::once(("robot.trajectory.waypoints".to_string(), waypoints));
+        for (field, n) in shapes.chain(actors).chain(route) {
+            total = total.saturating_add(n);
+            if total > MAX_WORLD_POINTS {
+                return Some(WorldIssue {
+                    field,
+                    message: format!(
+                        "the world passes {MAX_WORLD_POINTS} points here (a world may hold \
+                         at most that many in its shapes, paths and waypoints)"
+                    ),
+                });
+            }
+        }
+        None
     }
 
     /// Each material's coefficients in range.
@@ -537,8 +581,12 @@ impl World {
                         format!("must be in (0, {MAX_SPEED_MPS}] m/s, got {speed_mps}"),
                     );
                 }
-                if *laps == 0 {
-                    push(issues, format!("{field}.laps"), "must be at least 1".into());
+                if *laps == 0 || *laps > MAX_LAPS {
+                    push(
+                        issues,
+                        format!("{field}.laps"),
+                        format!("must be in 1..={MAX_LAPS}, got {laps}"),
+                    );
                 }
                 for (i, p) in points.iter().enumerate() {
                     if !(p.x.is_finite() && p.y.is_finite()) {
@@ -573,11 +621,11 @@ impl World {
                 speed_mps,
             } => {
                 let field = "robot.trajectory";
-                if !(duration_s.is_finite() && *duration_s > 0.0) {
+                if !(duration_s.is_finite() && *duration_s > 0.0 && *duration_s <= MAX_DRIVE_S) {
                     push(
                         issues,
                         format!("{field}.duration_s"),
-                        format!("must be positive, got {duration_s}"),
+                        format!("must be in (0, {MAX_DRIVE_S}] s, got {duration_s}"),
                     );
                 }
                 if !(speed_mps.is_finite() && *speed_mps > 0.0 && *speed_mps <= MAX_SPEED_MPS) {
