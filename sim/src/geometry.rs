@@ -54,7 +54,7 @@ pub fn segment_segment_distance(a: DVec2, b: DVec2, c: DVec2, d: DVec2) -> f64 {
 }
 
 /// A pair of non-adjacent edges of the closed polygon that touch, if any: the first in
-/// order for a small polygon, some pair for a large one ([`touching_pair`]).
+/// order for a small polygon, some pair for a large one (found by a sweep).
 ///
 /// Edge `i` joins vertex `i` to vertex `i + 1 (mod n)`.
 pub fn polygon_self_intersection(points: &[DVec2]) -> Option<(usize, usize)> {
