@@ -369,3 +369,102 @@ fn bench_slam_drives_a_log_twice_and_times_each_half() {
     );
     assert!(two["peak_rss_mib"].as_f64().expect("rss") > 0.0);
 }
+
+/// A CARMEN log of a 2 m corridor, 300 scans of 181 beams 0.1 s apart, the robot moving
+/// 5 cm a scan; `edit(k, stamp, ranges)` damages scan k.
+fn corridor_log(edit: impl Fn(usize, &mut f64, &mut Vec<String>)) -> String {
+    let mut text = String::new();
+    for k in 0..300usize {
+        let x = 0.05 * k as f64;
+        let mut stamp = 1000.0 + 0.1 * k as f64;
+        let mut ranges: Vec<String> = (0..181)
+            .map(|b| {
+                let s = (-90.0 + b as f64).to_radians().sin().abs();
+                // A bump in the wall every metre, so consecutive scans differ.
+                let wall = 1.0 + 0.2 * f64::from(u8::from((x + 0.3 * s).fract() < 0.2));
+                format!("{:.3}", if s > 1e-3 { (wall / s).min(40.0) } else { 40.0 })
+            })
+            .collect();
+        edit(k, &mut stamp, &mut ranges);
+        text += &format!("ODOM {x:.3} 0 0 0 0 0 {stamp:.3} h {stamp:.3}\n");
+        text += &format!(
+            "FLASER {} {} {x:.3} 0 0 {x:.3} 0 0 {stamp:.3} h {stamp:.3}\n",
+            ranges.len(),
+            ranges.join(" ")
+        );
+    }
+    text
+}
+
+#[test]
+fn hostile_scans_are_skipped_with_a_note_or_refused_in_one_line() {
+    let dir = tmp();
+    // Negative ranges, and stamps repeated, going back and jumping a day ahead: the run
+    // completes and its report says what was repaired.
+    let log = dir.path().join("hostile.clf");
+    std::fs::write(
+        &log,
+        corridor_log(|k, stamp, ranges| {
+            if k % 7 == 0 {
+                ranges[10] = "-3.0".into();
+            }
+            match k {
+                100 => *stamp -= 0.1,
+                150 => *stamp -= 3.0,
+                200 => *stamp += 86_400.0,
+                _ => {}
+            }
+        }),
+    )
+    .expect("write");
+    let out = dir.path().join("out");
+    let o = run(&[
+        "slam",
+        "--input",
+        path_str(&log),
+        "--odometry",
+        "weighted",
+        "--out",
+        path_str(&out),
+    ]);
+    assert_eq!(o.status.code(), Some(0), "{}", stderr(&o));
+    let report: serde_json::Value =
+        serde_json::from_slice(&std::fs::read(out.join("report.json")).expect("report"))
+            .expect("json");
+    assert_eq!(report["scans"], 300);
+    let notes = report["notes"].to_string();
+    assert!(notes.contains("re-timed"), "{notes}");
+    // NaN and infinite ranges, and a scan with no beams: refused, naming the line.
+    for (what, line, needle) in [
+        ("nan", 4, "not a finite number"),
+        ("inf", 4, "not a finite number"),
+        ("none", 4, "no beams"),
+    ] {
+        let bad = dir.path().join(format!("{what}.clf"));
+        std::fs::write(
+            &bad,
+            corridor_log(|k, _, ranges| {
+                if k == 1 {
+                    match what {
+                        "none" => ranges.clear(),
+                        v => ranges[5] = v.into(),
+                    }
+                }
+            }),
+        )
+        .expect("write");
+        let bad_out = dir.path().join(format!("out-{what}"));
+        let o = run(&[
+            "slam",
+            "--input",
+            path_str(&bad),
+            "--out",
+            path_str(&bad_out),
+        ]);
+        one_line_error(&o, &[&format!("{what}.clf:{line}:"), needle]);
+        assert!(
+            !bad_out.join("report.json").exists(),
+            "{what}: wrote a report"
+        );
+    }
+}
