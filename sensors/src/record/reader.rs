@@ -211,3 +211,111 @@ pub fn decode<M: prost::Message + Default>(
         )
     })
 }
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    /// An MCAP of one uncompressed chunk holding one message whose data is `payload`.
+    fn one_message_shard(payload: &[u8]) -> Vec<u8> {
+        let mut out = std::io::Cursor::new(Vec::new());
+        {
+            let mut w = mcap::WriteOptions::new()
+                .compression(None)
+                .create(&mut out)
+                .expect("writer");
+            let schema = w.add_schema("t", "jsonschema", b"{}").expect("schema");
+            let channel = w
+                .add_channel(schema, "/t", "json", &BTreeMap::new())
+                .expect("channel");
+            let header = mcap::records::MessageHeader {
+                channel_id: channel,
+                sequence: 0,
+                log_time: 7,
+                publish_time: 7,
+            };
+            w.write_to_known_channel(&header, payload).expect("message");
+            w.finish().expect("finish");
+        }
+        out.into_inner()
+    }
+
+    /// An MCAP record: opcode, length, body.
+    fn record(op: u8, body: &[u8]) -> Vec<u8> {
+        let mut r = vec![op];
+        r.extend((body.len() as u64).to_le_bytes());
+        r.extend(body);
+        r
+    }
+
+    fn string(s: &str) -> Vec<u8> {
+        let mut b = (s.len() as u32).to_le_bytes().to_vec();
+        b.extend(s.as_bytes());
+        b
+    }
+
+    #[test]
+    fn a_compressed_chunk_naming_an_exabyte_record_is_an_error_not_an_abort() {
+        // Inside the chunk, once decompressed: a message record claiming 2⁶⁰ bytes (the
+        // fuzzer's finding: the mcap crate's stream reserved what the length said).
+        let mut inner = vec![0x05];
+        inner.extend((1u64 << 60).to_le_bytes());
+        inner.extend([0u8; 22]);
+        let compressed = zstd::bulk::compress(&inner, 3).expect("zstd");
+        let mut chunk = Vec::new();
+        chunk.extend(0u64.to_le_bytes()); // message start time
+        chunk.extend(0u64.to_le_bytes()); // message end time
+        chunk.extend((inner.len() as u64).to_le_bytes()); // uncompressed size
+        chunk.extend(0u32.to_le_bytes()); // uncompressed CRC: none
+        chunk.extend(string("zstd"));
+        chunk.extend((compressed.len() as u64).to_le_bytes());
+        chunk.extend(&compressed);
+        let mut bytes = b"\x89MCAP0\r\n".to_vec();
+        bytes.extend(record(0x01, &[string(""), string("test")].concat())); // header
+        bytes.extend(record(0x06, &chunk));
+        bytes.extend(record(0x0f, &0u32.to_le_bytes())); // data end
+        bytes.extend(record(0x02, &[0u8; 20])); // footer
+        bytes.extend(b"\x89MCAP0\r\n");
+        let shard = ShardReader::from_bytes(Path::new("bomb.mcap"), bytes);
+        let first = shard.messages().expect("stream").next().expect("an item");
+        let e = first.expect_err("an exabyte record");
+        assert!(e.to_string().contains("bomb.mcap"), "{e}");
+    }
+
+    #[test]
+    fn a_record_length_past_the_limit_is_an_error_not_an_allocation() {
+        let payload = b"the message payload";
+        let bytes = one_message_shard(payload);
+        let path = Path::new("s.mcap");
+        // The messages' data, or the first error.
+        let read = |bytes: Vec<u8>| -> Result<Vec<Vec<u8>>, RecordError> {
+            let shard = ShardReader::from_bytes(path, bytes);
+            shard
+                .messages()?
+                .map(|m| m.map(|m| m.data.into_owned()))
+                .collect()
+        };
+        let messages = read(bytes.clone()).expect("intact");
+        assert_eq!(messages.len(), 1);
+        assert_eq!(messages[0], payload);
+        // The message record: opcode 0x05, u64 length, then channel (2), sequence (4), log and
+        // publish time (8 + 8) before the data. A length of 2⁶⁰ asks for an exabyte.
+        let at = bytes
+            .windows(payload.len())
+            .position(|w| w == payload)
+            .expect("payload")
+            - 22
+            - 9;
+        assert_eq!(bytes[at], 0x05, "a message record");
+        let mut damaged = bytes.clone();
+        damaged[at + 1..at + 9].copy_from_slice(&(1u64 << 60).to_le_bytes());
+        let e = read(damaged).expect_err("damaged");
+        assert!(e.to_string().contains("s.mcap"), "{e}");
+        // A flipped byte of the payload fails the chunk's CRC.
+        let mut flipped = bytes;
+        let p = at + 9 + 22;
+        flipped[p] ^= 0x20;
+        let e = read(flipped).expect_err("flipped");
+        assert!(e.to_string().contains("s.mcap"), "{e}");
+    }
+}
