@@ -619,6 +619,23 @@ mod tests {
         }
     }
 
+    /// Each of 20,000 rays from `p` around the circle ends (one pass over all faces) on a
+    /// face of `seen`.
+    fn assert_rays_end_in(faces: &[Face], p: DVec2, seen: &[usize]) {
+        for k in 0..20_000 {
+            let dir = DVec2::from_angle(k as f64 * std::f64::consts::TAU / 20_000.0);
+            let nearest = (0..faces.len())
+                .filter_map(|i| ray_segment(p, dir, faces[i].a, faces[i].b).map(|t| (t, i)))
+                .min_by(|a, b| a.0.total_cmp(&b.0))
+                .expect("a closed room");
+            assert!(
+                seen.binary_search(&nearest.1).is_ok(),
+                "{p}: face {}",
+                nearest.1
+            );
+        }
+    }
+
     #[test]
     fn no_line_of_sight_runs_past_the_sight_radius_and_one_nearly_reaches_it() {
         let faces = cluttered_room(150, 10.0, 3);
@@ -661,18 +678,7 @@ mod tests {
         for _ in 0..10 {
             let p = DVec2::new(rng.random_range(-9.0..9.0), rng.random_range(-9.0..9.0));
             let seen = grid.in_sight(&faces, p, 64.0, 0.05);
-            for k in 0..20_000 {
-                let dir = DVec2::from_angle(k as f64 * std::f64::consts::TAU / 20_000.0);
-                let nearest = (0..faces.len())
-                    .filter_map(|i| ray_segment(p, dir, faces[i].a, faces[i].b).map(|t| (t, i)))
-                    .min_by(|a, b| a.0.total_cmp(&b.0))
-                    .expect("a closed room");
-                assert!(
-                    seen.binary_search(&nearest.1).is_ok(),
-                    "{p}: face {}",
-                    nearest.1
-                );
-            }
+            assert_rays_end_in(&faces, p, &seen);
             assert!(
                 seen.len() < faces.len() / 2,
                 "{p}: {} of {}",
@@ -688,18 +694,7 @@ mod tests {
             let p = DVec2::new(rng.random_range(-6.0..6.0), rng.random_range(-6.0..6.0));
             let cap_m = 4.0;
             let seen = grid.in_sight(&faces, p, cap_m, 0.05);
-            for k in 0..20_000 {
-                let dir = DVec2::from_angle(k as f64 * std::f64::consts::TAU / 20_000.0);
-                let nearest = (0..faces.len())
-                    .filter_map(|i| ray_segment(p, dir, faces[i].a, faces[i].b).map(|t| (t, i)))
-                    .min_by(|a, b| a.0.total_cmp(&b.0))
-                    .expect("a closed room");
-                assert!(
-                    seen.binary_search(&nearest.1).is_ok(),
-                    "{p}: face {}",
-                    nearest.1
-                );
-            }
+            assert_rays_end_in(&faces, p, &seen);
             hidden_within += (0..faces.len())
                 .filter(|&i| {
                     let f = &faces[i];

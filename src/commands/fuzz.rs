@@ -15,6 +15,8 @@ use std::process::ExitCode;
 use std::sync::Mutex;
 use std::time::Duration;
 
+use sensors::corpus::inspect::with_causes as shown;
+
 /// Every target's name, in the order they take turns.
 pub const TARGETS: &[&str] = &[
     "world",
@@ -192,16 +194,21 @@ fn text(bytes: &[u8]) -> Result<&str, String> {
     std::str::from_utf8(bytes).map_err(|e| format!("not UTF-8 text: {e}"))
 }
 
-/// An error and its causes as the command line prints them: one line.
-fn shown(e: &dyn std::error::Error) -> String {
-    let mut text = e.to_string();
-    let mut cause = e.source();
-    while let Some(c) = cause {
-        text.push_str(": ");
-        text.push_str(&c.to_string());
-        cause = c.source();
+/// A target whose reader takes UTF-8 text: as the file readers do, UTF-8 is checked first,
+/// and an error reads as its causes on one line.
+fn text_target<T, E: std::error::Error>(
+    name: &'static str,
+    seeds: Vec<Vec<u8>>,
+    max_len: usize,
+    parse: impl Fn(&str) -> Result<T, E> + Send + Sync + 'static,
+) -> Target {
+    Target {
+        name,
+        format: Format::Text,
+        seeds,
+        max_len,
+        check: Box::new(move |d| parse(text(d)?).map(drop).map_err(|e| shown(&e))),
     }
-    text.replace('\n', " ")
 }
 
 /// The first `lines` lines of a file of `dir`, if it is there.
@@ -245,29 +252,14 @@ fn targets(seeds_dir: &Path, real: Option<&Path>) -> anyhow::Result<Vec<Target>>
     for (_, fixture) in WORLD_FIXTURES {
         worlds.push(fixture.as_bytes().to_vec());
     }
-    out.push(Target {
-        name: "world",
-        format: Format::Text,
-        seeds: worlds,
-        max_len: 1 << 16,
-        check: Box::new(|d| {
-            sim::world_file::parse_world(text(d)?, "fuzz.toml")
-                .map(drop)
-                .map_err(|e| shown(&e))
-        }),
-    });
+    out.push(text_target("world", worlds, 1 << 16, |t| {
+        sim::world_file::parse_world(t, "fuzz.toml")
+    }));
 
-    out.push(Target {
-        name: "scenario",
-        format: Format::Text,
-        seeds: SCENARIOS.iter().map(|s| s.as_bytes().to_vec()).collect(),
-        max_len: 1 << 14,
-        check: Box::new(|d| {
-            slam_harness::eval::scenario::parse_scenario(text(d)?, Path::new("fuzz.toml"))
-                .map(drop)
-                .map_err(|e| shown(&e))
-        }),
-    });
+    let scenarios = SCENARIOS.iter().map(|s| s.as_bytes().to_vec()).collect();
+    out.push(text_target("scenario", scenarios, 1 << 14, |t| {
+        slam_harness::eval::scenario::parse_scenario(t, Path::new("fuzz.toml"))
+    }));
 
     out.push(Target {
         name: "config",
@@ -316,43 +308,20 @@ fn targets(seeds_dir: &Path, real: Option<&Path>) -> anyhow::Result<Vec<Target>>
 
     let mut carmen = vec![CARMEN_SEED.as_bytes().to_vec()];
     carmen.extend(head(real, "mit-csail.clf", 200));
-    out.push(Target {
-        name: "carmen",
-        format: Format::Text,
-        seeds: carmen,
-        max_len: 1 << 18,
-        check: Box::new(|d| {
-            slam_harness::io::carmen::parse_carmen(text(d)?, "fuzz.log")
-                .map(drop)
-                .map_err(|e| shown(&e))
-        }),
-    });
+    out.push(text_target("carmen", carmen, 1 << 18, |t| {
+        slam_harness::io::carmen::parse_carmen(t, "fuzz.log")
+    }));
 
     let mut tum = vec![TUM_SEED.as_bytes().to_vec()];
     tum.extend(head(real, "mit-csail-gmapping-reference.tum", 200));
-    out.push(Target {
-        name: "tum",
-        format: Format::Text,
-        seeds: tum,
-        max_len: 1 << 16,
-        check: Box::new(|d| {
-            slam_harness::io::trajectory::Trajectory::parse_tum(text(d)?, "fuzz.tum")
-                .map(drop)
-                .map_err(|e| shown(&e))
-        }),
-    });
+    out.push(text_target("tum", tum, 1 << 16, |t| {
+        slam_harness::io::trajectory::Trajectory::parse_tum(t, "fuzz.tum")
+    }));
 
-    out.push(Target {
-        name: "map-yaml",
-        format: Format::Text,
-        seeds: vec![MAP_YAML_SEED.as_bytes().to_vec()],
-        max_len: 1 << 12,
-        check: Box::new(|d| {
-            sim::occupancy_map::map_server::parse_map_yaml(text(d)?, Path::new("map.yaml"))
-                .map(drop)
-                .map_err(|e| shown(&e))
-        }),
-    });
+    let yaml = vec![MAP_YAML_SEED.as_bytes().to_vec()];
+    out.push(text_target("map-yaml", yaml, 1 << 12, |t| {
+        sim::occupancy_map::map_server::parse_map_yaml(t, Path::new("map.yaml"))
+    }));
 
     out.push(Target {
         name: "image",
@@ -389,17 +358,9 @@ fn targets(seeds_dir: &Path, real: Option<&Path>) -> anyhow::Result<Vec<Target>>
     });
 
     let (info, weights, model) = checkpoint_seeds(seeds_dir)?;
-    out.push(Target {
-        name: "checkpoint",
-        format: Format::Text,
-        seeds: vec![info],
-        max_len: 1 << 14,
-        check: Box::new(|d| {
-            checkpoint::parse_info(text(d)?, Path::new("checkpoint.json"))
-                .map(drop)
-                .map_err(|e| shown(&e))
-        }),
-    });
+    out.push(text_target("checkpoint", vec![info], 1 << 14, |t| {
+        checkpoint::parse_info(t, Path::new("checkpoint.json"))
+    }));
     let model = Mutex::new(model);
     out.push(Target {
         name: "weights",

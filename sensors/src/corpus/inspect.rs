@@ -307,8 +307,9 @@ fn verify_shard(
     Ok((bytes, topics))
 }
 
-/// An error and its causes as one line (`a: b: c`), for a shard's `problem`.
-fn with_causes(e: &dyn std::error::Error) -> String {
+/// An error and its causes as one line (`a: b: c`), for a shard's `problem` (and what a
+/// reader's error says in `bindsim fuzz`).
+pub fn with_causes(e: &dyn std::error::Error) -> String {
     let mut text = e.to_string();
     let mut cause = e.source();
     while let Some(c) = cause {
