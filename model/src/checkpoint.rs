@@ -15,6 +15,7 @@ use burn::store::{ModuleSnapshot, SafetensorsStore};
 use burn::tensor::Device;
 use sensors::Modality;
 use sensors::grid::Grid;
+use sensors::record::seal::{seal, unseal};
 use serde::{Deserialize, Serialize};
 use std::collections::BTreeMap;
 use std::path::{Path, PathBuf};
@@ -265,6 +266,10 @@ pub struct CheckpointInfo {
     pub from: Option<String>,
     /// Latest metrics (`train_loss`, `val_loss`, per-term values).
     pub metrics: BTreeMap<String, f64>,
+    /// SHA-256 of [`WEIGHTS_FILE`] (hex), checked before the weights are used; `None` in runs
+    /// written before bindsim recorded it. [`save`] fills it in.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub weights_sha256: Option<String>,
 }
 
 /// A loaded run.
@@ -295,10 +300,13 @@ pub fn save(dir: &Path, model: &Bind, info: &CheckpointInfo) -> Result<(), Check
         .map_err(|e| invalid(&weights, format!("cannot serialise the weights: {e}")))?;
     write_atomically(&weights, &bytes)?;
     let manifest = dir.join(CHECKPOINT_FILE);
-    let mut text =
-        serde_json::to_string_pretty(info).map_err(|e| invalid(&manifest, e.to_string()))?;
-    text.push('\n');
-    write_atomically(&manifest, text.as_bytes())
+    let info = CheckpointInfo {
+        weights_sha256: Some(sha256_hex(&bytes)),
+        ..info.clone()
+    };
+    let text =
+        serde_json::to_string_pretty(&info).map_err(|e| invalid(&manifest, e.to_string()))?;
+    write_atomically(&manifest, seal(&text).as_bytes())
 }
 
 /// Reads a run's manifest only.
@@ -314,9 +322,16 @@ pub fn read_info(dir: &Path) -> Result<CheckpointInfo, CheckpointError> {
     parse_info(&text, &path)
 }
 
-/// A run's manifest from its text; `path` names it in errors.
+fn sha256_hex(bytes: &[u8]) -> String {
+    use sha2::{Digest, Sha256};
+    sensors::record::writer::hex(&Sha256::digest(bytes))
+}
+
+/// A run's manifest from its text, its seal checked ([`sensors::record::seal`]); `path` names
+/// it in errors.
 pub fn parse_info(text: &str, path: &Path) -> Result<CheckpointInfo, CheckpointError> {
-    let info: CheckpointInfo = serde_json::from_str(text).map_err(|e| {
+    let text = unseal(text).map_err(|e| invalid(path, e))?;
+    let info: CheckpointInfo = serde_json::from_str(&text).map_err(|e| {
         invalid(
             path,
             format!("line {} column {}: {e}", e.line(), e.column()),
@@ -346,6 +361,19 @@ pub fn load(dir: &Path, device: &Device) -> Result<Run, CheckpointError> {
     let side = info.grid.range_bins as usize;
     let weights = dir.join(WEIGHTS_FILE);
     let bytes = sim::files::read_bytes(&weights).map_err(io_error(&weights))?;
+    if let Some(want) = &info.weights_sha256 {
+        let got = sha256_hex(&bytes);
+        if got != *want {
+            return Err(invalid(
+                &weights,
+                format!(
+                    "damaged: sha256 {}… does not match {CHECKPOINT_FILE}'s {}…",
+                    &got[..12],
+                    want.get(..12).unwrap_or(want)
+                ),
+            ));
+        }
+    }
     let mut model = Bind::build(&info.parts, side, device);
     load_weights(&mut model, bytes, &info.format, &weights)?;
     Ok(Run {
@@ -415,6 +443,7 @@ mod tests {
             data: "corpus".into(),
             from: None,
             metrics: BTreeMap::from([("train_loss".to_string(), 0.5)]),
+            weights_sha256: None,
         }
     }
 
@@ -488,6 +517,12 @@ mod tests {
         });
         assert_ne!(v1, bytes, "the old names differ");
         std::fs::write(&weights, &v1).expect("write");
+        // A format-1 run's manifest: unsealed, without the weights' hash.
+        std::fs::write(
+            dir.path().join(CHECKPOINT_FILE),
+            serde_json::to_string(&old).expect("json"),
+        )
+        .expect("write");
         let run = load(dir.path(), &d).expect("format 1 loads");
         let x = Tensor::<4>::random([1, 1, 64, 64], Distribution::Default, &d);
         let encode = |b: &Bind| {
@@ -554,5 +589,50 @@ mod tests {
             err.contains(CHECKPOINT_FILE) && err.contains("line 1"),
             "{err}"
         );
+    }
+
+    #[test]
+    fn a_bit_flip_anywhere_in_a_run_or_a_truncation_is_an_error_naming_the_file() {
+        let d = Device::flex();
+        let parts = Parts {
+            architecture: Some(Architecture::Spatial),
+            lidar: true,
+            decoder: true,
+            ..Parts::default()
+        };
+        let dir = tempfile::tempdir().expect("tempdir");
+        save(dir.path(), &Bind::build(&parts, 64, &d), &info(parts)).expect("save");
+        load(dir.path(), &d).expect("intact");
+        for (name, stride) in [(CHECKPOINT_FILE, 1), (WEIGHTS_FILE, 4093)] {
+            let path = dir.path().join(name);
+            let intact = std::fs::read(&path).expect("read");
+            // Every byte of the manifest; in the weights the safetensors header and a byte of
+            // every 4 KiB of tensor data, and the last byte.
+            let positions: Vec<usize> = if stride == 1 {
+                (0..intact.len()).collect()
+            } else {
+                let n = u64::from_le_bytes(intact[..8].try_into().expect("len")) as usize;
+                let header = 8 + n;
+                (0..header)
+                    .chain((header..intact.len()).step_by(stride))
+                    .chain([intact.len() - 1])
+                    .collect()
+            };
+            for i in positions {
+                let mut damaged = intact.clone();
+                damaged[i] ^= 1 << (i % 8);
+                std::fs::write(&path, &damaged).expect("write");
+                let err = load(dir.path(), &d).expect_err("damaged").to_string();
+                assert!(err.contains(name), "byte {i} of {name}: {err}");
+                assert!(!err.contains('\n'), "byte {i} of {name}: {err}");
+            }
+            for len in [0, 1, intact.len() / 2, intact.len() - 1] {
+                std::fs::write(&path, &intact[..len]).expect("write");
+                let err = load(dir.path(), &d).expect_err("truncated").to_string();
+                assert!(err.contains(name), "{len} bytes of {name}: {err}");
+            }
+            std::fs::write(&path, &intact).expect("restore");
+        }
+        load(dir.path(), &d).expect("restored");
     }
 }

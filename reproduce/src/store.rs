@@ -135,10 +135,7 @@ impl Store {
 /// Writes `bytes` to `path` through a temporary file beside it, so a killed run never leaves
 /// a half-written file under the final name.
 pub(crate) fn write_atomic(path: &Path, bytes: &[u8]) -> Result<(), ReproduceError> {
-    // Per process: shards sharing a run folder may write the same file at once.
-    let tmp = path.with_extension(format!("partial-{}", std::process::id()));
-    std::fs::write(&tmp, bytes).map_err(|e| io_error(&tmp, e))?;
-    std::fs::rename(&tmp, path).map_err(|e| io_error(path, e))
+    sim::files::write_atomic(path, bytes).map_err(|e| io_error(path, e))
 }
 
 fn read_marker(path: &Path) -> Result<Option<Value>, ReproduceError> {

@@ -1,6 +1,8 @@
-//! Reading other people's files whole, within a limit: a regular file of at most
-//! [`max_file_bytes`], refused before anything is allocated for it. A path to a device
-//! (`/dev/zero`), a pipe or a folder, or a file past the limit, is an error naming it.
+//! Files in and out. Reading other people's files whole, within a limit: a regular file of
+//! at most [`max_file_bytes`], refused before anything is allocated for it; a path to a device
+//! (`/dev/zero`), a pipe or a folder, or a file past the limit, is an error naming it. Writing
+//! every artefact atomically ([`write_atomic`]: a killed run never leaves half a file under
+//! the final name).
 
 use std::io::Read;
 use std::path::Path;
@@ -78,6 +80,46 @@ pub fn read_to_end_within(reader: impl Read, limit: u64) -> std::io::Result<Vec<
     Ok(bytes)
 }
 
+/// The temporary name `path` is written under until it is complete: `NAME.PID.partial`
+/// beside it (the process id keeps concurrent jobs of a sharded run apart).
+pub fn partial_path(path: &Path) -> std::path::PathBuf {
+    let mut name = path.file_name().unwrap_or_default().to_os_string();
+    name.push(format!(".{}.partial", std::process::id()));
+    path.with_file_name(name)
+}
+
+/// Writes `bytes` to `path` atomically: [`partial_path`], fsync, rename over `path`, fsync the
+/// folder. A reader, or a rerun after SIGKILL or power loss, sees the old file or the new one,
+/// never a mixture.
+pub fn write_atomic(path: &Path, bytes: &[u8]) -> std::io::Result<()> {
+    use std::io::Write;
+    let partial = partial_path(path);
+    let written = std::fs::File::create(&partial).and_then(|mut f| {
+        f.write_all(bytes)?;
+        f.sync_all()
+    });
+    if let Err(e) = written.and_then(|()| std::fs::rename(&partial, path)) {
+        let _ = std::fs::remove_file(&partial);
+        return Err(e);
+    }
+    sync_dir(path);
+    Ok(())
+}
+
+/// Fsyncs the folder holding `path` so a rename into it is durable (best effort: not every
+/// filesystem allows opening a folder).
+pub fn sync_dir(path: &Path) {
+    if let Some(dir) = path.parent()
+        && let Ok(d) = std::fs::File::open(if dir.as_os_str().is_empty() {
+            Path::new(".")
+        } else {
+            dir
+        })
+    {
+        let _ = d.sync_all();
+    }
+}
+
 fn too_large(len: u64, limit: u64) -> std::io::Error {
     std::io::Error::new(
         std::io::ErrorKind::InvalidData,
@@ -128,6 +170,25 @@ mod tests {
         let e = read_to_end_within(zeros, 1 << 20).expect_err("endless");
         assert!(e.to_string().contains("more than 1 MiB"), "{e}");
         assert_eq!(read_to_end_within(&b"abc"[..], 3).expect("fits"), b"abc");
+        std::fs::remove_dir_all(&dir).expect("clean up");
+    }
+
+    #[test]
+    fn an_atomic_write_replaces_the_file_whole_and_leaves_no_temporary() {
+        let dir = tempfile_dir().join("atomic");
+        std::fs::create_dir_all(&dir).expect("dir");
+        let file = dir.join("report.json");
+        write_atomic(&file, b"old").expect("write");
+        write_atomic(&file, b"new and longer").expect("rewrite");
+        assert_eq!(std::fs::read(&file).expect("read"), b"new and longer");
+        let names: Vec<_> = std::fs::read_dir(&dir)
+            .expect("list")
+            .map(|e| e.expect("entry").file_name())
+            .collect();
+        assert_eq!(names, ["report.json"]);
+        // A folder that cannot take the file: an error, and no temporary left behind.
+        let missing = dir.join("absent").join("x.json");
+        assert!(write_atomic(&missing, b"x").is_err());
         std::fs::remove_dir_all(&dir).expect("clean up");
     }
 

@@ -104,7 +104,7 @@ pub(super) fn write_corpus(
         }
         let in_path = input.join(&shard.file);
         let out_path = out.join(&shard.file);
-        let reader = ShardReader::open(&in_path)?;
+        let reader = ShardReader::open_verified(&in_path, shard.bytes, &shard.sha256)?;
         let mut writer = ShardWriter::create(&out_path, "bindsim predict")?;
         let (mut frames, lidar_per_sequence) =
             copy_reference(&reader, &in_path, &mut writer, &sequences)?;

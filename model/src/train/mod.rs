@@ -245,6 +245,7 @@ impl RunFolder<'_> {
             data: self.options.data.display().to_string(),
             from: self.options.from.as_ref().map(|p| p.display().to_string()),
             metrics: metrics.clone(),
+            weights_sha256: None,
         };
         checkpoint::save(&self.options.out, &whole, &info)?;
         Ok(())

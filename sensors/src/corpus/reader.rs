@@ -8,14 +8,19 @@ use crate::record::manifest::{Manifest, SequenceRecord, ShardRecord, read_json};
 use crate::record::messages::{FaultMask, heatmap_from};
 use crate::record::reader::{RawMessage, ShardReader, decode};
 use foxglove::messages::RawImage;
-use std::collections::BTreeMap;
+use std::collections::{BTreeMap, BTreeSet};
 use std::path::{Path, PathBuf};
+use std::sync::{Arc, Mutex};
 
-/// A corpus folder with its manifest read.
+/// A corpus folder with its manifest read. Every shard is checked against the manifest's
+/// size and SHA-256 the first time this reader opens it, so damaged data is an error before
+/// any of it is used.
 #[derive(Debug, Clone)]
 pub struct CorpusReader {
     dir: PathBuf,
     manifest: Manifest,
+    /// Indices of the shards already checked.
+    verified: Arc<Mutex<BTreeSet<u64>>>,
 }
 
 /// A sequence of the corpus and the shard that holds it.
@@ -44,6 +49,7 @@ impl CorpusReader {
         Ok(CorpusReader {
             dir: dir.to_path_buf(),
             manifest: read_json(&path)?,
+            verified: Arc::default(),
         })
     }
 
@@ -134,6 +140,18 @@ impl CorpusReader {
         })
     }
 
+    /// `shard` read whole, checked against its record the first time.
+    pub fn open_shard(&self, shard: &ShardRecord) -> Result<ShardReader, RecordError> {
+        let path = self.shard_path(shard);
+        let verified = || self.verified.lock().unwrap_or_else(|p| p.into_inner());
+        if verified().contains(&shard.index) {
+            return ShardReader::open(&path);
+        }
+        let reader = ShardReader::open_verified(&path, shard.bytes, &shard.sha256)?;
+        verified().insert(shard.index);
+        Ok(reader)
+    }
+
     /// Calls `f` with every message of `shard`, in file order, and the shard's path.
     pub fn for_each_shard_message<E: From<RecordError>>(
         &self,
@@ -141,7 +159,7 @@ impl CorpusReader {
         mut f: impl FnMut(&Path, RawMessage<'_>) -> Result<(), E>,
     ) -> Result<(), E> {
         let path = self.shard_path(shard);
-        let reader = ShardReader::open(&path)?;
+        let reader = self.open_shard(shard)?;
         for msg in reader.messages()? {
             f(&path, msg?)?;
         }

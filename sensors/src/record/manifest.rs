@@ -122,9 +122,10 @@ pub struct Manifest {
     pub shards: Vec<ShardRecord>,
 }
 
-/// Reads a JSON file into `T`, naming the file on error.
+/// Reads a JSON file into `T`, its seal checked ([`super::seal`]), naming the file on error.
 pub fn read_json<T: for<'de> Deserialize<'de>>(path: &Path) -> Result<T, RecordError> {
     let text = sim::files::read_text(path).map_err(|e| RecordError::io(path, e))?;
+    let text = super::seal::unseal(&text).map_err(|e| RecordError::corrupt(path, e))?;
     serde_json::from_str(&text).map_err(|e| {
         RecordError::corrupt(
             path,
@@ -133,10 +134,8 @@ pub fn read_json<T: for<'de> Deserialize<'de>>(path: &Path) -> Result<T, RecordE
     })
 }
 
-/// Writes `value` as pretty JSON, atomically.
+/// Writes `value` as pretty JSON, sealed ([`super::seal`]), atomically.
 pub fn write_json<T: Serialize>(path: &Path, value: &T) -> Result<(), RecordError> {
-    let mut text =
-        serde_json::to_string_pretty(value).map_err(|e| RecordError::corrupt(path, e))?;
-    text.push('\n');
-    write_atomically(path, text.as_bytes())
+    let text = serde_json::to_string_pretty(value).map_err(|e| RecordError::corrupt(path, e))?;
+    write_atomically(path, super::seal::seal(&text).as_bytes())
 }

@@ -32,6 +32,7 @@ pub mod manifest;
 
 pub mod messages;
 pub mod reader;
+pub mod seal;
 pub mod writer;
 
 /// Unix time of sequence 0's start: 2025-01-01T00:00:00Z.

@@ -35,6 +35,33 @@ impl ShardReader {
         })
     }
 
+    /// Reads the whole shard and checks it is the file a manifest recorded: `bytes` long,
+    /// with SHA-256 `sha256` (hex). A bit flip anywhere, or a truncation, is an error naming
+    /// the shard, before any of it is decoded.
+    pub fn open_verified(path: &Path, bytes: u64, sha256: &str) -> Result<Self, RecordError> {
+        use sha2::{Digest, Sha256};
+        let reader = ShardReader::open(path)?;
+        let len = reader.buf.len() as u64;
+        if len != bytes {
+            return Err(RecordError::corrupt(
+                path,
+                format!("damaged or truncated: {len} bytes, the manifest says {bytes}"),
+            ));
+        }
+        let digest = super::writer::hex(&Sha256::digest(&reader.buf));
+        if digest != sha256 {
+            return Err(RecordError::corrupt(
+                path,
+                format!(
+                    "damaged: sha256 {}… does not match the manifest's {}…",
+                    &digest[..12],
+                    sha256.get(..12).unwrap_or(sha256)
+                ),
+            ));
+        }
+        Ok(reader)
+    }
+
     /// A shard already in memory; `path` names it in errors.
     pub fn from_bytes(path: &Path, buf: Vec<u8>) -> Self {
         ShardReader {

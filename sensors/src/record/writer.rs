@@ -187,7 +187,7 @@ impl ShardWriter {
             .map_err(|e| RecordError::io(&self.partial, e))?;
         drop(file);
         std::fs::rename(&self.partial, &self.path).map_err(|e| RecordError::io(&self.path, e))?;
-        sync_dir(&self.path);
+        sim::files::sync_dir(&self.path);
         Ok(WrittenShard {
             bytes,
             sha256: hex(&hasher.finalize()),
@@ -201,34 +201,9 @@ pub fn hex(bytes: &[u8]) -> String {
     bytes.iter().map(|b| format!("{b:02x}")).collect()
 }
 
-/// Fsyncs the folder holding `path` so a rename into it is durable (best effort: not every
-/// filesystem allows opening a folder).
-pub fn sync_dir(path: &Path) {
-    if let Some(dir) = path.parent()
-        && let Ok(d) = File::open(if dir.as_os_str().is_empty() {
-            Path::new(".")
-        } else {
-            dir
-        })
-    {
-        let _ = d.sync_all();
-    }
-}
-
-/// Writes `bytes` to `path` atomically: `path.PID.partial`, fsync, rename, fsync the folder.
-/// The process id keeps concurrent jobs of a sharded run from sharing a temporary file.
+/// [`sim::files::write_atomic`], naming the file on error.
 pub fn write_atomically(path: &Path, bytes: &[u8]) -> Result<(), RecordError> {
-    let mut name = path.file_name().unwrap_or_default().to_os_string();
-    name.push(format!(".{}.partial", std::process::id()));
-    let partial = path.with_file_name(name);
-    let mut f = File::create(&partial).map_err(|e| RecordError::io(&partial, e))?;
-    f.write_all(bytes)
-        .map_err(|e| RecordError::io(&partial, e))?;
-    f.sync_all().map_err(|e| RecordError::io(&partial, e))?;
-    drop(f);
-    std::fs::rename(&partial, path).map_err(|e| RecordError::io(path, e))?;
-    sync_dir(path);
-    Ok(())
+    sim::files::write_atomic(path, bytes).map_err(|e| RecordError::io(path, e))
 }
 
 /// SHA-256 and size of a file, streamed.

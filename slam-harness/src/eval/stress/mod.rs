@@ -519,9 +519,7 @@ fn run_unit(options: &StressOptions, unit: &Unit, inputs: &Inputs) -> Result<(),
 /// Writes `bytes` to `path` through a per-process temporary file, so a reader (or a shard
 /// beside this one) never sees half a file.
 fn write_atomic(path: &Path, bytes: &[u8]) -> Result<(), StressError> {
-    let tmp = path.with_extension(format!("partial-{}", std::process::id()));
-    std::fs::write(&tmp, bytes).map_err(io_error(&tmp))?;
-    std::fs::rename(&tmp, path).map_err(io_error(path))
+    sim::files::write_atomic(path, bytes).map_err(io_error(path))
 }
 
 /// A unit's result, if its file exists, parses and has `key`.
