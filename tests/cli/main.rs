@@ -1,6 +1,7 @@
 //! End-to-end tests: the `bindsim` binary driven as a user drives it, in temporary folders. One
 //! test binary, a module per command, so every test runs in parallel with every other.
 
+mod damaged;
 mod faults;
 mod flags;
 mod fuzz;
