@@ -134,7 +134,8 @@ pub fn slam(
     let odometry: OdometryMode = odometry.parse().map_err(anyhow::Error::msg)?;
     let temp = std::env::temp_dir().join(format!("bindsim-bench-slam-{}", std::process::id()));
     let spec = super::slam::input_spec(input, Source::Lidar, 0, None, seed);
-    let opened = super::slam::open_with_faults(spec, faults, &temp);
+    let faults = super::slam::parse_faults(faults)?;
+    let opened = super::slam::open_with_faults(spec, faults.as_ref(), &temp);
     let _ = std::fs::remove_dir_all(&temp);
     let (opened, _) = opened?;
     if odometry != OdometryMode::None && opened.odometry.is_none() {

@@ -339,15 +339,18 @@ fn targets(seeds_dir: &Path, real: Option<&Path>) -> anyhow::Result<Vec<Target>>
     out.push(Target {
         name: "manifest",
         format: Format::Text,
-        seeds: vec![manifest.clone()],
+        // Sealed as written, and unsealed so that most mutations reach the parser.
+        seeds: vec![manifest.clone(), unsealed(&manifest)?],
         max_len: 1 << 16,
         check: Box::new(|d| {
-            serde_json::from_slice::<Manifest>(d)
+            let text = std::str::from_utf8(d).map_err(|e| e.to_string())?;
+            let text = sensors::record::seal::unseal(text)?;
+            serde_json::from_str::<Manifest>(&text)
                 .map(drop)
                 .map_err(|e| e.to_string())
         }),
     });
-    let manifest: Manifest = serde_json::from_slice(&manifest)?;
+    let manifest: Manifest = parse_manifest(&manifest)?;
     let grid = manifest.grid;
     out.push(Target {
         name: "shard",
@@ -358,7 +361,8 @@ fn targets(seeds_dir: &Path, real: Option<&Path>) -> anyhow::Result<Vec<Target>>
     });
 
     let (info, weights, model) = checkpoint_seeds(seeds_dir)?;
-    out.push(text_target("checkpoint", vec![info], 1 << 14, |t| {
+    let seeds = vec![unsealed(&info)?, info];
+    out.push(text_target("checkpoint", seeds, 1 << 14, |t| {
         checkpoint::parse_info(t, Path::new("checkpoint.json"))
     }));
     let model = Mutex::new(model);
@@ -435,7 +439,7 @@ fn corpus_seeds(dir: &Path) -> anyhow::Result<(Vec<u8>, Vec<u8>)> {
     };
     sensors::corpus::generate(&config, &corpus, &options, &|_| {})?;
     let manifest = std::fs::read(corpus.join("manifest.json"))?;
-    let parsed: Manifest = serde_json::from_slice(&manifest)?;
+    let parsed = parse_manifest(&manifest)?;
     let first = parsed
         .shards
         .first()
@@ -521,3 +525,17 @@ const SCENARIOS: &[&str] = &[
     include_str!("../../worlds/scenarios/hallway-lidar-none.toml"),
     include_str!("../../worlds/scenarios/lab-lidar-heatmap-weighted.toml"),
 ];
+
+/// A manifest's bytes parsed, its seal checked.
+fn parse_manifest(bytes: &[u8]) -> anyhow::Result<Manifest> {
+    let text =
+        sensors::record::seal::unseal(std::str::from_utf8(bytes)?).map_err(anyhow::Error::msg)?;
+    Ok(serde_json::from_str(&text)?)
+}
+
+/// A sealed JSON file's bytes without the seal.
+fn unsealed(bytes: &[u8]) -> anyhow::Result<Vec<u8>> {
+    let text = std::str::from_utf8(bytes)?;
+    let text = sensors::record::seal::unseal(text).map_err(anyhow::Error::msg)?;
+    Ok(text.into_owned().into_bytes())
+}

@@ -68,8 +68,10 @@ fn write_strip(args: &InspectArgs, png: &std::path::Path) -> anyhow::Result<()> 
     if args.rows == 0 || args.rows > 64 {
         anyhow::bail!("--rows must be in 1..=64, got {}", args.rows);
     }
+    sim::files::check_out_file(png, &[&args.dir]).map_err(|e| anyhow::anyhow!("--png {e}"))?;
     let strip = sensors::corpus::strip::render_strip(&args.dir, args.from, args.rows)?;
-    std::fs::write(png, &strip.png).map_err(|e| anyhow::anyhow!("{}: {e}", png.display()))?;
+    sim::files::write_atomic(png, &strip.png)
+        .map_err(|e| anyhow::anyhow!("{}: {e}", png.display()))?;
     eprintln!(
         "wrote {}: {} samples of sequence {} ({}), columns {}{}",
         png.display(),

@@ -62,6 +62,19 @@ pub fn run(cli: Cli) -> anyhow::Result<ExitCode> {
     }
 }
 
+/// Claims `--out` for `command` ([`sim::files::claim_out_dir`]): `inputs` are what the
+/// command reads, `earlier` the names ([`sim::files::named`]) that mark this command's
+/// outputs from before folders were marked.
+pub fn claim_out(
+    out: &std::path::Path,
+    command: &str,
+    inputs: &[&std::path::Path],
+    earlier: &[&str],
+) -> anyhow::Result<()> {
+    sim::files::claim_out_dir(out, command, inputs, &sim::files::named(earlier))
+        .map_err(|e| anyhow::anyhow!("--out {e}"))
+}
+
 /// The thread count to use: `--threads`, or every core.
 pub fn threads(flag: Option<usize>) -> anyhow::Result<usize> {
     per_core(flag, "--threads")

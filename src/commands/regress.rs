@@ -9,6 +9,21 @@ pub fn run(args: &RegressArgs) -> anyhow::Result<ExitCode> {
     let scenarios = read_scenarios(&args.dir)?;
     let jobs = super::per_core(args.jobs, "--jobs")?;
     let temp = std::env::temp_dir().join(format!("bindsim-regress-{}", std::process::id()));
+    if let Some(path) = &args.junit {
+        sim::files::check_out_file(path, &[args.dir.as_path()])
+            .map_err(|e| anyhow::anyhow!("--junit {e}"))?;
+    }
+    if let Some(out) = &args.out {
+        // Before marks: a folder of scenario folders, each with its report.
+        let names: Vec<String> = scenarios.iter().map(|s| s.name.clone()).collect();
+        let earlier = |p: &std::path::Path| {
+            p.join("report.json").is_file()
+                && p.file_name()
+                    .is_some_and(|n| names.iter().any(|s| **s == *n))
+        };
+        sim::files::claim_out_dir(out, "regress", &[args.dir.as_path()], &earlier)
+            .map_err(|e| anyhow::anyhow!("--out {e}"))?;
+    }
     let root = args.out.clone().unwrap_or_else(|| temp.clone());
     let width = scenarios
         .iter()
@@ -45,7 +60,7 @@ pub fn run(args: &RegressArgs) -> anyhow::Result<ExitCode> {
     };
     let outcomes = run_scenarios(&scenarios, &root, jobs, &row)?;
     if let Some(path) = &args.junit {
-        std::fs::write(path, junit_xml("bindsim.regress", &outcomes))
+        sim::files::write_atomic(path, junit_xml("bindsim.regress", &outcomes).as_bytes())
             .map_err(|e| anyhow::anyhow!("{}: {e}", path.display()))?;
     }
     if args.out.is_none() && temp.exists() {

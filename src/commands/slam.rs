@@ -36,17 +36,12 @@ pub fn input_spec(
 /// the spec's seed; with the record of what was injected.
 pub fn open_with_faults(
     mut spec: InputSpec,
-    faults: Option<&str>,
+    faults: Option<&FaultSpec>,
     out: &std::path::Path,
 ) -> anyhow::Result<(input::Input, Option<FaultRecord>)> {
-    let faults = faults
-        .map(FaultSpec::parse)
-        .transpose()
-        .map_err(|e| anyhow::anyhow!("--faults {e}"))?;
-    spec.faults = faults.as_ref().map(FaultSpec::measured).unwrap_or_default();
+    spec.faults = faults.map(FaultSpec::measured).unwrap_or_default();
     let input = input::open(&spec, out, super::threads(None)?)?;
     let read_faults = faults
-        .as_ref()
         .map(|f| f.filtered(|e| !e.fault.is_measured()))
         .filter(|f| !f.is_empty());
     Ok(match &read_faults {
@@ -56,6 +51,14 @@ pub fn open_with_faults(
         }
         None => (input, None),
     })
+}
+
+/// `--faults`: a spec or a file of specs.
+pub fn parse_faults(faults: Option<&str>) -> anyhow::Result<Option<FaultSpec>> {
+    faults
+        .map(FaultSpec::parse)
+        .transpose()
+        .map_err(|e| anyhow::anyhow!("--faults {e}"))
 }
 
 pub fn run(args: &SlamArgs) -> anyhow::Result<ExitCode> {
@@ -89,18 +92,35 @@ pub fn run(args: &SlamArgs) -> anyhow::Result<ExitCode> {
         args.reference.as_deref(),
         args.seed,
     );
-    let (input, record) = open_with_faults(spec, args.faults.as_deref(), &args.out)?;
+    let faults = parse_faults(args.faults.as_deref())?;
+    let inputs = [
+        Some(args.input.as_str()),
+        args.reference.as_deref(),
+        args.faults.as_deref(),
+    ];
+    let inputs: Vec<&std::path::Path> = inputs.iter().flatten().map(std::path::Path::new).collect();
+    super::claim_out(
+        &args.out,
+        "slam",
+        &inputs,
+        &["report.json", "trajectory.tum"],
+    )?;
+    if let Some(path) = &args.rerun {
+        sim::files::check_out_file(path, &inputs).map_err(|e| anyhow::anyhow!("--rerun {e}"))?;
+    }
+    let (input, record) = open_with_faults(spec, faults.as_ref(), &args.out)?;
     if options.odometry != OdometryMode::None && input.odometry.is_none() {
         anyhow::bail!("{}: no odometry recorded; use --odometry none", args.input);
     }
     let run = slam_harness::eval::run::run(&input, options, &args.input, &source.name());
-    slam_harness::eval::run::write(&run, &args.out)
-        .with_context(|| format!("writing {}", args.out.display()))?;
+    let writing = || format!("writing {}", args.out.display());
+    slam_harness::eval::run::begin_write(&args.out).with_context(writing)?;
     if let Some(record) = &record {
-        let path = args.out.join("faults.json");
-        std::fs::write(&path, serde_json::to_string(record)?)
-            .with_context(|| format!("writing {}", path.display()))?;
+        let text = serde_json::to_string(record)?;
+        sim::files::write_atomic(&args.out.join("faults.json"), text.as_bytes())
+            .with_context(writing)?;
     }
+    slam_harness::eval::run::write(&run, &args.out).with_context(writing)?;
     #[cfg(feature = "rerun")]
     if let Some(path) = &args.rerun {
         crate::recording::write(path, &input, &run)?;

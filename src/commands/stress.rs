@@ -217,6 +217,18 @@ pub fn run(args: &StressArgs) -> anyhow::Result<ExitCode> {
             Some(report)
         }
     };
+    let mut inputs: Vec<&Path> = [&args.baseline, &args.scenarios]
+        .into_iter()
+        .flatten()
+        .map(PathBuf::as_path)
+        .collect();
+    inputs.extend(args.input.as_deref().map(Path::new));
+    super::claim_out(
+        &args.out,
+        "stress",
+        &inputs,
+        &["report.json", "runs", "inputs"],
+    )?;
     let base = StressOptions {
         input: args.input.clone().unwrap_or_default(),
         source: args.source.parse::<Source>().map_err(anyhow::Error::msg)?,
@@ -237,6 +249,18 @@ pub fn run(args: &StressArgs) -> anyhow::Result<ExitCode> {
         shard: args.shard.zip(args.of),
         translator: translator(args)?,
     };
+    let mut inputs: Vec<&Path> = [&args.baseline, &args.scenarios]
+        .into_iter()
+        .flatten()
+        .map(PathBuf::as_path)
+        .collect();
+    inputs.extend(args.input.as_deref().map(Path::new));
+    super::claim_out(
+        &args.out,
+        "stress",
+        &inputs,
+        &["report.json", "runs", "inputs"],
+    )?;
     let Some(dir) = &args.scenarios else {
         sweep(&base, baseline.as_ref())?;
         return Ok(ExitCode::SUCCESS);
@@ -274,7 +298,8 @@ pub fn run(args: &StressArgs) -> anyhow::Result<ExitCode> {
     }
     if complete {
         let path = args.out.join("index.md");
-        std::fs::write(&path, &index).map_err(|e| anyhow::anyhow!("{}: {e}", path.display()))?;
+        sim::files::write_atomic(&path, index.as_bytes())
+            .map_err(|e| anyhow::anyhow!("{}: {e}", path.display()))?;
         println!("{index}");
     }
     Ok(ExitCode::SUCCESS)

@@ -65,6 +65,14 @@ pub fn run_train(args: &TrainArgs) -> anyhow::Result<ExitCode> {
         return Ok(ExitCode::SUCCESS);
     }
     let config = config(args)?;
+    let mut inputs = vec![args.data.as_path()];
+    inputs.extend(args.from.as_deref());
+    super::claim_out(
+        &args.out,
+        "train",
+        &inputs,
+        &["checkpoint.json", "metrics.csv"],
+    )?;
     let options = model::train::TrainOptions {
         data: args.data.clone(),
         out: args.out.clone(),

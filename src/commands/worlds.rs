@@ -48,11 +48,13 @@ pub fn run(command: &WorldsCommand) -> anyhow::Result<ExitCode> {
             if !(px_per_m.is_finite() && *px_per_m > 0.0) {
                 anyhow::bail!("--px-per-m must be positive, got {px_per_m}");
             }
+            sim::files::check_out_file(out, &[std::path::Path::new(name)])
+                .map_err(|e| anyhow::anyhow!("--out {e}"))?;
             let w = load_world(name)?;
             let driven = drive(&w, *seed);
             let canvas = sim::render::render_world(&w, &driven, *px_per_m);
             let png = canvas.encode_png().map_err(anyhow::Error::msg)?;
-            std::fs::write(out, png).with_context(|| format!("{}", out.display()))?;
+            sim::files::write_atomic(out, &png).with_context(|| format!("{}", out.display()))?;
             let (wpx, hpx) = canvas.size();
             eprintln!("wrote {} ({wpx}x{hpx} px)", out.display());
             Ok(ExitCode::SUCCESS)

@@ -30,6 +30,8 @@ use std::path::{Path, PathBuf};
 pub const EMBEDDINGS_FILE: &str = "embeddings.csv";
 /// The prediction's summary (what `bindsim predict` prints), in the output folder.
 pub const REPORT_FILE: &str = "predict.json";
+/// Everything a prediction writes into its folder (besides the folder's mark).
+const OUTPUTS: [&str; 4] = ["manifest.json", REPORT_FILE, EMBEDDINGS_FILE, "shard-*"];
 /// Topic of the predicted LiDAR heatmaps.
 pub const PREDICTED_TOPIC: &str = sensors::record::TOPIC_PREDICTED_HEATMAP;
 /// Frames per inference batch.
@@ -157,7 +159,9 @@ pub fn predict(options: &PredictOptions) -> Result<PredictReport, PredictError> 
         let message = "several sources need fusion (or predict one source at a time)";
         return Err(FieldError::new("fusion", message).into());
     }
-    check_out(&options.data, &options.out)?;
+    check_out(&options.data, &options.models, &options.out)?;
+    // An earlier prediction there stops looking complete before anything of it is replaced.
+    sim::files::remove_named(&options.out, &OUTPUTS).map_err(|e| io(&options.out, e))?;
     let device = &options.device;
     let runs: Vec<Run> = options
         .models
@@ -238,10 +242,12 @@ fn write_outputs(
             options.split.as_deref().unwrap_or("(any)")
         )));
     }
-    write_corpus(&options.data, &options.out, predicted)?;
     let report_path = options.out.join(REPORT_FILE);
     let text = serde_json::to_string_pretty(&report).map_err(|e| io(&report_path, e))?;
-    std::fs::write(&report_path, text + "\n").map_err(|e| io(&report_path, e))?;
+    sim::files::write_atomic(&report_path, (text + "\n").as_bytes())
+        .map_err(|e| io(&report_path, e))?;
+    // The manifest last: a folder with one holds a whole prediction.
+    write_corpus(&options.data, &options.out, predicted)?;
     Ok(report)
 }
 

@@ -19,6 +19,8 @@ use std::path::{Path, PathBuf};
 /// flagged.
 pub(super) struct EmbeddingsCsv {
     path: PathBuf,
+    /// Where it is written until [`EmbeddingsCsv::finish`] renames it into place.
+    partial: PathBuf,
     file: std::io::BufWriter<std::fs::File>,
 }
 
@@ -26,9 +28,11 @@ impl EmbeddingsCsv {
     /// Creates the file in `dir` with the header for `sources`.
     pub(super) fn create(dir: &Path, sources: &[&str], fusion: bool) -> Result<Self, PredictError> {
         let path = dir.join(EMBEDDINGS_FILE);
-        let file = std::fs::File::create(&path).map_err(|e| io(&path, e))?;
+        let partial = sim::files::partial_path(&path);
+        let file = std::fs::File::create(&partial).map_err(|e| io(&partial, e))?;
         let mut csv = EmbeddingsCsv {
             path,
+            partial,
             file: std::io::BufWriter::new(file),
         };
         let mut header = vec!["sequence".to_string(), "t_ns".to_string()];
@@ -43,42 +47,32 @@ impl EmbeddingsCsv {
 
     /// Appends one row.
     pub(super) fn row(&mut self, cells: &[String]) -> Result<(), PredictError> {
-        writeln!(self.file, "{}", cells.join(",")).map_err(|e| io(&self.path, e))
+        writeln!(self.file, "{}", cells.join(",")).map_err(|e| io(&self.partial, e))
     }
 
-    /// Flushes the file.
-    pub(super) fn finish(mut self) -> Result<(), PredictError> {
-        self.file.flush().map_err(|e| io(&self.path, e))
+    /// Flushes and fsyncs the file and renames it into place.
+    pub(super) fn finish(self) -> Result<(), PredictError> {
+        let file = self
+            .file
+            .into_inner()
+            .map_err(|e| io(&self.partial, e.into_error()))?;
+        file.sync_all().map_err(|e| io(&self.partial, e))?;
+        std::fs::rename(&self.partial, &self.path).map_err(|e| io(&self.path, e))?;
+        sim::files::sync_dir(&self.path);
+        Ok(())
     }
 }
 
-/// Refuses an output folder that would overwrite data: the input corpus itself, or a folder
-/// holding anything but an earlier prediction (which a rerun replaces).
-pub(super) fn check_out(data: &Path, out: &Path) -> Result<(), PredictError> {
-    let same = match (data.canonicalize(), out.canonicalize()) {
-        (Ok(a), Ok(b)) => a == b,
-        _ => false,
-    };
-    if same {
-        let message = format!(
-            "{}: is the input corpus; choose a new folder",
-            out.display()
-        );
-        return Err(FieldError::new("out", message).into());
-    }
-    let Ok(mut entries) = std::fs::read_dir(out) else {
-        return Ok(()); // absent: created later; unreadable: creating files there reports it
-    };
-    let nonempty = entries.next().is_some();
-    // embeddings.csv is the first file a prediction writes, so it marks an interrupted one too.
-    if nonempty && !out.join(EMBEDDINGS_FILE).exists() {
-        let message = format!(
-            "{}: holds files that bindsim predict did not write; choose a new folder",
-            out.display()
-        );
-        return Err(FieldError::new("out", message).into());
-    }
-    Ok(())
+/// Claims the output folder ([`sim::files::claim_out_dir`]): never the input corpus or a
+/// run it reads, nor a folder holding anything but an earlier prediction (which a rerun
+/// replaces).
+pub(super) fn check_out(data: &Path, models: &[PathBuf], out: &Path) -> Result<(), PredictError> {
+    let mut inputs = vec![data];
+    inputs.extend(models.iter().map(PathBuf::as_path));
+    // embeddings.csv was the first file a prediction wrote before folders were marked.
+    let earlier = sim::files::named(&[EMBEDDINGS_FILE]);
+    sim::files::claim_out_dir(out, "predict", &inputs, &earlier)
+        .map_err(|message| FieldError::new("out", message).into())
 }
 
 /// Writes the predicted corpus: per input shard holding a predicted sequence, a shard with

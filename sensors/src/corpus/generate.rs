@@ -118,7 +118,10 @@ pub fn generate(
         }
         WorldSource::Procedural => {}
     }
-    std::fs::create_dir_all(out).map_err(|e| CorpusError::io(out, e))?;
+    // Never into a folder holding anything but this corpus (or another job's part of it).
+    let earlier = sim::files::named(&["manifest.json", "shard-*"]);
+    sim::files::claim_out_dir(out, "generate", &[], &earlier)
+        .map_err(|e| FieldError::new("out", e))?;
     let fingerprint = config_sha256(config);
     check_existing(out, &fingerprint)?;
 

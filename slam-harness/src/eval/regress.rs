@@ -114,7 +114,7 @@ pub fn run_scenario(
         let (faulted, record) = crate::io::faults::inject(&input, &scenario.faults, scenario.seed);
         let text = serde_json::to_string(&record).map_err(|e| io(std::io::Error::other(e)))?;
         std::fs::create_dir_all(out).map_err(io)?;
-        std::fs::write(out.join("faults.json"), text).map_err(io)?;
+        sim::files::write_atomic(&out.join("faults.json"), text.as_bytes()).map_err(io)?;
         faulted
     };
     let options = SlamOptions {
@@ -321,7 +321,11 @@ mod tests {
     #[test]
     fn junit_marks_failures() {
         let mut failed = Outcome {
-            scenario: scenario("b<", None),
+            // Names in files cannot hold `<`; the escaping is for names made in code too.
+            scenario: Scenario {
+                name: "b<".into(),
+                ..scenario("b", None)
+            },
             ape_rmse_m: Some(0.1),
             map_iou: None,
             scans_per_s: 100.0,

@@ -223,24 +223,39 @@ fn map_quality(
     Ok((reference, iou))
 }
 
-/// Writes `trajectory.tum`, `ground_truth.tum`, `map.pgm`, `map.yaml`, `map.png` and
-/// `report.json` into `out`.
+/// The file whose presence marks a whole run's outputs.
+pub const REPORT_FILE: &str = "report.json";
+
+/// Makes `out` stop looking like a finished run before a new one is written there: removes
+/// its [`REPORT_FILE`], and `faults.json` (which only a run with faults writes).
+pub fn begin_write(out: &Path) -> std::io::Result<()> {
+    sim::files::remove_named(out, &[REPORT_FILE, "faults.json"])
+}
+
+/// Writes `trajectory.tum`, `ground_truth.tum`, `map.pgm`, `map.yaml`, `map.png` and, last,
+/// `report.json` into `out`, each atomically, the old report removed first: a folder with a
+/// report holds a whole run. A caller writing files beside them (`faults.json`) calls
+/// [`begin_write`] before it does.
 pub fn write(run: &Run, out: &Path) -> std::io::Result<()> {
+    use sim::files::write_atomic;
     std::fs::create_dir_all(out)?;
-    std::fs::write(out.join("trajectory.tum"), run.estimate.to_tum())?;
-    if let Some(g) = &run.ground_truth {
-        std::fs::write(out.join("ground_truth.tum"), g.to_tum())?;
+    sim::files::remove_named(out, &[REPORT_FILE])?;
+    write_atomic(
+        &out.join("trajectory.tum"),
+        run.estimate.to_tum().as_bytes(),
+    )?;
+    match &run.ground_truth {
+        Some(g) => write_atomic(&out.join("ground_truth.tum"), g.to_tum().as_bytes())?,
+        None => sim::files::remove_named(out, &["ground_truth.tum"])?,
     }
     let (pgm, yaml) = occupancy::map_server_files(&run.slam.map, "map.pgm");
-    std::fs::write(out.join("map.pgm"), pgm)?;
-    std::fs::write(out.join("map.yaml"), yaml)?;
-    std::fs::write(
-        out.join("map.png"),
-        map_png(run).map_err(std::io::Error::other)?,
-    )?;
+    write_atomic(&out.join("map.pgm"), &pgm)?;
+    write_atomic(&out.join("map.yaml"), yaml.as_bytes())?;
+    let png = map_png(run).map_err(std::io::Error::other)?;
+    write_atomic(&out.join("map.png"), &png)?;
     let mut text = serde_json::to_string_pretty(&run.report).map_err(std::io::Error::other)?;
     text.push('\n');
-    std::fs::write(out.join("report.json"), text)
+    write_atomic(&out.join(REPORT_FILE), text.as_bytes())
 }
 
 /// The map with the estimate (orange) and the aligned ground truth (blue) drawn on it.

@@ -108,6 +108,9 @@ pub fn parse_scenario(text: &str, path: &Path) -> Result<Scenario, ScenarioError
             .unwrap_or(0);
         err(line, e.message().trim().replace('\n', " "))
     })?;
+    // The name names the scenario's output folder (`regress --out DIR/NAME`).
+    sim::files::check_file_name(&spec.name)
+        .map_err(|e| err(line_of(text, "name"), format!("name {e}")))?;
     let source: Source = spec
         .source
         .parse()
@@ -254,5 +257,12 @@ mod tests {
         let e = parse_scenario(&format!("{GOOD}colour = 1\n"), Path::new("s.toml"))
             .expect_err("unknown");
         assert!(e.message.contains("colour"), "{e}");
+        // A name that would put the scenario's outputs outside `--out`.
+        for bad in ["../../x", "a/b", "..", ""] {
+            let text = GOOD.replace("name = \"t\"", &format!("name = \"{bad}\""));
+            let e = parse_scenario(&text, Path::new("s.toml")).expect_err(bad);
+            assert_eq!(e.line, 1, "{bad}: {e}");
+            assert!(e.message.contains("cannot name an output folder"), "{e}");
+        }
     }
 }
