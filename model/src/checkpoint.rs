@@ -1,7 +1,9 @@
-//! Runs and checkpoints: `RUN/model.safetensors` (the weights of every part the run holds) and
-//! `RUN/checkpoint.json` (format, the full config, grid, parts, step, metrics), each written
-//! atomically (temp file + rename), weights first, so a reader never sees a new manifest
-//! beside old weights. Loading rebuilds the parts from the JSON, then applies the weights
+//! Runs and checkpoints: `RUN/model.safetensors` (the weights of every part the run holds),
+//! for an unfinished training run `RUN/optimizer.bpk` (Adam's moments, so a resumed run takes
+//! the steps an uninterrupted one would), and `RUN/checkpoint.json` (format, the full config,
+//! grid, parts, step, metrics, the other files' SHA-256, sealed), each written atomically
+//! (temp file + rename), the manifest last, so a reader never sees a new manifest beside old
+//! weights. Loading rebuilds the parts from the JSON, then applies the weights
 //! with shape validation, so a corrupt file, a missing tensor or a shape mismatch is a clear
 //! error, never a silently half-loaded model.
 //!
@@ -28,6 +30,8 @@ pub const CHECKPOINT_FORMAT: &str = "bindsim-model/2";
 const CHECKPOINT_FORMAT_1: &str = "bindsim-model/1";
 /// Weights file inside a run folder.
 pub const WEIGHTS_FILE: &str = "model.safetensors";
+/// Optimiser state inside an unfinished training run's folder (burnpack).
+pub const OPTIMIZER_FILE: &str = "optimizer.bpk";
 /// Manifest file inside a run folder.
 pub const CHECKPOINT_FILE: &str = "checkpoint.json";
 
@@ -270,6 +274,9 @@ pub struct CheckpointInfo {
     /// written before bindsim recorded it. [`save`] fills it in.
     #[serde(default, skip_serializing_if = "Option::is_none")]
     pub weights_sha256: Option<String>,
+    /// SHA-256 of [`OPTIMIZER_FILE`] (hex) when the run saved its optimiser state.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub optimizer_sha256: Option<String>,
 }
 
 /// A loaded run.
@@ -289,6 +296,17 @@ fn write_atomically(path: &Path, bytes: &[u8]) -> Result<(), CheckpointError> {
 
 /// Writes the weights, then the manifest, into `dir` (created if needed).
 pub fn save(dir: &Path, model: &Bind, info: &CheckpointInfo) -> Result<(), CheckpointError> {
+    save_with_optimizer(dir, model, info, None)
+}
+
+/// [`save`], with the optimiser state `optimizer` (burnpack bytes) written before the
+/// manifest when given, and an older one removed when not.
+pub fn save_with_optimizer(
+    dir: &Path,
+    model: &Bind,
+    info: &CheckpointInfo,
+    optimizer: Option<&[u8]>,
+) -> Result<(), CheckpointError> {
     std::fs::create_dir_all(dir).map_err(io_error(dir))?;
     let weights = dir.join(WEIGHTS_FILE);
     let mut store = SafetensorsStore::from_bytes(None).metadata("format", CHECKPOINT_FORMAT);
@@ -298,10 +316,17 @@ pub fn save(dir: &Path, model: &Bind, info: &CheckpointInfo) -> Result<(), Check
     let bytes = store
         .get_bytes()
         .map_err(|e| invalid(&weights, format!("cannot serialise the weights: {e}")))?;
+    let bytes = canonical_safetensors(bytes.to_vec());
     write_atomically(&weights, &bytes)?;
+    let state = dir.join(OPTIMIZER_FILE);
+    match optimizer {
+        Some(b) => write_atomically(&state, b)?,
+        None => sim::files::remove_named(dir, &[OPTIMIZER_FILE]).map_err(io_error(&state))?,
+    }
     let manifest = dir.join(CHECKPOINT_FILE);
     let info = CheckpointInfo {
         weights_sha256: Some(sha256_hex(&bytes)),
+        optimizer_sha256: optimizer.map(sha256_hex),
         ..info.clone()
     };
     let text =
@@ -320,6 +345,35 @@ pub fn read_info(dir: &Path) -> Result<CheckpointInfo, CheckpointError> {
         }
     })?;
     parse_info(&text, &path)
+}
+
+/// A safetensors file with its JSON header's members in sorted order (burn writes the
+/// metadata from a hash map, in an order that changes from run to run), padded with spaces to
+/// its old length so every tensor keeps its offset: the same weights, the same bytes.
+fn canonical_safetensors(bytes: Vec<u8>) -> Vec<u8> {
+    let Some(len) = bytes
+        .get(..8)
+        .map(|b| u64::from_le_bytes(b.try_into().unwrap_or([0; 8])))
+    else {
+        return bytes;
+    };
+    let Some(header) = usize::try_from(len).ok().and_then(|n| bytes.get(8..8 + n)) else {
+        return bytes;
+    };
+    // serde_json's map is a BTreeMap: members come out sorted, nested ones too.
+    let Ok(value) = serde_json::from_slice::<serde_json::Value>(header) else {
+        return bytes;
+    };
+    let Ok(mut sorted) = serde_json::to_vec(&value) else {
+        return bytes;
+    };
+    if sorted.len() > header.len() {
+        return bytes;
+    }
+    sorted.resize(header.len(), b' ');
+    let mut out = bytes;
+    out[8..8 + sorted.len()].copy_from_slice(&sorted);
+    out
 }
 
 fn sha256_hex(bytes: &[u8]) -> String {
@@ -362,17 +416,7 @@ pub fn load(dir: &Path, device: &Device) -> Result<Run, CheckpointError> {
     let weights = dir.join(WEIGHTS_FILE);
     let bytes = sim::files::read_bytes(&weights).map_err(io_error(&weights))?;
     if let Some(want) = &info.weights_sha256 {
-        let got = sha256_hex(&bytes);
-        if got != *want {
-            return Err(invalid(
-                &weights,
-                format!(
-                    "damaged: sha256 {}… does not match {CHECKPOINT_FILE}'s {}…",
-                    &got[..12],
-                    want.get(..12).unwrap_or(want)
-                ),
-            ));
-        }
+        check_sha256(&bytes, want, &weights)?;
     }
     let mut model = Bind::build(&info.parts, side, device);
     load_weights(&mut model, bytes, &info.format, &weights)?;
@@ -381,6 +425,33 @@ pub fn load(dir: &Path, device: &Device) -> Result<Run, CheckpointError> {
         info,
         model,
     })
+}
+
+/// The optimiser state `run` saved, checked against its manifest; `None` if it saved none.
+pub fn load_optimizer(run: &Run) -> Result<Option<Vec<u8>>, CheckpointError> {
+    let Some(want) = &run.info.optimizer_sha256 else {
+        return Ok(None);
+    };
+    let path = run.dir.join(OPTIMIZER_FILE);
+    let bytes = sim::files::read_bytes(&path).map_err(io_error(&path))?;
+    check_sha256(&bytes, want, &path)?;
+    Ok(Some(bytes))
+}
+
+/// `Ok` if `bytes` have the SHA-256 `want` (hex) the manifest recorded for `path`.
+fn check_sha256(bytes: &[u8], want: &str, path: &Path) -> Result<(), CheckpointError> {
+    let got = sha256_hex(bytes);
+    if got == want {
+        return Ok(());
+    }
+    Err(invalid(
+        path,
+        format!(
+            "damaged: sha256 {}… does not match {CHECKPOINT_FILE}'s {}…",
+            &got[..12],
+            want.get(..12).unwrap_or(want)
+        ),
+    ))
 }
 
 /// Loads a safetensors file's `bytes` into `model`, whose every tensor it must hold with the
@@ -444,6 +515,7 @@ mod tests {
             from: None,
             metrics: BTreeMap::from([("train_loss".to_string(), 0.5)]),
             weights_sha256: None,
+            optimizer_sha256: None,
         }
     }
 
@@ -589,6 +661,30 @@ mod tests {
             err.contains(CHECKPOINT_FILE) && err.contains("line 1"),
             "{err}"
         );
+    }
+
+    #[test]
+    fn the_same_weights_are_saved_as_the_same_bytes() {
+        let d = Device::flex();
+        let parts = Parts {
+            architecture: Some(Architecture::Spatial),
+            lidar: true,
+            ..Parts::default()
+        };
+        let model = Bind::build(&parts, 64, &d);
+        let dirs = [
+            tempfile::tempdir().expect("a"),
+            tempfile::tempdir().expect("b"),
+        ];
+        let files: Vec<Vec<u8>> = dirs
+            .iter()
+            .map(|dir| {
+                save(dir.path(), &model, &info(parts.clone())).expect("save");
+                std::fs::read(dir.path().join(WEIGHTS_FILE)).expect("read")
+            })
+            .collect();
+        assert!(files[0] == files[1], "two saves of one model differ");
+        load(dirs[0].path(), &d).expect("loads");
     }
 
     #[test]

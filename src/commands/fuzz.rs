@@ -476,6 +476,7 @@ fn checkpoint_seeds(dir: &Path) -> anyhow::Result<(Vec<u8>, Vec<u8>, Bind)> {
         from: None,
         metrics: [("train_loss".to_string(), 0.5)].into(),
         weights_sha256: None,
+        optimizer_sha256: None,
     };
     let run = dir.join("run");
     checkpoint::save(&run, &model, &info)?;

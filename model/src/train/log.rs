@@ -74,9 +74,18 @@ pub(crate) struct MetricsCsv {
 }
 
 impl MetricsCsv {
-    /// Opens (or creates) the file of the run in `dir`.
-    pub(crate) fn open(dir: &Path) -> Result<Self, TrainError> {
+    /// Opens (or creates) the file of the run in `dir`, resuming at `step`: rows after it (an
+    /// epoch whose checkpoint a stopped run never wrote, or half a row) are dropped first, so
+    /// a resumed run's file is an uninterrupted run's.
+    pub(crate) fn open(dir: &Path, step: usize) -> Result<Self, TrainError> {
         let path = dir.join(METRICS_FILE);
+        if let Ok(text) = std::fs::read_to_string(&path) {
+            let kept = rows_through(&text, step);
+            if kept.len() != text.len() {
+                sim::files::write_atomic(&path, kept.as_bytes())
+                    .map_err(|e| super::io(&path, e))?;
+            }
+        }
         let file = std::fs::OpenOptions::new()
             .create(true)
             .append(true)
@@ -106,5 +115,32 @@ impl MetricsCsv {
         let values: Vec<String> = metrics.values().map(|v| format!("{v:.6}")).collect();
         writeln!(self.file, "{epoch},{step},{}", values.join(","))
             .map_err(|e| super::io(&self.path, e))
+    }
+}
+
+/// The header and the whole rows of a `metrics.csv` whose step is at most `step`.
+fn rows_through(text: &str, step: usize) -> String {
+    let mut kept = String::new();
+    for (i, line) in text.split_inclusive('\n').enumerate() {
+        let whole = line.ends_with('\n');
+        let row_step = line.split(',').nth(1).and_then(|s| s.parse::<usize>().ok());
+        if whole && (i == 0 || row_step.is_some_and(|s| s <= step)) {
+            kept.push_str(line);
+        }
+    }
+    kept
+}
+
+#[cfg(test)]
+mod tests {
+    #[test]
+    fn a_resumed_metrics_file_keeps_the_header_and_the_rows_through_its_step() {
+        let text = "epoch,step,loss\n1,10,0.5\n2,20,0.4\n3,30,0.3\n4,4";
+        assert_eq!(
+            super::rows_through(text, 20),
+            "epoch,step,loss\n1,10,0.5\n2,20,0.4\n"
+        );
+        assert_eq!(super::rows_through(text, 0), "epoch,step,loss\n");
+        assert_eq!(super::rows_through("", 5), "");
     }
 }

@@ -29,9 +29,9 @@ use crate::checkpoint::{self, Bind, CHECKPOINT_FORMAT, CheckpointInfo};
 use crate::config::{Stage, TrainConfig};
 use crate::data::{self, Corpus, WindowStart};
 use crate::nets::Architecture;
-use burn::module::Module;
-use burn::optim::AdamConfig;
-use burn::tensor::{Device, Tensor};
+use burn::module::{Module, ModuleMapper, Param, ParamId};
+use burn::optim::{AdamConfig, OptimizerRecord};
+use burn::tensor::{Bytes, Device, Tensor};
 use frozen::FrozenLatents;
 use log::{MetricsCsv, RunningLoss, epoch_bar};
 use loss::{combine, part_loss};
@@ -233,6 +233,7 @@ impl RunFolder<'_> {
         step: usize,
         finished: bool,
         metrics: &BTreeMap<String, f64>,
+        optimizer: Option<&[u8]>,
     ) -> Result<(), TrainError> {
         let whole = trainable.clone().or(self.frozen.clone());
         let info = CheckpointInfo {
@@ -246,8 +247,9 @@ impl RunFolder<'_> {
             from: self.options.from.as_ref().map(|p| p.display().to_string()),
             metrics: metrics.clone(),
             weights_sha256: None,
+            optimizer_sha256: None,
         };
-        checkpoint::save(&self.options.out, &whole, &info)?;
+        checkpoint::save_with_optimizer(&self.options.out, &whole, &info, optimizer)?;
         Ok(())
     }
 
@@ -258,6 +260,23 @@ impl RunFolder<'_> {
         } else {
             format!("{} at step {step}", self.options.out.display())
         }
+    }
+}
+
+/// Gives every parameter of a module, in visiting order, the id `STABLE_ID_BASE + k`.
+#[derive(Default)]
+struct StableIds {
+    next: u64,
+}
+
+/// The first stable parameter id (far from the ids burn draws at random).
+const STABLE_ID_BASE: u64 = 0xB1D5_0000_0000;
+
+impl ModuleMapper for StableIds {
+    fn map_float<const D: usize>(&mut self, mut param: Param<Tensor<D>>) -> Param<Tensor<D>> {
+        param.id = ParamId::from(STABLE_ID_BASE + self.next);
+        self.next += 1;
+        param
     }
 }
 
@@ -279,7 +298,7 @@ pub fn train(config: &TrainConfig, options: &TrainOptions) -> Result<TrainReport
         corpus.check_grid(&run.info.grid, &options.out)?;
     }
     device.seed(config.seed);
-    let (start_step, model, resumed) = match resume {
+    let (start_step, model, optimizer) = match resume {
         Some(run) if run.info.finished => {
             return Ok(TrainReport {
                 steps_run: 0,
@@ -290,14 +309,20 @@ pub fn train(config: &TrainConfig, options: &TrainOptions) -> Result<TrainReport
                 trainable_params: 0,
             });
         }
-        Some(run) => (run.info.step, run.model, true),
+        Some(run) => {
+            let optimizer = checkpoint::load_optimizer(&run)?;
+            (run.info.step, run.model, Some(optimizer))
+        }
         None => (
             0,
             initial_model(config, from.as_ref(), corpus.shape()[0], &device)?,
-            false,
+            None,
         ),
     };
+    let resumed = optimizer.is_some();
     let (trainable, frozen) = split(config, model);
+    // The optimiser's saved state is keyed by parameter id: the same ids in every process.
+    let trainable = trainable.map(&mut StableIds::default());
     // Every part the stage needs, checked before the first step.
     let nets = checked(config, &trainable, &frozen, &options.out)?;
     let frozen_latents = FrozenLatents::new(&nets, &corpus, &device);
@@ -325,7 +350,7 @@ pub fn train(config: &TrainConfig, options: &TrainOptions) -> Result<TrainReport
         architecture: config.architecture,
     };
     std::fs::create_dir_all(&options.out).map_err(|e| io(&options.out, e))?;
-    let metrics_csv = MetricsCsv::open(&options.out)?;
+    let metrics_csv = MetricsCsv::open(&options.out, start_step)?;
     let trainable_params = trainable.num_params();
     let report = |steps_run, step, samples_per_s, metrics| TrainReport {
         steps_run,
@@ -339,7 +364,7 @@ pub fn train(config: &TrainConfig, options: &TrainOptions) -> Result<TrainReport
         // A checkpoint exists from the start, so even a run stopped in its first epoch
         // leaves a loadable model (and `windowing` runs, which train nothing, are done).
         let done = trainable_params == 0;
-        folder.save(&trainable, start_step, done, &BTreeMap::new())?;
+        folder.save(&trainable, start_step, done, &BTreeMap::new(), None)?;
         if done {
             return Ok(report(0, start_step, 0.0, BTreeMap::new()));
         }
@@ -349,7 +374,7 @@ pub fn train(config: &TrainConfig, options: &TrainOptions) -> Result<TrainReport
         &folder,
         metrics_csv,
         trainable,
-        start_step,
+        (start_step, optimizer.flatten()),
         &train_pool,
         &val,
         &device,
@@ -365,7 +390,7 @@ fn epochs(
     folder: &RunFolder<'_>,
     mut metrics_csv: MetricsCsv,
     mut trainable: Bind,
-    start_step: usize,
+    (start_step, optimizer): (usize, Option<Vec<u8>>),
     train_pool: &[WindowStart],
     val: &[WindowStart],
     device: &Device,
@@ -379,6 +404,12 @@ fn epochs(
         device,
     );
     let mut optim = AdamConfig::new().init();
+    if let Some(bytes) = optimizer {
+        let state = folder.options.out.join(checkpoint::OPTIMIZER_FILE);
+        let record = OptimizerRecord::from_bytes(Bytes::from_bytes_vec(bytes))
+            .map_err(|e| TrainError::Config(format!("{}: {e}", state.display())))?;
+        optim = optim.load_record(record);
+    }
     let mut metrics = BTreeMap::new();
     let started = Instant::now();
     let (mut step, mut samples, mut last_saved) = (start_step, 0usize, start_step);
@@ -434,7 +465,17 @@ fn epochs(
                 metrics["samples_per_s"]
             );
         }
-        folder.save(&trainable, step, step >= config.steps, &metrics)?;
+        let finished = step >= config.steps;
+        // An unfinished run keeps Adam's moments, so resuming it takes the same steps.
+        let state = if finished {
+            None
+        } else {
+            let bytes = optim.to_record().into_bytes().map_err(|e| {
+                TrainError::Config(format!("cannot serialise the optimiser state: {e}"))
+            })?;
+            Some(bytes.to_vec())
+        };
+        folder.save(&trainable, step, finished, &metrics, state.as_deref())?;
         last_saved = step;
     }
     Ok((step, samples, metrics))
