@@ -7,6 +7,8 @@ mod flags;
 mod fuzz;
 mod generate;
 mod inspect;
+mod interrupted;
+mod limits;
 mod metrics;
 mod model;
 mod readme;

@@ -118,11 +118,13 @@ impl ShardReader {
     }
 
     /// Every message in file order, decompressed chunk by chunk, each chunk's CRC checked. No
-    /// record may claim more than [`MAX_RECORD_BYTES`] (or the whole file, if larger): a
-    /// damaged length cannot make the reader allocate what it names.
+    /// record may claim more than [`MAX_RECORD_BYTES`] (or the whole file, if larger), no
+    /// chunk more than [`MAX_CHUNK_BYTES`] decompressed: a damaged or hostile length cannot
+    /// make the reader allocate what it names.
     pub fn messages(
         &self,
     ) -> Result<impl Iterator<Item = Result<RawMessage<'_>, RecordError>> + '_, RecordError> {
+        self.check_chunk_sizes()?;
         let options = mcap::sans_io::LinearReaderOptions::default()
             .with_record_length_limit(self.buf.len().max(MAX_RECORD_BYTES))
             .with_validate_chunk_crcs(true);
@@ -136,6 +138,47 @@ impl ShardReader {
 
 /// The longest record a shard's reader accepts, bytes: 64 MiB, 256 times a 512 × 512 heatmap.
 pub const MAX_RECORD_BYTES: usize = 64 << 20;
+
+/// The most a chunk of a shard may decompress to, bytes: 256 MiB, 64 times the 4 MiB chunks
+/// bindsim writes.
+pub const MAX_CHUNK_BYTES: u64 = 256 << 20;
+
+impl ShardReader {
+    /// Walks the shard's top-level records (opcode, u64 length, body;
+    /// <https://mcap.dev/spec#records>) and refuses a chunk (opcode 0x06) whose uncompressed
+    /// size, after its start and end times, passes [`MAX_CHUNK_BYTES`]. Broken framing ends
+    /// the walk: the MCAP reader then names what is wrong.
+    fn check_chunk_sizes(&self) -> Result<(), RecordError> {
+        let buf = &self.buf;
+        let u64_at = |at: usize| -> Option<u64> {
+            Some(u64::from_le_bytes(buf.get(at..at + 8)?.try_into().ok()?))
+        };
+        let mut at = 8;
+        while let (Some(&op), Some(len)) = (buf.get(at), u64_at(at + 1)) {
+            if op == 0x06
+                && let Some(claimed) = u64_at(at + 9 + 16)
+                && claimed > MAX_CHUNK_BYTES
+            {
+                return Err(RecordError::corrupt(
+                    &self.path,
+                    format!(
+                        "the chunk at byte {at} claims {claimed} bytes decompressed, more than \
+                         the {} MiB limit of a chunk",
+                        MAX_CHUNK_BYTES >> 20
+                    ),
+                ));
+            }
+            let Some(next) = usize::try_from(len)
+                .ok()
+                .and_then(|n| (at + 9).checked_add(n))
+            else {
+                break;
+            };
+            at = next;
+        }
+        Ok(())
+    }
+}
 
 /// [`ShardReader::messages`]: the sans-I/O reader fed from the shard in memory.
 struct Messages<'a> {
@@ -281,18 +324,13 @@ mod tests {
         b
     }
 
-    #[test]
-    fn a_compressed_chunk_naming_an_exabyte_record_is_an_error_not_an_abort() {
-        // Inside the chunk, once decompressed: a message record claiming 2⁶⁰ bytes (the
-        // fuzzer's finding: the mcap crate's stream reserved what the length said).
-        let mut inner = vec![0x05];
-        inner.extend((1u64 << 60).to_le_bytes());
-        inner.extend([0u8; 22]);
-        let compressed = zstd::bulk::compress(&inner, 3).expect("zstd");
+    /// A shard of one zstd chunk holding `inner` and claiming `uncompressed` bytes.
+    fn one_chunk_shard(inner: &[u8], uncompressed: u64) -> Vec<u8> {
+        let compressed = zstd::bulk::compress(inner, 3).expect("zstd");
         let mut chunk = Vec::new();
         chunk.extend(0u64.to_le_bytes()); // message start time
         chunk.extend(0u64.to_le_bytes()); // message end time
-        chunk.extend((inner.len() as u64).to_le_bytes()); // uncompressed size
+        chunk.extend(uncompressed.to_le_bytes()); // uncompressed size
         chunk.extend(0u32.to_le_bytes()); // uncompressed CRC: none
         chunk.extend(string("zstd"));
         chunk.extend((compressed.len() as u64).to_le_bytes());
@@ -303,10 +341,36 @@ mod tests {
         bytes.extend(record(0x0f, &0u32.to_le_bytes())); // data end
         bytes.extend(record(0x02, &[0u8; 20])); // footer
         bytes.extend(b"\x89MCAP0\r\n");
+        bytes
+    }
+
+    #[test]
+    fn a_compressed_chunk_naming_an_exabyte_record_is_an_error_not_an_abort() {
+        // Inside the chunk, once decompressed: a message record claiming 2⁶⁰ bytes (the
+        // fuzzer's finding: the mcap crate's stream reserved what the length said).
+        let mut inner = vec![0x05];
+        inner.extend((1u64 << 60).to_le_bytes());
+        inner.extend([0u8; 22]);
+        let bytes = one_chunk_shard(&inner, inner.len() as u64);
         let shard = ShardReader::from_bytes(Path::new("bomb.mcap"), bytes);
         let first = shard.messages().expect("stream").next().expect("an item");
         let e = first.expect_err("an exabyte record");
         assert!(e.to_string().contains("bomb.mcap"), "{e}");
+    }
+
+    #[test]
+    fn a_chunk_claiming_to_decompress_to_terabytes_is_an_error_not_an_allocation() {
+        let mut inner = vec![0x05];
+        inner.extend(30u64.to_le_bytes());
+        inner.extend([0u8; 30]);
+        for claimed in [1u64 << 40, 5 << 30] {
+            let shard =
+                ShardReader::from_bytes(Path::new("bomb.mcap"), one_chunk_shard(&inner, claimed));
+            // Refused before the first chunk is touched.
+            let e = shard.messages().err().expect("a terabyte chunk");
+            assert!(e.to_string().contains("bomb.mcap"), "{claimed}: {e}");
+            assert!(e.to_string().contains("256 MiB limit of a chunk"), "{e}");
+        }
     }
 
     #[test]

@@ -104,8 +104,14 @@ impl<'a> Fields<'a> {
 
     fn count(&mut self, what: &str) -> Result<usize, CarmenError> {
         let v = self.f64(what)?;
-        if v < 0.0 || v.fract() != 0.0 || v > 100_000.0 {
+        if v < 0.0 || v.fract() != 0.0 {
             return Err(self.err(format!("{} {what} {v} is not a beam count", self.items[0])));
+        }
+        if v > MAX_BEAMS as f64 {
+            return Err(self.err(format!(
+                "{} {what} {v} is more than {MAX_BEAMS}, the most beams a scan may have",
+                self.items[0]
+            )));
         }
         Ok(v as usize)
     }
@@ -114,6 +120,10 @@ impl<'a> Fields<'a> {
         self.at += n;
     }
 }
+
+/// The most beams a scan line may have: 100,000, a hundred times a Hokuyo UTM-30LX's 1,081.
+/// The count is checked before the ranges are read.
+pub const MAX_BEAMS: usize = 100_000;
 
 /// Reads a log (`.gz` is decompressed).
 pub fn read_carmen(path: &Path) -> Result<CarmenLog, CarmenError> {
