@@ -12,6 +12,10 @@ pub fn run(args: &RegressArgs) -> anyhow::Result<ExitCode> {
     if let Some(path) = &args.junit {
         sim::files::check_out_file(path, &[args.dir.as_path()])
             .map_err(|e| anyhow::anyhow!("--junit {e}"))?;
+        // An earlier suite's verdict stops standing before its scenarios are rerun.
+        if path.is_file() {
+            std::fs::remove_file(path).map_err(|e| anyhow::anyhow!("{}: {e}", path.display()))?;
+        }
     }
     if let Some(out) = &args.out {
         // Before marks: a folder of scenario folders, each with its report.

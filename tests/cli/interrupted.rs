@@ -441,7 +441,7 @@ fn a_killed_reproduction_resumes_to_the_tables_of_an_uninterrupted_one() {
             "out",
         ]),
         out: "out",
-        complete: |out| has("table2.md")(out),
+        complete: |out| has("reproduce.json")(out),
         same_stdout: false,
     };
     interrupt(root.path(), &case, &[], 17);

@@ -128,6 +128,18 @@ pub enum InputError {
         /// The time.
         log_time_ns: u64,
     },
+    /// A message of a corpus no sensor could have sent (a non-finite angle or pose).
+    #[error("{}: {topic} at {log_time_ns} ns: {what}", shard.display())]
+    Hostile {
+        /// The shard.
+        shard: PathBuf,
+        /// The message's topic.
+        topic: String,
+        /// Its log time.
+        log_time_ns: u64,
+        /// What is wrong.
+        what: String,
+    },
     /// Radar or sonar faults asked of recorded measurements.
     #[error(
         "{}: {faults} act while the radar or sonar measures; give a world to drive (--input lab), or generate a corpus with `bindsim generate --faults`",
@@ -264,10 +276,17 @@ pub fn load_corpus(dir: &Path, sequence: u64, source: &Source) -> Result<Input, 
     let mut odom: BTreeMap<u64, Pose2> = BTreeMap::new();
     let mut scans = Vec::new();
     corpus.for_each_message(found, |path, msg| {
+        let hostile = |what: String| InputError::Hostile {
+            shard: path.into(),
+            topic: msg.topic.clone(),
+            log_time_ns: msg.log_time_ns,
+            what,
+        };
         if msg.topic == TOPIC_GROUND_TRUTH || msg.topic == TOPIC_ODOMETRY {
             let p: PoseInFrame = decode(path, &msg)?;
             if let Some(pose) = &p.pose {
-                let sensor = pose2(pose) * robot_from_sensor;
+                let pose = finite_pose(pose).map_err(hostile)?;
+                let sensor = pose * robot_from_sensor;
                 let map = if msg.topic == TOPIC_GROUND_TRUTH {
                     &mut truth
                 } else {
@@ -278,6 +297,7 @@ pub fn load_corpus(dir: &Path, sequence: u64, source: &Source) -> Result<Input, 
         } else if msg.topic == topic {
             let points = if *source == Source::Lidar {
                 let s: FgLaserScan = decode(path, &msg)?;
+                check_scan_angles(&s).map_err(hostile)?;
                 points_of_laser_scan(
                     &scan_from(&s),
                     config.lidar.range_min_m,
@@ -306,6 +326,36 @@ pub fn load_corpus(dir: &Path, sequence: u64, source: &Source) -> Result<Input, 
         robot_from_sensor: Some(robot_from_sensor),
         notes: Vec::new(),
     })
+}
+
+/// The planar pose of a recorded pose, if every number of it is finite. (Ranges need no such
+/// check: a non-finite range is no return, and dropped.)
+fn finite_pose(p: &foxglove::messages::Pose) -> Result<Pose2, String> {
+    let pose = pose2(p);
+    if [pose.x_m, pose.y_m, pose.theta_rad]
+        .iter()
+        .all(|v| v.is_finite())
+    {
+        Ok(pose)
+    } else {
+        Err("a pose that is not finite".into())
+    }
+}
+
+/// `Ok` if a scan's angles are finite and span at most a turn and a half (no 2D laser sees
+/// more; a span of 10¹² rad would put every beam's bearing at random).
+fn check_scan_angles(s: &FgLaserScan) -> Result<(), String> {
+    let span = s.end_angle - s.start_angle;
+    if !(s.start_angle.is_finite() && s.end_angle.is_finite()) {
+        return Err(format!(
+            "scan angles {} .. {} rad are not finite",
+            s.start_angle, s.end_angle
+        ));
+    }
+    if span.abs() > 3.0 * std::f64::consts::PI {
+        return Err(format!("a scan spanning {span} rad, more than 3π"));
+    }
+    Ok(())
 }
 
 /// Scans at their log times (ns), with the true and odometry poses logged at the same times.
@@ -397,4 +447,46 @@ pub fn load_heatmaps(
 ) -> Result<(Vec<(u64, sensors::grid::Heatmap)>, sensors::grid::Grid), InputError> {
     let corpus = CorpusReader::open(dir)?;
     Ok((corpus.heatmaps(sequence, topic)?, *corpus.grid()))
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use foxglove::messages::{Pose, Quaternion, Vector3};
+
+    #[test]
+    fn scans_and_poses_no_sensor_could_send_are_refused() {
+        let scan = |start: f64, end: f64| FgLaserScan {
+            start_angle: start,
+            end_angle: end,
+            ranges: vec![1.0, f64::NAN, 2.0],
+            ..FgLaserScan::default()
+        };
+        check_scan_angles(&scan(-1.5, 1.5)).expect("a 3 rad scan");
+        for (start, end, why) in [
+            (f64::NAN, 1.0, "not finite"),
+            (0.0, f64::INFINITY, "not finite"),
+            (0.0, 1e12, "more than 3π"),
+        ] {
+            let e = check_scan_angles(&scan(start, end)).expect_err(why);
+            assert!(e.contains(why), "{start}..{end}: {e}");
+        }
+        let pose = |x: f64, w: f64| Pose {
+            position: Some(Vector3 { x, y: 0.0, z: 0.0 }),
+            orientation: Some(Quaternion {
+                x: 0.0,
+                y: 0.0,
+                z: 0.0,
+                w,
+            }),
+        };
+        assert_eq!(finite_pose(&pose(1.0, 1.0)).expect("finite").x_m, 1.0);
+        for bad in [
+            pose(f64::NAN, 1.0),
+            pose(f64::INFINITY, 1.0),
+            pose(0.0, f64::NAN),
+        ] {
+            assert!(finite_pose(&bad).is_err(), "{bad:?}");
+        }
+    }
 }

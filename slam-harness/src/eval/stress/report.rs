@@ -718,16 +718,18 @@ impl Report {
         (paragraphs, header, rows)
     }
 
-    /// Writes `report.json`, `report.md`, `curves.png` and `report.html` into `dir`.
+    /// Writes `report.md`, `curves.png`, `report.html` and, last, `report.json` into `dir`,
+    /// the old `report.json` removed first: a folder with one holds a whole sweep's report.
     pub fn write(&self, dir: &Path) -> Result<(), StressError> {
         let write = |name: &str, bytes: &[u8]| write_atomic(&dir.join(name), bytes);
-        let json = serde_json::to_string_pretty(self)
-            .unwrap_or_else(|e| unreachable!("a report serialises: {e}"));
-        write("report.json", json.as_bytes())?;
+        sim::files::remove_named(dir, &["report.json"]).map_err(super::io_error(dir))?;
         write("report.md", self.markdown().as_bytes())?;
         let png = curves::png(self).map_err(StressError::Options)?;
         write("curves.png", &png)?;
-        write("report.html", curves::html(self).as_bytes())
+        write("report.html", curves::html(self).as_bytes())?;
+        let json = serde_json::to_string_pretty(self)
+            .unwrap_or_else(|e| unreachable!("a report serialises: {e}"));
+        write("report.json", json.as_bytes())
     }
 }
 
