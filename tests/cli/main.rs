@@ -11,6 +11,7 @@ mod interrupted;
 mod limits;
 mod metrics;
 mod model;
+mod paths;
 mod readme;
 mod reproduce;
 mod slam;
