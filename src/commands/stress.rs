@@ -217,18 +217,6 @@ pub fn run(args: &StressArgs) -> anyhow::Result<ExitCode> {
             Some(report)
         }
     };
-    let mut inputs: Vec<&Path> = [&args.baseline, &args.scenarios]
-        .into_iter()
-        .flatten()
-        .map(PathBuf::as_path)
-        .collect();
-    inputs.extend(args.input.as_deref().map(Path::new));
-    super::claim_out(
-        &args.out,
-        "stress",
-        &inputs,
-        &["report.json", "runs", "inputs"],
-    )?;
     let base = StressOptions {
         input: args.input.clone().unwrap_or_default(),
         source: args.source.parse::<Source>().map_err(anyhow::Error::msg)?,
