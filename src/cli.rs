@@ -29,6 +29,8 @@ pub enum Command {
     Slam(SlamArgs),
     /// Compare predicted and reference heatmap sequences: PSNR, peak distance, FVMD (JSON).
     Metrics(MetricsArgs),
+    /// APE of any trajectory against a reference (TUM files), with evo's conventions (JSON).
+    Ape(ApeArgs),
     /// Run every scenario of a folder, print a table, write JUnit XML; exit 1 on a regression.
     Regress(RegressArgs),
     /// Train a LiDAR-BIND-T stage (1 L2L, 2 R2L/S2L, 3 temporal fusion) or the U-Net baseline.
@@ -138,6 +140,23 @@ pub struct SlamArgs {
     /// `DIR/faults.json`: what each fault touched, scan by scan.
     #[arg(long, value_name = "SPEC")]
     pub faults: Option<String>,
+}
+
+#[derive(Debug, Args)]
+pub struct ApeArgs {
+    /// The reference trajectory (TUM: stamp x y z qx qy qz qw).
+    #[arg(long = "ref", value_name = "FILE.tum")]
+    pub reference: PathBuf,
+    /// The estimated trajectory (TUM).
+    #[arg(long = "est", value_name = "FILE.tum")]
+    pub estimate: PathBuf,
+    /// Alignment before the errors: none (evo_ape's default), se2 (evo's --align), se2-scale
+    /// (evo's --align --correct_scale).
+    #[arg(long, default_value = "se2", value_name = "none|se2|se2-scale")]
+    pub align: String,
+    /// Largest time difference of an associated pair, seconds (evo's --t_max_diff).
+    #[arg(long, default_value_t = 0.01, value_name = "S")]
+    pub t_max_diff: f64,
 }
 
 #[derive(Debug, Args)]

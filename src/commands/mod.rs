@@ -1,5 +1,6 @@
 //! One `run` per subcommand.
 
+mod ape;
 mod bench;
 mod faults;
 mod fuzz;
@@ -26,6 +27,7 @@ pub fn run(cli: Cli) -> anyhow::Result<ExitCode> {
         Command::Faults { command } => faults::run(&command),
         Command::Stress(args) => stress::run(&args),
         Command::Metrics(args) => metrics::run(&args),
+        Command::Ape(args) => ape::run(&args),
         Command::Regress(args) => regress::run(&args),
         Command::Train(args) => train::run_train(&args),
         Command::Predict(args) => train::run_predict(&args),

@@ -2,6 +2,7 @@
 //! test binary, a module per command, so every test runs in parallel with every other.
 
 mod damaged;
+mod evaluate;
 mod faults;
 mod flags;
 mod fuzz;

@@ -315,6 +315,10 @@ fn evo_scores_a_carmen_run_against_the_logs_own_poses_as_bindsim_does() {
     let evo: serde_json::Value = serde_json::from_slice(&e.stdout).expect("json");
     let theirs = evo["rmse_m"].as_f64().expect("rmse");
     assert_eq!(evo["pairs"], 906, "{evo}");
+    // bindsim's reference carries the four repaired stamps too, so it pairs all 910 scans
+    // where evo, on the log's raw stamps, pairs 906: within a per cent, not equal. (On the
+    // same files, `bindsim ape` equals evo: tests/cli/evaluate.rs.)
+    assert_eq!(report["ape"]["pairs"], 910, "{}", report["ape"]);
     assert!(
         (theirs - ours).abs() <= 0.01 * ours,
         "evo {theirs} m, bindsim {ours} m"

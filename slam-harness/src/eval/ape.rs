@@ -1,10 +1,15 @@
 //! Absolute and relative pose error, with the evo tool's conventions.
 //!
-//! - Association: each estimated pose is paired with the reference pose nearest in time, if
-//!   within `max_dt_ns` (evo's `--t_max_diff`, default 0.01 s); a reference pose is used once.
-//! - Alignment: the SE(2) case of Umeyama, "Least-squares estimation of transformation
-//!   parameters between two point patterns", IEEE T-PAMI 13(4), 1991 (no scale): the rotation
-//!   angle is atan2 of the cross-covariance's antisymmetric and symmetric parts.
+//! - Association (evo's `sync.associate_trajectories`, nearest time): each pose of the
+//!   trajectory with fewer poses (the estimate when both have as many) is paired with the
+//!   pose of the other nearest in time, the earlier of two equally near, if within
+//!   `max_dt_ns` (evo's `--t_max_diff`, default 0.01 s); a pose of the longer one may serve
+//!   twice.
+//! - Alignment: the planar case of Umeyama, "Least-squares estimation of transformation
+//!   parameters between two point patterns", IEEE T-PAMI 13(4), 1991: the rotation angle is
+//!   atan2 of the cross-covariance's antisymmetric and symmetric parts; with scale (evo's
+//!   `--correct_scale`), s = √((Sxx + Syy)² + (Sxy − Syx)²) / Σ‖p − p̄‖², the estimate scaled
+//!   about the origin before the rigid part.
 //! - APE: translation error ‖q_i − (R p_i + t)‖ per pair; statistics RMSE, mean, median, std
 //!   (population, as numpy), min, max (evo's `APE --align`).
 //! - RPE by distance: pairs (i, j) along the reference, j the first pose at least `delta_m`
@@ -64,38 +69,79 @@ impl Stats {
     }
 }
 
-/// Pairs of (estimate, reference) poses at most `max_dt_ns` apart in time: each estimate pose
-/// with its nearest reference pose, each reference pose used once (by its nearest estimate).
+/// Pairs of (estimate, reference) poses at most `max_dt_ns` apart in time, in the time order
+/// of the shorter trajectory (module docs).
 pub fn associate(
     estimate: &Trajectory,
     reference: &Trajectory,
     max_dt_ns: i64,
 ) -> Vec<(Stamped, Stamped)> {
-    let refs = &reference.poses;
-    let mut best: Vec<Option<(u64, usize)>> = vec![None; refs.len()];
-    for (i, e) in estimate.poses.iter().enumerate() {
-        let k = refs.partition_point(|r| r.t_ns < e.t_ns);
-        let candidates = [k.checked_sub(1), (k < refs.len()).then_some(k)];
-        let dt = |j: usize| refs[j].t_ns.abs_diff(e.t_ns);
-        let nearest = candidates.into_iter().flatten().min_by_key(|&j| dt(j));
-        if let Some(j) = nearest {
-            let dt = dt(j);
-            if dt <= max_dt_ns.unsigned_abs() && best[j].is_none_or(|(d, _)| dt < d) {
-                best[j] = Some((dt, i));
-            }
+    let reference_shorter = estimate.poses.len() > reference.poses.len();
+    let (short, long) = if reference_shorter {
+        (&reference.poses, &estimate.poses)
+    } else {
+        (&estimate.poses, &reference.poses)
+    };
+    let sorted = long.windows(2).all(|w| w[0].t_ns <= w[1].t_ns);
+    let max_dt = max_dt_ns.unsigned_abs();
+    let mut pairs = Vec::with_capacity(short.len());
+    for a in short {
+        let dt = |j: usize| long[j].t_ns.abs_diff(a.t_ns);
+        // The nearest, the earlier of two equally near (evo: `searchsorted(side="right")`
+        // when sorted, `argmin` otherwise).
+        let nearest = if sorted {
+            let k = long.partition_point(|b| b.t_ns <= a.t_ns);
+            [k.checked_sub(1), (k < long.len()).then_some(k)]
+                .into_iter()
+                .flatten()
+                .min_by_key(|&j| (dt(j), j))
+        } else {
+            (0..long.len()).min_by_key(|&j| (dt(j), j))
+        };
+        if let Some(j) = nearest.filter(|&j| dt(j) <= max_dt) {
+            let b = long[j];
+            pairs.push(if reference_shorter { (b, *a) } else { (*a, b) });
         }
     }
-    let mut pairs: Vec<(Stamped, Stamped)> = best
-        .iter()
-        .enumerate()
-        .filter_map(|(j, b)| b.map(|(_, i)| (estimate.poses[i], refs[j])))
-        .collect();
-    pairs.sort_by_key(|p| p.0.t_ns);
     pairs
+}
+
+/// How an estimate is aligned to its reference before its errors are measured.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub enum Alignment {
+    /// As it is (evo's default).
+    None,
+    /// The rigid transform minimising the squared position error (evo's `--align`).
+    Se2,
+    /// The similarity: rigid transform and scale (evo's `--align --correct_scale`).
+    Se2Scale,
+}
+
+impl std::str::FromStr for Alignment {
+    type Err = sim::field::UnknownName;
+
+    fn from_str(s: &str) -> Result<Self, Self::Err> {
+        match s {
+            "none" => Ok(Alignment::None),
+            "se2" => Ok(Alignment::Se2),
+            "se2-scale" => Ok(Alignment::Se2Scale),
+            other => Err(sim::field::UnknownName {
+                what: "alignment",
+                name: other.to_string(),
+                known: "none, se2, se2-scale",
+            }),
+        }
+    }
 }
 
 /// The rigid transform `reference_from_estimate` minimising the squared position error.
 pub fn umeyama_se2(pairs: &[(Stamped, Stamped)]) -> Pose2 {
+    umeyama(pairs, false).0
+}
+
+/// `reference_from_estimate` and the scale applied before it (1 without `with_scale`),
+/// minimising the squared position error (module docs).
+pub fn umeyama(pairs: &[(Stamped, Stamped)], with_scale: bool) -> (Pose2, f64) {
     let n = pairs.len().max(1) as f64;
     let (mut pe, mut pr) = (glam::DVec2::ZERO, glam::DVec2::ZERO);
     for (e, r) in pairs {
@@ -104,7 +150,7 @@ pub fn umeyama_se2(pairs: &[(Stamped, Stamped)]) -> Pose2 {
     }
     pe /= n;
     pr /= n;
-    let (mut sxx, mut sxy, mut syx, mut syy) = (0.0, 0.0, 0.0, 0.0);
+    let (mut sxx, mut sxy, mut syx, mut syy, mut spread) = (0.0, 0.0, 0.0, 0.0, 0.0);
     for (e, r) in pairs {
         let a = e.pose.translation() - pe;
         let b = r.pose.translation() - pr;
@@ -112,11 +158,17 @@ pub fn umeyama_se2(pairs: &[(Stamped, Stamped)]) -> Pose2 {
         sxy += a.x * b.y;
         syx += a.y * b.x;
         syy += a.y * b.y;
+        spread += a.length_squared();
     }
     let theta = (sxy - syx).atan2(sxx + syy);
+    let scale = if with_scale && spread > 0.0 {
+        (sxx + syy).hypot(sxy - syx) / spread
+    } else {
+        1.0
+    };
     let rot = glam::DVec2::from_angle(theta);
-    let t = pr - rot.rotate(pe);
-    Pose2::new(t.x, t.y, theta)
+    let t = pr - rot.rotate(pe * scale);
+    (Pose2::new(t.x, t.y, theta), scale)
 }
 
 impl Stats {
@@ -151,46 +203,68 @@ impl Serialize for WithUnit<'_> {
 }
 
 /// APE of an estimate against a reference. Serialised flat, metres in every key:
-/// `{"rmse_m", "mean_m", "median_m", "std_m", "min_m", "max_m", "pairs", "alignment"}`.
+/// `{"rmse_m", "mean_m", "median_m", "std_m", "min_m", "max_m", "pairs", "alignment"}`, and
+/// `"scale"` when the alignment corrected it.
 #[derive(Debug, Clone, PartialEq)]
 pub struct Ape {
     /// Translation error statistics after alignment, metres.
     pub stats: Stats,
-    /// The alignment applied (`reference_from_estimate`).
+    /// The alignment applied (`reference_from_estimate`, after [`Ape::scale`]).
     pub alignment: Pose2,
+    /// The scale applied to the estimate first (1 unless [`Alignment::Se2Scale`]).
+    pub scale: f64,
     /// Pose pairs used.
     pub pairs: usize,
 }
 
 /// APE with (`align`) or without SE(2) alignment.
 pub fn ape(estimate: &Trajectory, reference: &Trajectory, max_dt_ns: i64, align: bool) -> Ape {
-    let pairs = associate(estimate, reference, max_dt_ns);
     let alignment = if align {
-        umeyama_se2(&pairs)
+        Alignment::Se2
     } else {
-        Pose2::IDENTITY
+        Alignment::None
+    };
+    ape_aligned(estimate, reference, max_dt_ns, alignment)
+}
+
+/// APE after `alignment` (module docs).
+pub fn ape_aligned(
+    estimate: &Trajectory,
+    reference: &Trajectory,
+    max_dt_ns: i64,
+    alignment: Alignment,
+) -> Ape {
+    let pairs = associate(estimate, reference, max_dt_ns);
+    let (transform, scale) = match alignment {
+        Alignment::None => (Pose2::IDENTITY, 1.0),
+        Alignment::Se2 => umeyama(&pairs, false),
+        Alignment::Se2Scale => umeyama(&pairs, true),
     };
     let errors: Vec<f64> = pairs
         .iter()
         .map(|(e, r)| {
-            alignment
-                .transform_point(e.pose.translation())
+            transform
+                .transform_point(e.pose.translation() * scale)
                 .distance(r.pose.translation())
         })
         .collect();
     Ape {
         stats: Stats::of(&errors),
-        alignment,
+        alignment: transform,
+        scale,
         pairs: pairs.len(),
     }
 }
 
 impl Serialize for Ape {
     fn serialize<S: Serializer>(&self, serializer: S) -> Result<S::Ok, S::Error> {
-        let mut map = serializer.serialize_map(Some(8))?;
+        let mut map = serializer.serialize_map(None)?;
         self.stats.write_with_unit(&mut map, "m")?;
         map.serialize_entry("pairs", &self.pairs)?;
         map.serialize_entry("alignment", &self.alignment)?;
+        if self.scale != 1.0 {
+            map.serialize_entry("scale", &self.scale)?;
+        }
         map.end()
     }
 }
@@ -311,6 +385,66 @@ mod tests {
         };
         let raw = ape(&shifted, &reference, MS_10, false);
         assert!((raw.stats.mean - 0.5).abs() < 1e-12 && (raw.stats.std).abs() < 1e-12);
+    }
+
+    #[test]
+    fn a_scaled_and_moved_trajectory_has_zero_ape_with_scale_correction_only() {
+        let reference = wiggle(200);
+        let moved = Pose2::new(-2.0, 0.5, -1.1);
+        let estimate = Trajectory {
+            poses: reference
+                .poses
+                .iter()
+                .map(|s| Stamped {
+                    t_ns: s.t_ns,
+                    pose: {
+                        let p = moved * s.pose;
+                        Pose2::new(0.8 * p.x_m, 0.8 * p.y_m, p.theta_rad)
+                    },
+                })
+                .collect(),
+        };
+        let scaled = ape_aligned(&estimate, &reference, MS_10, Alignment::Se2Scale);
+        assert!(scaled.stats.rmse < 1e-9, "{:?}", scaled.stats);
+        assert!((scaled.scale - 1.25).abs() < 1e-12, "{}", scaled.scale);
+        let rigid = ape_aligned(&estimate, &reference, MS_10, Alignment::Se2);
+        assert!(
+            rigid.stats.rmse > 0.1 && rigid.scale == 1.0,
+            "{:?}",
+            rigid.stats
+        );
+        assert!("se2-scale".parse::<Alignment>() == Ok(Alignment::Se2Scale));
+        let e = "sim3".parse::<Alignment>().expect_err("unknown");
+        assert!(e.to_string().contains("none, se2, se2-scale"), "{e}");
+    }
+
+    #[test]
+    fn association_pairs_the_shorter_with_its_nearest_the_earlier_on_a_tie() {
+        let at = |ts: &[i64]| Trajectory {
+            poses: ts
+                .iter()
+                .map(|&t| Stamped {
+                    t_ns: t,
+                    pose: Pose2::new(t as f64, 0.0, 0.0),
+                })
+                .collect(),
+        };
+        // The estimate is shorter: each of its poses takes its nearest reference pose, 10
+        // and 20 equally near 15 (the earlier wins), and 21 serves twice.
+        let est = at(&[15, 21, 22]);
+        let reference = at(&[10, 20, 21, 40]);
+        let pairs = associate(&est, &reference, 5);
+        let times: Vec<(i64, i64)> = pairs.iter().map(|(e, r)| (e.t_ns, r.t_ns)).collect();
+        assert_eq!(times, [(15, 10), (21, 21), (22, 21)]);
+        // Swapped, the reference is the shorter and leads: the same pairs, (estimate,
+        // reference) swapped.
+        let pairs = associate(&reference, &est, 5);
+        let times: Vec<(i64, i64)> = pairs.iter().map(|(e, r)| (e.t_ns, r.t_ns)).collect();
+        assert_eq!(times, [(10, 15), (21, 21), (21, 22)]);
+        // Of equal length, the estimate leads.
+        let pairs = associate(&at(&[15, 30]), &at(&[10, 20]), 5);
+        assert_eq!(pairs.len(), 1);
+        assert_eq!((pairs[0].0.t_ns, pairs[0].1.t_ns), (15, 10));
     }
 
     #[test]
