@@ -31,6 +31,8 @@ pub enum Command {
     Metrics(MetricsArgs),
     /// APE of any trajectory against a reference (TUM files), with evo's conventions (JSON).
     Ape(ApeArgs),
+    /// IoU of any ROS map (map.yaml + image) with a world's surfaces or another map (JSON).
+    MapIou(MapIouArgs),
     /// Run every scenario of a folder, print a table, write JUnit XML; exit 1 on a regression.
     Regress(RegressArgs),
     /// Train a LiDAR-BIND-T stage (1 L2L, 2 R2L/S2L, 3 temporal fusion) or the U-Net baseline.
@@ -157,6 +159,33 @@ pub struct ApeArgs {
     /// Largest time difference of an associated pair, seconds (evo's --t_max_diff).
     #[arg(long, default_value_t = 0.01, value_name = "S")]
     pub t_max_diff: f64,
+}
+
+#[derive(Debug, Args)]
+#[command(group(clap::ArgGroup::new("against").required(true).args(["world", "reference"])))]
+pub struct MapIouArgs {
+    /// The map to score: a ROS map_server YAML and the image it names.
+    #[arg(long, value_name = "MAP.yaml")]
+    pub map: PathBuf,
+    /// Score it against this world's static surfaces seen from its own route (a shipped name,
+    /// procedural:KIND:SEED, or a world file).
+    #[arg(long, value_name = "WORLD")]
+    pub world: Option<String>,
+    /// Score it against another ROS map.
+    #[arg(long = "ref", value_name = "MAP.yaml")]
+    pub reference: Option<PathBuf>,
+    /// Where the map's frame sits in the reference's, `X,Y,DEG` (default: the world's start
+    /// pose, where a SLAM's map frame begins; with --ref, the same frame). The IoU is the best
+    /// within ±2° and ±0.25 m of it.
+    #[arg(long, value_name = "X,Y,DEG", allow_hyphen_values = true)]
+    pub initial: Option<String>,
+    /// With --world: see its surfaces from the poses of this trajectory (TUM, every half
+    /// second; e.g. the run's ground truth) instead of from the world's own route.
+    #[arg(long, value_name = "FILE.tum")]
+    pub route: Option<PathBuf>,
+    /// Seed of the world's drive (worlds with moving actors or exploration).
+    #[arg(long, default_value_t = 0)]
+    pub seed: u64,
 }
 
 #[derive(Debug, Args)]

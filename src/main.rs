@@ -71,13 +71,23 @@ fn main() -> ExitCode {
             return ExitCode::SUCCESS;
         }
         Err(e) => {
-            // One line: clap's first line, pointing at --help for the rest.
+            // One line: clap's first line (with the list it introduces, as for missing
+            // arguments), pointing at --help for the rest.
             let rendered = e.to_string();
-            let first = rendered
-                .lines()
-                .find(|l| !l.trim().is_empty())
-                .unwrap_or("error: bad arguments");
-            eprintln!("{} (see --help)", first.trim_end());
+            let mut lines = rendered.lines().skip_while(|l| l.trim().is_empty());
+            let mut first = lines
+                .next()
+                .unwrap_or("error: bad arguments")
+                .trim_end()
+                .to_string();
+            if first.ends_with(':') {
+                let listed: Vec<&str> = lines
+                    .take_while(|l| !l.trim().is_empty())
+                    .map(str::trim)
+                    .collect();
+                first = format!("{first} {}", listed.join(", "));
+            }
+            eprintln!("{first} (see --help)");
             return ExitCode::from(2);
         }
     };

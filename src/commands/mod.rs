@@ -6,6 +6,7 @@ mod faults;
 mod fuzz;
 mod generate;
 mod inspect;
+mod map_iou;
 mod metrics;
 mod regress;
 mod reproduce;
@@ -28,6 +29,7 @@ pub fn run(cli: Cli) -> anyhow::Result<ExitCode> {
         Command::Stress(args) => stress::run(&args),
         Command::Metrics(args) => metrics::run(&args),
         Command::Ape(args) => ape::run(&args),
+        Command::MapIou(args) => map_iou::run(&args),
         Command::Regress(args) => regress::run(&args),
         Command::Train(args) => train::run_train(&args),
         Command::Predict(args) => train::run_predict(&args),

@@ -135,3 +135,93 @@ fn bad_ape_input_is_a_one_line_error() {
     assert_eq!(same["pairs"], 2);
     assert_eq!(same["rmse_m"], 0.0);
 }
+
+#[test]
+fn map_iou_scores_any_ros_map_against_a_world_or_another_map() {
+    let dir = tmp();
+    let out = dir.path().join("flat");
+    ok(&["slam", "--input", "flat", "--out", path_str(&out)]);
+    let map = out.join("map.yaml");
+    let m = path_str(&map);
+    let iou = |args: &[&str]| -> serde_json::Value {
+        let mut all = vec!["map-iou", "--map", m];
+        all.extend_from_slice(args);
+        serde_json::from_slice(&ok(&all).stdout).expect("json")
+    };
+    // A map with itself: 1.
+    assert_eq!(iou(&["--ref", m])["iou"], 1.0);
+    // Against its world, from the world's own route or the run's true one: what the SLAM's
+    // report says, within two hundredths (the report sees the world from the sensor, 10 cm
+    // ahead of the base whose poses the trajectories hold).
+    let report: serde_json::Value =
+        serde_json::from_slice(&std::fs::read(out.join("report.json")).expect("report"))
+            .expect("json");
+    let reported = report["map_iou"].as_f64().expect("map IoU");
+    let truth = out.join("ground_truth.tum");
+    for args in [
+        vec!["--world", "flat"],
+        vec!["--world", "flat", "--route", path_str(&truth)],
+    ] {
+        let got = iou(&args)["iou"].as_f64().expect("iou");
+        assert!(
+            (got - reported).abs() <= 0.02,
+            "{args:?}: {got} vs reported {reported}"
+        );
+    }
+    // The same map with its origin moved 0.1 m: the search finds the shift, IoU 1.
+    let yaml = std::fs::read_to_string(&map).expect("yaml");
+    let origin = yaml
+        .lines()
+        .find(|l| l.starts_with("origin:"))
+        .expect("origin");
+    let xy: Vec<f64> = origin
+        .trim_start_matches("origin: [")
+        .trim_end_matches(']')
+        .split(',')
+        .map(|v| v.trim().parse().expect("number"))
+        .collect();
+    let moved_yaml = yaml.replace(
+        origin,
+        &format!("origin: [{}, {}, 0.0]", xy[0] + 0.1, xy[1]),
+    );
+    let moved = out.join("moved.yaml");
+    std::fs::write(&moved, moved_yaml).expect("write");
+    let shifted = iou(&["--ref", path_str(&moved)]);
+    assert_eq!(shifted["iou"], 1.0, "{shifted}");
+    let dx = shifted["reference_from_map"]["x_m"].as_f64().expect("x");
+    assert!((dx - 0.1).abs() < 1e-9, "{shifted}");
+
+    // Bad input: one line, exit 2.
+    let blank = out.join("blank.yaml");
+    std::fs::write(&blank, yaml.replace("map.pgm", "blank.pgm")).expect("write");
+    std::fs::write(out.join("blank.pgm"), b"P5\n2 2\n255\n\xfe\xfe\xfe\xfe").expect("write");
+    for (args, needles) in [
+        (
+            vec!["map-iou", "--map", m, "--world", "flat", "--ref", m],
+            vec!["--world", "--ref"],
+        ),
+        (vec!["map-iou", "--map", m], vec!["--world"]),
+        (
+            vec!["map-iou", "--map", "none.yaml", "--world", "flat"],
+            vec!["none.yaml"],
+        ),
+        (
+            vec!["map-iou", "--map", m, "--world", "nowhere"],
+            vec!["nowhere"],
+        ),
+        (
+            vec!["map-iou", "--map", m, "--world", "flat", "--initial", "1,2"],
+            vec!["--initial 1,2"],
+        ),
+        (
+            vec!["map-iou", "--map", path_str(&blank), "--world", "flat"],
+            vec!["blank.yaml", "no occupied cell"],
+        ),
+        (
+            vec!["map-iou", "--map", m, "--ref", m, "--route", m],
+            vec!["--route"],
+        ),
+    ] {
+        one_line_error(&run(&args), &needles);
+    }
+}

@@ -53,6 +53,52 @@ pub fn occupied_points(grid: &ProbabilityGrid) -> Vec<DVec2> {
         .collect()
 }
 
+/// Occupied cells of a ROS map (`map_server` thresholds applied when it was read), as
+/// positions of their centres in the map's frame.
+pub fn occupied_points_of_map(map: &sim::occupancy_map::OccupancyMap) -> Vec<DVec2> {
+    let mut points = Vec::new();
+    for j in 0..map.height {
+        for i in 0..map.width {
+            if map.cells[j * map.width + i] == sim::occupancy_map::Cell::Occupied {
+                points.push(map.world_from_cells(DVec2::new(i as f64 + 0.5, j as f64 + 0.5)));
+            }
+        }
+    }
+    points
+}
+
+/// The reference map of a world without a run's ground truth: its static surfaces (actors
+/// left out) seen within `max_range_m` from its own route, driven (seeded by `seed`) and
+/// sampled every half second; and the robot's start pose, where a SLAM's map frame begins
+/// (REP 105: `map` and `odom` coincide with `base_link` at the start).
+pub fn world_reference(
+    world: &sim::World,
+    seed: u64,
+    max_range_m: f64,
+    route: Option<&[Pose2]>,
+) -> (Vec<DVec2>, Pose2) {
+    let mut w = world.clone();
+    w.actors.clear();
+    let start = w.robot.start;
+    let mut s = sim::Simulator::new(w, sim::SimConfig::default(), seed);
+    let poses = match route {
+        Some(poses) => poses.to_vec(),
+        None => {
+            let mut poses = vec![s.world_from_robot()];
+            // At most a day of route (a world's drive is limited to that).
+            let (step_ns, end_ns) = (500_000_000i64, 86_400_000_000_000i64);
+            let mut t = 0;
+            while !s.is_done() && t < end_ns {
+                t += step_ns;
+                s.advance_to(t);
+                poses.push(s.world_from_robot());
+            }
+            poses
+        }
+    };
+    (reference_points(&s.scene(), &poses, max_range_m), start)
+}
+
 /// Surfaces of the world seen from `poses` (sensor poses), as hit points: the reference map.
 pub fn reference_points(scene: &dyn RayCaster, poses: &[Pose2], max_range_m: f64) -> Vec<DVec2> {
     let mut out = Vec::new();
@@ -86,6 +132,52 @@ pub struct Iou {
     pub iou: f64,
     /// The transform applied to the first map (`b_from_a`).
     pub b_from_a: Pose2,
+}
+
+/// [`iou`], then refined below the lattice: from the best alignment found, rotations within
+/// ±0.25° in steps of 1/16° and translations within ±half a cell in tenths of a cell. For a
+/// map whose frame is known only roughly (a world's start pose), where the whole-cell search
+/// leaves up to half a cell of misalignment.
+pub fn iou_refined(
+    a: &[DVec2],
+    b: &[DVec2],
+    resolution_m: f64,
+    initial: Pose2,
+    max_angle_rad: f64,
+    max_shift_m: f64,
+) -> Iou {
+    let coarse = iou(a, b, resolution_m, initial, max_angle_rad, max_shift_m);
+    let lb = lattice(b, resolution_m);
+    if a.is_empty() || lb.is_empty() {
+        return coarse;
+    }
+    let centroid = a.iter().copied().sum::<DVec2>() / a.len() as f64;
+    let mut best = coarse;
+    for k in -4..=4 {
+        let rot = Pose2::new(centroid.x, centroid.y, (k as f64 / 16.0).to_radians())
+            * Pose2::new(-centroid.x, -centroid.y, 0.0);
+        for dy in -5..=5 {
+            for dx in -5..=5 {
+                let d = Pose2::new(
+                    dx as f64 * resolution_m / 10.0,
+                    dy as f64 * resolution_m / 10.0,
+                    0.0,
+                );
+                let transform = d * coarse.b_from_a * rot;
+                let moved: Vec<DVec2> = a.iter().map(|&p| transform.transform_point(p)).collect();
+                let la = lattice(&moved, resolution_m);
+                let inter = la.iter().filter(|c| lb.contains(c)).count();
+                let iou = inter as f64 / (la.len() + lb.len() - inter) as f64;
+                if iou > best.iou {
+                    best = Iou {
+                        iou,
+                        b_from_a: transform,
+                    };
+                }
+            }
+        }
+    }
+    best
 }
 
 /// IoU of two occupied-cell sets (world points) on a lattice of `resolution_m`, maximised over
