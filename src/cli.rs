@@ -29,6 +29,9 @@ pub enum Command {
     Slam(SlamArgs),
     /// Compare predicted and reference heatmap sequences: PSNR, peak distance, FVMD (JSON).
     Metrics(MetricsArgs),
+    /// Export a corpus for training elsewhere: per shard a safetensors file of u8 heatmaps,
+    /// poses, times, sequence ids and pairing, with a JSON index.
+    Export(ExportArgs),
     /// APE of any trajectory against a reference (TUM files), with evo's conventions (JSON).
     Ape(ApeArgs),
     /// IoU of any ROS map (map.yaml + image) with a world's surfaces or another map (JSON).
@@ -142,6 +145,22 @@ pub struct SlamArgs {
     /// `DIR/faults.json`: what each fault touched, scan by scan.
     #[arg(long, value_name = "SPEC")]
     pub faults: Option<String>,
+}
+
+#[derive(Debug, Args)]
+pub struct ExportArgs {
+    /// The format: safetensors.
+    #[arg(long = "to", value_name = "FORMAT")]
+    pub to: String,
+    /// The corpus.
+    #[arg(value_name = "CORPUS")]
+    pub corpus: PathBuf,
+    /// Output folder (created; a rerun replaces what it wrote).
+    #[arg(value_name = "OUT")]
+    pub out: PathBuf,
+    /// Worker threads (default: every core).
+    #[arg(long)]
+    pub threads: Option<usize>,
 }
 
 #[derive(Debug, Args)]
@@ -560,6 +579,16 @@ pub enum BenchCommand {
         /// Root seed.
         #[arg(long, default_value_t = 0)]
         seed: u64,
+    },
+    /// Time `export --to safetensors` of a corpus into a temporary folder: MB/s written,
+    /// frames/s, peak RSS.
+    Export {
+        /// The corpus to export.
+        #[arg(long, value_name = "CORPUS")]
+        data: PathBuf,
+        /// Worker threads (default: all cores).
+        #[arg(long, value_name = "N")]
+        threads: Option<usize>,
     },
 }
 

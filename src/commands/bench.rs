@@ -100,6 +100,36 @@ pub fn generate(
     Ok(ExitCode::SUCCESS)
 }
 
+/// Exports `data` to safetensors in a temporary folder (removed after) and reports the rate.
+pub fn export(data: &Path, threads: Option<usize>) -> anyhow::Result<ExitCode> {
+    let threads = super::threads(threads)?;
+    if !data.join("manifest.json").is_file() {
+        anyhow::bail!("{}: not a corpus (no manifest.json)", data.display());
+    }
+    let dir = std::env::temp_dir().join(format!("bindsim-bench-export-{}", std::process::id()));
+    std::fs::create_dir_all(&dir).with_context(|| format!("{}", dir.display()))?;
+    let start = Instant::now();
+    let result = sensors::corpus::export::export_safetensors(data, &dir, threads);
+    let wall_s = start.elapsed().as_secs_f64().max(1e-9);
+    std::fs::remove_dir_all(&dir).with_context(|| format!("removing {}", dir.display()))?;
+    let report = result?;
+    let json = serde_json::json!({
+        "bench": "export",
+        "format": "safetensors",
+        "corpus": data.display().to_string(),
+        "threads": threads,
+        "files": report.files,
+        "frames": report.frames,
+        "bytes_written": report.bytes,
+        "wall_s": (wall_s * 1000.0).round() / 1000.0,
+        "mb_per_s": (report.bytes as f64 / wall_s / 1e4).round() / 100.0,
+        "frames_per_s": (report.frames as f64 / wall_s).round(),
+        "peak_rss_mib": peak_rss_mib(),
+    });
+    println!("{}", serde_json::to_string_pretty(&json)?);
+    Ok(ExitCode::SUCCESS)
+}
+
 /// Frames of each sensor along the world's route, each model timed alone on this thread;
 /// with `walls`, in a world of that many scattered walls and in one of 100, and the ratio.
 pub fn sensors(world: &str, frames: usize, walls: Option<usize>) -> anyhow::Result<ExitCode> {

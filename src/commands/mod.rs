@@ -2,6 +2,7 @@
 
 mod ape;
 mod bench;
+mod export;
 mod faults;
 mod fuzz;
 mod generate;
@@ -28,6 +29,7 @@ pub fn run(cli: Cli) -> anyhow::Result<ExitCode> {
         Command::Faults { command } => faults::run(&command),
         Command::Stress(args) => stress::run(&args),
         Command::Metrics(args) => metrics::run(&args),
+        Command::Export(args) => export::run(&args),
         Command::Ape(args) => ape::run(&args),
         Command::MapIou(args) => map_iou::run(&args),
         Command::Regress(args) => regress::run(&args),
@@ -62,6 +64,7 @@ pub fn run(cli: Cli) -> anyhow::Result<ExitCode> {
                 out,
                 seed,
             } => bench::generate(&preset, threads, samples, out.as_deref(), seed),
+            BenchCommand::Export { data, threads } => bench::export(&data, threads),
         },
     }
 }

@@ -3,6 +3,7 @@
 
 mod damaged;
 mod evaluate;
+mod export;
 mod faults;
 mod flags;
 mod fuzz;

@@ -2,6 +2,7 @@
 
 pub mod config;
 pub mod config_file;
+pub mod export;
 pub mod generate;
 pub mod inspect;
 pub mod reader;

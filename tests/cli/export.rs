@@ -1,0 +1,188 @@
+//! `bindsim export`: tensors for training elsewhere, round-tripped against the corpus, read by
+//! numpy and the shipped PyTorch example, and its bad input.
+
+use crate::support::*;
+use sensors::corpus::CorpusReader;
+use std::collections::BTreeMap;
+use std::path::Path;
+
+/// A safetensors file's tensors: name → (dtype, shape, bytes).
+fn read_safetensors(path: &Path) -> BTreeMap<String, (String, Vec<usize>, Vec<u8>)> {
+    let bytes = std::fs::read(path).expect("read");
+    let n = u64::from_le_bytes(bytes[..8].try_into().expect("len")) as usize;
+    let header: serde_json::Map<String, serde_json::Value> =
+        serde_json::from_slice(&bytes[8..8 + n]).expect("header");
+    let data = &bytes[8 + n..];
+    header
+        .into_iter()
+        .filter(|(k, _)| k != "__metadata__")
+        .map(|(k, v)| {
+            let [a, b] = [0, 1].map(|i| v["data_offsets"][i].as_u64().expect("offset") as usize);
+            let shape = v["shape"]
+                .as_array()
+                .expect("shape")
+                .iter()
+                .map(|d| d.as_u64().expect("dim") as usize)
+                .collect();
+            let dtype = v["dtype"].as_str().expect("dtype").to_string();
+            (k, (dtype, shape, data[a..b].to_vec()))
+        })
+        .collect()
+}
+
+fn i64s(bytes: &[u8]) -> Vec<i64> {
+    bytes
+        .chunks(8)
+        .map(|c| i64::from_le_bytes(c.try_into().expect("8")))
+        .collect()
+}
+
+#[test]
+fn an_exported_corpus_holds_every_heatmap_as_recorded_and_its_pairing() {
+    let dir = tmp();
+    let corpus = dir.path().join("paired");
+    generate_preset("quick-paired", &corpus, &["--samples", "500"]);
+    let out = dir.path().join("tensors");
+    ok(&[
+        "export",
+        "--to",
+        "safetensors",
+        path_str(&corpus),
+        path_str(&out),
+    ]);
+    let reader = CorpusReader::open(&corpus).expect("corpus");
+    let index: serde_json::Value =
+        serde_json::from_slice(&std::fs::read(out.join("index.json")).expect("index"))
+            .expect("json");
+    assert_eq!(index["format"], "bindsim-tensors/1");
+    assert_eq!(
+        index["shards"].as_array().expect("shards").len(),
+        reader.manifest().shards.len()
+    );
+    let cells = reader.grid().len();
+    let mut compared = 0;
+    for shard in &reader.manifest().shards {
+        let file = out.join(format!("shard-{:05}.safetensors", shard.index));
+        let tensors = read_safetensors(&file);
+        for (name, topic) in [
+            ("lidar", "/lidar/heatmap"),
+            ("radar", "/radar/heatmap"),
+            ("sonar", "/sonar/heatmap"),
+        ] {
+            let (dtype, shape, images) = &tensors[&format!("{name}.heatmaps")];
+            assert_eq!(dtype, "U8");
+            let t_ns = i64s(&tensors[&format!("{name}.t_ns")].2);
+            let sequence = i64s(&tensors[&format!("{name}.sequence")].2);
+            assert_eq!(shape[0], t_ns.len());
+            assert_eq!(shape[1] * shape[2], cells);
+            // Every heatmap of every sequence, byte for byte, at its time and sequence.
+            let mut k = 0;
+            for q in &shard.sequences {
+                for (t, h) in reader.heatmaps(q.index, topic).expect("heatmaps") {
+                    assert_eq!(t_ns[k], t as i64, "{name} frame {k}");
+                    assert_eq!(sequence[k], q.index as i64);
+                    assert!(
+                        images[k * cells..(k + 1) * cells] == h.to_u8()[..],
+                        "{name} frame {k} of {}",
+                        shard.file
+                    );
+                    k += 1;
+                    compared += 1;
+                }
+            }
+            assert_eq!(k, t_ns.len(), "{name}: frames beyond the corpus's");
+        }
+        // The pairing points at frames whose times are the samples' member times.
+        let pairs = i64s(&tensors["pairing.radar"].2);
+        let radar_t = i64s(&tensors["radar.t_ns"].2);
+        let sonar_t = i64s(&tensors["sonar.t_ns"].2);
+        let anchor_t = i64s(&tensors["pairing.t_ns"].2);
+        let sonar = i64s(&tensors["pairing.sonar"].2);
+        assert_eq!(pairs.len() as u64, shard.samples);
+        for (i, (&r, &s)) in pairs.iter().zip(&sonar).enumerate() {
+            assert!(r >= 0 && (r as usize) < radar_t.len(), "sample {i}");
+            // quick-paired anchors on sonar: the anchor's time is its sonar frame's.
+            assert_eq!(sonar_t[s as usize], anchor_t[i], "sample {i}");
+        }
+    }
+    assert!(compared >= 1500, "{compared} frames compared");
+
+    // A rerun into its own folder replaces it; the corpus itself and foreign folders are
+    // refused; an unknown format and a folder that is no corpus are one-line errors.
+    ok(&[
+        "export",
+        "--to",
+        "safetensors",
+        path_str(&corpus),
+        path_str(&out),
+    ]);
+    let foreign = dir.path().join("foreign");
+    std::fs::create_dir_all(&foreign).expect("dir");
+    std::fs::write(foreign.join("notes.txt"), "x").expect("write");
+    let c = path_str(&corpus);
+    for (args, needles) in [
+        (
+            vec!["export", "--to", "ros1", c, path_str(&out)],
+            vec!["--to", "ros1", "safetensors"],
+        ),
+        (
+            vec!["export", "--to", "safetensors", c, c],
+            vec!["--out", "input"],
+        ),
+        (
+            vec!["export", "--to", "safetensors", c, path_str(&foreign)],
+            vec!["did not write"],
+        ),
+        (
+            vec![
+                "export",
+                "--to",
+                "safetensors",
+                path_str(&foreign),
+                path_str(&out),
+            ],
+            vec!["not a corpus"],
+        ),
+    ] {
+        one_line_error(&run(&args), &needles);
+    }
+}
+
+#[test]
+fn the_pytorch_example_loads_an_export_and_iterates_a_batch() {
+    let ready = std::process::Command::new("python3")
+        .args(["-c", "import numpy, safetensors"])
+        .output()
+        .is_ok_and(|o| o.status.success());
+    if !ready {
+        assert!(
+            std::env::var_os("BINDSIM_REQUIRE_PYTHON").is_none(),
+            "BINDSIM_REQUIRE_PYTHON is set but python3 cannot import numpy and safetensors"
+        );
+        eprintln!("skipped: python3 with numpy and safetensors is not installed");
+        return;
+    }
+    let dir = tmp();
+    let corpus = dir.path().join("paired");
+    generate_preset("quick-paired", &corpus, &["--samples", "60"]);
+    let out = dir.path().join("tensors");
+    ok(&[
+        "export",
+        "--to",
+        "safetensors",
+        path_str(&corpus),
+        path_str(&out),
+    ]);
+    let example = Path::new(env!("CARGO_MANIFEST_DIR")).join("examples/torch_dataset.py");
+    let o = std::process::Command::new("python3")
+        .arg(&example)
+        .arg(&out)
+        .output()
+        .expect("python3 runs");
+    assert!(o.status.success(), "{}", stderr(&o));
+    let text = String::from_utf8_lossy(&o.stdout);
+    // The example prints the dataset's length and a batch's shapes.
+    assert!(text.contains("60 samples"), "{text}");
+    assert!(text.contains("lidar (8, 64, 64)"), "{text}");
+    assert!(text.contains("radar (8, 64, 64)"), "{text}");
+}
