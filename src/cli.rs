@@ -149,8 +149,8 @@ pub struct SlamArgs {
 
 #[derive(Debug, Args)]
 pub struct ExportArgs {
-    /// The format: safetensors.
-    #[arg(long = "to", value_name = "FORMAT")]
+    /// The format: safetensors, or npz (numpy's `savez`).
+    #[arg(long = "to", value_name = "safetensors|npz")]
     pub to: String,
     /// The corpus.
     #[arg(value_name = "CORPUS")]

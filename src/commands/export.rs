@@ -4,17 +4,9 @@ use crate::cli::ExportArgs;
 use std::process::ExitCode;
 use std::time::Instant;
 
-/// The formats `--to` takes.
-const FORMATS: [&str; 1] = ["safetensors"];
-
 pub fn run(args: &ExportArgs) -> anyhow::Result<ExitCode> {
-    if !FORMATS.contains(&args.to.as_str()) {
-        anyhow::bail!(
-            "--to: unknown format \"{}\" (known: {})",
-            args.to,
-            FORMATS.join(", ")
-        );
-    }
+    let format: sensors::corpus::export::Format =
+        args.to.parse().map_err(|e| anyhow::anyhow!("--to: {e}"))?;
     let threads = super::threads(args.threads)?;
     if !args.corpus.join("manifest.json").is_file() {
         anyhow::bail!("{}: not a corpus (no manifest.json)", args.corpus.display());
@@ -26,7 +18,7 @@ pub fn run(args: &ExportArgs) -> anyhow::Result<ExitCode> {
         &["index.json", "shard-*"],
     )?;
     let start = Instant::now();
-    let report = sensors::corpus::export::export_safetensors(&args.corpus, &args.out, threads)?;
+    let report = sensors::corpus::export::export(&args.corpus, &args.out, format, threads)?;
     let secs = start.elapsed().as_secs_f64().max(1e-9);
     eprintln!(
         "exported {} frames into {} files, {:.1} MB in {secs:.2} s ({:.0} MB/s) to {}",

@@ -123,7 +123,7 @@ fn an_exported_corpus_holds_every_heatmap_as_recorded_and_its_pairing() {
     for (args, needles) in [
         (
             vec!["export", "--to", "ros1", c, path_str(&out)],
-            vec!["--to", "ros1", "safetensors"],
+            vec!["--to", "ros1", "safetensors, npz"],
         ),
         (
             vec!["export", "--to", "safetensors", c, c],
@@ -185,4 +185,24 @@ fn the_pytorch_example_loads_an_export_and_iterates_a_batch() {
     assert!(text.contains("60 samples"), "{text}");
     assert!(text.contains("lidar (8, 64, 64)"), "{text}");
     assert!(text.contains("radar (8, 64, 64)"), "{text}");
+
+    // The .npz export holds the same arrays, and numpy's own zip reader checks every CRC.
+    let npz = dir.path().join("npz");
+    ok(&["export", "--to", "npz", path_str(&corpus), path_str(&npz)]);
+    let check = "import sys, zipfile, numpy as np\n\
+        from safetensors.numpy import load_file\n\
+        a, b = np.load(sys.argv[1]), load_file(sys.argv[2])\n\
+        assert zipfile.ZipFile(sys.argv[1]).testzip() is None\n\
+        assert sorted(a.files) == sorted(b), (a.files, list(b))\n\
+        for k in b:\n\
+        \x20   assert a[k].dtype == b[k].dtype and np.array_equal(a[k], b[k], equal_nan=a[k].dtype.kind == 'f'), k\n\
+        print(len(b), 'arrays equal')\n";
+    let o = std::process::Command::new("python3")
+        .args(["-c", check])
+        .arg(npz.join("shard-00000.npz"))
+        .arg(out.join("shard-00000.safetensors"))
+        .output()
+        .expect("python3 runs");
+    assert!(o.status.success(), "{}", stderr(&o));
+    assert!(String::from_utf8_lossy(&o.stdout).contains("arrays equal"));
 }

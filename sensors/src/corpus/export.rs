@@ -1,8 +1,10 @@
-//! Tensors for training elsewhere: a corpus as safetensors files, one per shard, and an index.
+//! Tensors for training elsewhere: a corpus as safetensors or `.npz` files, one per shard,
+//! and an index.
 //!
 //! `OUT/shard-NNNNN.safetensors` (<https://huggingface.co/docs/safetensors>: an 8-byte
 //! little-endian header length, a JSON header naming each tensor's dtype, shape and byte
-//! range, then the bytes) holds, for each heatmap topic `M` of the corpus (`lidar`, `radar`,
+//! range, then the bytes), or `OUT/shard-NNNNN.npz` (numpy's `savez`: a ZIP of `.npy` arrays,
+//! stored uncompressed), holds, for each heatmap topic `M` of the corpus (`lidar`, `radar`,
 //! `sonar`, `predicted`), every frame of the shard in log-time order:
 //!
 //! | tensor | dtype | shape | what |
@@ -101,11 +103,60 @@ struct Frames {
     heatmaps: Vec<u8>,
 }
 
-/// Exports the corpus in `corpus` to `out` (which must exist and be the caller's to fill) on
-/// `threads` threads.
+/// The file format of an export.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub enum Format {
+    /// safetensors.
+    Safetensors,
+    /// numpy's `.npz`.
+    Npz,
+}
+
+impl Format {
+    /// Every format, by name.
+    pub const ALL: [(&'static str, Format); 2] =
+        [("safetensors", Format::Safetensors), ("npz", Format::Npz)];
+
+    /// The files' extension.
+    fn extension(self) -> &'static str {
+        match self {
+            Format::Safetensors => "safetensors",
+            Format::Npz => "npz",
+        }
+    }
+}
+
+impl std::str::FromStr for Format {
+    type Err = sim::field::UnknownName;
+
+    fn from_str(s: &str) -> Result<Self, Self::Err> {
+        Format::ALL
+            .iter()
+            .find(|(name, _)| *name == s)
+            .map(|&(_, f)| f)
+            .ok_or_else(|| sim::field::UnknownName {
+                what: "format",
+                name: s.to_string(),
+                known: "safetensors, npz",
+            })
+    }
+}
+
+/// [`export`] as safetensors.
 pub fn export_safetensors(
     corpus: &Path,
     out: &Path,
+    threads: usize,
+) -> Result<ExportReport, CorpusError> {
+    export(corpus, out, Format::Safetensors, threads)
+}
+
+/// Exports the corpus in `corpus` to `out` (which must exist and be the caller's to fill) as
+/// `format` on `threads` threads.
+pub fn export(
+    corpus: &Path,
+    out: &Path,
+    format: Format,
     threads: usize,
 ) -> Result<ExportReport, CorpusError> {
     let reader = CorpusReader::open(corpus)?;
@@ -126,7 +177,7 @@ pub fn export_safetensors(
         use rayon::prelude::*;
         shards
             .par_iter()
-            .map(|shard| export_shard(&reader, shard, &heatmaps, out))
+            .map(|shard| export_shard(&reader, shard, &heatmaps, out, format))
             .collect()
     });
     let written: Vec<IndexShard> = written.into_iter().collect::<Result<_, _>>()?;
@@ -141,7 +192,7 @@ pub fn export_safetensors(
             index: s.record.index,
             split: s.record.split.clone(),
             world: s.record.world.clone(),
-            shard: safetensors_name(s.shard),
+            shard: file_name(s.shard, format),
         })
         .collect();
     let index = Index {
@@ -157,8 +208,8 @@ pub fn export_safetensors(
 }
 
 /// The exported file of `shard`.
-fn safetensors_name(shard: &ShardRecord) -> String {
-    format!("shard-{:05}.safetensors", shard.index)
+fn file_name(shard: &ShardRecord, format: Format) -> String {
+    format!("shard-{:05}.{}", shard.index, format.extension())
 }
 
 fn export_shard(
@@ -166,6 +217,7 @@ fn export_shard(
     shard: &ShardRecord,
     heatmaps: &BTreeMap<&'static str, &'static str>,
     out: &Path,
+    format: Format,
 ) -> Result<IndexShard, CorpusError> {
     let grid = *reader.grid();
     let cells = grid.len();
@@ -298,7 +350,7 @@ fn export_shard(
             tensors.push(Tensor::of_i64(format!("pairing.{name}"), &index));
         }
     }
-    let file = safetensors_name(shard);
+    let file = file_name(shard, format);
     let path = out.join(&file);
     let metadata = BTreeMap::from([
         ("format", EXPORT_FORMAT.to_string()),
@@ -308,7 +360,10 @@ fn export_shard(
             serde_json::to_string(&grid).unwrap_or_else(|e| unreachable!("a grid serialises: {e}")),
         ),
     ]);
-    let (bytes, sha256) = write_safetensors(&path, &tensors, &metadata)?;
+    let (bytes, sha256) = match format {
+        Format::Safetensors => write_safetensors(&path, &tensors, &metadata)?,
+        Format::Npz => write_npz(&path, &tensors)?,
+    };
     Ok(IndexShard {
         file,
         source: shard.file.clone(),
@@ -340,6 +395,147 @@ impl Tensor {
     }
 }
 
+/// A file written through a temporary beside it, hashed as it goes.
+struct HashedFile {
+    path: std::path::PathBuf,
+    partial: std::path::PathBuf,
+    w: std::io::BufWriter<std::fs::File>,
+    hasher: Sha256,
+    bytes: u64,
+}
+
+impl HashedFile {
+    fn create(path: &Path) -> Result<Self, RecordError> {
+        let partial = sim::files::partial_path(path);
+        let file = std::fs::File::create(&partial).map_err(|e| RecordError::io(&partial, e))?;
+        Ok(HashedFile {
+            path: path.to_path_buf(),
+            w: std::io::BufWriter::with_capacity(1 << 20, file),
+            partial,
+            hasher: Sha256::new(),
+            bytes: 0,
+        })
+    }
+
+    fn put(&mut self, bytes: &[u8]) -> Result<(), RecordError> {
+        self.hasher.update(bytes);
+        self.bytes += bytes.len() as u64;
+        self.w
+            .write_all(bytes)
+            .map_err(|e| RecordError::io(&self.partial, e))
+    }
+
+    /// Fsyncs and renames the file into place: its size and SHA-256.
+    fn finish(self) -> Result<(u64, String), RecordError> {
+        let io = |e: std::io::Error| RecordError::io(&self.partial, e);
+        let file = self.w.into_inner().map_err(|e| io(e.into_error()))?;
+        file.sync_all().map_err(io)?;
+        drop(file);
+        std::fs::rename(&self.partial, &self.path).map_err(|e| RecordError::io(&self.path, e))?;
+        sim::files::sync_dir(&self.path);
+        Ok((self.bytes, hex(&self.hasher.finalize())))
+    }
+}
+
+/// Writes `tensors` as numpy's `.npz` at `path`: a ZIP (stored, no compression, as `np.savez`
+/// writes) of one `.npy` (format 1.0: magic, header dict padded to 64 bytes, data) per
+/// tensor; its size and SHA-256. A member past 4 GiB, which needs ZIP64, is refused.
+fn write_npz(path: &Path, tensors: &[Tensor]) -> Result<(u64, String), RecordError> {
+    let mut f = HashedFile::create(path)?;
+    let mut central = Vec::new();
+    let mut count = 0u16;
+    for t in tensors {
+        let descr = match t.dtype {
+            "U8" => "|u1",
+            "I64" => "<i8",
+            _ => "<f8",
+        };
+        let shape: Vec<String> = t.shape.iter().map(|d| d.to_string()).collect();
+        let shape = match shape.len() {
+            1 => format!("({},)", shape[0]),
+            _ => format!("({})", shape.join(", ")),
+        };
+        let mut dict =
+            format!("{{'descr': '{descr}', 'fortran_order': False, 'shape': {shape}, }}");
+        // magic (6) + version (2) + length (2) + dict + '\n' to a multiple of 64.
+        while (10 + dict.len() + 1) % 64 != 0 {
+            dict.push(' ');
+        }
+        dict.push('\n');
+        let mut npy = b"\x93NUMPY\x01\x00".to_vec();
+        npy.extend((dict.len() as u16).to_le_bytes());
+        npy.extend(dict.as_bytes());
+        let size = npy.len() as u64 + t.bytes.len() as u64;
+        let offset = f.bytes;
+        if size > u32::MAX as u64 || offset > u32::MAX as u64 {
+            return Err(RecordError::corrupt(
+                path,
+                format!(
+                    "{}: past 4 GiB, which an .npz without ZIP64 cannot hold",
+                    t.name
+                ),
+            ));
+        }
+        let mut crc = crc32fast::Hasher::new();
+        crc.update(&npy);
+        crc.update(&t.bytes);
+        let crc = crc.finalize();
+        let name = format!("{}.npy", t.name);
+        // Local file header (APPNOTE 4.3.7): version 2.0, no flags, stored, DOS time 1980-01-01.
+        let fixed = |sig: u32| {
+            let mut h = sig.to_le_bytes().to_vec();
+            h.extend(20u16.to_le_bytes()); // version needed
+            h
+        };
+        let mut local = fixed(0x0403_4b50);
+        local.extend(0u16.to_le_bytes()); // flags
+        local.extend(0u16.to_le_bytes()); // method: stored
+        local.extend(0u16.to_le_bytes()); // time
+        local.extend(0x21u16.to_le_bytes()); // date: 1980-01-01
+        local.extend(crc.to_le_bytes());
+        local.extend((size as u32).to_le_bytes());
+        local.extend((size as u32).to_le_bytes());
+        local.extend((name.len() as u16).to_le_bytes());
+        local.extend(0u16.to_le_bytes()); // extra
+        local.extend(name.as_bytes());
+        f.put(&local)?;
+        f.put(&npy)?;
+        f.put(&t.bytes)?;
+        // Central directory entry (APPNOTE 4.3.12).
+        central.extend(0x0201_4b50u32.to_le_bytes());
+        central.extend(20u16.to_le_bytes()); // version made by
+        central.extend(20u16.to_le_bytes()); // version needed
+        central.extend([0u8; 4]); // flags, method
+        central.extend(0u16.to_le_bytes()); // time
+        central.extend(0x21u16.to_le_bytes()); // date
+        central.extend(crc.to_le_bytes());
+        central.extend((size as u32).to_le_bytes());
+        central.extend((size as u32).to_le_bytes());
+        central.extend((name.len() as u16).to_le_bytes());
+        central.extend([0u8; 12]); // extra, comment, disk, internal and external attributes
+        central.extend((offset as u32).to_le_bytes());
+        central.extend(name.as_bytes());
+        count += 1;
+    }
+    let start = f.bytes;
+    if start > u32::MAX as u64 {
+        return Err(RecordError::corrupt(
+            path,
+            "past 4 GiB, which an .npz without ZIP64 cannot hold",
+        ));
+    }
+    let mut end = 0x0605_4b50u32.to_le_bytes().to_vec();
+    end.extend([0u8; 4]); // this disk, the central directory's disk
+    end.extend(count.to_le_bytes());
+    end.extend(count.to_le_bytes());
+    end.extend((central.len() as u32).to_le_bytes());
+    end.extend((start as u32).to_le_bytes());
+    end.extend(0u16.to_le_bytes()); // comment
+    f.put(&central)?;
+    f.put(&end)?;
+    f.finish()
+}
+
 /// Writes `tensors` as a safetensors file at `path` (through a temporary file), in their
 /// order; its size and SHA-256.
 fn write_safetensors(
@@ -362,26 +558,11 @@ fn write_safetensors(
     while (8 + text.len()) % 8 != 0 {
         text.push(b' ');
     }
-    let partial = sim::files::partial_path(path);
-    let io = |e: std::io::Error| RecordError::io(&partial, e);
-    let file = std::fs::File::create(&partial).map_err(io)?;
-    let mut w = std::io::BufWriter::with_capacity(1 << 20, file);
-    let mut hasher = Sha256::new();
-    {
-        let mut put = |bytes: &[u8]| -> Result<(), RecordError> {
-            hasher.update(bytes);
-            w.write_all(bytes).map_err(io)
-        };
-        put(&(text.len() as u64).to_le_bytes())?;
-        put(&text)?;
-        for t in tensors {
-            put(&t.bytes)?;
-        }
+    let mut f = HashedFile::create(path)?;
+    f.put(&(text.len() as u64).to_le_bytes())?;
+    f.put(&text)?;
+    for t in tensors {
+        f.put(&t.bytes)?;
     }
-    let file = w.into_inner().map_err(|e| io(e.into_error()))?;
-    file.sync_all().map_err(io)?;
-    drop(file);
-    std::fs::rename(&partial, path).map_err(|e| RecordError::io(path, e))?;
-    sim::files::sync_dir(path);
-    Ok(((8 + text.len() + at) as u64, hex(&hasher.finalize())))
+    f.finish()
 }
