@@ -6,10 +6,6 @@ use sim::occupancy_map::map_server::read_map;
 use slam_harness::eval::occupancy::{self, occupied_points_of_map};
 use std::process::ExitCode;
 
-/// The range the reference surfaces are seen within, metres: the UST-20LX's 20 m, as the
-/// SLAM's own map IoU uses.
-const REFERENCE_RANGE_M: f64 = 20.0;
-
 pub fn run(args: &MapIouArgs) -> anyhow::Result<ExitCode> {
     if args.route.is_some() && args.world.is_none() {
         anyhow::bail!("--route: the surfaces seen from a route are a world's; give --world");
@@ -26,12 +22,16 @@ pub fn run(args: &MapIouArgs) -> anyhow::Result<ExitCode> {
             let route = match &args.route {
                 Some(path) => {
                     let t = slam_harness::io::trajectory::Trajectory::read_tum(path)?;
-                    Some(route_poses(&t))
+                    Some(occupancy::route_poses(&t))
                 }
                 None => None,
             };
-            let (reference, start) =
-                occupancy::world_reference(&w, args.seed, REFERENCE_RANGE_M, route.as_deref());
+            let (reference, start) = occupancy::world_reference(
+                &w,
+                args.seed,
+                occupancy::REFERENCE_RANGE_M,
+                route.as_deref(),
+            );
             (reference, start, format!("world {world}"))
         }
         (None, Some(path)) => {
@@ -63,19 +63,6 @@ pub fn run(args: &MapIouArgs) -> anyhow::Result<ExitCode> {
     });
     println!("{}", serde_json::to_string_pretty(&report)?);
     Ok(ExitCode::SUCCESS)
-}
-
-/// A trajectory's poses at least half a second apart.
-fn route_poses(t: &slam_harness::io::trajectory::Trajectory) -> Vec<Pose2> {
-    let mut out: Vec<Pose2> = Vec::new();
-    let mut last = i64::MIN;
-    for p in &t.poses {
-        if p.t_ns.saturating_sub(last) >= 500_000_000 {
-            out.push(p.pose);
-            last = p.t_ns;
-        }
-    }
-    out
 }
 
 /// `X,Y,DEG` as a pose.

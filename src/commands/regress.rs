@@ -54,7 +54,11 @@ pub fn run(args: &RegressArgs) -> anyhow::Result<ExitCode> {
             "{:<width$} {:<10} {:<14} {:<9} {:>10} {:>9} {:>7} {:>9.0}  {verdict}",
             s.name,
             s.world.rsplit('/').next().unwrap_or(&s.world),
-            s.source.name(),
+            if s.external.is_some() {
+                "external".to_string()
+            } else {
+                s.source.name()
+            },
             format!("{:?}", s.odometry).to_lowercase(),
             or_dash(o.ape_rmse_m, 4),
             format!("{:.4}", s.ape_rmse_max_m),

@@ -225,3 +225,118 @@ fn map_iou_scores_any_ros_map_against_a_world_or_another_map() {
         one_line_error(&run(&args), &needles);
     }
 }
+
+#[test]
+fn regress_runs_an_external_slam_beside_the_built_in_one_and_judges_it_alike() {
+    let ready = std::process::Command::new("python3")
+        .args(["-c", "import mcap, mcap_protobuf"])
+        .output()
+        .is_ok_and(|o| o.status.success());
+    if !ready {
+        assert!(
+            std::env::var_os("BINDSIM_REQUIRE_PYTHON").is_none(),
+            "BINDSIM_REQUIRE_PYTHON is set but python3 cannot import mcap and mcap_protobuf"
+        );
+        eprintln!("skipped: python3 with mcap and mcap-protobuf-support is not installed");
+        return;
+    }
+    let dir = tmp();
+    let examples = Path::new(env!("CARGO_MANIFEST_DIR")).join("examples/external-slam");
+    let out = dir.path().join("out");
+    let junit = dir.path().join("junit.xml");
+    let o = ok(&[
+        "regress",
+        path_str(&examples),
+        "--out",
+        path_str(&out),
+        "--junit",
+        path_str(&junit),
+    ]);
+    let table = String::from_utf8_lossy(&o.stdout).to_string();
+    let row = |name: &str| {
+        table
+            .lines()
+            .find(|l| l.starts_with(name))
+            .unwrap_or_else(|| panic!("no {name} row: {table}"))
+            .to_string()
+    };
+    assert!(row("flat-dead-reckoning").contains("external"), "{table}");
+    assert!(row("flat-builtin").contains("lidar"), "{table}");
+    // Dead reckoning is the wheel odometry: its APE is the raw odometry's APE that the
+    // built-in run reports on the same drive.
+    let report: serde_json::Value = serde_json::from_slice(
+        &std::fs::read(out.join("flat-builtin/report.json")).expect("report"),
+    )
+    .expect("json");
+    let odometry = report["ape_odometry"]["rmse_m"]
+        .as_f64()
+        .expect("odometry APE");
+    let external: f64 = row("flat-dead-reckoning")
+        .split_whitespace()
+        .nth(4)
+        .and_then(|v| v.parse().ok())
+        .expect("APE column");
+    assert!(
+        (external - odometry).abs() < 1e-3,
+        "{external} vs {odometry}: {table}"
+    );
+    let xml = std::fs::read_to_string(&junit).expect("junit");
+    assert!(
+        xml.contains("name=\"flat-dead-reckoning\"") && xml.contains("failures=\"0\""),
+        "{xml}"
+    );
+}
+
+#[test]
+fn an_external_slam_that_fails_times_out_or_writes_nothing_is_a_failed_scenario() {
+    let dir = tmp();
+    let scenarios = dir.path().join("scenarios");
+    std::fs::create_dir_all(&scenarios).expect("dir");
+    let scenario = |name: &str, slam: &str| {
+        std::fs::write(
+            scenarios.join(format!("{name}.toml")),
+            format!(
+                "name = \"{name}\"\nworld = \"flat\"\nsource = \"lidar\"\nodometry = \"none\"\n\n[slam]\n{slam}\n\n[thresholds]\nape_rmse_max_m = 1.0\n"
+            ),
+        )
+        .expect("write");
+    };
+    scenario("fails", "command = \"echo broken >&2; exit 3\"");
+    scenario("hangs", "command = \"sleep 30\"\ntimeout_s = 1");
+    scenario("silent", "command = \"true\"");
+    let junit = dir.path().join("junit.xml");
+    let started = std::time::Instant::now();
+    let o = run(&[
+        "regress",
+        path_str(&scenarios),
+        "--junit",
+        path_str(&junit),
+        "--out",
+        path_str(&dir.path().join("out")),
+    ]);
+    assert_eq!(o.status.code(), Some(1), "{}", stderr(&o));
+    assert!(
+        started.elapsed().as_secs() < 25,
+        "the hung command was not killed"
+    );
+    let table = String::from_utf8_lossy(&o.stdout).to_string();
+    for (name, why) in [
+        ("fails", "exited with exit status: 3 (last line of"),
+        ("hangs", "ran past its 1 s timeout and was killed"),
+        ("silent", "wrote no usable trajectory"),
+    ] {
+        let line = table.lines().find(|l| l.starts_with(name)).expect(name);
+        assert!(line.contains("REGRESSION") && line.contains(why), "{line}");
+    }
+    assert!(table.contains("broken"), "the command's last line: {table}");
+    let xml = std::fs::read_to_string(&junit).expect("junit");
+    assert!(xml.contains("failures=\"3\""), "{xml}");
+
+    // An unknown placeholder is refused before anything runs, naming file and line.
+    scenario("bagged", "command = \"my-slam {bag} {out}\"");
+    let o = run(&["regress", path_str(&scenarios)]);
+    one_line_error(
+        &o,
+        &["bagged.toml:7", "unknown placeholder {bag}", "{corpus}"],
+    );
+}

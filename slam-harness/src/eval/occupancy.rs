@@ -99,6 +99,43 @@ pub fn world_reference(
     (reference_points(&s.scene(), &poses, max_range_m), start)
 }
 
+/// A trajectory's poses at least half a second apart: a route to see a world from.
+pub fn route_poses(t: &crate::io::trajectory::Trajectory) -> Vec<Pose2> {
+    let mut out: Vec<Pose2> = Vec::new();
+    let mut last = i64::MIN;
+    for p in &t.poses {
+        if p.t_ns.saturating_sub(last) >= 500_000_000 {
+            out.push(p.pose);
+            last = p.t_ns;
+        }
+    }
+    out
+}
+
+/// IoU of the ROS map at `yaml` with `world` seen from `route`, searched around the world's
+/// start pose and refined below the cell (what `bindsim map-iou --world` reports).
+pub fn map_iou_against_world(
+    yaml: &std::path::Path,
+    world: &sim::World,
+    seed: u64,
+    route: Option<&[Pose2]>,
+) -> Result<Iou, sim::WorldFileError> {
+    let map = sim::occupancy_map::map_server::read_map(yaml)?;
+    let points = occupied_points_of_map(&map);
+    let (reference, start) = world_reference(world, seed, REFERENCE_RANGE_M, route);
+    Ok(iou_refined(
+        &points,
+        &reference,
+        map.resolution_m,
+        start,
+        2f64.to_radians(),
+        0.25,
+    ))
+}
+
+/// The range a reference map's surfaces are seen within, metres: the UST-20LX's 20 m.
+pub const REFERENCE_RANGE_M: f64 = 20.0;
+
 /// Surfaces of the world seen from `poses` (sensor poses), as hit points: the reference map.
 pub fn reference_points(scene: &dyn RayCaster, poses: &[Pose2], max_range_m: f64) -> Vec<DVec2> {
     let mut out = Vec::new();

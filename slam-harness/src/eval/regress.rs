@@ -1,7 +1,7 @@
 //! `bindsim regress`: every scenario of a folder run, and judged against its thresholds.
 
 use crate::eval::run;
-use crate::eval::scenario::Scenario;
+use crate::eval::scenario::{External, Scenario};
 use crate::io::input::{self, InputError, InputSpec, Reference};
 use crate::slam::SlamOptions;
 use std::collections::BTreeMap;
@@ -117,6 +117,9 @@ pub fn run_scenario(
         sim::files::write_atomic(&out.join("faults.json"), text.as_bytes()).map_err(io)?;
         faulted
     };
+    if let Some(external) = &scenario.external {
+        return Ok(run_external(scenario, external, &input, out, start));
+    }
     let options = SlamOptions {
         odometry: scenario.odometry,
         ..SlamOptions::default()
@@ -133,6 +136,164 @@ pub fn run_scenario(
         seconds: start.elapsed().as_secs_f64(),
         problems: judge(scenario, ape_rmse_m, report.map_iou),
     })
+}
+
+/// The log of an external SLAM's stdout and stderr, in its scenario's folder.
+pub const EXTERNAL_LOG: &str = "external.log";
+
+/// Runs `scenario`'s external SLAM on its recorded drive (`out/corpus`) and judges what it
+/// wrote as a built-in run is judged: APE against the truth (robot base, SE(2) aligned) and,
+/// if it writes a map, IoU with the world seen from the true route. A command that fails,
+/// runs past its timeout or writes no trajectory is a failed scenario with the reason.
+fn run_external(
+    scenario: &Scenario,
+    external: &External,
+    input: &input::Input,
+    out: &Path,
+    start: Instant,
+) -> Outcome {
+    let dir = scenario
+        .file
+        .parent()
+        .filter(|d| !d.as_os_str().is_empty())
+        .unwrap_or(Path::new("."));
+    // Absolute: the command runs in the scenario's folder.
+    let absolute = |p: &Path| std::path::absolute(p).unwrap_or_else(|_| p.to_path_buf());
+    let (dir, out) = (absolute(dir), absolute(out));
+    let value = |name: &str| -> String {
+        match name {
+            "corpus" => out.join("corpus").display().to_string(),
+            "out" => out.display().to_string(),
+            "dir" => dir.display().to_string(),
+            _ => scenario.world.clone(),
+        }
+    };
+    let quoted = |name: &str| format!("'{}'", value(name).replace('\'', "'\\''"));
+    let command = External::expand(&external.command, &quoted);
+    let trajectory = PathBuf::from(External::expand(&external.trajectory, &value));
+    let map = external
+        .map
+        .as_ref()
+        .map(|m| PathBuf::from(External::expand(m, &value)));
+    let fail = |problem: String| Outcome {
+        scenario: scenario.clone(),
+        ape_rmse_m: None,
+        map_iou: None,
+        scans_per_s: 0.0,
+        seconds: start.elapsed().as_secs_f64(),
+        problems: vec![problem],
+    };
+    let ran = Instant::now();
+    if let Err(problem) = run_command(&command, &dir, &out.join(EXTERNAL_LOG), external.timeout_s) {
+        return fail(format!("external SLAM {problem}"));
+    }
+    let secs = ran.elapsed().as_secs_f64();
+    let estimate = match crate::io::trajectory::Trajectory::read_tum(&trajectory) {
+        Ok(t) if !t.is_empty() => t,
+        Ok(_) => {
+            return fail(format!(
+                "external SLAM wrote an empty {}",
+                trajectory.display()
+            ));
+        }
+        Err(e) => return fail(format!("external SLAM wrote no usable trajectory: {e}")),
+    };
+    let truth = input
+        .ground_truth
+        .as_ref()
+        .map(|g| run::to_base(g, input.robot_from_sensor));
+    let ape_rmse_m = truth.as_ref().map(|g| {
+        crate::eval::ape::ape(&estimate, g, run::MAX_DT_NS, true)
+            .stats
+            .rmse
+    });
+    let mut problems = Vec::new();
+    let map_iou = match (&map, &truth) {
+        (Some(path), Some(truth)) => {
+            let route = crate::eval::occupancy::route_poses(truth);
+            let scored = sim::world_file::load_world(&scenario.world).and_then(|w| {
+                crate::eval::occupancy::map_iou_against_world(path, &w, scenario.seed, Some(&route))
+            });
+            match scored {
+                Ok(iou) => Some(iou.iou),
+                Err(e) => {
+                    problems.push(format!("external SLAM's map: {e}"));
+                    None
+                }
+            }
+        }
+        _ => None,
+    };
+    problems.extend(judge(scenario, ape_rmse_m, map_iou));
+    Outcome {
+        scenario: scenario.clone(),
+        ape_rmse_m,
+        map_iou,
+        scans_per_s: input.scans.len() as f64 / secs.max(1e-9),
+        seconds: start.elapsed().as_secs_f64(),
+        problems,
+    }
+}
+
+/// Runs `command` with `sh -c` in `dir`, its output into `log`, killing it (and what it
+/// started: it leads its own process group) after `timeout_s`; why it failed, if it did.
+fn run_command(command: &str, dir: &Path, log: &Path, timeout_s: f64) -> Result<(), String> {
+    use std::os::unix::process::CommandExt;
+    let file = std::fs::File::create(log).map_err(|e| format!("{}: {e}", log.display()))?;
+    let err = file
+        .try_clone()
+        .map_err(|e| format!("{}: {e}", log.display()))?;
+    let mut child = std::process::Command::new("sh")
+        .arg("-c")
+        .arg(command)
+        .current_dir(dir)
+        .stdin(std::process::Stdio::null())
+        .stdout(file)
+        .stderr(err)
+        .process_group(0)
+        .spawn()
+        .map_err(|e| format!("could not start: {e}"))?;
+    let deadline = Instant::now() + std::time::Duration::from_secs_f64(timeout_s);
+    let status = loop {
+        match child.try_wait() {
+            Ok(Some(status)) => break status,
+            Ok(None) if Instant::now() < deadline => {
+                std::thread::sleep(std::time::Duration::from_millis(20));
+            }
+            Ok(None) => {
+                // The whole group (`sh` and whatever it started): its id is the child's pid.
+                let group = i32::try_from(child.id())
+                    .ok()
+                    .filter(|&pid| pid > 1)
+                    .and_then(rustix::process::Pid::from_raw);
+                if let Some(group) = group {
+                    let _ =
+                        rustix::process::kill_process_group(group, rustix::process::Signal::KILL);
+                }
+                let _ = child.kill();
+                let _ = child.wait();
+                return Err(format!("ran past its {timeout_s} s timeout and was killed"));
+            }
+            Err(e) => return Err(format!("could not be waited for: {e}")),
+        }
+    };
+    if status.success() {
+        return Ok(());
+    }
+    let last = std::fs::read_to_string(log)
+        .ok()
+        .and_then(|t| {
+            t.lines()
+                .rev()
+                .find(|l| !l.trim().is_empty())
+                .map(str::to_string)
+        })
+        .unwrap_or_default();
+    Err(format!(
+        "exited with {status} (last line of {}: {})",
+        log.display(),
+        if last.is_empty() { "none" } else { last.trim() }
+    ))
 }
 
 /// Runs every scenario, `jobs` at a time, each into `root/<name>`, and hands each outcome to

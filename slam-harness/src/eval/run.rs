@@ -64,7 +64,8 @@ pub struct Run {
     pub map_alignment: Option<Iou>,
 }
 
-fn to_base(t: &Trajectory, robot_from_sensor: Option<Pose2>) -> Trajectory {
+/// `t` (sensor poses) as robot base poses, given the mount.
+pub fn to_base(t: &Trajectory, robot_from_sensor: Option<Pose2>) -> Trajectory {
     match robot_from_sensor {
         None => t.clone(),
         Some(r) => {

@@ -14,6 +14,20 @@
 //! ape_rmse_max_m = 0.03
 //! map_iou_min = 0.5       # optional
 //! ```
+//!
+//! Another SLAM instead of the built-in one (optional):
+//!
+//! ```toml
+//! [slam]
+//! command = "python3 {dir}/dead_reckoning.py {corpus} {out}/trajectory.tum"
+//! timeout_s = 60                        # optional, default 600
+//! trajectory = "{out}/trajectory.tum"   # optional: the TUM file it writes (robot base)
+//! map = "{out}/map.yaml"                # optional: a ROS map it writes, scored by IoU
+//! ```
+//!
+//! Placeholders: `{corpus}` (the scenario's drive, recorded as a bindsim corpus), `{out}` (the
+//! scenario's output folder), `{dir}` (the folder of the scenario file), `{world}` (the
+//! world as the scenario names it), each shell-quoted when substituted.
 
 use crate::io::input::Source;
 use crate::slam::OdometryMode;
@@ -43,6 +57,60 @@ pub struct Scenario {
     pub ape_rmse_max_m: f64,
     /// Smallest acceptable map IoU, if checked.
     pub map_iou_min: Option<f64>,
+    /// Another SLAM to run instead of the built-in one.
+    pub external: Option<External>,
+}
+
+/// An external SLAM command of a scenario (module docs), placeholders unexpanded.
+#[derive(Debug, Clone, PartialEq)]
+pub struct External {
+    /// The shell command.
+    pub command: String,
+    /// Longest run allowed, seconds.
+    pub timeout_s: f64,
+    /// The TUM trajectory it writes.
+    pub trajectory: String,
+    /// The ROS map it writes, if any.
+    pub map: Option<String>,
+}
+
+/// The placeholders an external command may use.
+pub const PLACEHOLDERS: [&str; 4] = ["corpus", "out", "dir", "world"];
+
+impl External {
+    /// `text` with every placeholder replaced by `value(name)` (the caller quotes).
+    pub fn expand(text: &str, value: &dyn Fn(&str) -> String) -> String {
+        let mut out = String::new();
+        let mut rest = text;
+        while let Some(open) = rest.find('{') {
+            out.push_str(&rest[..open]);
+            match rest[open..].find('}') {
+                Some(close) => {
+                    out.push_str(&value(&rest[open + 1..open + close]));
+                    rest = &rest[open + close + 1..];
+                }
+                None => {
+                    out.push_str(&rest[open..]);
+                    rest = "";
+                }
+            }
+        }
+        out.push_str(rest);
+        out
+    }
+
+    /// The first `{name}` of `text` that is not a placeholder.
+    fn unknown_placeholder(text: &str) -> Option<String> {
+        let found = std::cell::RefCell::new(None);
+        External::expand(text, &|name| {
+            let mut found = found.borrow_mut();
+            if found.is_none() && !PLACEHOLDERS.contains(&name) {
+                *found = Some(name.to_string());
+            }
+            String::new()
+        });
+        found.into_inner()
+    }
 }
 
 #[derive(Deserialize)]
@@ -59,6 +127,16 @@ struct Spec {
     #[serde(default)]
     faults: Vec<String>,
     thresholds: Thresholds,
+    slam: Option<SlamSpec>,
+}
+
+#[derive(Deserialize)]
+#[serde(deny_unknown_fields)]
+struct SlamSpec {
+    command: String,
+    timeout_s: Option<f64>,
+    trajectory: Option<String>,
+    map: Option<String>,
 }
 
 #[derive(Deserialize)]
@@ -148,6 +226,47 @@ pub fn parse_scenario(text: &str, path: &Path) -> Result<Scenario, ScenarioError
                 .to_string()
         };
     sim::world_file::load_world(&world).map_err(|e| err(line_of(text, "world"), e.to_string()))?;
+    let external = match spec.slam {
+        None => None,
+        Some(slam) => {
+            let timeout_s = slam.timeout_s.unwrap_or(600.0);
+            if !(timeout_s.is_finite() && timeout_s > 0.0 && timeout_s <= 86_400.0) {
+                return Err(err(
+                    line_of(text, "timeout_s"),
+                    format!("slam.timeout_s must be in (0, 86400], got {timeout_s}"),
+                ));
+            }
+            let trajectory = slam
+                .trajectory
+                .unwrap_or_else(|| "{out}/trajectory.tum".into());
+            for (key, value) in [
+                ("command", Some(&slam.command)),
+                ("trajectory", Some(&trajectory)),
+                ("map", slam.map.as_ref()),
+            ] {
+                if let Some(name) = value.and_then(|v| External::unknown_placeholder(v)) {
+                    let line = if key == "trajectory" && line_of(text, key) == 0 {
+                        line_of(text, "[slam]")
+                    } else {
+                        line_of(text, key)
+                    };
+                    return Err(err(
+                        line,
+                        format!(
+                            "slam.{key}: unknown placeholder {{{name}}} (known: {})",
+                            PLACEHOLDERS.map(|p| format!("{{{p}}}")).join(", ")
+                        ),
+                    ));
+                }
+            }
+            Some(External {
+                command: slam.command,
+                timeout_s,
+                trajectory,
+                map: slam.map,
+            })
+        }
+    };
     Ok(Scenario {
         file: path.to_path_buf(),
         name: spec.name,
@@ -159,6 +278,7 @@ pub fn parse_scenario(text: &str, path: &Path) -> Result<Scenario, ScenarioError
         faults,
         ape_rmse_max_m: t.ape_rmse_max_m,
         map_iou_min: t.map_iou_min,
+        external,
     })
 }
 
