@@ -3,23 +3,6 @@
 use crate::support::*;
 use std::path::Path;
 
-/// Whether python3 can import evo; without it (and without `BINDSIM_REQUIRE_PYTHON`), a
-/// note on stderr.
-fn have_evo() -> bool {
-    let evo = std::process::Command::new("python3")
-        .args(["-c", "import evo"])
-        .output()
-        .is_ok_and(|o| o.status.success());
-    if !evo {
-        assert!(
-            std::env::var_os("BINDSIM_REQUIRE_PYTHON").is_none(),
-            "BINDSIM_REQUIRE_PYTHON is set but python3 cannot import evo"
-        );
-        eprintln!("skipped: python3 with evo is not installed");
-    }
-    evo
-}
-
 /// `bindsim ape` and evo on the same files, for every alignment: every statistic within
 /// 1e-6 m, the same pair count.
 fn agrees_with_evo(reference: &Path, estimate: &Path) {
@@ -59,7 +42,7 @@ fn agrees_with_evo(reference: &Path, estimate: &Path) {
 
 #[test]
 fn ape_equals_evo_on_a_simulated_run_and_on_the_csail_reference() {
-    if !have_evo() {
+    if !python_has(&["evo"]) {
         return;
     }
     let dir = tmp();
@@ -228,16 +211,7 @@ fn map_iou_scores_any_ros_map_against_a_world_or_another_map() {
 
 #[test]
 fn regress_runs_an_external_slam_beside_the_built_in_one_and_judges_it_alike() {
-    let ready = std::process::Command::new("python3")
-        .args(["-c", "import mcap, mcap_protobuf"])
-        .output()
-        .is_ok_and(|o| o.status.success());
-    if !ready {
-        assert!(
-            std::env::var_os("BINDSIM_REQUIRE_PYTHON").is_none(),
-            "BINDSIM_REQUIRE_PYTHON is set but python3 cannot import mcap and mcap_protobuf"
-        );
-        eprintln!("skipped: python3 with mcap and mcap-protobuf-support is not installed");
+    if !python_has(&["mcap", "mcap_protobuf"]) {
         return;
     }
     let dir = tmp();

@@ -150,16 +150,7 @@ fn an_exported_corpus_holds_every_heatmap_as_recorded_and_its_pairing() {
 
 #[test]
 fn the_pytorch_example_loads_an_export_and_iterates_a_batch() {
-    let ready = std::process::Command::new("python3")
-        .args(["-c", "import numpy, safetensors"])
-        .output()
-        .is_ok_and(|o| o.status.success());
-    if !ready {
-        assert!(
-            std::env::var_os("BINDSIM_REQUIRE_PYTHON").is_none(),
-            "BINDSIM_REQUIRE_PYTHON is set but python3 cannot import numpy and safetensors"
-        );
-        eprintln!("skipped: python3 with numpy and safetensors is not installed");
+    if !python_has(&["numpy", "safetensors"]) {
         return;
     }
     let dir = tmp();

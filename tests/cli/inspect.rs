@@ -36,16 +36,7 @@ fn inspect_verifies_a_good_corpus_and_names_a_corrupt_shard() {
 
 #[test]
 fn the_official_python_reader_reads_every_message() {
-    let python = Command::new("python3")
-        .args(["-c", "import mcap, mcap_protobuf"])
-        .output();
-    let available = python.map(|o| o.status.success()).unwrap_or(false);
-    if !available {
-        assert!(
-            std::env::var_os("BINDSIM_REQUIRE_PYTHON").is_none(),
-            "BINDSIM_REQUIRE_PYTHON is set but python3 cannot import mcap and mcap_protobuf"
-        );
-        eprintln!("skipped: python3 with mcap and mcap-protobuf-support is not installed");
+    if !python_has(&["mcap", "mcap_protobuf"]) {
         return;
     }
     let script = PathBuf::from(env!("CARGO_MANIFEST_DIR")).join("tests/python/read_corpus.py");

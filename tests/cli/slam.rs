@@ -265,16 +265,7 @@ fn evo_scores_a_carmen_run_against_the_logs_own_poses_as_bindsim_does() {
     let Some(real) = shared_data() else {
         return;
     };
-    let evo = std::process::Command::new("python3")
-        .args(["-c", "import evo"])
-        .output()
-        .is_ok_and(|o| o.status.success());
-    if !evo {
-        assert!(
-            std::env::var_os("BINDSIM_REQUIRE_PYTHON").is_none(),
-            "BINDSIM_REQUIRE_PYTHON is set but python3 cannot import evo"
-        );
-        eprintln!("skipped: python3 with evo is not installed");
+    if !python_has(&["evo"]) {
         return;
     }
     // Intel's log has four stamps that step backwards: only they are re-timed, so the

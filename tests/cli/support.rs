@@ -157,3 +157,21 @@ pub fn render(chromium: &Path, page: &Path) -> (String, tiny_skia::Pixmap) {
         tiny_skia::Pixmap::decode_png(&png).expect("a PNG"),
     )
 }
+
+/// Whether python3 can import every module of `modules`; if not, a note on stderr, and with
+/// `BINDSIM_REQUIRE_PYTHON=1` (CI sets it) a failed test instead.
+pub fn python_has(modules: &[&str]) -> bool {
+    let available = std::process::Command::new("python3")
+        .args(["-c", &format!("import {}", modules.join(", "))])
+        .output()
+        .is_ok_and(|o| o.status.success());
+    if !available {
+        assert!(
+            std::env::var_os("BINDSIM_REQUIRE_PYTHON").is_none(),
+            "BINDSIM_REQUIRE_PYTHON is set but python3 cannot import {}",
+            modules.join(", ")
+        );
+        eprintln!("skipped: python3 cannot import {}", modules.join(", "));
+    }
+    available
+}
