@@ -146,6 +146,22 @@ fn an_exported_corpus_holds_every_heatmap_as_recorded_and_its_pairing() {
     ] {
         one_line_error(&run(&args), &needles);
     }
+    // A corpus whose manifest lists no heatmap topic has nothing to export: one line, and
+    // nothing written.
+    let mut manifest = manifest_json(&corpus);
+    let object = manifest.as_object_mut().expect("object");
+    object.remove("sealed_sha256");
+    let topics = object["topics"].as_array_mut().expect("topics");
+    topics.retain(|t| !t["topic"].as_str().is_some_and(|n| n.ends_with("/heatmap")));
+    std::fs::write(
+        corpus.join("manifest.json"),
+        serde_json::to_string_pretty(&manifest).expect("json"),
+    )
+    .expect("write");
+    let empty = dir.path().join("empty");
+    let o = run(&["export", "--to", "npz", c, path_str(&empty)]);
+    one_line_error(&o, &["paired", "no heatmap topic to export"]);
+    assert!(!empty.join("index.json").exists());
 }
 
 #[test]
