@@ -149,8 +149,8 @@ pub struct SlamArgs {
 
 #[derive(Debug, Args)]
 pub struct ExportArgs {
-    /// The format: safetensors, or npz (numpy's `savez`).
-    #[arg(long = "to", value_name = "safetensors|npz")]
+    /// The format: safetensors, npz (numpy's `savez`), or ros2 (a rosbag2 folder: MCAP, CDR).
+    #[arg(long = "to", value_name = "safetensors|npz|ros2")]
     pub to: String,
     /// The corpus.
     #[arg(value_name = "CORPUS")]

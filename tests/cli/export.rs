@@ -213,3 +213,82 @@ fn the_pytorch_example_loads_an_export_and_iterates_a_batch() {
     assert!(o.status.success(), "{}", stderr(&o));
     assert!(String::from_utf8_lossy(&o.stdout).contains("arrays equal"));
 }
+
+#[test]
+fn a_ros2_bag_of_a_corpus_reads_in_rosbags_with_inspects_counts_and_the_raw_ranges() {
+    if !python_has(&["rosbags", "mcap", "mcap_protobuf"]) {
+        return;
+    }
+    let dir = tmp();
+    let corpus = dir.path().join("paired");
+    generate_preset("quick-paired", &corpus, &["--samples", "500"]);
+    let bag = dir.path().join("bag");
+    ok(&["export", "--to", "ros2", path_str(&corpus), path_str(&bag)]);
+    let script = Path::new(env!("CARGO_MANIFEST_DIR")).join("tests/python/read_ros2.py");
+    let o = std::process::Command::new("python3")
+        .arg(&script)
+        .arg(&bag)
+        .arg(&corpus)
+        .output()
+        .expect("python3 runs");
+    assert!(o.status.success(), "{}", stderr(&o));
+    let read: serde_json::Value = serde_json::from_slice(&o.stdout).expect("json");
+    // Counts as `inspect` gives them for the corpus's topics.
+    let inspect: serde_json::Value =
+        serde_json::from_slice(&ok(&["inspect", path_str(&corpus), "--json"]).stdout)
+            .expect("json");
+    let inspected =
+        |topic: &str| -> u64 { inspect["topics"][topic]["messages"].as_u64().expect(topic) };
+    for (bag_topic, corpus_topic) in [
+        ("/scan", "/lidar/scan"),
+        ("/lidar/heatmap", "/lidar/heatmap"),
+        ("/radar/heatmap", "/radar/heatmap"),
+        ("/sonar/heatmap", "/sonar/heatmap"),
+        ("/odom", "/odometry/pose"),
+        ("/tf", "/odometry/pose"),
+        ("/clock", "/odometry/pose"),
+        ("/ground_truth/pose", "/ground_truth/pose"),
+    ] {
+        assert_eq!(
+            read["counts"][bag_topic].as_u64(),
+            Some(inspected(corpus_topic)),
+            "{bag_topic}: {read}"
+        );
+    }
+    // The mounts: one per sensor per sequence.
+    let sequences: usize = manifest_json(&corpus)["shards"]
+        .as_array()
+        .expect("shards")
+        .iter()
+        .map(|s| s["sequences"].as_array().expect("sequences").len())
+        .sum();
+    assert_eq!(
+        read["counts"]["/tf_static"].as_u64(),
+        Some(3 * sequences as u64),
+        "{read}"
+    );
+    assert_eq!(
+        read["frames"]["/tf_static children"],
+        serde_json::json!(["lidar", "radar", "sonar"])
+    );
+    assert_eq!(read["frames"]["/scan"], "lidar");
+    assert_eq!(read["frames"]["/odom"], "odom");
+    assert_eq!(read["frames"]["/ground_truth/pose"], "world");
+    // The first scan's ranges are the corpus's raw scan (as the official MCAP reader decodes
+    // it), to the float32 a LaserScan holds; null where a beam has no return (inf).
+    let ranges = |key: &str| -> Vec<Option<f64>> {
+        read[key]
+            .as_array()
+            .expect(key)
+            .iter()
+            .map(|v| v.as_f64())
+            .collect()
+    };
+    let (bag, raw) = (ranges("first_scan"), ranges("corpus_first_scan"));
+    assert_eq!(bag.len(), raw.len());
+    assert!(bag.len() > 1000, "{} beams", bag.len());
+    // (Compared as float32: serde_json parses decimals to the nearest f64 only within an ULP.)
+    for (k, (b, r)) in bag.iter().zip(&raw).enumerate() {
+        assert_eq!(b.map(|b| b as f32), r.map(|r| r as f32), "beam {k}");
+    }
+}

@@ -6,6 +6,7 @@ pub mod export;
 pub mod generate;
 pub mod inspect;
 pub mod reader;
+pub mod ros2;
 pub mod sequence;
 pub mod strip;
 
