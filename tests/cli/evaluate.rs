@@ -278,6 +278,11 @@ fn an_external_slam_that_fails_times_out_or_writes_nothing_is_a_failed_scenario(
     scenario("fails", "command = \"echo broken >&2; exit 3\"");
     scenario("hangs", "command = \"sleep 30\"\ntimeout_s = 1");
     scenario("silent", "command = \"true\"");
+    // {bag}: the drive as a ROS 2 bag, there when the command runs (exit 4 says it was).
+    scenario(
+        "bagged",
+        "command = \"test -f {bag}/metadata.yaml && test -f {bag}/shard-00000.mcap && exit 4\"",
+    );
     let junit = dir.path().join("junit.xml");
     let started = std::time::Instant::now();
     let o = run(&[
@@ -298,19 +303,20 @@ fn an_external_slam_that_fails_times_out_or_writes_nothing_is_a_failed_scenario(
         ("fails", "exited with exit status: 3 (last line of"),
         ("hangs", "ran past its 1 s timeout and was killed"),
         ("silent", "wrote no usable trajectory"),
+        ("bagged", "exited with exit status: 4"),
     ] {
         let line = table.lines().find(|l| l.starts_with(name)).expect(name);
         assert!(line.contains("REGRESSION") && line.contains(why), "{line}");
     }
     assert!(table.contains("broken"), "the command's last line: {table}");
     let xml = std::fs::read_to_string(&junit).expect("junit");
-    assert!(xml.contains("failures=\"3\""), "{xml}");
+    assert!(xml.contains("failures=\"4\""), "{xml}");
 
     // An unknown placeholder is refused before anything runs, naming file and line.
-    scenario("bagged", "command = \"my-slam {bag} {out}\"");
+    scenario("misnamed", "command = \"my-slam {rosbag} {out}\"");
     let o = run(&["regress", path_str(&scenarios)]);
     one_line_error(
         &o,
-        &["bagged.toml:7", "unknown placeholder {bag}", "{corpus}"],
+        &["misnamed.toml:7", "unknown placeholder {rosbag}", "{bag}"],
     );
 }

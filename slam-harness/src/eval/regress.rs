@@ -163,6 +163,7 @@ fn run_external(
     let value = |name: &str| -> String {
         match name {
             "corpus" => out.join("corpus").display().to_string(),
+            "bag" => out.join("bag").display().to_string(),
             "out" => out.display().to_string(),
             "dir" => dir.display().to_string(),
             _ => scenario.world.clone(),
@@ -183,6 +184,27 @@ fn run_external(
         seconds: start.elapsed().as_secs_f64(),
         problems: vec![problem],
     };
+    // The drive as a ROS 2 bag, when the command asks for one.
+    let uses_bag = [
+        Some(&external.command),
+        Some(&external.trajectory),
+        external.map.as_ref(),
+    ]
+    .into_iter()
+    .flatten()
+    .any(|t| t.contains("{bag}"));
+    if uses_bag {
+        let bag = out.join("bag");
+        let written = std::fs::create_dir_all(&bag)
+            .map_err(|e| e.to_string())
+            .and_then(|()| {
+                sensors::corpus::ros2::export_ros2(&out.join("corpus"), &bag)
+                    .map_err(|e| e.to_string())
+            });
+        if let Err(e) = written {
+            return fail(format!("could not write the drive as a ROS 2 bag: {e}"));
+        }
+    }
     let ran = Instant::now();
     if let Err(problem) = run_command(&command, &dir, &out.join(EXTERNAL_LOG), external.timeout_s) {
         return fail(format!("external SLAM {problem}"));

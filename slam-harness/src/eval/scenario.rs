@@ -25,9 +25,10 @@
 //! map = "{out}/map.yaml"                # optional: a ROS map it writes, scored by IoU
 //! ```
 //!
-//! Placeholders: `{corpus}` (the scenario's drive, recorded as a bindsim corpus), `{out}` (the
-//! scenario's output folder), `{dir}` (the folder of the scenario file), `{world}` (the
-//! world as the scenario names it), each shell-quoted when substituted.
+//! Placeholders: `{corpus}` (the scenario's drive, recorded as a bindsim corpus), `{bag}` (the
+//! same drive as a ROS 2 bag, written only when used), `{out}` (the scenario's output
+//! folder), `{dir}` (the folder of the scenario file), `{world}` (the world as the scenario
+//! names it), each shell-quoted when substituted.
 
 use crate::io::input::Source;
 use crate::slam::OdometryMode;
@@ -75,7 +76,7 @@ pub struct External {
 }
 
 /// The placeholders an external command may use.
-pub const PLACEHOLDERS: [&str; 4] = ["corpus", "out", "dir", "world"];
+pub const PLACEHOLDERS: [&str; 5] = ["corpus", "bag", "out", "dir", "world"];
 
 impl External {
     /// `text` with every placeholder replaced by `value(name)` (the caller quotes).
