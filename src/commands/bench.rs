@@ -109,7 +109,10 @@ pub fn export(data: &Path, threads: Option<usize>) -> anyhow::Result<ExitCode> {
     let dir = std::env::temp_dir().join(format!("bindsim-bench-export-{}", std::process::id()));
     std::fs::create_dir_all(&dir).with_context(|| format!("{}", dir.display()))?;
     let start = Instant::now();
-    let result = sensors::corpus::export::export_safetensors(data, &dir, threads);
+    let result = {
+        use sensors::corpus::export::{Format, export};
+        export(data, &dir, Format::Safetensors, threads)
+    };
     let wall_s = start.elapsed().as_secs_f64().max(1e-9);
     std::fs::remove_dir_all(&dir).with_context(|| format!("removing {}", dir.display()))?;
     let report = result?;

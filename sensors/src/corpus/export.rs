@@ -142,15 +142,6 @@ impl std::str::FromStr for Format {
     }
 }
 
-/// [`export`] as safetensors.
-pub fn export_safetensors(
-    corpus: &Path,
-    out: &Path,
-    threads: usize,
-) -> Result<ExportReport, CorpusError> {
-    export(corpus, out, Format::Safetensors, threads)
-}
-
 /// Exports the corpus in `corpus` to `out` (which must exist and be the caller's to fill) as
 /// `format` on `threads` threads.
 pub fn export(

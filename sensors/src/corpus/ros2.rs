@@ -269,111 +269,10 @@ pub fn export_ros2(corpus: &Path, out: &Path) -> Result<ExportReport, CorpusErro
             first_ns: u64::MAX,
             last_ns: 0,
         };
-        let scan_time = (1.0 / config.lidar.rate_hz) as f32;
         reader.for_each_shard_message(shard, |path, msg| {
-            let t = msg.log_time_ns;
-            let bad = |e: mcap::McapError| RecordError::corrupt(path, e);
-            match msg.topic.as_str() {
-                crate::record::TOPIC_LIDAR_SCAN => {
-                    let s: LaserScan = decode(path, &msg)?;
-                    let n = s.ranges.len();
-                    let step = if n > 1 {
-                        (s.end_angle - s.start_angle) / (n - 1) as f64
-                    } else {
-                        0.0
-                    };
-                    let mut c = Cdr::new();
-                    c.header(t, "lidar");
-                    for v in [s.start_angle, s.end_angle, step] {
-                        c.f32(v as f32);
-                    }
-                    c.f32(0.0);
-                    c.f32(scan_time);
-                    c.f32(config.lidar.range_min_m as f32);
-                    c.f32(config.lidar.range_max_m as f32);
-                    c.u32(n as u32);
-                    for &r in &s.ranges {
-                        c.f32(r as f32);
-                    }
-                    c.u32(s.intensities.len() as u32);
-                    for &i in &s.intensities {
-                        c.f32(i as f32);
-                    }
-                    bag.write("/scan", t, c).map_err(bad)?;
-                }
-                topic @ ("/lidar/heatmap" | "/radar/heatmap" | "/sonar/heatmap") => {
-                    let image: RawImage = decode(path, &msg)?;
-                    let mut c = Cdr::new();
-                    c.header(t, &image.frame_id);
-                    c.u32(image.height);
-                    c.u32(image.width);
-                    c.string(&image.encoding);
-                    c.u8(0);
-                    c.u32(image.step);
-                    c.u32(image.data.len() as u32);
-                    c.0.extend_from_slice(&image.data);
-                    let topic = present
-                        .iter()
-                        .find(|(p, _, _)| *p == topic)
-                        .map(|(p, _, _)| *p);
-                    if let Some(topic) = topic {
-                        bag.write(topic, t, c).map_err(bad)?;
-                    }
-                }
-                crate::record::TOPIC_ODOMETRY => {
-                    let p: PoseInFrame = decode(path, &msg)?;
-                    let Some(pose) = &p.pose else { return Ok(()) };
-                    let q = crate::record::messages::pose2(pose);
-                    let mut c = Cdr::new();
-                    c.header(t, "odom");
-                    c.string("base_link");
-                    c.pose(q.x_m, q.y_m, q.theta_rad);
-                    for _ in 0..36 {
-                        c.f64(0.0);
-                    }
-                    for _ in 0..6 + 36 {
-                        c.f64(0.0);
-                    }
-                    bag.write("/odom", t, c).map_err(bad)?;
-                    let mut tf = Cdr::new();
-                    tf.u32(1);
-                    tf.header(t, "odom");
-                    tf.string("base_link");
-                    tf.pose(q.x_m, q.y_m, q.theta_rad);
-                    bag.write("/tf", t, tf).map_err(bad)?;
-                    let mut clock = Cdr::new();
-                    clock.time(t);
-                    bag.write("/clock", t, clock).map_err(bad)?;
-                }
-                crate::record::TOPIC_GROUND_TRUTH => {
-                    let p: PoseInFrame = decode(path, &msg)?;
-                    let Some(pose) = &p.pose else { return Ok(()) };
-                    let q = crate::record::messages::pose2(pose);
-                    let mut c = Cdr::new();
-                    c.header(t, "world");
-                    c.pose(q.x_m, q.y_m, q.theta_rad);
-                    bag.write("/ground_truth/pose", t, c).map_err(bad)?;
-                }
-                crate::record::TOPIC_TF => {
-                    let f: FrameTransform = decode(path, &msg)?;
-                    // The mounts only: world → base_link moves, and is /ground_truth/pose.
-                    if f.parent_frame_id != "base_link" {
-                        return Ok(());
-                    }
-                    let (tr, rot) = (
-                        f.translation.unwrap_or_default(),
-                        f.rotation.unwrap_or_default(),
-                    );
-                    let mut c = Cdr::new();
-                    c.u32(1);
-                    c.header(t, "base_link");
-                    c.string(&f.child_frame_id);
-                    for v in [tr.x, tr.y, tr.z, rot.x, rot.y, rot.z, rot.w] {
-                        c.f64(v);
-                    }
-                    bag.write("/tf_static", t, c).map_err(bad)?;
-                }
-                _ => {}
+            for (topic, cdr) in bag_messages(path, &msg, &config)? {
+                bag.write(topic, msg.log_time_ns, cdr)
+                    .map_err(|e| RecordError::corrupt(path, e))?;
             }
             Ok::<(), RecordError>(())
         })?;
@@ -402,6 +301,120 @@ pub fn export_ros2(corpus: &Path, out: &Path) -> Result<ExportReport, CorpusErro
     }
     write_metadata(out, &present, &totals, &files)?;
     Ok(report)
+}
+
+/// The bag messages (topic, CDR) of one corpus message `msg` of the shard at `path`; none for
+/// a topic a bag does not carry. A topic without a channel in the bag is dropped on writing.
+fn bag_messages(
+    path: &Path,
+    msg: &crate::record::reader::RawMessage<'_>,
+    config: &CorpusConfig,
+) -> Result<Vec<(&'static str, Cdr)>, RecordError> {
+    let t = msg.log_time_ns;
+    let scan_time = (1.0 / config.lidar.rate_hz) as f32;
+    let mut out = Vec::new();
+    match msg.topic.as_str() {
+        crate::record::TOPIC_LIDAR_SCAN => {
+            let s: LaserScan = decode(path, msg)?;
+            let n = s.ranges.len();
+            let step = if n > 1 {
+                (s.end_angle - s.start_angle) / (n - 1) as f64
+            } else {
+                0.0
+            };
+            let mut c = Cdr::new();
+            c.header(t, "lidar");
+            for v in [s.start_angle, s.end_angle, step] {
+                c.f32(v as f32);
+            }
+            c.f32(0.0);
+            c.f32(scan_time);
+            c.f32(config.lidar.range_min_m as f32);
+            c.f32(config.lidar.range_max_m as f32);
+            c.u32(n as u32);
+            for &r in &s.ranges {
+                c.f32(r as f32);
+            }
+            c.u32(s.intensities.len() as u32);
+            for &i in &s.intensities {
+                c.f32(i as f32);
+            }
+            out.push(("/scan", c));
+        }
+        topic @ ("/lidar/heatmap" | "/radar/heatmap" | "/sonar/heatmap") => {
+            let image: RawImage = decode(path, msg)?;
+            let mut c = Cdr::new();
+            c.header(t, &image.frame_id);
+            c.u32(image.height);
+            c.u32(image.width);
+            c.string(&image.encoding);
+            c.u8(0);
+            c.u32(image.step);
+            c.u32(image.data.len() as u32);
+            c.0.extend_from_slice(&image.data);
+            let topic = match topic {
+                "/lidar/heatmap" => "/lidar/heatmap",
+                "/radar/heatmap" => "/radar/heatmap",
+                _ => "/sonar/heatmap",
+            };
+            out.push((topic, c));
+        }
+        crate::record::TOPIC_ODOMETRY => {
+            let p: PoseInFrame = decode(path, msg)?;
+            let Some(pose) = &p.pose else { return Ok(out) };
+            let q = crate::record::messages::pose2(pose);
+            let mut c = Cdr::new();
+            c.header(t, "odom");
+            c.string("base_link");
+            c.pose(q.x_m, q.y_m, q.theta_rad);
+            for _ in 0..36 {
+                c.f64(0.0);
+            }
+            for _ in 0..6 + 36 {
+                c.f64(0.0);
+            }
+            out.push(("/odom", c));
+            let mut tf = Cdr::new();
+            tf.u32(1);
+            tf.header(t, "odom");
+            tf.string("base_link");
+            tf.pose(q.x_m, q.y_m, q.theta_rad);
+            out.push(("/tf", tf));
+            let mut clock = Cdr::new();
+            clock.time(t);
+            out.push(("/clock", clock));
+        }
+        crate::record::TOPIC_GROUND_TRUTH => {
+            let p: PoseInFrame = decode(path, msg)?;
+            let Some(pose) = &p.pose else { return Ok(out) };
+            let q = crate::record::messages::pose2(pose);
+            let mut c = Cdr::new();
+            c.header(t, "world");
+            c.pose(q.x_m, q.y_m, q.theta_rad);
+            out.push(("/ground_truth/pose", c));
+        }
+        crate::record::TOPIC_TF => {
+            let f: FrameTransform = decode(path, msg)?;
+            // The mounts only: world → base_link moves, and is /ground_truth/pose.
+            if f.parent_frame_id != "base_link" {
+                return Ok(out);
+            }
+            let (tr, rot) = (
+                f.translation.unwrap_or_default(),
+                f.rotation.unwrap_or_default(),
+            );
+            let mut c = Cdr::new();
+            c.u32(1);
+            c.header(t, "base_link");
+            c.string(&f.child_frame_id);
+            for v in [tr.x, tr.y, tr.z, rot.x, rot.y, rot.z, rot.w] {
+                c.f64(v);
+            }
+            out.push(("/tf_static", c));
+        }
+        _ => {}
+    }
+    Ok(out)
 }
 
 /// A topic's offered QoS profiles as rosbag2 writes them (YAML): `/tf_static` transient local,
