@@ -44,13 +44,11 @@ pub fn run(args: &MapIouArgs) -> anyhow::Result<ExitCode> {
         }
         (None, None) => anyhow::bail!("give --world WORLD or --ref MAP.yaml"),
     };
-    let iou = occupancy::iou_refined(
+    let iou = occupancy::map_iou(
         &points,
         &reference,
         map.resolution_m,
         initial.unwrap_or(start),
-        2f64.to_radians(),
-        0.25,
     );
     let report = serde_json::json!({
         "map": args.map.display().to_string(),

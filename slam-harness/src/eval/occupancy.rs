@@ -123,14 +123,21 @@ pub fn map_iou_against_world(
     let map = sim::occupancy_map::map_server::read_map(yaml)?;
     let points = occupied_points_of_map(&map);
     let (reference, start) = world_reference(world, seed, REFERENCE_RANGE_M, route);
-    Ok(iou_refined(
-        &points,
-        &reference,
-        map.resolution_m,
-        start,
+    Ok(map_iou(&points, &reference, map.resolution_m, start))
+}
+
+/// The IoU of a map's occupied `points` with `reference`, the best within ±2° and ±0.25 m of
+/// `initial`, refined below the cell ([`iou_refined`]): how `map-iou` and external SLAMs'
+/// maps are scored.
+pub fn map_iou(points: &[DVec2], reference: &[DVec2], resolution_m: f64, initial: Pose2) -> Iou {
+    iou_refined(
+        points,
+        reference,
+        resolution_m,
+        initial,
         2f64.to_radians(),
         0.25,
-    ))
+    )
 }
 
 /// The range a reference map's surfaces are seen within, metres: the UST-20LX's 20 m.
