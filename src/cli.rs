@@ -100,6 +100,11 @@ pub struct GenerateArgs {
     /// or `FILE.toml[:SCENARIO]` (`bindsim faults list`).
     #[arg(long, value_name = "SPEC")]
     pub faults: Option<String>,
+    /// Also write the corpus as a ROS 2 bag: `ros2` puts a rosbag2 folder (MCAP, CDR; as
+    /// `export --to ros2`) at DIR/ros2 once the corpus is complete; `mcap` (the default)
+    /// writes the corpus alone.
+    #[arg(long, value_name = "mcap|ros2", default_value = "mcap")]
+    pub format: String,
     /// No progress bar.
     #[arg(long)]
     pub quiet: bool,

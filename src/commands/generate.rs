@@ -63,7 +63,15 @@ pub fn progress_bar(total: Option<u64>, quiet: bool) -> ProgressBar {
     bar
 }
 
+/// The folder inside a corpus that `generate --format ros2` writes the bag to.
+pub const ROS2_BAG_DIR: &str = "ros2";
+
 pub fn run(args: &GenerateArgs) -> anyhow::Result<ExitCode> {
+    let bag = match args.format.as_str() {
+        "mcap" => false,
+        "ros2" => true,
+        other => anyhow::bail!("--format: unknown format \"{other}\" (known: mcap, ros2)"),
+    };
     let mut config = config_from(
         args.preset.as_deref(),
         args.world.as_deref(),
@@ -101,6 +109,21 @@ pub fn run(args: &GenerateArgs) -> anyhow::Result<ExitCode> {
         eprintln!(
             "note: this job's shards are done; the corpus is complete once every job has run \
              (rerun without --shard to verify and finalise the manifest)"
+        );
+        if bag {
+            eprintln!("note: the ROS 2 bag is written by the run that completes the corpus");
+        }
+    } else if bag {
+        let dir = args.out.join(ROS2_BAG_DIR);
+        std::fs::create_dir_all(&dir).map_err(|e| anyhow::anyhow!("{}: {e}", dir.display()))?;
+        let start = Instant::now();
+        let written = sensors::corpus::ros2::export_ros2(&args.out, &dir)?;
+        eprintln!(
+            "wrote the ROS 2 bag: {} files, {:.1} MB in {:.1} s to {}",
+            written.files,
+            written.bytes as f64 / 1e6,
+            start.elapsed().as_secs_f64(),
+            dir.display()
         );
     }
     Ok(ExitCode::SUCCESS)

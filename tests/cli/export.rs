@@ -224,31 +224,73 @@ fn a_ros2_bag_of_a_corpus_reads_in_rosbags_with_inspects_counts_and_the_raw_rang
     generate_preset("quick-paired", &corpus, &["--samples", "500"]);
     let bag = dir.path().join("bag");
     ok(&["export", "--to", "ros2", path_str(&corpus), path_str(&bag)]);
+    check_bag(
+        &bag,
+        &corpus,
+        &["/lidar/heatmap", "/radar/heatmap", "/sonar/heatmap"],
+    );
+}
+
+#[test]
+fn generate_format_ros2_writes_an_eval_drive_as_a_bag_that_rosbags_reads() {
+    if !python_has(&["rosbags", "mcap", "mcap_protobuf"]) {
+        return;
+    }
+    let dir = tmp();
+    let corpus = dir.path().join("eval");
+    generate_preset("eval", &corpus, &["--samples", "60", "--format", "ros2"]);
+    let inspect: serde_json::Value =
+        serde_json::from_slice(&ok(&["inspect", path_str(&corpus), "--json"]).stdout)
+            .expect("json");
+    let heatmaps: Vec<&str> = inspect["topics"]
+        .as_object()
+        .expect("topics")
+        .keys()
+        .map(String::as_str)
+        .filter(|t| t.ends_with("/heatmap"))
+        .collect();
+    assert!(heatmaps.len() >= 2, "{heatmaps:?}");
+    check_bag(&corpus.join("ros2"), &corpus, &heatmaps);
+    // An unknown format is refused before anything is written.
+    let o = run(&[
+        "generate",
+        "--preset",
+        "quick",
+        "--format",
+        "hdf5",
+        "--out",
+        path_str(&dir.path().join("no")),
+    ]);
+    one_line_error(&o, &["--format: unknown format \"hdf5\""]);
+    assert!(!dir.path().join("no").exists());
+}
+
+/// Reads every message of `bag` with rosbags and checks it against `corpus`: the counts
+/// `inspect` gives, the frames, the mounts, and the first scan's ranges.
+fn check_bag(bag: &Path, corpus: &Path, heatmaps: &[&str]) {
     let script = Path::new(env!("CARGO_MANIFEST_DIR")).join("tests/python/read_ros2.py");
     let o = std::process::Command::new("python3")
         .arg(&script)
-        .arg(&bag)
-        .arg(&corpus)
+        .arg(bag)
+        .arg(corpus)
         .output()
         .expect("python3 runs");
     assert!(o.status.success(), "{}", stderr(&o));
     let read: serde_json::Value = serde_json::from_slice(&o.stdout).expect("json");
     // Counts as `inspect` gives them for the corpus's topics.
     let inspect: serde_json::Value =
-        serde_json::from_slice(&ok(&["inspect", path_str(&corpus), "--json"]).stdout)
-            .expect("json");
+        serde_json::from_slice(&ok(&["inspect", path_str(corpus), "--json"]).stdout).expect("json");
     let inspected =
         |topic: &str| -> u64 { inspect["topics"][topic]["messages"].as_u64().expect(topic) };
-    for (bag_topic, corpus_topic) in [
+    let mut pairs = vec![
         ("/scan", "/lidar/scan"),
-        ("/lidar/heatmap", "/lidar/heatmap"),
-        ("/radar/heatmap", "/radar/heatmap"),
-        ("/sonar/heatmap", "/sonar/heatmap"),
         ("/odom", "/odometry/pose"),
         ("/tf", "/odometry/pose"),
         ("/clock", "/odometry/pose"),
         ("/ground_truth/pose", "/ground_truth/pose"),
-    ] {
+    ];
+    pairs.extend(heatmaps.iter().map(|t| (*t, *t)));
+    for (bag_topic, corpus_topic) in pairs {
         assert_eq!(
             read["counts"][bag_topic].as_u64(),
             Some(inspected(corpus_topic)),
@@ -256,7 +298,7 @@ fn a_ros2_bag_of_a_corpus_reads_in_rosbags_with_inspects_counts_and_the_raw_rang
         );
     }
     // The mounts: one per sensor per sequence.
-    let sequences: usize = manifest_json(&corpus)["shards"]
+    let sequences: usize = manifest_json(corpus)["shards"]
         .as_array()
         .expect("shards")
         .iter()
