@@ -224,11 +224,86 @@ fn a_ros2_bag_of_a_corpus_reads_in_rosbags_with_inspects_counts_and_the_raw_rang
     generate_preset("quick-paired", &corpus, &["--samples", "500"]);
     let bag = dir.path().join("bag");
     ok(&["export", "--to", "ros2", path_str(&corpus), path_str(&bag)]);
-    check_bag(
+    let bag_topics = check_bag(
         &bag,
         &corpus,
         &["/lidar/heatmap", "/radar/heatmap", "/sonar/heatmap"],
     );
+    // The shipped Foxglove layout shows what the corpus and its bag hold, and nothing else.
+    let inspect: serde_json::Value =
+        serde_json::from_slice(&ok(&["inspect", path_str(&corpus), "--json"]).stdout)
+            .expect("json");
+    let corpus_topics: Vec<String> = inspect["topics"]
+        .as_object()
+        .expect("topics")
+        .keys()
+        .cloned()
+        .collect();
+    let shown = layout_topics();
+    for topic in &shown {
+        assert!(
+            corpus_topics.contains(topic) || bag_topics.contains(topic),
+            "the layout shows {topic}, which neither the corpus nor its bag holds"
+        );
+    }
+    let heatmaps = corpus_topics
+        .iter()
+        .map(String::as_str)
+        .filter(|t| t.ends_with("/heatmap"));
+    for topic in [
+        "/lidar/scan",
+        "/scan",
+        "/ground_truth/pose",
+        "/odometry/pose",
+        "/odom",
+    ]
+    .into_iter()
+    .chain(heatmaps)
+    {
+        assert!(
+            shown.iter().any(|s| s == topic),
+            "the layout does not show {topic}"
+        );
+    }
+}
+
+/// Every topic `examples/foxglove-layout.json` names (3D topics, image topics, plot paths),
+/// after checking that its panel tree names exactly the configured panels.
+fn layout_topics() -> Vec<String> {
+    fn leaves(node: &serde_json::Value, out: &mut Vec<String>) {
+        match node {
+            serde_json::Value::String(id) => out.push(id.clone()),
+            other => {
+                leaves(&other["first"], out);
+                leaves(&other["second"], out);
+            }
+        }
+    }
+    let path = Path::new(env!("CARGO_MANIFEST_DIR")).join("examples/foxglove-layout.json");
+    let layout: serde_json::Value =
+        serde_json::from_slice(&std::fs::read(&path).expect("layout")).expect("layout json");
+    let panels = layout["configById"].as_object().expect("configById");
+    let mut ids = Vec::new();
+    leaves(&layout["layout"], &mut ids);
+    ids.sort();
+    let configured: Vec<String> = panels.keys().cloned().collect();
+    assert_eq!(ids, configured, "the layout tree and configById disagree");
+    let mut topics = Vec::new();
+    for config in panels.values() {
+        if let Some(t) = config["topics"].as_object() {
+            topics.extend(t.keys().cloned());
+        }
+        if let Some(t) = config["imageMode"]["imageTopic"].as_str() {
+            topics.push(t.to_string());
+        }
+        for p in config["paths"].as_array().into_iter().flatten() {
+            let value = p["value"].as_str().expect("plot path");
+            topics.push(value.split('.').next().expect("topic").to_string());
+        }
+    }
+    topics.sort();
+    topics.dedup();
+    topics
 }
 
 #[test]
@@ -267,7 +342,7 @@ fn generate_format_ros2_writes_an_eval_drive_as_a_bag_that_rosbags_reads() {
 
 /// Reads every message of `bag` with rosbags and checks it against `corpus`: the counts
 /// `inspect` gives, the frames, the mounts, and the first scan's ranges.
-fn check_bag(bag: &Path, corpus: &Path, heatmaps: &[&str]) {
+fn check_bag(bag: &Path, corpus: &Path, heatmaps: &[&str]) -> Vec<String> {
     let script = Path::new(env!("CARGO_MANIFEST_DIR")).join("tests/python/read_ros2.py");
     let o = std::process::Command::new("python3")
         .arg(&script)
@@ -333,4 +408,10 @@ fn check_bag(bag: &Path, corpus: &Path, heatmaps: &[&str]) {
     for (k, (b, r)) in bag.iter().zip(&raw).enumerate() {
         assert_eq!(b.map(|b| b as f32), r.map(|r| r as f32), "beam {k}");
     }
+    read["counts"]
+        .as_object()
+        .expect("counts")
+        .keys()
+        .cloned()
+        .collect()
 }
