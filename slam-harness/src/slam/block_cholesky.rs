@@ -80,32 +80,150 @@ impl BlockMatrix {
     }
 
     /// Solves `self · x = b` (one 3-vector per block) by Cholesky factorisation in `order`
-    /// (a permutation of the blocks), factorising in place; `None` if the matrix is not
-    /// positive definite.
-    pub fn solve(self, order: &[usize], b: &[[f64; 3]]) -> Option<Vec<[f64; 3]>> {
+    /// (a permutation of the blocks); `None` if the matrix is not positive definite.
+    pub fn solve(&self, order: &[usize], b: &[[f64; 3]]) -> Option<Vec<[f64; 3]>> {
+        self.symbolic(order).solve(self, b)
+    }
+
+    /// The factor's structure for elimination in `order`: which blocks each elimination
+    /// reads and updates. It depends on the matrix's pattern alone, so one serves every
+    /// matrix of that pattern ([`Symbolic::fits`]), as the iterations of one optimisation.
+    pub fn symbolic(&self, order: &[usize]) -> Symbolic {
         let n = self.rows.len();
-        let mut a = self.rows;
+        // Each row's blocks as elimination will have filled them in.
+        let mut pattern: Vec<BTreeSet<usize>> = self
+            .rows
+            .iter()
+            .map(|row| row.keys().copied().collect())
+            .collect();
         let mut eliminated = vec![false; n];
-        // Column v of the factor: its diagonal block and (row u, block L_uv) below it.
-        let mut diagonal = vec![[[0.0; 3]; 3]; n];
-        let mut below: Vec<Vec<(usize, M3)>> = vec![Vec::new(); n];
+        let mut columns = Vec::with_capacity(order.len());
         for &v in order {
-            let l = cholesky3(a[v].get(&v)?)?;
+            if v >= n || eliminated[v] {
+                break;
+            }
             eliminated[v] = true;
-            // L_uv = A_uv L_vv⁻ᵀ, row by row: L_vv (row of L_uv)ᵀ = (row of A_uv)ᵀ.
-            let column: Vec<(usize, M3)> = a[v]
-                .keys()
+            let column: Vec<usize> = pattern[v]
+                .iter()
                 .copied()
                 .filter(|&u| !eliminated[u])
-                .map(|u| {
-                    let a_uv = a[u].get(&v).copied().unwrap_or([[0.0; 3]; 3]);
-                    (u, a_uv.map(|row| forward(&l, row)))
-                })
                 .collect();
-            // A_uw −= L_uv L_wvᵀ over every pair of v's neighbours.
-            for &(u, l_uv) in &column {
-                for &(w, l_wv) in &column {
-                    let entry = a[u].entry(w).or_insert([[0.0; 3]; 3]);
+            for &u in &column {
+                pattern[u].extend(column.iter().copied());
+            }
+            columns.push((v, column));
+        }
+        let keys: Vec<Vec<usize>> = pattern
+            .into_iter()
+            .map(|p| p.into_iter().collect())
+            .collect();
+        let mut start = Vec::with_capacity(n + 1);
+        start.push(0);
+        for row in &keys {
+            start.push(start.last().copied().unwrap_or(0) + row.len());
+        }
+        let slot = |i: usize, j: usize| -> Option<u32> {
+            keys[i]
+                .binary_search(&j)
+                .ok()
+                .map(|p| (start[i] + p) as u32)
+        };
+        let mut steps = Vec::with_capacity(columns.len());
+        let (mut below, mut updates) = (Vec::new(), Vec::new());
+        for (v, column) in columns {
+            let below_start = below.len();
+            for &u in &column {
+                below.push((u, slot(u, v)));
+            }
+            for &u in &column {
+                for &w in &column {
+                    updates.push(slot(u, w).expect("filled in above"));
+                }
+            }
+            steps.push(Step {
+                block: v,
+                diagonal: slot(v, v),
+                below: below_start..below.len(),
+            });
+        }
+        Symbolic {
+            complete: steps.len() == n && order.len() == n,
+            keys,
+            start,
+            steps,
+            below,
+            updates,
+        }
+    }
+}
+
+/// One elimination of [`Symbolic`]: block `block`, its diagonal's slot, and its column below
+/// the diagonal (the uneliminated blocks it touches, ascending) as a range of `below`.
+#[derive(Debug, Clone)]
+struct Step {
+    block: usize,
+    diagonal: Option<u32>,
+    below: std::ops::Range<usize>,
+}
+
+/// The structure of a block Cholesky factorisation ([`BlockMatrix::symbolic`]): the filled-in
+/// pattern of every row, and per elimination the blocks it reads and the slots it updates,
+/// in the order the factorisation visits them.
+#[derive(Debug, Clone)]
+pub struct Symbolic {
+    /// The order was a permutation of every block.
+    complete: bool,
+    /// Row i's columns, ascending; its blocks are slots `start[i]..start[i + 1]`.
+    keys: Vec<Vec<usize>>,
+    start: Vec<usize>,
+    steps: Vec<Step>,
+    /// Per step, each block u below the diagonal with the slot of (u, v) (`None`: zero).
+    below: Vec<(usize, Option<u32>)>,
+    /// Per step, the slot of (u, w) for every u, w of its column, row-major.
+    updates: Vec<u32>,
+}
+
+impl Symbolic {
+    /// Whether `m` has this structure's size and only blocks inside its pattern.
+    pub fn fits(&self, m: &BlockMatrix) -> bool {
+        m.rows.len() == self.keys.len()
+            && m.rows
+                .iter()
+                .zip(&self.keys)
+                .all(|(row, keys)| row.keys().all(|j| keys.binary_search(j).is_ok()))
+    }
+
+    /// Solves `m · x = b` with this structure (`m` must [`fit`](Self::fits)); `None` if `m`
+    /// is not positive definite. The arithmetic is that of eliminating the blocks in place,
+    /// one after another, in the structure's order.
+    pub fn solve(&self, m: &BlockMatrix, b: &[[f64; 3]]) -> Option<Vec<[f64; 3]>> {
+        if !self.complete || !self.fits(m) || b.len() != m.rows.len() {
+            return None;
+        }
+        let mut values = vec![[[0.0; 3]; 3]; self.start.last().copied().unwrap_or(0)];
+        for (i, row) in m.rows.iter().enumerate() {
+            for (j, block) in row {
+                let p = self.keys[i].binary_search(j).ok()?;
+                values[self.start[i] + p] = *block;
+            }
+        }
+        let mut diagonal = vec![[[0.0; 3]; 3]; self.keys.len()];
+        let mut factor = vec![[[0.0; 3]; 3]; self.below.len()];
+        let mut updates = self.updates.iter();
+        for step in &self.steps {
+            let l = cholesky3(&values[step.diagonal? as usize])?;
+            for (f, &(_, s)) in factor[step.below.clone()]
+                .iter_mut()
+                .zip(&self.below[step.below.clone()])
+            {
+                let a_uv = s.map_or([[0.0; 3]; 3], |s| values[s as usize]);
+                *f = a_uv.map(|row| forward(&l, row));
+            }
+            let column = &factor[step.below.clone()];
+            for l_uv in column {
+                for l_wv in column {
+                    let slot = *updates.next()? as usize;
+                    let entry = &mut values[slot];
                     for r in 0..3 {
                         for c in 0..3 {
                             entry[r][c] -= (0..3).map(|k| l_uv[r][k] * l_wv[c][k]).sum::<f64>();
@@ -113,24 +231,28 @@ impl BlockMatrix {
                     }
                 }
             }
-            diagonal[v] = l;
-            below[v] = column;
-        }
-        if order.len() != n {
-            return None;
+            diagonal[step.block] = l;
         }
         let mut y = b.to_vec();
-        for &v in order {
+        for step in &self.steps {
+            let v = step.block;
             y[v] = forward(&diagonal[v], y[v]);
-            for &(u, l_uv) in &below[v] {
+            for (&(u, _), l_uv) in self.below[step.below.clone()]
+                .iter()
+                .zip(&factor[step.below.clone()])
+            {
                 for r in 0..3 {
                     y[u][r] -= (0..3).map(|k| l_uv[r][k] * y[v][k]).sum::<f64>();
                 }
             }
         }
-        for &v in order.iter().rev() {
+        for step in self.steps.iter().rev() {
+            let v = step.block;
             let mut rhs = y[v];
-            for &(u, l_uv) in &below[v] {
+            for (&(u, _), l_uv) in self.below[step.below.clone()]
+                .iter()
+                .zip(&factor[step.below.clone()])
+            {
                 for k in 0..3 {
                     rhs[k] -= (0..3).map(|r| l_uv[r][k] * y[u][r]).sum::<f64>();
                 }
@@ -263,6 +385,48 @@ mod tests {
             star_order.iter().position(|&v| v == 2) >= Some(3),
             "{star_order:?}"
         );
+    }
+
+    #[test]
+    fn one_structure_solves_every_matrix_of_its_pattern_and_refuses_others() {
+        let m = ring(12, &[(0, 6), (3, 9), (2, 7)]);
+        let order = m.min_degree_order();
+        let structure = m.symbolic(&order);
+        // The same pattern, other values: as that matrix's own structure solves it, to the bit.
+        let mut other = m.clone();
+        for i in 0..12 {
+            let d: M3 = std::array::from_fn(|r| std::array::from_fn(|c| (r + c + i) as f64 * 0.1));
+            let dt: M3 = std::array::from_fn(|r| std::array::from_fn(|c| d[c][r]));
+            other.add(i, i, &d, 1.0);
+            other.add(i, i, &dt, 1.0);
+        }
+        let b: Vec<[f64; 3]> = (0..12).map(|i| [1.0, i as f64, -2.0]).collect();
+        assert!(structure.fits(&other));
+        let shared = structure.solve(&other, &b).expect("positive definite");
+        assert_eq!(
+            Some(shared.clone()),
+            other.symbolic(&order).solve(&other, &b)
+        );
+        for (got, want) in times(&other, &shared).iter().zip(&b) {
+            for k in 0..3 {
+                assert!((got[k] - want[k]).abs() < 1e-10, "{got:?} {want:?}");
+            }
+        }
+        // A block outside the pattern (a chord the ring's elimination never fills in).
+        let mut wider = m.clone();
+        let id: M3 = [[1.0, 0.0, 0.0], [0.0, 1.0, 0.0], [0.0, 0.0, 1.0]];
+        let filled = |i: usize, j: usize| structure.keys[i].binary_search(&j).is_ok();
+        let (i, j) = (0..12)
+            .flat_map(|i| (0..12).map(move |j| (i, j)))
+            .find(|&(i, j)| !filled(i, j))
+            .expect("a block the factor leaves empty");
+        wider.add(i, j, &id, 0.01);
+        wider.add(j, i, &id, 0.01);
+        assert!(!structure.fits(&wider));
+        assert!(structure.solve(&wider, &b).is_none());
+        // Another size, or an order that is not a permutation.
+        assert!(!structure.fits(&BlockMatrix::new(11)));
+        assert!(m.symbolic(&order[..11]).solve(&m, &b).is_none());
     }
 
     #[test]

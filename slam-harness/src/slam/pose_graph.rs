@@ -13,7 +13,7 @@
 // Index loops below mirror the matrix algebra they implement.
 #![allow(clippy::needless_range_loop)]
 
-use crate::slam::block_cholesky::{BlockMatrix, M3};
+use crate::slam::block_cholesky::{BlockMatrix, M3, Symbolic};
 use glam::DVec2;
 use sim::Pose2;
 use sim::pose::wrap_angle;
@@ -147,13 +147,19 @@ impl PoseGraph {
         }
         let mut lambda = 1e-4;
         let mut cost = self.cost(&self.submaps, &self.nodes);
-        // The reduced system's sparsity is the constraints', the same every iteration.
-        let mut order = None;
+        // The reduced system's sparsity is the constraints', the same every iteration: one
+        // elimination order and factor structure serve them all.
+        let mut symbolic: Option<Symbolic> = None;
         for _ in 0..iterations {
             let normal = self.normal_equations();
             let schur = normal.schur(lambda);
-            let order = order.get_or_insert_with(|| schur.matrix.min_degree_order());
-            let Some(ds) = schur.solve(lambda, order) else {
+            let structure = match symbolic.take() {
+                Some(s) if s.fits(&schur.matrix) => s,
+                _ => schur.matrix.symbolic(&schur.matrix.min_degree_order()),
+            };
+            let solved = schur.solve(lambda, &structure);
+            symbolic = Some(structure);
+            let Some(ds) = solved else {
                 lambda *= 10.0;
                 continue;
             };
@@ -334,9 +340,9 @@ impl NormalEquations {
 
 impl Schur {
     /// The submaps' step with submap 0 fixed (its rows and columns left out), damped by
-    /// `lambda`, the blocks eliminated in `order`; `None` if the system is not positive
-    /// definite.
-    fn solve(&self, lambda: f64, order: &[usize]) -> Option<Vec<f64>> {
+    /// `lambda`, factorised with `structure` (the matrix's); `None` if the system is not
+    /// positive definite.
+    fn solve(&self, lambda: f64, structure: &Symbolic) -> Option<Vec<f64>> {
         let mut damped = self.matrix.clone();
         for i in 0..damped.len() {
             let d = damped.get(i, i);
@@ -352,7 +358,7 @@ impl Schur {
             damped.add(i, i, &add, 1.0);
         }
         let rhs: Vec<[f64; 3]> = self.rhs.iter().map(|r| r.map(|v| -v)).collect();
-        let x = damped.solve(order, &rhs)?;
+        let x = structure.solve(&damped, &rhs)?;
         Some(x.into_iter().flatten().collect())
     }
 }
