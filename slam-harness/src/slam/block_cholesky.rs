@@ -79,12 +79,6 @@ impl BlockMatrix {
         order
     }
 
-    /// Solves `self · x = b` (one 3-vector per block) by Cholesky factorisation in `order`
-    /// (a permutation of the blocks); `None` if the matrix is not positive definite.
-    pub fn solve(&self, order: &[usize], b: &[[f64; 3]]) -> Option<Vec<[f64; 3]>> {
-        self.symbolic(order).solve(self, b)
-    }
-
     /// The factor's structure for elimination in `order`: which blocks each elimination
     /// reads and updates. It depends on the matrix's pattern alone, so one serves every
     /// matrix of that pattern ([`Symbolic::fits`]), as the iterations of one optimisation.
@@ -351,7 +345,7 @@ mod tests {
         sorted.sort_unstable();
         assert_eq!(sorted, natural, "a permutation");
         for order in [&natural, &reversed, &min_degree] {
-            let x = m.clone().solve(order, &b).expect("positive definite");
+            let x = m.symbolic(order).solve(&m, &b).expect("positive definite");
             for (got, want) in times(&m, &x).iter().zip(&b) {
                 for k in 0..3 {
                     assert!(
@@ -438,9 +432,9 @@ mod tests {
         m.add(0, 1, &id, 2.0);
         m.add(1, 0, &id, 2.0);
         let order = m.min_degree_order();
-        assert!(m.solve(&order, &[[1.0; 3]; 2]).is_none());
+        assert!(m.symbolic(&order).solve(&m, &[[1.0; 3]; 2]).is_none());
         // A block with nothing on its diagonal, too.
         let empty = BlockMatrix::new(1);
-        assert!(empty.solve(&[0], &[[1.0; 3]]).is_none());
+        assert!(empty.symbolic(&[0]).solve(&empty, &[[1.0; 3]]).is_none());
     }
 }
