@@ -552,6 +552,11 @@ pub enum BenchCommand {
         /// A SLAM setting, as `bindsim slam --set` (repeatable).
         #[arg(long, value_name = "FIELD=VALUE")]
         set: Vec<String>,
+        /// A log's reference, as `bindsim slam --reference` (`log` or a TUM file): the APE
+        /// of every configuration over all passes is reported beside its speed (a world's
+        /// drive has its ground truth).
+        #[arg(long, value_name = "log|FILE.tum")]
+        reference: Option<String>,
     },
     /// Time each sensor model alone on one core: frames/s and rays/s per sensor.
     Sensors {

@@ -158,6 +158,7 @@ pub fn slam(
     seed: u64,
     passes: usize,
     set: &[String],
+    reference: Option<&str>,
 ) -> anyhow::Result<ExitCode> {
     use slam_harness::io::input::Source;
     use slam_harness::slam::{OdometryMode, SlamOptions};
@@ -166,7 +167,7 @@ pub fn slam(
     }
     let odometry: OdometryMode = odometry.parse().map_err(anyhow::Error::msg)?;
     let temp = std::env::temp_dir().join(format!("bindsim-bench-slam-{}", std::process::id()));
-    let spec = super::slam::input_spec(input, Source::Lidar, 0, None, seed);
+    let spec = super::slam::input_spec(input, Source::Lidar, 0, reference, seed);
     let faults = super::slam::parse_faults(faults)?;
     let opened = super::slam::open_with_faults(spec, faults.as_ref(), &temp);
     let _ = std::fs::remove_dir_all(&temp);

@@ -56,7 +56,16 @@ pub fn run(cli: Cli) -> anyhow::Result<ExitCode> {
                 seed,
                 passes,
                 set,
-            } => bench::slam(&input, &odometry, faults.as_deref(), seed, passes, &set),
+                reference,
+            } => bench::slam(
+                &input,
+                &odometry,
+                faults.as_deref(),
+                seed,
+                passes,
+                &set,
+                reference.as_deref(),
+            ),
             BenchCommand::Generate {
                 preset,
                 threads,

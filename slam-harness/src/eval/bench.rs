@@ -2,7 +2,10 @@
 //! closure, over the whole run and over each half of it, so a SLAM that slows as its map
 //! grows shows.
 
+use crate::eval::ape::ape;
+use crate::eval::run::{MAX_DT_NS, to_base};
 use crate::io::input::Input;
+use crate::io::trajectory::{Stamped, Trajectory};
 use crate::scan::Scan;
 use crate::slam::SlamOptions;
 use serde::Serialize;
@@ -23,6 +26,9 @@ pub struct SlamRate {
     pub second_half_ratio: f64,
     /// Loop closures found.
     pub loop_closures: usize,
+    /// APE RMSE over every pass against the ground truth driven the same way (se2-aligned,
+    /// as `bindsim slam` reports it), metres; `null` without a reference.
+    pub ape_rmse_m: Option<f64>,
 }
 
 /// What `bindsim bench slam` reports.
@@ -52,31 +58,90 @@ pub fn replayed(scans: &[Scan], passes: usize) -> Vec<Scan> {
     let (Some(first), Some(last)) = (scans.first(), scans.last()) else {
         return Vec::new();
     };
-    let span_ns = last.t_ns - first.t_ns;
-    // The turn at each end takes one step of the log's mean interval.
-    let step_ns = span_ns / (scans.len() as i64 - 1).max(1);
+    let replay = Replay::new(first.t_ns, last.t_ns, scans.len());
     let mut out = Vec::with_capacity(scans.len() * passes);
     for pass in 0..passes as i64 {
-        let start_ns = first.t_ns + pass * (span_ns + step_ns);
-        if pass % 2 == 0 {
-            out.extend(scans.iter().map(|s| Scan {
-                t_ns: start_ns + (s.t_ns - first.t_ns),
-                ..s.clone()
-            }));
+        let order: Box<dyn Iterator<Item = &Scan>> = if pass % 2 == 0 {
+            Box::new(scans.iter())
         } else {
-            out.extend(scans.iter().rev().map(|s| Scan {
-                t_ns: start_ns + (last.t_ns - s.t_ns),
-                ..s.clone()
-            }));
-        }
+            Box::new(scans.iter().rev())
+        };
+        out.extend(order.map(|s| Scan {
+            t_ns: replay.time_ns(pass, s.t_ns),
+            ..s.clone()
+        }));
     }
     out
+}
+
+/// `trajectory` (poses at the scan times of a drive from `first_ns` to `last_ns` over
+/// `scans` scans) driven as [`replayed`] drives the scans.
+pub fn replayed_trajectory(
+    trajectory: &Trajectory,
+    first_ns: i64,
+    last_ns: i64,
+    scans: usize,
+    passes: usize,
+) -> Trajectory {
+    let replay = Replay::new(first_ns, last_ns, scans);
+    let mut poses = Vec::with_capacity(trajectory.len() * passes);
+    for pass in 0..passes as i64 {
+        let order: Box<dyn Iterator<Item = &Stamped>> = if pass % 2 == 0 {
+            Box::new(trajectory.poses.iter())
+        } else {
+            Box::new(trajectory.poses.iter().rev())
+        };
+        poses.extend(order.map(|p| Stamped {
+            t_ns: replay.time_ns(pass, p.t_ns),
+            ..*p
+        }));
+    }
+    Trajectory { poses }
+}
+
+/// The clock of a replayed drive: pass `k` starts one mean scan interval (the turn) after
+/// pass `k − 1` ends, and a backward pass runs its times mirrored.
+struct Replay {
+    first_ns: i64,
+    last_ns: i64,
+    step_ns: i64,
+}
+
+impl Replay {
+    fn new(first_ns: i64, last_ns: i64, scans: usize) -> Self {
+        Replay {
+            first_ns,
+            last_ns,
+            step_ns: (last_ns - first_ns) / (scans as i64 - 1).max(1),
+        }
+    }
+
+    /// The time in pass `pass` of what the drive met at `t_ns`.
+    fn time_ns(&self, pass: i64, t_ns: i64) -> i64 {
+        let start_ns = self.first_ns + pass * (self.last_ns - self.first_ns + self.step_ns);
+        if pass % 2 == 0 {
+            start_ns + (t_ns - self.first_ns)
+        } else {
+            start_ns + (self.last_ns - t_ns)
+        }
+    }
 }
 
 /// Runs `options`' SLAM over `input`'s scans driven `passes` times ([`replayed`]), twice:
 /// without and with loop closure, timing each scan; `label` names the input.
 pub fn slam(input: &Input, options: &SlamOptions, label: &str, passes: usize) -> SlamBench {
     let scans = replayed(&input.scans, passes.max(1));
+    let ground_truth = match (&input.ground_truth, input.scans.first(), input.scans.last()) {
+        (Some(g), Some(first), Some(last)) => Some(replayed_trajectory(
+            g,
+            first.t_ns,
+            last.t_ns,
+            input.scans.len(),
+            passes.max(1),
+        )),
+        _ => None,
+    }
+    .map(|g| to_base(&g, input.robot_from_sensor));
     let (ordered, _, _) = crate::eval::run::delivery_order(&scans);
     let returns = ordered.iter().map(|s| s.points.len()).sum::<usize>() as f64;
     let n = ordered.len();
@@ -112,6 +177,10 @@ pub fn slam(input: &Input, options: &SlamOptions, label: &str, passes: usize) ->
                 second_half_ratio: (half_rates[1] / half_rates[0].max(1.0) * 1000.0).round()
                     / 1000.0,
                 loop_closures: result.loop_closures,
+                ape_rmse_m: ground_truth.as_ref().map(|g| {
+                    let estimate = to_base(&result.trajectory, input.robot_from_sensor);
+                    ape(&estimate, g, MAX_DT_NS, true).stats.rmse
+                }),
             },
         );
     }
@@ -158,5 +227,21 @@ mod tests {
         assert_eq!(twice[5].points, scans[2].points);
         assert!(replayed(&[], 2).is_empty());
         assert_eq!(replayed(&scans, 1), scans);
+        // The ground truth goes with its scans: pose for pose at the same times.
+        let truth = Trajectory {
+            poses: scans
+                .iter()
+                .map(|s| Stamped {
+                    t_ns: s.t_ns,
+                    pose: Pose2::new(s.points[0].x, 1.0, 0.0),
+                })
+                .collect(),
+        };
+        let replayed_truth = replayed_trajectory(&truth, 1_000, 1_030, 4, 3);
+        assert_eq!(replayed_truth.len(), 12);
+        for (scan, pose) in twice.iter().zip(&replayed_truth.poses) {
+            assert_eq!(pose.t_ns, scan.t_ns);
+            assert_eq!(pose.pose.x_m, scan.points[0].x);
+        }
     }
 }

@@ -178,6 +178,11 @@ pub struct Symbolic {
 }
 
 impl Symbolic {
+    /// Block updates a factorisation makes (3 × 3 products): its work.
+    pub fn updates(&self) -> usize {
+        self.updates.len()
+    }
+
     /// Whether `m` has this structure's size and only blocks inside its pattern.
     pub fn fits(&self, m: &BlockMatrix) -> bool {
         m.rows.len() == self.keys.len()

@@ -110,6 +110,8 @@ pub struct Slam {
     loop_closures: usize,
     /// Metres the nodes' global estimates travelled since a loop last closed.
     path_since_closure_m: f64,
+    /// The node at which the graph is next optimised.
+    next_optimization_node: usize,
     rescue_grids: Option<RescueGrids>,
     /// Where the sensor sits on the base (for the unicycle prediction).
     robot_from_sensor: Pose2,
@@ -159,6 +161,7 @@ fn adaptive_filter(points: &[DVec2], filter: &VoxelFilter) -> Vec<DVec2> {
 impl Slam {
     /// A SLAM with `options`.
     pub fn new(options: SlamOptions) -> Self {
+        let next_optimization_node = options.global.optimize_every_nodes;
         Slam {
             motion: Motion::new(options.velocity_window, options.score_smoothing),
             options,
@@ -169,6 +172,7 @@ impl Slam {
             last_node: None,
             loop_closures: 0,
             path_since_closure_m: 0.0,
+            next_optimization_node,
             rescue_grids: None,
             robot_from_sensor: Pose2::IDENTITY,
             recent_scans: RecentScans::default(),

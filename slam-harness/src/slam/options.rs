@@ -222,6 +222,11 @@ impl SlamOptions {
                 "global.optimize_every_nodes",
                 "must be at least 1",
             ),
+            (
+                g.optimize_work_per_interval >= 1,
+                "global.optimize_work_per_interval",
+                "must be at least 1",
+            ),
         ])
     }
 
@@ -718,6 +723,13 @@ pub struct GlobalOptions {
     pub depth: usize,
     /// The graph is optimised every this many nodes. (default: 30)
     pub optimize_every_nodes: usize,
+    /// Block updates one factorisation of the graph may make at that interval: past it the
+    /// interval grows in proportion (an optimisation 4 times the work waits 4 times as many
+    /// nodes), so the optimisation's cost per node stays bounded where a drive revisits a
+    /// building over and over and its submaps fill the factor in. Far above any single pass
+    /// of the real logs (Intel's largest is 5,461; ACES, CSAIL and MIT raw stay under
+    /// 1,000), near Intel's third pass over itself. (default: 200000)
+    pub optimize_work_per_interval: usize,
     /// Gauss–Newton iterations then. (default: 10)
     pub iterations: usize,
     /// ... and at the end of the run. (default: 30)
@@ -736,6 +748,18 @@ pub struct GlobalOptions {
     pub loop_huber: f64,
 }
 
+impl GlobalOptions {
+    /// Nodes until the next optimisation after one whose factorisation made `work` block
+    /// updates: `optimize_every_nodes`, stretched by `work / optimize_work_per_interval`
+    /// (rounded up) past the budget.
+    pub fn optimization_interval(&self, work: usize) -> usize {
+        let scaled = (self.optimize_every_nodes as u128 * work as u128)
+            .div_ceil(self.optimize_work_per_interval.max(1) as u128);
+        self.optimize_every_nodes
+            .max(usize::try_from(scaled).unwrap_or(usize::MAX))
+    }
+}
+
 impl Default for GlobalOptions {
     fn default() -> Self {
         GlobalOptions {
@@ -745,6 +769,7 @@ impl Default for GlobalOptions {
             widen_after_m: 60.0,
             depth: 8,
             optimize_every_nodes: 30,
+            optimize_work_per_interval: 200_000,
             iterations: 10,
             final_iterations: 30,
             intra_translation_weight: 5e2,
@@ -759,6 +784,19 @@ impl Default for GlobalOptions {
 #[cfg(test)]
 mod tests {
     use super::*;
+
+    #[test]
+    fn the_optimisation_interval_stretches_with_the_factor_s_work_past_its_budget() {
+        let g = GlobalOptions::default();
+        let budget = g.optimize_work_per_interval;
+        assert_eq!(g.optimization_interval(0), 30);
+        assert_eq!(g.optimization_interval(budget), 30);
+        assert_eq!(g.optimization_interval(budget + 1), 31);
+        assert_eq!(g.optimization_interval(4 * budget), 120);
+        // No overflow at the extreme: 30 × work / budget, exactly, in 128 bits.
+        let extreme = (30 * usize::MAX as u128).div_ceil(budget as u128);
+        assert_eq!(g.optimization_interval(usize::MAX) as u128, extreme);
+    }
 
     #[test]
     fn the_defaults_survive_json() {

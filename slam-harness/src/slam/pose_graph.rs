@@ -35,6 +35,16 @@ pub struct Constraint {
     pub huber: Option<f64>,
 }
 
+/// What an optimisation ended with.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct Optimized {
+    /// The final cost.
+    pub cost: f64,
+    /// Block updates one factorisation of its reduced system makes (the fill-in's measure
+    /// of its work: each is a 3 × 3 product).
+    pub factor_updates: usize,
+}
+
 /// Submap and node poses with their constraints.
 #[derive(Debug, Clone, Default, PartialEq)]
 pub struct PoseGraph {
@@ -139,11 +149,14 @@ impl PoseGraph {
             .sum()
     }
 
-    /// Optimises all poses but submap 0's; returns the final cost.
-    pub fn optimize(&mut self, iterations: usize) -> f64 {
+    /// Optimises all poses but submap 0's.
+    pub fn optimize(&mut self, iterations: usize) -> Optimized {
         let ks = self.submaps.len();
         if ks < 2 || self.constraints.is_empty() {
-            return self.cost(&self.submaps, &self.nodes);
+            return Optimized {
+                cost: self.cost(&self.submaps, &self.nodes),
+                factor_updates: 0,
+            };
         }
         let mut lambda = 1e-4;
         let mut cost = self.cost(&self.submaps, &self.nodes);
@@ -194,7 +207,10 @@ impl PoseGraph {
                 }
             }
         }
-        cost
+        Optimized {
+            cost,
+            factor_updates: symbolic.map_or(0, |s| s.updates()),
+        }
     }
 
     /// The Gauss-Newton normal equations at the current poses (Huber-weighted), with the node
@@ -446,7 +462,7 @@ mod tests {
             truth[0].inverse() * node_truth[3],
             Some(10.0),
         ));
-        let cost = g.optimize(50);
+        let cost = g.optimize(50).cost;
         assert!(cost < 1e-12, "{cost}");
         for (k, s) in g.submaps.iter().enumerate() {
             assert!(

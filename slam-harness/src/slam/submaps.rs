@@ -143,8 +143,9 @@ impl Slam {
             if j.is_multiple_of(global.closure_every_nodes) {
                 self.close_loops(j);
             }
-            if j > 0 && j.is_multiple_of(global.optimize_every_nodes) {
-                self.graph.optimize(global.iterations);
+            if j == self.next_optimization_node {
+                let work = self.graph.optimize(global.iterations).factor_updates;
+                self.next_optimization_node = j.saturating_add(global.optimization_interval(work));
             }
         }
     }
