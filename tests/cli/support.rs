@@ -128,34 +128,51 @@ pub fn chromium() -> Option<std::path::PathBuf> {
 /// `page` rendered by headless Chromium: the DOM it parsed, and a 1200 px wide screenshot.
 pub fn render(chromium: &Path, page: &Path) -> (String, tiny_skia::Pixmap) {
     let url = format!("file://{}", page.canonicalize().expect("page").display());
-    let headless = [
-        "--headless",
-        "--no-sandbox",
-        "--disable-gpu",
-        "--hide-scrollbars",
-    ];
-    let dom = Command::new(chromium)
-        .args(headless)
-        .args(["--dump-dom", &url])
-        .output()
-        .expect("chromium runs");
-    assert!(dom.status.success(), "{}", stderr(&dom));
+    let dom = chromium_run(chromium, &["--dump-dom", &url]);
     let shot = page.with_extension("png");
-    let o = Command::new(chromium)
-        .args(headless)
-        .args([
+    chromium_run(
+        chromium,
+        &[
             "--window-size=1200,1400",
             &format!("--screenshot={}", shot.display()),
             &url,
-        ])
-        .output()
-        .expect("chromium runs");
-    assert!(o.status.success(), "{}", stderr(&o));
+        ],
+    );
     let png = std::fs::read(&shot).expect("screenshot");
     (
         String::from_utf8(dom.stdout).expect("utf8"),
         tiny_skia::Pixmap::decode_png(&png).expect("a PNG"),
     )
+}
+
+/// Headless Chromium with `args`, in a profile of its own (so runs beside each other share
+/// no state). A browser that crashes is run once more: under the load of the whole suite
+/// Chromium has crashed while the page was sound, and a second crash fails the test.
+fn chromium_run(chromium: &Path, args: &[&str]) -> Output {
+    let mut failures = Vec::new();
+    for _ in 0..2 {
+        let profile = tmp();
+        let o = Command::new(chromium)
+            .args([
+                "--headless",
+                "--no-sandbox",
+                "--disable-gpu",
+                "--hide-scrollbars",
+                "--disable-dev-shm-usage",
+            ])
+            .arg(format!("--user-data-dir={}", profile.path().display()))
+            .args(args)
+            .output()
+            .expect("chromium runs");
+        if o.status.success() {
+            return o;
+        }
+        failures.push(format!("{}: {}", o.status, stderr(&o)));
+    }
+    panic!(
+        "chromium {args:?} failed twice:\n{}",
+        failures.join("\n---\n")
+    );
 }
 
 /// Whether python3 can import every module of `modules`; if not, a note on stderr, and with
