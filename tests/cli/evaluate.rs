@@ -18,13 +18,7 @@ fn agrees_with_evo(reference: &Path, estimate: &Path) {
             align,
         ]);
         let ours: serde_json::Value = serde_json::from_slice(&ours.stdout).expect("json");
-        let e = std::process::Command::new("python3")
-            .arg(&script)
-            .args([reference, estimate])
-            .args([align, "0.01"])
-            .output()
-            .expect("python3 runs");
-        assert!(e.status.success(), "{}", stderr(&e));
+        let e = python(&[&script, &reference, &estimate, &align, &"0.01"]);
         let evo: serde_json::Value = serde_json::from_slice(&e.stdout).expect("json");
         assert_eq!(ours["pairs"], evo["pairs"], "{align}: {ours} vs {evo}");
         for stat in ["rmse_m", "mean_m", "median_m", "std_m", "min_m", "max_m"] {

@@ -4,7 +4,7 @@
 use crate::support::*;
 use sensors::corpus::CorpusReader;
 use std::collections::BTreeMap;
-use std::path::Path;
+use std::path::{Path, PathBuf};
 
 /// A safetensors file's tensors: name → (dtype, shape, bytes).
 fn read_safetensors(path: &Path) -> BTreeMap<String, (String, Vec<usize>, Vec<u8>)> {
@@ -37,19 +37,20 @@ fn i64s(bytes: &[u8]) -> Vec<i64> {
         .collect()
 }
 
+/// A `quick-paired` corpus of `samples` samples in `dir/paired`, exported `--to format` into
+/// `dir/FORMAT`: the two folders.
+fn exported(dir: &Path, samples: &str, format: &str) -> (PathBuf, PathBuf) {
+    let corpus = dir.join("paired");
+    generate_preset("quick-paired", &corpus, &["--samples", samples]);
+    let out = dir.join(format);
+    ok(&["export", "--to", format, path_str(&corpus), path_str(&out)]);
+    (corpus, out)
+}
+
 #[test]
 fn an_exported_corpus_holds_every_heatmap_as_recorded_and_its_pairing() {
     let dir = tmp();
-    let corpus = dir.path().join("paired");
-    generate_preset("quick-paired", &corpus, &["--samples", "500"]);
-    let out = dir.path().join("tensors");
-    ok(&[
-        "export",
-        "--to",
-        "safetensors",
-        path_str(&corpus),
-        path_str(&out),
-    ]);
+    let (corpus, out) = exported(dir.path(), "500", "safetensors");
     let reader = CorpusReader::open(&corpus).expect("corpus");
     let index: serde_json::Value =
         serde_json::from_slice(&std::fs::read(out.join("index.json")).expect("index"))
@@ -170,23 +171,9 @@ fn the_pytorch_example_loads_an_export_and_iterates_a_batch() {
         return;
     }
     let dir = tmp();
-    let corpus = dir.path().join("paired");
-    generate_preset("quick-paired", &corpus, &["--samples", "60"]);
-    let out = dir.path().join("tensors");
-    ok(&[
-        "export",
-        "--to",
-        "safetensors",
-        path_str(&corpus),
-        path_str(&out),
-    ]);
+    let (corpus, out) = exported(dir.path(), "60", "safetensors");
     let example = Path::new(env!("CARGO_MANIFEST_DIR")).join("examples/torch_dataset.py");
-    let o = std::process::Command::new("python3")
-        .arg(&example)
-        .arg(&out)
-        .output()
-        .expect("python3 runs");
-    assert!(o.status.success(), "{}", stderr(&o));
+    let o = python(&[&example, &out]);
     let text = String::from_utf8_lossy(&o.stdout);
     // The example prints the dataset's length and a batch's shapes.
     assert!(text.contains("60 samples"), "{text}");
@@ -204,13 +191,12 @@ fn the_pytorch_example_loads_an_export_and_iterates_a_batch() {
         for k in b:\n\
         \x20   assert a[k].dtype == b[k].dtype and np.array_equal(a[k], b[k], equal_nan=a[k].dtype.kind == 'f'), k\n\
         print(len(b), 'arrays equal')\n";
-    let o = std::process::Command::new("python3")
-        .args(["-c", check])
-        .arg(npz.join("shard-00000.npz"))
-        .arg(out.join("shard-00000.safetensors"))
-        .output()
-        .expect("python3 runs");
-    assert!(o.status.success(), "{}", stderr(&o));
+    let o = python(&[
+        &"-c",
+        &check,
+        &npz.join("shard-00000.npz"),
+        &out.join("shard-00000.safetensors"),
+    ]);
     assert!(String::from_utf8_lossy(&o.stdout).contains("arrays equal"));
 }
 
@@ -220,19 +206,14 @@ fn a_ros2_bag_of_a_corpus_reads_in_rosbags_with_inspects_counts_and_the_raw_rang
         return;
     }
     let dir = tmp();
-    let corpus = dir.path().join("paired");
-    generate_preset("quick-paired", &corpus, &["--samples", "500"]);
-    let bag = dir.path().join("bag");
-    ok(&["export", "--to", "ros2", path_str(&corpus), path_str(&bag)]);
+    let (corpus, bag) = exported(dir.path(), "500", "ros2");
     let bag_topics = check_bag(
         &bag,
         &corpus,
         &["/lidar/heatmap", "/radar/heatmap", "/sonar/heatmap"],
     );
     // The shipped Foxglove layout shows what the corpus and its bag hold, and nothing else.
-    let inspect: serde_json::Value =
-        serde_json::from_slice(&ok(&["inspect", path_str(&corpus), "--json"]).stdout)
-            .expect("json");
+    let inspect = inspect_json(&corpus);
     let corpus_topics: Vec<String> = inspect["topics"]
         .as_object()
         .expect("topics")
@@ -314,9 +295,7 @@ fn generate_format_ros2_writes_an_eval_drive_as_a_bag_that_rosbags_reads() {
     let dir = tmp();
     let corpus = dir.path().join("eval");
     generate_preset("eval", &corpus, &["--samples", "60", "--format", "ros2"]);
-    let inspect: serde_json::Value =
-        serde_json::from_slice(&ok(&["inspect", path_str(&corpus), "--json"]).stdout)
-            .expect("json");
+    let inspect = inspect_json(&corpus);
     let heatmaps: Vec<&str> = inspect["topics"]
         .as_object()
         .expect("topics")
@@ -344,17 +323,10 @@ fn generate_format_ros2_writes_an_eval_drive_as_a_bag_that_rosbags_reads() {
 /// `inspect` gives, the frames, the mounts, and the first scan's ranges.
 fn check_bag(bag: &Path, corpus: &Path, heatmaps: &[&str]) -> Vec<String> {
     let script = Path::new(env!("CARGO_MANIFEST_DIR")).join("tests/python/read_ros2.py");
-    let o = std::process::Command::new("python3")
-        .arg(&script)
-        .arg(bag)
-        .arg(corpus)
-        .output()
-        .expect("python3 runs");
-    assert!(o.status.success(), "{}", stderr(&o));
+    let o = python(&[&script, &bag, &corpus]);
     let read: serde_json::Value = serde_json::from_slice(&o.stdout).expect("json");
     // Counts as `inspect` gives them for the corpus's topics.
-    let inspect: serde_json::Value =
-        serde_json::from_slice(&ok(&["inspect", path_str(corpus), "--json"]).stdout).expect("json");
+    let inspect = inspect_json(corpus);
     let inspected =
         |topic: &str| -> u64 { inspect["topics"][topic]["messages"].as_u64().expect(topic) };
     let mut pairs = vec![

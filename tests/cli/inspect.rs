@@ -2,7 +2,6 @@
 
 use crate::support::*;
 use std::path::{Path, PathBuf};
-use std::process::Command;
 
 #[test]
 fn inspect_verifies_a_good_corpus_and_names_a_corrupt_shard() {
@@ -41,12 +40,7 @@ fn the_official_python_reader_reads_every_message() {
     }
     let script = PathBuf::from(env!("CARGO_MANIFEST_DIR")).join("tests/python/read_corpus.py");
     let read = |dir: &Path| -> serde_json::Value {
-        let out = Command::new("python3")
-            .arg(&script)
-            .arg(dir)
-            .output()
-            .expect("python3 runs");
-        assert!(out.status.success(), "{}", stderr(&out));
+        let out = python(&[&script, &dir]);
         serde_json::from_slice(&out.stdout).expect("json")
     };
     let dir = tmp();

@@ -177,19 +177,6 @@ fn tail(out: &Output) -> String {
     lines[lines.len().saturating_sub(5)..].join(" | ")
 }
 
-fn python_has_mcap() -> bool {
-    let available = Command::new("python3")
-        .args(["-c", "import mcap, mcap_protobuf"])
-        .output()
-        .map(|o| o.status.success())
-        .unwrap_or(false);
-    assert!(
-        available || std::env::var_os("BINDSIM_REQUIRE_PYTHON").is_none(),
-        "BINDSIM_REQUIRE_PYTHON is set but python3 cannot import mcap and mcap_protobuf"
-    );
-    available
-}
-
 #[test]
 fn every_command_block_of_the_readme_runs() {
     let readme = std::fs::read_to_string(repo().join("README.md")).expect("README.md");
@@ -204,7 +191,7 @@ fn every_command_block_of_the_readme_runs() {
         std::env::split_paths(&std::env::var_os("PATH").unwrap_or_default()),
     ))
     .expect("PATH");
-    let python = python_has_mcap();
+    let python = crate::support::python_has(&["mcap", "mcap_protobuf"]);
 
     let mut failures = Vec::new();
     let mut unknown = Vec::new();

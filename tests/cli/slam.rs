@@ -296,13 +296,7 @@ fn evo_scores_a_carmen_run_against_the_logs_own_poses_as_bindsim_does() {
             .expect("json");
     let ours = report["ape"]["rmse_m"].as_f64().expect("ape");
     let script = Path::new(env!("CARGO_MANIFEST_DIR")).join("tests/python/evo_ape_carmen.py");
-    let e = std::process::Command::new("python3")
-        .arg(&script)
-        .arg(&log)
-        .arg(out.join("trajectory.tum"))
-        .output()
-        .expect("python3 runs");
-    assert!(e.status.success(), "{}", stderr(&e));
+    let e = python(&[&script, &log, &out.join("trajectory.tum")]);
     let evo: serde_json::Value = serde_json::from_slice(&e.stdout).expect("json");
     let theirs = evo["rmse_m"].as_f64().expect("rmse");
     assert_eq!(evo["pairs"], 906, "{evo}");

@@ -175,6 +175,21 @@ fn chromium_run(chromium: &Path, args: &[&str]) -> Output {
     );
 }
 
+/// python3 run with `args` (a script and its arguments, or `-c` and code); it must succeed.
+pub fn python(args: &[&dyn AsRef<std::ffi::OsStr>]) -> Output {
+    let o = Command::new("python3")
+        .args(args.iter().map(|a| a.as_ref()))
+        .output()
+        .expect("python3 runs");
+    assert!(o.status.success(), "{}", stderr(&o));
+    o
+}
+
+/// `bindsim inspect DIR --json`.
+pub fn inspect_json(corpus: &Path) -> serde_json::Value {
+    serde_json::from_slice(&ok(&["inspect", path_str(corpus), "--json"]).stdout).expect("json")
+}
+
 /// Whether python3 can import every module of `modules`; if not, a note on stderr, and with
 /// `BINDSIM_REQUIRE_PYTHON=1` (CI sets it) a failed test instead.
 pub fn python_has(modules: &[&str]) -> bool {

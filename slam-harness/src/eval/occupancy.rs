@@ -169,6 +169,16 @@ fn lattice(points: &[DVec2], resolution_m: f64) -> HashSet<(i64, i64)> {
         .collect()
 }
 
+/// The rotation by `angle_rad` about `centre`.
+fn rotation_about(centre: DVec2, angle_rad: f64) -> Pose2 {
+    Pose2::new(centre.x, centre.y, angle_rad) * Pose2::new(-centre.x, -centre.y, 0.0)
+}
+
+/// Intersection over union of two sets of `na` and `nb` cells sharing `inter`.
+fn ratio(inter: usize, na: usize, nb: usize) -> f64 {
+    inter as f64 / (na + nb - inter) as f64
+}
+
 /// The best alignment found and the IoU there.
 #[derive(Debug, Clone, Copy, PartialEq)]
 pub struct Iou {
@@ -198,8 +208,7 @@ pub fn iou_refined(
     let centroid = a.iter().copied().sum::<DVec2>() / a.len() as f64;
     let mut best = coarse;
     for k in -4..=4 {
-        let rot = Pose2::new(centroid.x, centroid.y, (k as f64 / 16.0).to_radians())
-            * Pose2::new(-centroid.x, -centroid.y, 0.0);
+        let rot = rotation_about(centroid, (k as f64 / 16.0).to_radians());
         for dy in -5..=5 {
             for dx in -5..=5 {
                 let d = Pose2::new(
@@ -211,7 +220,7 @@ pub fn iou_refined(
                 let moved: Vec<DVec2> = a.iter().map(|&p| transform.transform_point(p)).collect();
                 let la = lattice(&moved, resolution_m);
                 let inter = la.iter().filter(|c| lb.contains(c)).count();
-                let iou = inter as f64 / (la.len() + lb.len() - inter) as f64;
+                let iou = ratio(inter, la.len(), lb.len());
                 if iou > best.iou {
                     best = Iou {
                         iou,
@@ -250,8 +259,7 @@ pub fn iou(
     let angles = std::iter::once(0).chain((1..=n_angles).flat_map(|k| [-k, k]));
     for k in angles {
         // Rotate about the centroid, then apply the initial transform.
-        let rot = Pose2::new(centroid.x, centroid.y, k as f64 * angle_step)
-            * Pose2::new(-centroid.x, -centroid.y, 0.0);
+        let rot = rotation_about(centroid, k as f64 * angle_step);
         let moved: Vec<DVec2> = a
             .iter()
             .map(|&p| (initial * rot).transform_point(p))
@@ -272,7 +280,7 @@ pub fn iou(
     }
     let (inter, transform, na) = best;
     Iou {
-        iou: inter as f64 / (na + lb.len() - inter) as f64,
+        iou: ratio(inter, na, lb.len()),
         b_from_a: transform,
     }
 }
