@@ -134,11 +134,6 @@ impl std::str::FromStr for Alignment {
     }
 }
 
-/// The rigid transform `reference_from_estimate` minimising the squared position error.
-pub fn umeyama_se2(pairs: &[(Stamped, Stamped)]) -> Pose2 {
-    umeyama(pairs, false).0
-}
-
 /// `reference_from_estimate` and the scale applied before it (1 without `with_scale`),
 /// minimising the squared position error (module docs).
 pub fn umeyama(pairs: &[(Stamped, Stamped)], with_scale: bool) -> (Pose2, f64) {

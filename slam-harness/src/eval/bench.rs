@@ -58,20 +58,12 @@ pub fn replayed(scans: &[Scan], passes: usize) -> Vec<Scan> {
     let (Some(first), Some(last)) = (scans.first(), scans.last()) else {
         return Vec::new();
     };
-    let replay = Replay::new(first.t_ns, last.t_ns, scans.len());
-    let mut out = Vec::with_capacity(scans.len() * passes);
-    for pass in 0..passes as i64 {
-        let order: Box<dyn Iterator<Item = &Scan>> = if pass % 2 == 0 {
-            Box::new(scans.iter())
-        } else {
-            Box::new(scans.iter().rev())
-        };
-        out.extend(order.map(|s| Scan {
-            t_ns: replay.time_ns(pass, s.t_ns),
-            ..s.clone()
-        }));
-    }
-    out
+    Replay::new(first.t_ns, last.t_ns, scans.len()).drive(
+        scans,
+        passes,
+        |s| s.t_ns,
+        |s, t_ns| Scan { t_ns, ..s.clone() },
+    )
 }
 
 /// `trajectory` (poses at the scan times of a drive from `first_ns` to `last_ns` over
@@ -83,19 +75,12 @@ pub fn replayed_trajectory(
     scans: usize,
     passes: usize,
 ) -> Trajectory {
-    let replay = Replay::new(first_ns, last_ns, scans);
-    let mut poses = Vec::with_capacity(trajectory.len() * passes);
-    for pass in 0..passes as i64 {
-        let order: Box<dyn Iterator<Item = &Stamped>> = if pass % 2 == 0 {
-            Box::new(trajectory.poses.iter())
-        } else {
-            Box::new(trajectory.poses.iter().rev())
-        };
-        poses.extend(order.map(|p| Stamped {
-            t_ns: replay.time_ns(pass, p.t_ns),
-            ..*p
-        }));
-    }
+    let poses = Replay::new(first_ns, last_ns, scans).drive(
+        &trajectory.poses,
+        passes,
+        |p| p.t_ns,
+        |p, t_ns| Stamped { t_ns, ..*p },
+    );
     Trajectory { poses }
 }
 
@@ -114,6 +99,27 @@ impl Replay {
             last_ns,
             step_ns: (last_ns - first_ns) / (scans as i64 - 1).max(1),
         }
+    }
+
+    /// `items` (each at time `t_ns(item)`) driven `passes` times, every other pass
+    /// backwards, each re-stamped by `at(item, its time in that pass)`.
+    fn drive<T>(
+        &self,
+        items: &[T],
+        passes: usize,
+        t_ns: impl Fn(&T) -> i64,
+        at: impl Fn(&T, i64) -> T,
+    ) -> Vec<T> {
+        let mut out = Vec::with_capacity(items.len() * passes);
+        for pass in 0..passes as i64 {
+            let stamp = |item: &T| at(item, self.time_ns(pass, t_ns(item)));
+            if pass % 2 == 0 {
+                out.extend(items.iter().map(stamp));
+            } else {
+                out.extend(items.iter().rev().map(stamp));
+            }
+        }
+        out
     }
 
     /// The time in pass `pass` of what the drive met at `t_ns`.

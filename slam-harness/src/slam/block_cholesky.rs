@@ -192,16 +192,17 @@ impl Symbolic {
                 .all(|(row, keys)| row.keys().all(|j| keys.binary_search(j).is_ok()))
     }
 
-    /// Solves `m · x = b` with this structure (`m` must [`fit`](Self::fits)); `None` if `m`
-    /// is not positive definite. The arithmetic is that of eliminating the blocks in place,
-    /// one after another, in the structure's order.
+    /// Solves `m · x = b` with this structure; `None` if `m` does not
+    /// [`fit`](Self::fits) it or is not positive definite. The arithmetic is that of
+    /// eliminating the blocks in place, one after another, in the structure's order.
     pub fn solve(&self, m: &BlockMatrix, b: &[[f64; 3]]) -> Option<Vec<[f64; 3]>> {
-        if !self.complete || !self.fits(m) || b.len() != m.rows.len() {
+        if !self.complete || m.rows.len() != self.keys.len() || b.len() != m.rows.len() {
             return None;
         }
         let mut values = vec![[[0.0; 3]; 3]; self.start.last().copied().unwrap_or(0)];
         for (i, row) in m.rows.iter().enumerate() {
             for (j, block) in row {
+                // A block outside the pattern: `m` does not fit.
                 let p = self.keys[i].binary_search(j).ok()?;
                 values[self.start[i] + p] = *block;
             }

@@ -166,13 +166,11 @@ impl PoseGraph {
         for _ in 0..iterations {
             let normal = self.normal_equations();
             let schur = normal.schur(lambda);
-            let structure = match symbolic.take() {
-                Some(s) if s.fits(&schur.matrix) => s,
-                _ => schur.matrix.symbolic(&schur.matrix.min_degree_order()),
-            };
-            let solved = schur.solve(lambda, &structure);
-            symbolic = Some(structure);
-            let Some(ds) = solved else {
+            if !symbolic.as_ref().is_some_and(|s| s.fits(&schur.matrix)) {
+                symbolic = Some(schur.matrix.symbolic(&schur.matrix.min_degree_order()));
+            }
+            let structure = symbolic.as_ref().expect("set above");
+            let Some(ds) = schur.solve(lambda, structure) else {
                 lambda *= 10.0;
                 continue;
             };
