@@ -38,14 +38,6 @@ use std::path::Path;
 /// Format tag of `index.json` and of every file's `__metadata__`.
 pub const EXPORT_FORMAT: &str = "bindsim-tensors/1";
 
-/// The heatmap topics a corpus may hold, by the name their tensors carry.
-const HEATMAP_TOPICS: [(&str, &str); 4] = [
-    ("lidar", crate::record::TOPIC_LIDAR_HEATMAP),
-    ("radar", crate::record::TOPIC_RADAR_HEATMAP),
-    ("sonar", crate::record::TOPIC_SONAR_HEATMAP),
-    ("predicted", crate::record::TOPIC_PREDICTED_HEATMAP),
-];
-
 /// What an export wrote.
 #[derive(Debug, Clone, Default, PartialEq)]
 pub struct ExportReport {
@@ -151,10 +143,9 @@ pub fn export(
     threads: usize,
 ) -> Result<ExportReport, CorpusError> {
     let reader = CorpusReader::open(corpus)?;
-    let heatmaps: BTreeMap<&'static str, &'static str> = HEATMAP_TOPICS
-        .iter()
-        .filter(|(_, topic)| reader.has_topic(topic))
-        .map(|&(name, topic)| (name, topic))
+    let heatmaps: BTreeMap<&'static str, &'static str> = crate::record::heatmap_topics()
+        .filter(|(topic, _)| reader.has_topic(topic))
+        .map(|(topic, name)| (name, topic))
         .collect();
     if heatmaps.is_empty() {
         return Err(RecordError::corrupt(corpus, "no heatmap topic to export").into());

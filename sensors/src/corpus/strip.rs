@@ -13,7 +13,7 @@ use crate::grid::{Grid, Heatmap};
 use crate::record::manifest::SequenceRecord;
 use crate::record::messages::{Pairing, pose2};
 use crate::record::reader::decode;
-use crate::record::{TOPIC_GROUND_TRUTH, TOPIC_PAIRING, TOPICS};
+use crate::record::{TOPIC_GROUND_TRUTH, TOPIC_PAIRING};
 use foxglove::messages::PoseInFrame;
 use glam::DVec2;
 use sim::{Pose2, RayCaster};
@@ -51,7 +51,7 @@ pub fn render_strip(dir: &Path, first: u64, count: usize) -> Result<Strip, Corpu
     })?;
     let sequence = found.record.clone();
     let data = StripData::read(&corpus, found)?;
-    let columns: Vec<&str> = heatmap_columns()
+    let columns: Vec<&str> = crate::record::heatmap_topics()
         .map(|(_, column)| column)
         .filter(|m| data.images.contains_key(m))
         .collect();
@@ -92,14 +92,6 @@ pub fn render_strip(dir: &Path, first: u64, count: usize) -> Result<Strip, Corpu
     })
 }
 
-/// The heatmap topics of [`TOPICS`] with their column names, in column order.
-fn heatmap_columns() -> impl Iterator<Item = (&'static str, &'static str)> {
-    TOPICS
-        .iter()
-        .filter(|t| t.schema == "foxglove.RawImage")
-        .filter_map(|t| Some((t.topic, t.frames?)))
-}
-
 /// The sequence holding corpus sample `first`, and the sample's position in it.
 fn locate(corpus: &CorpusReader, first: u64) -> Option<(SequenceRef<'_>, u64)> {
     let mut seen = 0;
@@ -124,7 +116,7 @@ struct StripData {
 
 impl StripData {
     fn read(corpus: &CorpusReader, sequence: SequenceRef<'_>) -> Result<Self, CorpusError> {
-        let topics: BTreeMap<&str, &'static str> = heatmap_columns().collect();
+        let topics: BTreeMap<&str, &'static str> = crate::record::heatmap_topics().collect();
         let mut data = StripData {
             images: BTreeMap::new(),
             poses: BTreeMap::new(),

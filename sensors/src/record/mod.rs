@@ -97,6 +97,15 @@ pub struct TopicInfo {
     pub frames: Option<&'static str>,
 }
 
+/// The heatmap topics of [`TOPICS`], each with its modality (its frame-count key), in
+/// manifest order.
+pub fn heatmap_topics() -> impl Iterator<Item = (&'static str, &'static str)> {
+    TOPICS
+        .iter()
+        .filter(|t| t.schema == "foxglove.RawImage")
+        .filter_map(|t| Some((t.topic, t.frames?)))
+}
+
 /// Every topic a corpus can hold, in manifest order.
 pub const TOPICS: &[TopicInfo] = &[
     TopicInfo {
