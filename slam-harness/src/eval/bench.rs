@@ -2,8 +2,7 @@
 //! closure, over the whole run and over each half of it, so a SLAM that slows as its map
 //! grows shows.
 
-use crate::eval::ape::ape;
-use crate::eval::run::{MAX_DT_NS, to_base};
+use crate::eval::run::{reported_ape, to_base};
 use crate::io::input::Input;
 use crate::io::trajectory::{Stamped, Trajectory};
 use crate::scan::Scan;
@@ -185,7 +184,7 @@ pub fn slam(input: &Input, options: &SlamOptions, label: &str, passes: usize) ->
                 loop_closures: result.loop_closures,
                 ape_rmse_m: ground_truth.as_ref().map(|g| {
                     let estimate = to_base(&result.trajectory, input.robot_from_sensor);
-                    ape(&estimate, g, MAX_DT_NS, true).stats.rmse
+                    reported_ape(&estimate, g).stats.rmse
                 }),
             },
         );

@@ -224,11 +224,9 @@ fn run_external(
         .ground_truth
         .as_ref()
         .map(|g| run::to_base(g, input.robot_from_sensor));
-    let ape_rmse_m = truth.as_ref().map(|g| {
-        crate::eval::ape::ape(&estimate, g, run::MAX_DT_NS, true)
-            .stats
-            .rmse
-    });
+    let ape_rmse_m = truth
+        .as_ref()
+        .map(|g| run::reported_ape(&estimate, g).stats.rmse);
     let mut problems = Vec::new();
     let map_iou = match (&map, &truth) {
         (Some(path), Some(truth)) => {

@@ -64,6 +64,12 @@ pub struct Run {
     pub map_alignment: Option<Iou>,
 }
 
+/// APE as every report gives it: poses within [`MAX_DT_NS`] associated, the estimate
+/// aligned to the truth (SE(2)).
+pub fn reported_ape(estimate: &Trajectory, truth: &Trajectory) -> Ape {
+    ape(estimate, truth, MAX_DT_NS, true)
+}
+
 /// `t` (sensor poses) as robot base poses, given the mount.
 pub fn to_base(t: &Trajectory, robot_from_sensor: Option<Pose2>) -> Trajectory {
     match robot_from_sensor {
@@ -137,11 +143,9 @@ pub fn run(input: &Input, options: SlamOptions, label: &str, source: &str) -> Ru
         .odometry
         .as_ref()
         .map(|o| to_base(o, input.robot_from_sensor));
-    let ape_est = ground_truth
-        .as_ref()
-        .map(|g| ape(&estimate, g, MAX_DT_NS, true));
+    let ape_est = ground_truth.as_ref().map(|g| reported_ape(&estimate, g));
     let ape_odom = match (&odometry, &ground_truth) {
-        (Some(o), Some(g)) => Some(ape(o, g, MAX_DT_NS, true)),
+        (Some(o), Some(g)) => Some(reported_ape(o, g)),
         _ => None,
     };
     let rpe_est = ground_truth
