@@ -209,12 +209,10 @@ fn map_quality(
     world_from_map: Pose2,
     options: &SlamOptions,
 ) -> Result<(Vec<DVec2>, Iou), sim::WorldFileError> {
-    let mut w = sim::world_file::load_world(world)?;
-    w.actors.clear();
-    let static_sim = sim::Simulator::new(w, sim::SimConfig::default(), 0);
+    let w = sim::world_file::load_world(world)?;
     let poses: Vec<Pose2> = truth.poses.iter().step_by(20).map(|s| s.pose).collect();
-    let reference =
-        occupancy::reference_points(&static_sim.scene(), &poses, options.max_range_m.min(20.0));
+    let range_m = options.max_range_m.min(occupancy::REFERENCE_RANGE_M);
+    let (reference, _) = occupancy::world_reference(&w, 0, range_m, Some(&poses));
     // The map lives in the SLAM frame of the sensor: the APE alignment (of base poses) carries
     // it into the world up to the lever arm, which the search absorbs.
     let iou = occupancy::iou(
