@@ -230,7 +230,7 @@ fn slam_rerun_without_the_feature_names_the_feature() {
 }
 
 #[test]
-fn the_mit_csail_log_with_odometry_beats_its_odometry_and_half_a_metre() {
+fn the_mit_csail_log_with_odometry_comes_within_15_cm_of_the_gmapping_reference() {
     let Some(real) = shared_data() else {
         return;
     };
@@ -254,8 +254,10 @@ fn the_mit_csail_log_with_odometry_beats_its_odometry_and_half_a_metre() {
     let odometry = report["ape_odometry"]["rmse_m"]
         .as_f64()
         .expect("odometry ape");
+    // Issue 31's target for this log. Its 1° scans are coarse: holding their weakly
+    // constrained directions at the odometry (the heatmap's solution remapping) gave 0.21 m.
     assert!(
-        slam <= 0.5 && slam < odometry,
+        slam <= 0.15 && slam < odometry,
         "SLAM {slam} m, odometry {odometry} m"
     );
 }

@@ -269,7 +269,7 @@ impl Slam {
         let target = self.matching_submap();
         let best = match prediction {
             Prediction::Odometry(predicted) => {
-                let w = self.odometry_weights();
+                let w = self.odometry_weights(kind);
                 let matched = if self.options.odometry == OdometryMode::Weighted
                     && self.options.profile(kind).search_near_odometry
                 {
@@ -304,9 +304,9 @@ impl Slam {
         }
     }
 
-    /// The prior of an odometry prediction (made only in `weighted` and `full` mode: the
-    /// `none` arm is never reached).
-    fn odometry_weights(&self) -> MatchWeights {
+    /// The prior of an odometry prediction for a scan of `kind` (made only in `weighted` and
+    /// `full` mode: the `none` arm is never reached).
+    fn odometry_weights(&self, kind: ScanKind) -> MatchWeights {
         let prior = &self.options.prior;
         match self.options.odometry {
             OdometryMode::Full => MatchWeights {
@@ -317,7 +317,7 @@ impl Slam {
             OdometryMode::Weighted | OdometryMode::None => MatchWeights {
                 translation: prior.weighted,
                 rotation: prior.weighted,
-                degeneracy_ratio: prior.weighted_degeneracy_ratio,
+                degeneracy_ratio: self.options.profile(kind).weighted_degeneracy_ratio,
                 ..Default::default()
             },
         }

@@ -320,6 +320,13 @@ pub struct ScanProfile {
     /// odometry errs by degrees over a turn. A heatmap's hundred returns alias in the window,
     /// and a dense LiDAR's refinement already holds its pose on the shipped worlds.
     pub search_near_odometry: bool,
+    /// In `weighted` mode, directions the scan constrains less than this fraction of its
+    /// best keep the odometry's value ([`crate::slam::refinement::MatchWeights::degeneracy_ratio`];
+    /// 0: off). A heatmap's 100°/5 m view of a corridor fixes nothing along it, and the
+    /// odometry is the better estimate there. A coarse laser's 180° and 25 m rarely leave a
+    /// direction free, and the test, in mixed units (m, m, rad), holds its well-constrained
+    /// shifts at a 5 %-noisy odometry: off for coarse scans (docs/slam.md, § Real logs).
+    pub weighted_degeneracy_ratio: f64,
     /// The node's points a loop-closure search scores and refines (Cartographer's
     /// `loop_closure_adaptive_voxel_filter`).
     pub loop_points: VoxelFilter,
@@ -337,6 +344,7 @@ impl ScanProfile {
         reject_ambiguous_closures: false,
         odometry_fallback: false,
         search_near_odometry: false,
+        weighted_degeneracy_ratio: 0.1,
         loop_points: VoxelFilter::LOOP_CLOSURE,
         registration: Registration {
             fit_surfaces: false,
@@ -355,6 +363,7 @@ impl ScanProfile {
     pub const COARSE: ScanProfile = ScanProfile {
         join_surfaces: true,
         search_near_odometry: true,
+        weighted_degeneracy_ratio: 0.0,
         loop_min_score: 0.5,
         ..ScanProfile::DENSE
     };
@@ -367,6 +376,7 @@ impl ScanProfile {
         reject_ambiguous_closures: true,
         odometry_fallback: true,
         search_near_odometry: false,
+        weighted_degeneracy_ratio: 0.1,
         loop_points: VoxelFilter::LOCAL,
         registration: Registration {
             fit_surfaces: true,
@@ -472,10 +482,6 @@ impl Default for MotionFilter {
 pub struct PriorWeights {
     /// `weighted`: odometry leads, scans decide. (default: 1)
     pub weighted: f64,
-    /// `weighted`: directions the scan constrains less than this fraction of its best keep
-    /// the odometry's value ([`crate::slam::refinement::MatchWeights::degeneracy_ratio`]).
-    /// (default: 0.1)
-    pub weighted_degeneracy_ratio: f64,
     /// `full`: odometry dominates. (default: 1000)
     pub full: f64,
 }
@@ -484,7 +490,6 @@ impl Default for PriorWeights {
     fn default() -> Self {
         PriorWeights {
             weighted: 1.0,
-            weighted_degeneracy_ratio: 0.1,
             full: 1000.0,
         }
     }
