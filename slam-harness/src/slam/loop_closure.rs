@@ -5,12 +5,14 @@
 //! trajectory from optimised node poses).
 
 use super::{Ambiguity, Slam, adaptive_filter};
-use crate::slam::pose_graph::Constraint;
+use crate::slam::options::Confirmation;
+use crate::slam::pose_graph::{Constraint, PoseGraph};
 use crate::slam::probability_grid::ProbabilityGrid;
 use crate::slam::refinement::{self, MatchWeights};
 use crate::slam::search::{self, Window};
 use glam::DVec2;
 use sim::Pose2;
+use sim::pose::wrap_angle;
 
 impl Slam {
     /// Matches node `j` against the finished submaps near it.
@@ -89,12 +91,68 @@ impl Slam {
             .into_iter()
             .flatten()
             .collect();
+        let found = if profile.confirm_closures {
+            self.confirmed(j, found)
+        } else {
+            found
+        };
         if !found.is_empty() {
             self.path_since_closure_m = 0.0;
         }
         self.loop_closures += found.len();
         self.graph.constraints.extend(found);
     }
+}
+
+impl Slam {
+    /// Of node `j`'s closures `found` and the recent unconfirmed ones, those that another
+    /// closure of the last [`Confirmation::window_nodes`] nodes agrees with
+    /// ([`agree`]), each once; the rest wait for a partner until they fall out of the window.
+    fn confirmed(&mut self, j: usize, found: Vec<Constraint>) -> Vec<Constraint> {
+        let confirmation = &self.options.global.confirmation;
+        let horizon = j.saturating_sub(confirmation.window_nodes);
+        self.recent_closures.retain(|(c, _)| c.node >= horizon);
+        let first_new = self.recent_closures.len();
+        self.recent_closures
+            .extend(found.into_iter().map(|c| (c, false)));
+        let mut confirmed = Vec::new();
+        for a in first_new..self.recent_closures.len() {
+            for b in 0..self.recent_closures.len() {
+                if a == b
+                    || !agree(
+                        &self.graph,
+                        &self.recent_closures[a].0,
+                        &self.recent_closures[b].0,
+                        confirmation,
+                    )
+                {
+                    continue;
+                }
+                for k in [a, b] {
+                    let (c, accepted) = &mut self.recent_closures[k];
+                    if !*accepted {
+                        *accepted = true;
+                        confirmed.push(*c);
+                    }
+                }
+            }
+        }
+        confirmed
+    }
+}
+
+/// Whether closures `a` and `b` agree: the motion between their nodes that they imply (each
+/// node placed where its closure's submap puts it) equals the current estimate's within
+/// the tolerance; for two closures of one node, they place it alike. A true closure's error
+/// is the drift since the map was made, which the local SLAM carries almost rigidly over a
+/// few metres; a false one (a look-alike corridor or room) rarely repeats the same offset.
+fn agree(graph: &PoseGraph, a: &Constraint, b: &Constraint, tolerance: &Confirmation) -> bool {
+    let placed = |c: &Constraint| graph.submaps[c.submap] * c.relative;
+    let implied = placed(a).inverse() * placed(b);
+    let estimated = graph.nodes[a.node].inverse() * graph.nodes[b.node];
+    let disagreement = implied.inverse() * estimated;
+    disagreement.translation().length() <= tolerance.translation_m
+        && wrap_angle(disagreement.theta_rad).abs() <= tolerance.rotation_deg.to_radians()
 }
 
 /// Whether some pose at least [`Ambiguity::min_shift_m`] from `matched` fits `points`
@@ -151,6 +209,76 @@ fn in_parallel<T: Sync, R: Send>(items: &[T], f: impl Fn(&T) -> R + Sync) -> Vec
 
 #[cfg(test)]
 mod tests {
+    use super::*;
+    use crate::slam::options::SlamOptions;
+
+    /// A closure of `node` to submap 0 (at the origin) that places the node at `placed`.
+    fn closure(node: usize, placed: Pose2) -> Constraint {
+        Constraint {
+            submap: 0,
+            node,
+            relative: placed,
+            translation_weight: 1.0,
+            rotation_weight: 1.0,
+            huber: None,
+        }
+    }
+
+    /// A SLAM whose graph holds submap 0 at the origin and nodes 1 m apart along x.
+    fn slam_with_nodes(n: usize) -> Slam {
+        let mut slam = Slam::new(SlamOptions::default());
+        slam.graph.submaps.push(Pose2::IDENTITY);
+        slam.graph.nodes = (0..n).map(|k| Pose2::new(k as f64, 0.0, 0.0)).collect();
+        slam
+    }
+
+    #[test]
+    fn closures_agree_when_they_imply_the_same_drift() {
+        let slam = slam_with_nodes(10);
+        let tolerance = Confirmation::default();
+        // The map says the robot is 0.5 m left of and 2° turned from where it thinks.
+        let drift = Pose2::new(0.0, 0.5, 2f64.to_radians());
+        let a = closure(3, drift * slam.graph.nodes[3]);
+        let b = closure(6, drift * slam.graph.nodes[6]);
+        assert!(agree(&slam.graph, &a, &b, &tolerance));
+        assert!(agree(&slam.graph, &b, &a, &tolerance));
+        // A look-alike place a metre further on.
+        let c = closure(6, Pose2::new(1.0, 0.0, 0.0) * drift * slam.graph.nodes[6]);
+        assert!(!agree(&slam.graph, &a, &c, &tolerance));
+        // Turned 5° more than the others: at 3 m the motion between them bends too.
+        let d = closure(
+            6,
+            Pose2::new(0.0, 0.5, 7f64.to_radians()) * slam.graph.nodes[6],
+        );
+        assert!(!agree(&slam.graph, &a, &d, &tolerance));
+        // Two closures of one node agree when they place it alike.
+        let e = closure(3, Pose2::new(0.1, 0.0, 0.0) * drift * slam.graph.nodes[3]);
+        assert!(agree(&slam.graph, &a, &e, &tolerance));
+        let f = closure(3, Pose2::new(0.5, 0.0, 0.0) * drift * slam.graph.nodes[3]);
+        assert!(!agree(&slam.graph, &a, &f, &tolerance));
+    }
+
+    #[test]
+    fn a_closure_waits_for_a_partner_within_the_window() {
+        let mut slam = slam_with_nodes(100);
+        let drift = Pose2::new(0.3, -0.2, 1f64.to_radians());
+        let at = |slam: &Slam, j: usize| closure(j, drift * slam.graph.nodes[j]);
+        let a = at(&slam, 3);
+        assert_eq!(slam.confirmed(3, vec![a]), vec![]);
+        // A look-alike confirms nothing.
+        let wrong = closure(6, Pose2::new(0.0, 1.0, 0.0) * drift * slam.graph.nodes[6]);
+        assert_eq!(slam.confirmed(6, vec![wrong]), vec![]);
+        // A partner confirms both, each once.
+        let b = at(&slam, 9);
+        assert_eq!(slam.confirmed(9, vec![b]), vec![b, a]);
+        let c = at(&slam, 12);
+        assert_eq!(slam.confirmed(12, vec![c]), vec![c]);
+        // Past the window a lone closure has no one left to agree with.
+        let window = slam.options.global.confirmation.window_nodes;
+        let late = at(&slam, 12 + window + 1);
+        assert_eq!(slam.confirmed(12 + window + 1, vec![late]), vec![]);
+    }
+
     #[test]
     fn the_parallel_map_keeps_the_items_order() {
         for n in [0, 1, 2, 3, 7, 100] {

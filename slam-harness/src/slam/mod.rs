@@ -45,7 +45,7 @@ pub use options::{
 use crate::io::trajectory::{Stamped, Trajectory};
 use crate::scan::{Scan, bearing_span_rad, densify, median_bearing_step_rad, voxel_filter};
 use crate::slam::moving_objects::RecentScans;
-use crate::slam::pose_graph::PoseGraph;
+use crate::slam::pose_graph::{Constraint, PoseGraph};
 use crate::slam::probability_grid::ProbabilityGrid;
 use crate::slam::scan_to_scan::ScanToScan;
 use glam::DVec2;
@@ -110,6 +110,9 @@ pub struct Slam {
     loop_closures: usize,
     /// Metres the nodes' global estimates travelled since a loop last closed.
     path_since_closure_m: f64,
+    /// The closures of the last nodes and whether each is confirmed (and in the graph), for
+    /// a profile with [`ScanProfile::confirm_closures`].
+    recent_closures: Vec<(Constraint, bool)>,
     /// The node at which the graph is next optimised.
     next_optimization_node: usize,
     rescue_grids: Option<RescueGrids>,
@@ -172,6 +175,7 @@ impl Slam {
             last_node: None,
             loop_closures: 0,
             path_since_closure_m: 0.0,
+            recent_closures: Vec::new(),
             next_optimization_node,
             rescue_grids: None,
             robot_from_sensor: Pose2::IDENTITY,

@@ -327,6 +327,9 @@ pub struct ScanProfile {
     /// direction free, and the test, in mixed units (m, m, rad), holds its well-constrained
     /// shifts at a 5 %-noisy odometry: off for coarse scans (docs/slam.md, § Real logs).
     pub weighted_degeneracy_ratio: f64,
+    /// A loop closure enters the graph only once another closure of a nearby node agrees
+    /// with it ([`Confirmation`]).
+    pub confirm_closures: bool,
     /// The node's points a loop-closure search scores and refines (Cartographer's
     /// `loop_closure_adaptive_voxel_filter`).
     pub loop_points: VoxelFilter,
@@ -345,6 +348,7 @@ impl ScanProfile {
         odometry_fallback: false,
         search_near_odometry: false,
         weighted_degeneracy_ratio: 0.1,
+        confirm_closures: false,
         loop_points: VoxelFilter::LOOP_CLOSURE,
         registration: Registration {
             fit_surfaces: false,
@@ -364,6 +368,7 @@ impl ScanProfile {
         join_surfaces: true,
         search_near_odometry: true,
         weighted_degeneracy_ratio: 0.0,
+        confirm_closures: true,
         loop_min_score: 0.5,
         ..ScanProfile::DENSE
     };
@@ -377,6 +382,7 @@ impl ScanProfile {
         odometry_fallback: true,
         search_near_odometry: false,
         weighted_degeneracy_ratio: 0.1,
+        confirm_closures: false,
         loop_points: VoxelFilter::LOCAL,
         registration: Registration {
             fit_surfaces: true,
@@ -751,6 +757,32 @@ pub struct GlobalOptions {
     pub loop_rotation_weight: f64,
     /// Huber scale of loop-closure residuals. (default: 10, Cartographer's)
     pub loop_huber: f64,
+    /// When two loop closures agree ([`ScanProfile::confirm_closures`]).
+    pub confirmation: Confirmation,
+}
+
+/// Two loop closures agree when the motion between their nodes that they imply differs from
+/// the current estimate's by at most this much, and are looked for among the closures of
+/// the last `window_nodes` nodes.
+#[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct Confirmation {
+    /// Nodes back that a closure waits for, or looks for, a partner. (default: 30)
+    pub window_nodes: usize,
+    /// Translation tolerance, metres. (default: 0.3)
+    pub translation_m: f64,
+    /// Rotation tolerance, degrees. (default: 3)
+    pub rotation_deg: f64,
+}
+
+impl Default for Confirmation {
+    fn default() -> Self {
+        Confirmation {
+            window_nodes: 30,
+            translation_m: 0.3,
+            rotation_deg: 3.0,
+        }
+    }
 }
 
 impl GlobalOptions {
@@ -782,6 +814,7 @@ impl Default for GlobalOptions {
             loop_translation_weight: 1.1e4,
             loop_rotation_weight: 1e5,
             loop_huber: 10.0,
+            confirmation: Confirmation::default(),
         }
     }
 }
