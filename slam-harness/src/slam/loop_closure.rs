@@ -1,11 +1,10 @@
 //! Loop closure: a node matched by branch and bound against the finished submaps near it
 //! that it was not inserted into; a good match becomes a Huber-robust constraint of the pose
-//! graph. Only new nodes are searched, and the trajectory follows its submaps rigidly
+//! graph (for a coarse scan, once a second closure agrees with it). Only new nodes are searched, and the trajectory follows its submaps rigidly
 //! (Cartographer also searches older nodes against a newly finished submap, and reads the
 //! trajectory from optimised node poses).
 
-use super::{Ambiguity, Slam, adaptive_filter};
-use crate::slam::options::Confirmation;
+use super::{Ambiguity, Confirmation, Slam, adaptive_filter};
 use crate::slam::pose_graph::{Constraint, PoseGraph};
 use crate::slam::probability_grid::ProbabilityGrid;
 use crate::slam::refinement::{self, MatchWeights};

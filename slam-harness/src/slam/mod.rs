@@ -37,7 +37,7 @@ mod submaps;
 mod surfaces;
 
 pub use options::{
-    Ambiguity, Densify, GlobalOptions, MotionFilter, OdometryFallback, OdometryMode,
+    Ambiguity, Confirmation, Densify, GlobalOptions, MotionFilter, OdometryFallback, OdometryMode,
     OdometrySearch, PoseSearch, PriorWeights, Registration, Rescue, ScanKind, ScanProfile,
     SlamOptions, VoxelFilter,
 };
