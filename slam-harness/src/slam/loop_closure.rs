@@ -1,8 +1,8 @@
 //! Loop closure: a node matched by branch and bound against the finished submaps near it
 //! that it was not inserted into; a good match becomes a Huber-robust constraint of the pose
-//! graph (for a coarse scan, once a second closure agrees with it). Only new nodes are searched, and the trajectory follows its submaps rigidly
-//! (Cartographer also searches older nodes against a newly finished submap, and reads the
-//! trajectory from optimised node poses).
+//! graph (for a coarse scan, once a second closure agrees with it). Only new nodes are
+//! searched, and the trajectory follows its submaps rigidly (Cartographer also searches older
+//! nodes against a newly finished submap, and reads the trajectory from optimised node poses).
 
 use super::{Ambiguity, Confirmation, Slam, adaptive_filter};
 use crate::slam::pose_graph::{Constraint, PoseGraph};
@@ -16,7 +16,6 @@ use sim::pose::wrap_angle;
 impl Slam {
     /// Matches node `j` against the finished submaps near it.
     pub(super) fn close_loops(&mut self, j: usize) {
-        let node_global = self.graph.nodes[j];
         let node = &self.nodes[j];
         let profile = self.options.profile(node.kind);
         let registration = self.options.registration(node.kind);
@@ -39,34 +38,7 @@ impl Slam {
             angular_rad: profile.loop_window_deg.to_radians(),
         };
         let points = adaptive_filter(&node.points, &profile.loop_points);
-        // The nearest finished submaps, with the node's pose guessed in each one's grid
-        // (local) coordinates, in submap order.
-        let mut near: Vec<(f64, usize)> = self
-            .submaps
-            .iter()
-            .enumerate()
-            .filter(|(k, s)| s.precomputed.is_some() && !node.submaps.contains(k))
-            .map(|(k, _)| {
-                let distance_m = self.graph.submaps[k]
-                    .translation()
-                    .distance(node_global.translation());
-                (distance_m, k)
-            })
-            .filter(|&(distance_m, _)| distance_m <= global.max_distance_m)
-            .collect();
-        near.sort_by(|a, b| a.0.total_cmp(&b.0).then(a.1.cmp(&b.1)));
-        near.truncate(global.max_submaps);
-        near.sort_by_key(|&(_, k)| k);
-        let candidates: Vec<(usize, Pose2)> = near
-            .into_iter()
-            .map(|(_, k)| {
-                let submap_global = self.graph.submaps[k];
-                (
-                    k,
-                    self.submaps[k].local * (submap_global.inverse() * node_global),
-                )
-            })
-            .collect();
+        let candidates = self.loop_candidates(j);
         let attempt = |&(k, guess): &(usize, Pose2)| -> Option<Constraint> {
             let s = &self.submaps[k];
             let m = search::search(s.precomputed.as_ref()?, &points, guess, window, min_score)?;
@@ -101,9 +73,40 @@ impl Slam {
         self.loop_closures += found.len();
         self.graph.constraints.extend(found);
     }
-}
+    /// The nearest finished submaps to node `j` that it was not inserted into (at most
+    /// [`GlobalOptions::max_submaps`](super::GlobalOptions::max_submaps) within
+    /// `max_distance_m`), in submap order, each with the node's pose guessed in that submap's
+    /// grid (local) coordinates.
+    fn loop_candidates(&self, j: usize) -> Vec<(usize, Pose2)> {
+        let node_global = self.graph.nodes[j];
+        let global = &self.options.global;
+        let mut near: Vec<(f64, usize)> = self
+            .submaps
+            .iter()
+            .enumerate()
+            .filter(|(k, s)| s.precomputed.is_some() && !self.nodes[j].submaps.contains(k))
+            .map(|(k, _)| {
+                let distance_m = self.graph.submaps[k]
+                    .translation()
+                    .distance(node_global.translation());
+                (distance_m, k)
+            })
+            .filter(|&(distance_m, _)| distance_m <= global.max_distance_m)
+            .collect();
+        near.sort_by(|a, b| a.0.total_cmp(&b.0).then(a.1.cmp(&b.1)));
+        near.truncate(global.max_submaps);
+        near.sort_by_key(|&(_, k)| k);
+        near.into_iter()
+            .map(|(_, k)| {
+                let submap_global = self.graph.submaps[k];
+                (
+                    k,
+                    self.submaps[k].local * (submap_global.inverse() * node_global),
+                )
+            })
+            .collect()
+    }
 
-impl Slam {
     /// Of node `j`'s closures `found` and the recent unconfirmed ones, those that another
     /// closure of the last [`Confirmation::window_nodes`] nodes agrees with
     /// ([`agree`]), each once; the rest wait for a partner until they fall out of the window.
@@ -114,26 +117,20 @@ impl Slam {
         let first_new = self.recent_closures.len();
         self.recent_closures
             .extend(found.into_iter().map(|c| (c, false)));
+        let recent = &self.recent_closures;
+        let agreeing: Vec<usize> = (first_new..recent.len())
+            .flat_map(|a| (0..recent.len()).map(move |b| (a, b)))
+            .filter(|&(a, b)| {
+                a != b && agree(&self.graph, &recent[a].0, &recent[b].0, confirmation)
+            })
+            .flat_map(|(a, b)| [a, b])
+            .collect();
         let mut confirmed = Vec::new();
-        for a in first_new..self.recent_closures.len() {
-            for b in 0..self.recent_closures.len() {
-                if a == b
-                    || !agree(
-                        &self.graph,
-                        &self.recent_closures[a].0,
-                        &self.recent_closures[b].0,
-                        confirmation,
-                    )
-                {
-                    continue;
-                }
-                for k in [a, b] {
-                    let (c, accepted) = &mut self.recent_closures[k];
-                    if !*accepted {
-                        *accepted = true;
-                        confirmed.push(*c);
-                    }
-                }
+        for k in agreeing {
+            let (c, accepted) = &mut self.recent_closures[k];
+            if !*accepted {
+                *accepted = true;
+                confirmed.push(*c);
             }
         }
         confirmed
