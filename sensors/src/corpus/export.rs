@@ -202,11 +202,87 @@ fn export_shard(
     format: Format,
 ) -> Result<IndexShard, CorpusError> {
     let grid = *reader.grid();
+    let mut content = read_shard(reader, shard, heatmaps, &grid)?;
+    let sequence_of = |t: u64| -> i64 {
+        shard
+            .sequences
+            .iter()
+            .find(|q| (q.start_ns..=q.end_ns).contains(&t))
+            .map_or(-1, |q| q.index as i64)
+    };
+    let mut tensors = Vec::new();
+    let mut counts = BTreeMap::new();
+    // Where each topic's frame times sit in its time-ordered tensors, for the pairing.
+    let mut position: BTreeMap<&str, BTreeMap<u64, usize>> = BTreeMap::new();
+    for (&name, f) in &mut content.frames {
+        let t_ns = topic_tensors(
+            name,
+            f,
+            &content.truth,
+            &content.odometry,
+            &grid,
+            &sequence_of,
+            &mut tensors,
+        );
+        counts.insert(name.to_string(), t_ns.len() as u64);
+        position.insert(
+            name,
+            t_ns.iter().enumerate().map(|(i, &t)| (t, i)).collect(),
+        );
+    }
+    let pairings = &mut content.pairings;
+    pairings.sort_by_key(|(t, _)| *t);
+    if !pairings.is_empty() {
+        pairing_tensors(pairings, &position, &sequence_of, &mut tensors);
+    }
+    let file = file_name(shard, format);
+    let path = out.join(&file);
+    let metadata = BTreeMap::from([
+        ("format", EXPORT_FORMAT.to_string()),
+        ("source", shard.file.clone()),
+        (
+            "grid",
+            serde_json::to_string(&grid).unwrap_or_else(|e| unreachable!("a grid serialises: {e}")),
+        ),
+    ]);
+    let (bytes, sha256) = match format {
+        Format::Safetensors => write_safetensors(&path, &tensors, &metadata)?,
+        Format::Npz => write_npz(&path, &tensors)?,
+    };
+    Ok(IndexShard {
+        file,
+        source: shard.file.clone(),
+        frames: counts,
+        samples: pairings.len() as u64,
+        bytes,
+        sha256,
+    })
+}
+
+/// What an export takes from one shard: each heatmap topic's frames, the poses by time, the
+/// pairing records.
+struct ShardContent {
+    frames: BTreeMap<&'static str, Frames>,
+    truth: BTreeMap<u64, [f64; 3]>,
+    odometry: BTreeMap<u64, [f64; 3]>,
+    pairings: Vec<(u64, Pairing)>,
+}
+
+/// Reads `shard`'s heatmaps (topics `heatmaps`, named by their values' keys; each must be a
+/// mono8 image on `grid`), poses and pairings.
+fn read_shard(
+    reader: &CorpusReader,
+    shard: &ShardRecord,
+    heatmaps: &BTreeMap<&'static str, &'static str>,
+    grid: &Grid,
+) -> Result<ShardContent, CorpusError> {
     let cells = grid.len();
-    let mut frames: BTreeMap<&'static str, Frames> = BTreeMap::new();
-    let mut truth: BTreeMap<u64, [f64; 3]> = BTreeMap::new();
-    let mut odometry: BTreeMap<u64, [f64; 3]> = BTreeMap::new();
-    let mut pairings: Vec<(u64, Pairing)> = Vec::new();
+    let mut content = ShardContent {
+        frames: BTreeMap::new(),
+        truth: BTreeMap::new(),
+        odometry: BTreeMap::new(),
+        pairings: Vec::new(),
+    };
     let topic_name: BTreeMap<&str, &'static str> = heatmaps
         .iter()
         .map(|(&name, &topic)| (topic, name))
@@ -233,7 +309,7 @@ fn export_shard(
                     ),
                 ));
             }
-            let f = frames.entry(name).or_default();
+            let f = content.frames.entry(name).or_default();
             f.t_ns.push(msg.log_time_ns);
             f.heatmaps.extend_from_slice(&image.data);
         } else if msg.topic == TOPIC_GROUND_TRUTH || msg.topic == TOPIC_ODOMETRY {
@@ -241,119 +317,99 @@ fn export_shard(
             if let Some(pose) = &p.pose {
                 let q = pose2(pose);
                 let map = if msg.topic == TOPIC_GROUND_TRUTH {
-                    &mut truth
+                    &mut content.truth
                 } else {
-                    &mut odometry
+                    &mut content.odometry
                 };
                 map.insert(msg.log_time_ns, [q.x_m, q.y_m, q.theta_rad]);
             }
         } else if msg.topic == TOPIC_PAIRING {
             let pairing: Pairing = serde_json::from_slice(msg.data.as_ref())
                 .map_err(|e| RecordError::corrupt(path, format!("{TOPIC_PAIRING}: {e}")))?;
-            pairings.push((msg.log_time_ns, pairing));
+            content.pairings.push((msg.log_time_ns, pairing));
         }
         Ok::<(), RecordError>(())
     })?;
+    Ok(content)
+}
 
-    let sequence_of = |t: u64| -> i64 {
-        shard
-            .sequences
-            .iter()
-            .find(|q| (q.start_ns..=q.end_ns).contains(&t))
-            .map_or(-1, |q| q.index as i64)
-    };
+/// Appends topic `name`'s tensors (heatmaps, times, sequences, true and odometry poses, a
+/// pose NaN where none was recorded at a frame's time) in time order, releasing its
+/// heatmaps; returns the frame times in that order.
+fn topic_tensors(
+    name: &str,
+    f: &mut Frames,
+    truth: &BTreeMap<u64, [f64; 3]>,
+    odometry: &BTreeMap<u64, [f64; 3]>,
+    grid: &Grid,
+    sequence_of: &impl Fn(u64) -> i64,
+    tensors: &mut Vec<Tensor>,
+) -> Vec<u64> {
+    let cells = grid.len();
     let pose_at =
         |map: &BTreeMap<u64, [f64; 3]>, t: u64| map.get(&t).copied().unwrap_or([f64::NAN; 3]);
-    let mut tensors = Vec::new();
-    let mut counts = BTreeMap::new();
-    // Each topic's frames in time order, and where each time sits, for the pairing.
-    let mut position: BTreeMap<&str, BTreeMap<u64, usize>> = BTreeMap::new();
-    for (&name, f) in &mut frames {
-        let mut order: Vec<usize> = (0..f.t_ns.len()).collect();
-        order.sort_by_key(|&k| f.t_ns[k]);
-        let n = order.len();
-        let mut images = Vec::with_capacity(n * cells);
-        let (mut t_ns, mut seq, mut pose, mut odom) = (
-            Vec::with_capacity(n),
-            Vec::with_capacity(n),
-            Vec::with_capacity(3 * n),
-            Vec::with_capacity(3 * n),
-        );
-        for &k in &order {
-            let t = f.t_ns[k];
-            images.extend_from_slice(&f.heatmaps[k * cells..(k + 1) * cells]);
-            t_ns.push(t as i64);
-            seq.push(sequence_of(t));
-            pose.extend(pose_at(&truth, t));
-            odom.extend(pose_at(&odometry, t));
-        }
-        position.insert(
-            name,
-            t_ns.iter()
-                .enumerate()
-                .map(|(i, &t)| (t as u64, i))
-                .collect(),
-        );
-        f.heatmaps = Vec::new();
-        let rows = grid.range_bins as usize;
-        let cols = grid.azimuth_bins as usize;
-        tensors.push(Tensor::new(
-            format!("{name}.heatmaps"),
-            "U8",
-            vec![n, rows, cols],
-            images,
-        ));
-        tensors.push(Tensor::of_i64(format!("{name}.t_ns"), &t_ns));
-        tensors.push(Tensor::of_i64(format!("{name}.sequence"), &seq));
-        tensors.push(Tensor::of_f64(format!("{name}.pose"), vec![n, 3], &pose));
-        tensors.push(Tensor::of_f64(
-            format!("{name}.odometry"),
-            vec![n, 3],
-            &odom,
-        ));
-        counts.insert(name.to_string(), n as u64);
+    let mut order: Vec<usize> = (0..f.t_ns.len()).collect();
+    order.sort_by_key(|&k| f.t_ns[k]);
+    let n = order.len();
+    let mut images = Vec::with_capacity(n * cells);
+    let (mut t_ns, mut seq, mut pose, mut odom) = (
+        Vec::with_capacity(n),
+        Vec::with_capacity(n),
+        Vec::with_capacity(3 * n),
+        Vec::with_capacity(3 * n),
+    );
+    for &k in &order {
+        let t = f.t_ns[k];
+        images.extend_from_slice(&f.heatmaps[k * cells..(k + 1) * cells]);
+        t_ns.push(t as i64);
+        seq.push(sequence_of(t));
+        pose.extend(pose_at(truth, t));
+        odom.extend(pose_at(odometry, t));
     }
-    pairings.sort_by_key(|(t, _)| *t);
-    if !pairings.is_empty() {
-        let t: Vec<i64> = pairings.iter().map(|(t, _)| *t as i64).collect();
-        let seq: Vec<i64> = pairings.iter().map(|(t, _)| sequence_of(*t)).collect();
-        tensors.push(Tensor::of_i64("pairing.t_ns".into(), &t));
-        tensors.push(Tensor::of_i64("pairing.sequence".into(), &seq));
-        for (&name, at) in &position {
-            let index: Vec<i64> = pairings
-                .iter()
-                .map(|(_, p)| {
-                    p.frames_ns
-                        .get(name)
-                        .and_then(|t| at.get(t))
-                        .map_or(-1, |&i| i as i64)
-                })
-                .collect();
-            tensors.push(Tensor::of_i64(format!("pairing.{name}"), &index));
-        }
+    f.heatmaps = Vec::new();
+    let rows = grid.range_bins as usize;
+    let cols = grid.azimuth_bins as usize;
+    tensors.push(Tensor::new(
+        format!("{name}.heatmaps"),
+        "U8",
+        vec![n, rows, cols],
+        images,
+    ));
+    tensors.push(Tensor::of_i64(format!("{name}.t_ns"), &t_ns));
+    tensors.push(Tensor::of_i64(format!("{name}.sequence"), &seq));
+    tensors.push(Tensor::of_f64(format!("{name}.pose"), vec![n, 3], &pose));
+    tensors.push(Tensor::of_f64(
+        format!("{name}.odometry"),
+        vec![n, 3],
+        &odom,
+    ));
+    order.iter().map(|&k| f.t_ns[k]).collect()
+}
+
+/// Appends the pairing's tensors: each record's time and sequence, and per topic the index
+/// of the record's frame in that topic's tensors (−1 where it has none).
+fn pairing_tensors(
+    pairings: &[(u64, Pairing)],
+    position: &BTreeMap<&str, BTreeMap<u64, usize>>,
+    sequence_of: &impl Fn(u64) -> i64,
+    tensors: &mut Vec<Tensor>,
+) {
+    let t: Vec<i64> = pairings.iter().map(|(t, _)| *t as i64).collect();
+    let seq: Vec<i64> = pairings.iter().map(|(t, _)| sequence_of(*t)).collect();
+    tensors.push(Tensor::of_i64("pairing.t_ns".into(), &t));
+    tensors.push(Tensor::of_i64("pairing.sequence".into(), &seq));
+    for (&name, at) in position {
+        let index: Vec<i64> = pairings
+            .iter()
+            .map(|(_, p)| {
+                p.frames_ns
+                    .get(name)
+                    .and_then(|t| at.get(t))
+                    .map_or(-1, |&i| i as i64)
+            })
+            .collect();
+        tensors.push(Tensor::of_i64(format!("pairing.{name}"), &index));
     }
-    let file = file_name(shard, format);
-    let path = out.join(&file);
-    let metadata = BTreeMap::from([
-        ("format", EXPORT_FORMAT.to_string()),
-        ("source", shard.file.clone()),
-        (
-            "grid",
-            serde_json::to_string(&grid).unwrap_or_else(|e| unreachable!("a grid serialises: {e}")),
-        ),
-    ]);
-    let (bytes, sha256) = match format {
-        Format::Safetensors => write_safetensors(&path, &tensors, &metadata)?,
-        Format::Npz => write_npz(&path, &tensors)?,
-    };
-    Ok(IndexShard {
-        file,
-        source: shard.file.clone(),
-        frames: counts,
-        samples: pairings.len() as u64,
-        bytes,
-        sha256,
-    })
 }
 
 impl Tensor {
