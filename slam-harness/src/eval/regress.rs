@@ -184,26 +184,8 @@ fn run_external(
         seconds: start.elapsed().as_secs_f64(),
         problems: vec![problem],
     };
-    // The drive as a ROS 2 bag, when the command asks for one.
-    let uses_bag = [
-        Some(&external.command),
-        Some(&external.trajectory),
-        external.map.as_ref(),
-    ]
-    .into_iter()
-    .flatten()
-    .any(|t| t.contains("{bag}"));
-    if uses_bag {
-        let bag = out.join("bag");
-        let written = std::fs::create_dir_all(&bag)
-            .map_err(|e| e.to_string())
-            .and_then(|()| {
-                sensors::corpus::ros2::export_ros2(&out.join("corpus"), &bag)
-                    .map_err(|e| e.to_string())
-            });
-        if let Err(e) = written {
-            return fail(format!("could not write the drive as a ROS 2 bag: {e}"));
-        }
+    if let Err(e) = write_bag_if_used(external, &out) {
+        return fail(format!("could not write the drive as a ROS 2 bag: {e}"));
     }
     let ran = Instant::now();
     if let Err(problem) = run_command(&command, &dir, &out.join(EXTERNAL_LOG), external.timeout_s) {
@@ -229,19 +211,13 @@ fn run_external(
         .map(|g| run::reported_ape(&estimate, g).stats.rmse);
     let mut problems = Vec::new();
     let map_iou = match (&map, &truth) {
-        (Some(path), Some(truth)) => {
-            let route = crate::eval::occupancy::route_poses(truth);
-            let scored = sim::world_file::load_world(&scenario.world).and_then(|w| {
-                crate::eval::occupancy::map_iou_against_world(path, &w, scenario.seed, Some(&route))
-            });
-            match scored {
-                Ok(iou) => Some(iou.iou),
-                Err(e) => {
-                    problems.push(format!("external SLAM's map: {e}"));
-                    None
-                }
+        (Some(path), Some(truth)) => match external_map_iou(path, scenario, truth) {
+            Ok(iou) => Some(iou),
+            Err(e) => {
+                problems.push(format!("external SLAM's map: {e}"));
+                None
             }
-        }
+        },
         _ => None,
     };
     problems.extend(judge(scenario, ape_rmse_m, map_iou));
@@ -253,6 +229,39 @@ fn run_external(
         seconds: start.elapsed().as_secs_f64(),
         problems,
     }
+}
+
+/// Writes the drive (`out/corpus`) as a ROS 2 bag at `out/bag` when the command, the
+/// trajectory or the map names `{bag}`.
+fn write_bag_if_used(external: &External, out: &Path) -> Result<(), String> {
+    let uses_bag = [
+        Some(&external.command),
+        Some(&external.trajectory),
+        external.map.as_ref(),
+    ]
+    .into_iter()
+    .flatten()
+    .any(|t| t.contains("{bag}"));
+    if !uses_bag {
+        return Ok(());
+    }
+    let bag = out.join("bag");
+    std::fs::create_dir_all(&bag).map_err(|e| e.to_string())?;
+    sensors::corpus::ros2::export_ros2(&out.join("corpus"), &bag).map_err(|e| e.to_string())?;
+    Ok(())
+}
+
+/// The IoU of the map at `path` with `scenario`'s world seen from the true route `truth`.
+fn external_map_iou(
+    path: &Path,
+    scenario: &Scenario,
+    truth: &crate::io::trajectory::Trajectory,
+) -> Result<f64, String> {
+    let route = crate::eval::occupancy::route_poses(truth);
+    let world = sim::world_file::load_world(&scenario.world).map_err(|e| e.to_string())?;
+    crate::eval::occupancy::map_iou_against_world(path, &world, scenario.seed, Some(&route))
+        .map(|iou| iou.iou)
+        .map_err(|e| e.to_string())
 }
 
 /// Runs `command` with `sh -c` in `dir`, its output into `log`, killing it (and what it
