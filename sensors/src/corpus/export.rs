@@ -483,26 +483,7 @@ fn write_npz(path: &Path, tensors: &[Tensor]) -> Result<(u64, String), RecordErr
     let mut central = Vec::new();
     let mut count = 0u16;
     for t in tensors {
-        let descr = match t.dtype {
-            "U8" => "|u1",
-            "I64" => "<i8",
-            _ => "<f8",
-        };
-        let shape: Vec<String> = t.shape.iter().map(|d| d.to_string()).collect();
-        let shape = match shape.len() {
-            1 => format!("({},)", shape[0]),
-            _ => format!("({})", shape.join(", ")),
-        };
-        let mut dict =
-            format!("{{'descr': '{descr}', 'fortran_order': False, 'shape': {shape}, }}");
-        // magic (6) + version (2) + length (2) + dict + '\n' to a multiple of 64.
-        while (10 + dict.len() + 1) % 64 != 0 {
-            dict.push(' ');
-        }
-        dict.push('\n');
-        let mut npy = b"\x93NUMPY\x01\x00".to_vec();
-        npy.extend((dict.len() as u16).to_le_bytes());
-        npy.extend(dict.as_bytes());
+        let npy = npy_header(t);
         let size = npy.len() as u64 + t.bytes.len() as u64;
         let offset = f.bytes;
         if size > u32::MAX as u64 || offset > u32::MAX as u64 {
@@ -519,40 +500,10 @@ fn write_npz(path: &Path, tensors: &[Tensor]) -> Result<(u64, String), RecordErr
         crc.update(&t.bytes);
         let crc = crc.finalize();
         let name = format!("{}.npy", t.name);
-        // Local file header (APPNOTE 4.3.7): version 2.0, no flags, stored, DOS time 1980-01-01.
-        let fixed = |sig: u32| {
-            let mut h = sig.to_le_bytes().to_vec();
-            h.extend(20u16.to_le_bytes()); // version needed
-            h
-        };
-        let mut local = fixed(0x0403_4b50);
-        local.extend(0u16.to_le_bytes()); // flags
-        local.extend(0u16.to_le_bytes()); // method: stored
-        local.extend(0u16.to_le_bytes()); // time
-        local.extend(0x21u16.to_le_bytes()); // date: 1980-01-01
-        local.extend(crc.to_le_bytes());
-        local.extend((size as u32).to_le_bytes());
-        local.extend((size as u32).to_le_bytes());
-        local.extend((name.len() as u16).to_le_bytes());
-        local.extend(0u16.to_le_bytes()); // extra
-        local.extend(name.as_bytes());
-        f.put(&local)?;
+        f.put(&zip_local_header(&name, crc, size as u32))?;
         f.put(&npy)?;
         f.put(&t.bytes)?;
-        // Central directory entry (APPNOTE 4.3.12).
-        central.extend(0x0201_4b50u32.to_le_bytes());
-        central.extend(20u16.to_le_bytes()); // version made by
-        central.extend(20u16.to_le_bytes()); // version needed
-        central.extend([0u8; 4]); // flags, method
-        central.extend(0u16.to_le_bytes()); // time
-        central.extend(0x21u16.to_le_bytes()); // date
-        central.extend(crc.to_le_bytes());
-        central.extend((size as u32).to_le_bytes());
-        central.extend((size as u32).to_le_bytes());
-        central.extend((name.len() as u16).to_le_bytes());
-        central.extend([0u8; 12]); // extra, comment, disk, internal and external attributes
-        central.extend((offset as u32).to_le_bytes());
-        central.extend(name.as_bytes());
+        central.extend(zip_central_entry(&name, crc, size as u32, offset as u32));
         count += 1;
     }
     let start = f.bytes;
@@ -572,6 +523,68 @@ fn write_npz(path: &Path, tensors: &[Tensor]) -> Result<(u64, String), RecordErr
     f.put(&central)?;
     f.put(&end)?;
     f.finish()
+}
+
+/// The `.npy` (format 1.0) header of `t`: magic, version, the header dict padded with spaces
+/// and a newline to a multiple of 64 bytes.
+fn npy_header(t: &Tensor) -> Vec<u8> {
+    let descr = match t.dtype {
+        "U8" => "|u1",
+        "I64" => "<i8",
+        _ => "<f8",
+    };
+    let shape: Vec<String> = t.shape.iter().map(|d| d.to_string()).collect();
+    let shape = match shape.len() {
+        1 => format!("({},)", shape[0]),
+        _ => format!("({})", shape.join(", ")),
+    };
+    let mut dict = format!("{{'descr': '{descr}', 'fortran_order': False, 'shape': {shape}, }}");
+    // magic (6) + version (2) + length (2) + dict + '\n' to a multiple of 64.
+    while (10 + dict.len() + 1) % 64 != 0 {
+        dict.push(' ');
+    }
+    dict.push('\n');
+    let mut npy = b"\x93NUMPY\x01\x00".to_vec();
+    npy.extend((dict.len() as u16).to_le_bytes());
+    npy.extend(dict.as_bytes());
+    npy
+}
+
+/// A ZIP local file header (APPNOTE 4.3.7) for a stored member `name` of `size` bytes:
+/// version 2.0, no flags, DOS time 1980-01-01.
+fn zip_local_header(name: &str, crc: u32, size: u32) -> Vec<u8> {
+    let mut local = 0x0403_4b50u32.to_le_bytes().to_vec();
+    local.extend(20u16.to_le_bytes()); // version needed
+    local.extend(0u16.to_le_bytes()); // flags
+    local.extend(0u16.to_le_bytes()); // method: stored
+    local.extend(0u16.to_le_bytes()); // time
+    local.extend(0x21u16.to_le_bytes()); // date: 1980-01-01
+    local.extend(crc.to_le_bytes());
+    local.extend(size.to_le_bytes());
+    local.extend(size.to_le_bytes());
+    local.extend((name.len() as u16).to_le_bytes());
+    local.extend(0u16.to_le_bytes()); // extra
+    local.extend(name.as_bytes());
+    local
+}
+
+/// The ZIP central directory entry (APPNOTE 4.3.12) of that member, whose local header is at
+/// `offset`.
+fn zip_central_entry(name: &str, crc: u32, size: u32, offset: u32) -> Vec<u8> {
+    let mut central = 0x0201_4b50u32.to_le_bytes().to_vec();
+    central.extend(20u16.to_le_bytes()); // version made by
+    central.extend(20u16.to_le_bytes()); // version needed
+    central.extend([0u8; 4]); // flags, method
+    central.extend(0u16.to_le_bytes()); // time
+    central.extend(0x21u16.to_le_bytes()); // date
+    central.extend(crc.to_le_bytes());
+    central.extend(size.to_le_bytes());
+    central.extend(size.to_le_bytes());
+    central.extend((name.len() as u16).to_le_bytes());
+    central.extend([0u8; 12]); // extra, comment, disk, internal and external attributes
+    central.extend(offset.to_le_bytes());
+    central.extend(name.as_bytes());
+    central
 }
 
 /// Writes `tensors` as a safetensors file at `path` (through a temporary file), in their
