@@ -152,30 +152,13 @@ fn run_external(
     out: &Path,
     start: Instant,
 ) -> Outcome {
-    let dir = scenario
-        .file
-        .parent()
-        .filter(|d| !d.as_os_str().is_empty())
-        .unwrap_or(Path::new("."));
-    // Absolute: the command runs in the scenario's folder.
-    let absolute = |p: &Path| std::path::absolute(p).unwrap_or_else(|_| p.to_path_buf());
-    let (dir, out) = (absolute(dir), absolute(out));
-    let value = |name: &str| -> String {
-        match name {
-            "corpus" => out.join("corpus").display().to_string(),
-            "bag" => out.join("bag").display().to_string(),
-            "out" => out.display().to_string(),
-            "dir" => dir.display().to_string(),
-            _ => scenario.world.clone(),
-        }
-    };
-    let quoted = |name: &str| format!("'{}'", value(name).replace('\'', "'\\''"));
-    let command = External::expand(&external.command, &quoted);
-    let trajectory = PathBuf::from(External::expand(&external.trajectory, &value));
-    let map = external
-        .map
-        .as_ref()
-        .map(|m| PathBuf::from(External::expand(m, &value)));
+    let Expanded {
+        dir,
+        out,
+        command,
+        trajectory,
+        map,
+    } = Expanded::of(scenario, external, out);
     let fail = |problem: String| Outcome {
         scenario: scenario.clone(),
         ape_rmse_m: None,
@@ -192,15 +175,9 @@ fn run_external(
         return fail(format!("external SLAM {problem}"));
     }
     let secs = ran.elapsed().as_secs_f64();
-    let estimate = match crate::io::trajectory::Trajectory::read_tum(&trajectory) {
-        Ok(t) if !t.is_empty() => t,
-        Ok(_) => {
-            return fail(format!(
-                "external SLAM wrote an empty {}",
-                trajectory.display()
-            ));
-        }
-        Err(e) => return fail(format!("external SLAM wrote no usable trajectory: {e}")),
+    let estimate = match read_estimate(&trajectory) {
+        Ok(t) => t,
+        Err(problem) => return fail(problem),
     };
     let truth = input
         .ground_truth
@@ -228,6 +205,63 @@ fn run_external(
         scans_per_s: input.scans.len() as f64 / secs.max(1e-9),
         seconds: start.elapsed().as_secs_f64(),
         problems,
+    }
+}
+
+/// An external SLAM's command and output paths with the scenario's placeholders filled in:
+/// absolute paths, shell-quoted in the command.
+struct Expanded {
+    /// The scenario file's folder, where the command runs.
+    dir: PathBuf,
+    /// The scenario's output folder.
+    out: PathBuf,
+    command: String,
+    trajectory: PathBuf,
+    map: Option<PathBuf>,
+}
+
+impl Expanded {
+    fn of(scenario: &Scenario, external: &External, out: &Path) -> Expanded {
+        let dir = scenario
+            .file
+            .parent()
+            .filter(|d| !d.as_os_str().is_empty())
+            .unwrap_or(Path::new("."));
+        // Absolute: the command runs in the scenario's folder.
+        let absolute = |p: &Path| std::path::absolute(p).unwrap_or_else(|_| p.to_path_buf());
+        let (dir, out) = (absolute(dir), absolute(out));
+        let value = |name: &str| -> String {
+            match name {
+                "corpus" => out.join("corpus").display().to_string(),
+                "bag" => out.join("bag").display().to_string(),
+                "out" => out.display().to_string(),
+                "dir" => dir.display().to_string(),
+                _ => scenario.world.clone(),
+            }
+        };
+        let quoted = |name: &str| format!("'{}'", value(name).replace('\'', "'\\''"));
+        let command = External::expand(&external.command, &quoted);
+        let trajectory = PathBuf::from(External::expand(&external.trajectory, &value));
+        let map = external
+            .map
+            .as_ref()
+            .map(|m| PathBuf::from(External::expand(m, &value)));
+        Expanded {
+            dir,
+            out,
+            command,
+            trajectory,
+            map,
+        }
+    }
+}
+
+/// The external SLAM's trajectory at `path`, or why it is not usable (unreadable or empty).
+fn read_estimate(path: &Path) -> Result<crate::io::trajectory::Trajectory, String> {
+    match crate::io::trajectory::Trajectory::read_tum(path) {
+        Ok(t) if !t.is_empty() => Ok(t),
+        Ok(_) => Err(format!("external SLAM wrote an empty {}", path.display())),
+        Err(e) => Err(format!("external SLAM wrote no usable trajectory: {e}")),
     }
 }
 
