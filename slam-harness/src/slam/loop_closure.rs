@@ -4,6 +4,7 @@
 //! searched, and the trajectory follows its submaps rigidly (Cartographer also searches older
 //! nodes against a newly finished submap, and reads the trajectory from optimised node poses).
 
+use super::parallel::in_parallel;
 use super::{Ambiguity, Confirmation, Slam, adaptive_filter};
 use crate::slam::pose_graph::{Constraint, PoseGraph};
 use crate::slam::probability_grid::ProbabilityGrid;
@@ -178,31 +179,6 @@ pub(super) fn is_ambiguous(
     })
 }
 
-/// `f` of every item, in the items' order, the items split into contiguous runs over the
-/// machine's cores: each loop-closure search reads the map alone, so the result is the same
-/// as one thread's, to the bit, on any number of cores.
-fn in_parallel<T: Sync, R: Send>(items: &[T], f: impl Fn(&T) -> R + Sync) -> Vec<R> {
-    let threads = std::thread::available_parallelism().map_or(1, |n| n.get());
-    if threads < 2 || items.len() < 2 {
-        return items.iter().map(f).collect();
-    }
-    let run = items.len().div_ceil(threads);
-    std::thread::scope(|scope| {
-        let f = &f;
-        let handles: Vec<_> = items
-            .chunks(run)
-            .map(|chunk| scope.spawn(move || chunk.iter().map(f).collect::<Vec<R>>()))
-            .collect();
-        handles
-            .into_iter()
-            .flat_map(|h| {
-                h.join()
-                    .unwrap_or_else(|panic| std::panic::resume_unwind(panic))
-            })
-            .collect()
-    })
-}
-
 #[cfg(test)]
 mod tests {
     use super::*;
@@ -273,17 +249,5 @@ mod tests {
         let window = slam.options.global.confirmation.window_nodes;
         let late = at(&slam, 12 + window + 1);
         assert_eq!(slam.confirmed(12 + window + 1, vec![late]), vec![]);
-    }
-
-    #[test]
-    fn the_parallel_map_keeps_the_items_order() {
-        for n in [0, 1, 2, 3, 7, 100] {
-            let items: Vec<u64> = (0..n).collect();
-            let square = |x: &u64| x * x + 1;
-            assert_eq!(
-                super::in_parallel(&items, square),
-                items.iter().map(square).collect::<Vec<_>>()
-            );
-        }
     }
 }

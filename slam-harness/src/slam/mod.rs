@@ -33,6 +33,7 @@ mod block_cholesky;
 mod loop_closure;
 mod motion;
 mod options;
+mod parallel;
 mod submaps;
 mod surfaces;
 
@@ -421,17 +422,18 @@ impl Slam {
             rotation_per_rad: o.rotation_cost,
         };
         let grid = &self.submaps[target].grid;
-        let grids = Precomputed::for_search(grid, o.depth, points, predicted, window);
-        let kept = refinement::refine(grid, points, predicted, predicted, w);
-        let Some(found) = search::search_near(&grids, points, predicted, window, 0.0, penalty)
-        else {
-            return kept;
-        };
-        let moved = refinement::refine(grid, points, found.pose, predicted, w);
-        if moved.score > kept.score + o.margin {
-            moved
-        } else {
-            kept
+        // The prediction's refinement and the search with its own are independent.
+        let (kept, moved) = parallel::join(
+            || refinement::refine(grid, points, predicted, predicted, w),
+            || {
+                let grids = Precomputed::for_search(grid, o.depth, points, predicted, window);
+                search::search_near(&grids, points, predicted, window, 0.0, penalty)
+                    .map(|found| refinement::refine(grid, points, found.pose, predicted, w))
+            },
+        );
+        match moved {
+            Some(moved) if moved.score > kept.score + o.margin => moved,
+            _ => kept,
         }
     }
 

@@ -4,7 +4,7 @@
 //! path, whichever comes first, and a new one starts when the newest is half full.
 
 use super::motion::Timed;
-use super::{ScanKind, Slam};
+use super::{ScanKind, Slam, parallel};
 use crate::slam::pose_graph::Constraint;
 use crate::slam::probability_grid::ProbabilityGrid;
 use crate::slam::search::Precomputed;
@@ -105,10 +105,15 @@ impl Slam {
         if let [.., before, now] = self.graph.nodes[..] {
             self.path_since_closure_m += before.translation().distance(now.translation());
         }
+        // Each active submap takes the scan on its own.
+        let mut grids: Vec<&mut ProbabilityGrid> = (self.submaps.iter_mut())
+            .filter(|s| !s.finished)
+            .map(|s| &mut s.grid)
+            .collect();
+        parallel::for_each_mut(&mut grids, |g| g.insert(pose.translation(), &world));
         let mut inserted = Vec::new();
         for k in self.active() {
             let s = &mut self.submaps[k];
-            s.grid.insert(pose.translation(), &world);
             s.nodes += 1;
             if let Some(last) = s.last_node {
                 s.path_m += last.distance(pose.translation());
