@@ -198,8 +198,18 @@ impl SlamOptions {
                 "must be 1 to 12",
             ),
             (
-                (1..=12).contains(&g.depth),
-                "global.depth",
+                (1..=12).contains(&self.dense.loop_depth),
+                "dense.loop_depth",
+                "must be 1 to 12",
+            ),
+            (
+                (1..=12).contains(&self.coarse.loop_depth),
+                "coarse.loop_depth",
+                "must be 1 to 12",
+            ),
+            (
+                (1..=12).contains(&self.sparse.loop_depth),
+                "sparse.loop_depth",
                 "must be 1 to 12",
             ),
             (
@@ -333,6 +343,16 @@ pub struct ScanProfile {
     /// The node's points a loop-closure search scores and refines (Cartographer's
     /// `loop_closure_adaptive_voxel_filter`).
     pub loop_points: VoxelFilter,
+    /// Levels of the precomputed grids of a finished submap of these scans, which its
+    /// loop-closure searches read. The search's best score is the same at any depth, but
+    /// not its speed: a level's bound prunes only where its cells are small beside the
+    /// window, and every level is built and kept for each finished submap. For coarse scans
+    /// 5 (the coarsest cells 16 × 5 cm against the window's ±2 m) ran the real logs 1.14–1.26×
+    /// as fast as 8, and 1.1–1.2× as fast as 4. Dense and sparse scans keep 8: of poses
+    /// that score exactly alike, the search keeps the first it reaches, which depends on the
+    /// depth, and 5 moved six shipped scenarios by up to 0.3 mm (docs/slam.md,
+    /// § Throughput on two cores).
+    pub loop_depth: usize,
     /// How scans of this kind are registered without odometry (see
     /// [`SlamOptions::registration`]).
     pub registration: Registration,
@@ -350,6 +370,7 @@ impl ScanProfile {
         weighted_degeneracy_ratio: 0.1,
         confirm_closures: false,
         loop_points: VoxelFilter::LOOP_CLOSURE,
+        loop_depth: 8,
         registration: Registration {
             fit_surfaces: false,
             prior_weight: 0.3,
@@ -370,6 +391,7 @@ impl ScanProfile {
         weighted_degeneracy_ratio: 0.0,
         confirm_closures: true,
         loop_min_score: 0.5,
+        loop_depth: 5,
         ..ScanProfile::DENSE
     };
 
@@ -384,6 +406,7 @@ impl ScanProfile {
         weighted_degeneracy_ratio: 0.1,
         confirm_closures: false,
         loop_points: VoxelFilter::LOCAL,
+        loop_depth: 8,
         registration: Registration {
             fit_surfaces: true,
             prior_weight: 1.0,
@@ -730,8 +753,6 @@ pub struct GlobalOptions {
     /// with the path before it (ACES with noisy odometry: three seeds of ten missed theirs at
     /// 2 m). (default: 60)
     pub widen_after_m: f64,
-    /// Levels of a finished submap's precomputed grids. (default: 8)
-    pub depth: usize,
     /// The graph is optimised every this many nodes. (default: 30)
     pub optimize_every_nodes: usize,
     /// Block updates one factorisation of the graph may make at that interval: past it the
@@ -804,7 +825,6 @@ impl Default for GlobalOptions {
             max_distance_m: 10.0,
             max_submaps: 8,
             widen_after_m: 60.0,
-            depth: 8,
             optimize_every_nodes: 30,
             optimize_work_per_interval: 200_000,
             iterations: 10,
@@ -873,7 +893,7 @@ mod tests {
             ("resolution_m=fine", "resolution_m"),
             ("resolutions_m=0.1", "resolutions_m"),
             ("rescue.poor_score=-1", "rescue.poor_score"),
-            ("global.depth=40", "global.depth"),
+            ("coarse.loop_depth=40", "coarse.loop_depth"),
             (
                 "pose_search.translation_step_m=1e-9",
                 "pose_search.translation_step_m",

@@ -90,6 +90,7 @@ impl Slam {
         let world: Vec<DVec2> = points.iter().map(|&p| pose.transform_point(p)).collect();
         let per_submap = self.options.nodes_per_submap;
         let global = self.options.global;
+        let loop_depth = self.options.profile(kind).loop_depth;
         let path_m = self.options.submap_path_m;
         let half_full = |s: &Submap| s.nodes >= per_submap / 2 || s.path_m >= path_m / 2.0;
         let full = |s: &Submap| s.nodes >= per_submap || s.path_m >= path_m;
@@ -134,7 +135,7 @@ impl Slam {
                 // Only the loop search reads a finished submap's precomputed grids; at the
                 // default depth they hold several times the submap's own memory.
                 if self.options.loop_closure {
-                    s.precomputed = Some(Precomputed::of_known(&s.grid, global.depth));
+                    s.precomputed = Some(Precomputed::of_known(&s.grid, loop_depth));
                 }
             }
         }
