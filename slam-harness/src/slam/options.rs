@@ -347,8 +347,8 @@ pub struct ScanProfile {
     /// loop-closure searches read. The search's best score is the same at any depth, but
     /// not its speed: a level's bound prunes only where its cells are small beside the
     /// window, and every level is built and kept for each finished submap. For coarse scans
-    /// 5 (the coarsest cells 16 × 5 cm against the window's ±2 m) ran the real logs 1.14–1.26×
-    /// as fast as 8, and 1.1–1.2× as fast as 4. Dense and sparse scans keep 8: of poses
+    /// 5 (the coarsest cells 16 × 5 cm against the window's ±2 m) ran the real logs 1.04–1.26×
+    /// as fast as 8 (two sets of side-by-side runs), and 1.1–1.2× as fast as 4. Dense and sparse scans keep 8: of poses
     /// that score exactly alike, the search keeps the first it reaches, which depends on the
     /// depth, and 5 moved six shipped scenarios by up to 0.3 mm (docs/slam.md,
     /// § Throughput on two cores).
