@@ -25,6 +25,7 @@ impl Slam {
         // A scan registered by its surfaces is closed by its surfaces too.
         let free = MatchWeights {
             surfaces_only: registration.fit_surfaces,
+            function_tolerance: profile.refine_function_tolerance,
             ..MatchWeights::WITHOUT_PRIOR
         };
         // Drift grows with the path since a loop last closed: past `widen_after_m`, the

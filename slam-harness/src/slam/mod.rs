@@ -313,16 +313,19 @@ impl Slam {
     /// `full` mode: the `none` arm is never reached).
     fn odometry_weights(&self, kind: ScanKind) -> MatchWeights {
         let prior = &self.options.prior;
+        let profile = self.options.profile(kind);
         match self.options.odometry {
             OdometryMode::Full => MatchWeights {
                 translation: prior.full,
                 rotation: prior.full,
+                function_tolerance: profile.refine_function_tolerance,
                 ..Default::default()
             },
             OdometryMode::Weighted | OdometryMode::None => MatchWeights {
                 translation: prior.weighted,
                 rotation: prior.weighted,
-                degeneracy_ratio: self.options.profile(kind).weighted_degeneracy_ratio,
+                degeneracy_ratio: profile.weighted_degeneracy_ratio,
+                function_tolerance: profile.refine_function_tolerance,
                 ..Default::default()
             },
         }
@@ -335,6 +338,7 @@ impl Slam {
             translation: registration.prior_weight,
             rotation: registration.prior_weight,
             surfaces_only: registration.fit_surfaces,
+            function_tolerance: self.options.profile(kind).refine_function_tolerance,
             ..Default::default()
         }
     }

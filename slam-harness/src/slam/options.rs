@@ -353,6 +353,13 @@ pub struct ScanProfile {
     /// depth, and 5 moved six shipped scenarios by up to 0.3 mm (docs/slam.md,
     /// § Throughput on two cores).
     pub loop_depth: usize,
+    /// The refinement of these scans ends once a step lowers its cost by at most this
+    /// fraction ([`crate::slam::refinement::MatchWeights::function_tolerance`]; 0: by step
+    /// size alone). Coarse scans: 1e-6, Ceres Solver's default, which Cartographer keeps;
+    /// the real logs' refinements ran 28 of their 30 iterations without it. Dense and sparse
+    /// scans keep 0: a sparse scan's flat fit stops early at 1e-6, and four heatmap
+    /// scenarios moved by up to 4.5 cm (docs/slam.md, § Throughput on two cores).
+    pub refine_function_tolerance: f64,
     /// How scans of this kind are registered without odometry (see
     /// [`SlamOptions::registration`]).
     pub registration: Registration,
@@ -371,6 +378,7 @@ impl ScanProfile {
         confirm_closures: false,
         loop_points: VoxelFilter::LOOP_CLOSURE,
         loop_depth: 8,
+        refine_function_tolerance: 0.0,
         registration: Registration {
             fit_surfaces: false,
             prior_weight: 0.3,
@@ -392,6 +400,7 @@ impl ScanProfile {
         confirm_closures: true,
         loop_min_score: 0.5,
         loop_depth: 5,
+        refine_function_tolerance: 1e-6,
         ..ScanProfile::DENSE
     };
 
@@ -407,6 +416,7 @@ impl ScanProfile {
         confirm_closures: false,
         loop_points: VoxelFilter::LOCAL,
         loop_depth: 8,
+        refine_function_tolerance: 0.0,
         registration: Registration {
             fit_surfaces: true,
             prior_weight: 1.0,

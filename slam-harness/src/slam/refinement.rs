@@ -37,6 +37,13 @@ pub struct MatchWeights {
     /// frontier, nor the grain of free space then pulls the scan back to where the map was
     /// built. (default: false)
     pub surfaces_only: bool,
+    /// An accepted step that lowers the cost by at most this fraction of it ends the
+    /// refinement, as Ceres Solver's `Solver::Options::function_tolerance` (default 1e-6)
+    /// does for Cartographer's scan matcher; 0: it runs until a step moves the pose by under
+    /// a micrometre (or 30 iterations). On the grids' bicubic surface the steps past 1e-6
+    /// move the pose by hundredths of a millimetre, each another pass over the scan.
+    /// (default: 0)
+    pub function_tolerance: f64,
 }
 
 impl MatchWeights {
@@ -48,6 +55,7 @@ impl MatchWeights {
         rotation: 0.0,
         degeneracy_ratio: 0.0,
         surfaces_only: false,
+        function_tolerance: 0.0,
     };
 }
 
@@ -59,6 +67,7 @@ impl Default for MatchWeights {
             rotation: 40.0,
             degeneracy_ratio: 0.0,
             surfaces_only: false,
+            function_tolerance: 0.0,
         }
     }
 }
@@ -213,12 +222,14 @@ fn levenberg_marquardt(
         let candidate = [x[0] + step[0], x[1] + step[1], x[2] + step[2]];
         let (c2, h2, g2) = cost_and_normal(candidate);
         if c2 < cost {
+            let flat = cost - c2 <= w.function_tolerance * cost;
             x = candidate;
             cost = c2;
             h = h2;
             g = g2;
             lambda = (lambda * 0.3).max(1e-9);
-            if step[0].abs() < 1e-6 && step[1].abs() < 1e-6 && step[2].abs() < 1e-7 {
+            let tiny = step[0].abs() < 1e-6 && step[1].abs() < 1e-6 && step[2].abs() < 1e-7;
+            if flat || tiny {
                 break;
             }
         } else {
@@ -353,6 +364,39 @@ pub(crate) mod tests {
             best.pose
         );
         assert!((r.pose.theta_rad - best.pose.theta_rad).abs() < 0.001);
+    }
+
+    #[test]
+    fn a_function_tolerance_ends_at_the_same_optimum_to_a_tenth_of_a_millimetre() {
+        let (g, pts) = room();
+        let start = Pose2::new(0.04, -0.03, 0.02);
+        let loose = MatchWeights {
+            translation: 0.1,
+            rotation: 0.1,
+            ..Default::default()
+        };
+        let full = refine(&g, &pts, start, start, loose);
+        let early = MatchWeights {
+            function_tolerance: 1e-6,
+            ..loose
+        };
+        let r = refine(&g, &pts, start, start, early);
+        // From 5 cm and 1° away: the start is far from both.
+        assert!(start.translation().distance(full.pose.translation()) > 0.02);
+        assert!(
+            r.pose.translation().distance(full.pose.translation()) < 1e-4
+                && (r.pose.theta_rad - full.pose.theta_rad).abs() < 1e-4,
+            "{:?} vs {:?}",
+            r.pose,
+            full.pose
+        );
+        // A tolerance that ends it after the first step does not.
+        let first = MatchWeights {
+            function_tolerance: 1.0,
+            ..loose
+        };
+        let r = refine(&g, &pts, start, start, first);
+        assert!(r.pose.translation().distance(full.pose.translation()) > 1e-3);
     }
 
     #[test]

@@ -8,6 +8,7 @@ const SPARSE_WITHOUT_ODOMETRY: crate::slam::refinement::MatchWeights =
         rotation: 1.0,
         degeneracy_ratio: 0.0,
         surfaces_only: true,
+        function_tolerance: 0.0,
     };
 
 /// Where `points` fit `grid`'s surfaces best near the origin, refined without a prior.
