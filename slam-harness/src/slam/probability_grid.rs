@@ -103,16 +103,21 @@ impl ProbabilityGrid {
     /// The cells that were ever hit or crossed: the lower-left one and one past the
     /// upper-right, or `None` before the first scan.
     pub fn known_bounds(&self) -> Option<((usize, usize), (usize, usize))> {
-        let mut bounds: Option<((usize, usize), (usize, usize))> = None;
-        for (y, row) in self.cells.chunks(self.width.max(1)).enumerate() {
-            let Some(first) = row.iter().position(|&p| p != 0.0) else {
-                continue;
-            };
-            let last = row.iter().rposition(|&p| p != 0.0).unwrap_or(first);
-            let ((x0, y0), (x1, _)) = bounds.unwrap_or(((first, y), (last + 1, y + 1)));
-            bounds = Some(((x0.min(first), y0), (x1.max(last + 1), y + 1)));
-        }
-        bounds
+        use rayon::prelude::*;
+        // Each row's known span, rows on the pool's threads, then their union.
+        (self.cells.par_chunks(self.width.max(1)))
+            .enumerate()
+            .filter_map(|(y, row)| {
+                let first = row.iter().position(|&p| p != 0.0)?;
+                let last = row.iter().rposition(|&p| p != 0.0).unwrap_or(first);
+                Some(((first, y), (last + 1, y + 1)))
+            })
+            .reduce_with(|(lo_a, hi_a), (lo_b, hi_b)| {
+                (
+                    (lo_a.0.min(lo_b.0), lo_a.1.min(lo_b.1)),
+                    (hi_a.0.max(hi_b.0), hi_a.1.max(hi_b.1)),
+                )
+            })
     }
 
     /// Probability of a cell as the matcher sees it (unknown → [`P_UNKNOWN`]).

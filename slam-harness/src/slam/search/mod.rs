@@ -10,6 +10,7 @@
 
 use crate::slam::probability_grid::{P_UNKNOWN, ProbabilityGrid};
 use glam::DVec2;
+use rayon::prelude::*;
 use sim::Pose2;
 
 /// Max-pooled copies of a grid for branch and bound.
@@ -97,21 +98,26 @@ impl Precomputed {
         hi: (usize, usize),
     ) -> Self {
         let (w, h) = (hi.0 - lo.0, hi.1 - lo.1);
-        let mut base = Vec::with_capacity(w * h);
-        for y in lo.1..hi.1 {
-            base.extend(
-                grid.raw_row(y, lo.0..hi.0)
-                    .iter()
-                    .map(|&p| if p == 0.0 { UNKNOWN } else { quantized(p) }),
-            );
-        }
+        let mut base = vec![UNKNOWN; w * h];
+        base.par_chunks_mut(w.max(1))
+            .enumerate()
+            .for_each(|(i, row)| {
+                for (cell, &p) in row.iter_mut().zip(grid.raw_row(lo.1 + i, lo.0..hi.0)) {
+                    *cell = if p == 0.0 { UNKNOWN } else { quantized(p) };
+                }
+            });
         let mut levels = vec![base];
         for k in 1..depth.max(1) {
             levels.push(max_pooled(&levels[k - 1], w, 1 << (k - 1)));
         }
         let maxima = levels
             .iter()
-            .map(|l| l.iter().copied().fold(UNKNOWN, Cell::max))
+            .map(|l| {
+                l.par_iter()
+                    .copied()
+                    .max()
+                    .map_or(UNKNOWN, |m| m.max(UNKNOWN))
+            })
             .collect();
         Precomputed {
             levels,
@@ -156,18 +162,30 @@ const fn quantized(p: f32) -> Cell {
 const UNKNOWN: Cell = quantized(P_UNKNOWN);
 
 /// The next level of `level` (rows of `width`): each cell the maximum of the 2 × 2 cells
-/// `half` apart from it, a cell past the edge counting as 0 — the rows' pairs first, then
-/// the columns', in place (each cell reads one not yet overwritten).
+/// `half` apart from it, a cell past the edge counting as 0 — the rows' pairs first, in
+/// place (each cell reads one not yet overwritten), then the columns', into a new level;
+/// rows on the pool's threads, the same values as one thread's.
 fn max_pooled(level: &[Cell], width: usize, half: usize) -> Vec<Cell> {
-    let mut next = level.to_vec();
-    for row in next.chunks_mut(width.max(1)) {
+    let width = width.max(1);
+    let mut rows = level.to_vec();
+    rows.par_chunks_mut(width).for_each(|row| {
         for x in 0..row.len().saturating_sub(half) {
             row[x] = row[x].max(row[x + half]);
         }
-    }
-    for i in 0..next.len().saturating_sub(half * width) {
-        next[i] = next[i].max(next[i + half * width]);
-    }
+    });
+    let height = rows.len() / width;
+    let mut next = vec![0; rows.len()];
+    next.par_chunks_mut(width).enumerate().for_each(|(y, out)| {
+        let here = &rows[y * width..(y + 1) * width];
+        if y + half < height {
+            let above = &rows[(y + half) * width..(y + half + 1) * width];
+            for ((o, &a), &b) in out.iter_mut().zip(here).zip(above) {
+                *o = a.max(b);
+            }
+        } else {
+            out.copy_from_slice(here);
+        }
+    });
     next
 }
 
