@@ -41,7 +41,7 @@ pub struct MatchWeights {
     /// refinement, as Ceres Solver's `Solver::Options::function_tolerance` (default 1e-6)
     /// does for Cartographer's scan matcher; 0: it runs until a step moves the pose by under
     /// a micrometre (or 30 iterations). On the grids' bicubic surface the steps past 1e-6
-    /// move the pose by hundredths of a millimetre, each another pass over the scan.
+    /// move the pose by about a tenth of a millimetre, each another pass over the scan.
     /// (default: 0)
     pub function_tolerance: f64,
 }
