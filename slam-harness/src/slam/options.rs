@@ -150,6 +150,14 @@ impl SlamOptions {
         let p = &self.pose_search;
         let g = &self.global;
         let steps = |half: f64, step: f64| half / step <= 10_000.0;
+        let bad_loop_depth = [
+            ("dense.loop_depth", &self.dense),
+            ("coarse.loop_depth", &self.coarse),
+            ("sparse.loop_depth", &self.sparse),
+        ]
+        .into_iter()
+        .find(|(_, p)| !(1..=12).contains(&p.loop_depth))
+        .map(|(field, _)| field);
         FieldError::first_failed(&[
             (
                 self.resolution_m >= 0.005,
@@ -198,18 +206,8 @@ impl SlamOptions {
                 "must be 1 to 12",
             ),
             (
-                (1..=12).contains(&self.dense.loop_depth),
-                "dense.loop_depth",
-                "must be 1 to 12",
-            ),
-            (
-                (1..=12).contains(&self.coarse.loop_depth),
-                "coarse.loop_depth",
-                "must be 1 to 12",
-            ),
-            (
-                (1..=12).contains(&self.sparse.loop_depth),
-                "sparse.loop_depth",
+                bad_loop_depth.is_none(),
+                bad_loop_depth.unwrap_or("loop_depth"),
                 "must be 1 to 12",
             ),
             (
@@ -906,6 +904,7 @@ mod tests {
             ("resolutions_m=0.1", "resolutions_m"),
             ("rescue.poor_score=-1", "rescue.poor_score"),
             ("coarse.loop_depth=40", "coarse.loop_depth"),
+            ("dense.loop_depth=0", "dense.loop_depth"),
             (
                 "pose_search.translation_step_m=1e-9",
                 "pose_search.translation_step_m",
