@@ -151,6 +151,11 @@ thread_local! {
     static PANIC: RefCell<Option<String>> = const { RefCell::new(None) };
 }
 
+/// Held for the whole of a [`run`]: a run swaps the process's panic hook for its own and
+/// puts the previous one back at the end, so two at once (tests on parallel threads) would
+/// restore each other's hooks and lose their panics' messages. They take turns.
+static ONE_RUN_AT_A_TIME: Mutex<()> = Mutex::new(());
+
 /// Runs `targets` in turn, one input each, until the budget is spent.
 ///
 /// On a hang the watchdog calls `on_stop` with the finding (to write the input out) and
@@ -162,6 +167,7 @@ pub fn run(
     seed: u64,
     on_stop: &(dyn Fn(&Finding) + Sync),
 ) -> Report {
+    let _turn = lock(&ONE_RUN_AT_A_TIME);
     let started = Instant::now();
     let mut stats: Vec<TargetStats> = targets
         .iter()
