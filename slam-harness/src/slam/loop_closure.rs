@@ -4,13 +4,13 @@
 //! searched, and the trajectory follows its submaps rigidly (Cartographer also searches older
 //! nodes against a newly finished submap, and reads the trajectory from optimised node poses).
 
-use super::parallel::in_parallel;
 use super::{Ambiguity, Confirmation, Slam, adaptive_filter};
 use crate::slam::pose_graph::{Constraint, PoseGraph};
 use crate::slam::probability_grid::ProbabilityGrid;
 use crate::slam::refinement::{self, MatchWeights};
 use crate::slam::search::{self, Window};
 use glam::DVec2;
+use rayon::prelude::*;
 use sim::Pose2;
 use sim::pose::wrap_angle;
 
@@ -60,9 +60,10 @@ impl Slam {
                 huber: Some(global.loop_huber),
             })
         };
-        let found: Vec<Constraint> = in_parallel(&candidates, attempt)
-            .into_iter()
-            .flatten()
+        // Each search only reads the map: on rayon's pool, collected in the candidates' order,
+        // the result is one thread's to the bit.
+        let found: Vec<Constraint> = (candidates.par_iter().with_max_len(1))
+            .filter_map(attempt)
             .collect();
         let found = if profile.confirm_closures {
             self.confirmed(j, found)

@@ -33,7 +33,6 @@ mod block_cholesky;
 mod loop_closure;
 mod motion;
 mod options;
-mod parallel;
 mod submaps;
 mod surfaces;
 
@@ -426,8 +425,9 @@ impl Slam {
             rotation_per_rad: o.rotation_cost,
         };
         let grid = &self.submaps[target].grid;
-        // The prediction's refinement and the search with its own are independent.
-        let (kept, moved) = parallel::join(
+        // The prediction's refinement and the search with its own are independent: on
+        // rayon's pool side by side (a thread spawned per scan would cost a fifth of the work).
+        let (kept, moved) = rayon::join(
             || refinement::refine(grid, points, predicted, predicted, w),
             || {
                 let grids = Precomputed::for_search(grid, o.depth, points, predicted, window);

@@ -147,17 +147,6 @@ impl SlamOptions {
         let tree = serde_json::to_value(self)
             .unwrap_or_else(|e| unreachable!("the options serialise: {e}"));
         non_negative_numbers(&tree, "")?;
-        let p = &self.pose_search;
-        let g = &self.global;
-        let steps = |half: f64, step: f64| half / step <= 10_000.0;
-        let bad_loop_depth = [
-            ("dense.loop_depth", &self.dense),
-            ("coarse.loop_depth", &self.coarse),
-            ("sparse.loop_depth", &self.sparse),
-        ]
-        .into_iter()
-        .find(|(_, p)| !(1..=12).contains(&p.loop_depth))
-        .map(|(field, _)| field);
         FieldError::first_failed(&[
             (
                 self.resolution_m >= 0.005,
@@ -195,6 +184,24 @@ impl SlamOptions {
                 "voxel_filter.max_voxel_m",
                 "must be at least voxel_filter.voxel_m",
             ),
+        ])?;
+        self.validate_searches_and_graph()
+    }
+
+    /// [`SlamOptions::validate`]'s checks of the searches' settings and the pose graph's.
+    fn validate_searches_and_graph(&self) -> Result<(), FieldError> {
+        let p = &self.pose_search;
+        let g = &self.global;
+        let steps = |half: f64, step: f64| half / step <= 10_000.0;
+        let bad_loop_depth = [
+            ("dense.loop_depth", &self.dense),
+            ("coarse.loop_depth", &self.coarse),
+            ("sparse.loop_depth", &self.sparse),
+        ]
+        .into_iter()
+        .find(|(_, p)| !(1..=12).contains(&p.loop_depth))
+        .map(|(field, _)| field);
+        FieldError::first_failed(&[
             (
                 (1..=12).contains(&self.rescue.depth),
                 "rescue.depth",

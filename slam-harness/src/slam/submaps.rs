@@ -4,11 +4,12 @@
 //! path, whichever comes first, and a new one starts when the newest is half full.
 
 use super::motion::Timed;
-use super::{ScanKind, Slam, parallel};
+use super::{ScanKind, Slam};
 use crate::slam::pose_graph::Constraint;
 use crate::slam::probability_grid::ProbabilityGrid;
 use crate::slam::search::Precomputed;
 use glam::DVec2;
+use rayon::prelude::*;
 use sim::Pose2;
 
 /// A probability grid in the local frame, and what loop closure needs of it once finished.
@@ -111,7 +112,7 @@ impl Slam {
             .filter(|s| !s.finished)
             .map(|s| &mut s.grid)
             .collect();
-        parallel::for_each_mut(&mut grids, |g| g.insert(pose.translation(), &world));
+        (grids.par_iter_mut().with_max_len(1)).for_each(|g| g.insert(pose.translation(), &world));
         let mut inserted = Vec::new();
         for k in self.active() {
             let s = &mut self.submaps[k];
